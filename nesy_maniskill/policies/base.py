@@ -1,0 +1,44 @@
+"""The policy interface: beliefs in, symbolic actions out.
+
+A policy decides and never executes. The runner perceives, calls :meth:`Policy.act`
+with the newest belief and the outcome of the previous action, executes the returned
+action through the skills, and repeats. That split lets every policy be tested on
+hand-written beliefs, with no simulator.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One decision: the action (``None`` means stop), why, and what it cost to decide."""
+
+    action: SymbolicAction | None
+    reason: str
+    plan_ms: float = 0.0
+    uncertainty: float | None = None  # state uncertainty U of the belief the decision saw
+    info: dict = field(default_factory=dict, compare=False)
+
+
+class Policy(ABC):
+    """Base class of every named policy (``nesy``, ``pomcp``, ...)."""
+
+    name: str = "policy"
+    #: True only for upper-bound policies that are handed the oracle translator.
+    needs_oracle_perception: bool = False
+
+    @abstractmethod
+    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:
+        """Start an episode over ``objects`` with the conjunctive ``goal``."""
+
+    @abstractmethod
+    def act(
+        self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None
+    ) -> Decision:
+        """Choose the next action from the current belief and the last action's outcome."""

@@ -1,0 +1,62 @@
+"""Symbolic actions: what a policy decides and a skill executes.
+
+A policy never touches the simulator. It returns a :class:`SymbolicAction`; the
+runner hands it to the skill library, which returns an :class:`ActionOutcome`.
+Keeping both as plain frozen data lets every policy be tested without physics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+TABLE = "table"
+"""The name of the table surface in actions and PDDL problems (never an object name)."""
+
+
+class ActionKind(str, Enum):
+    PICK = "pick"  # pick(obj)
+    PLACE = "place"  # place(obj, target) with target an object name or TABLE
+    LOOK_CLOSER = "look_closer"  # look_closer(obj): information only
+    PUSH_OBSTACLE = "push_obstacle"  # push_obstacle(obstacle, occluded): information only
+
+    @property
+    def informative(self) -> bool:
+        """Information actions change what is known, not (intentionally) the world."""
+        return self in (ActionKind.LOOK_CLOSER, ActionKind.PUSH_OBSTACLE)
+
+    @property
+    def arity(self) -> int:
+        return {"pick": 1, "place": 2, "look_closer": 1, "push_obstacle": 2}[self.value]
+
+
+@dataclass(frozen=True)
+class SymbolicAction:
+    """A grounded operator, e.g. ``place(o0, o1)`` or ``place(o0, table)``."""
+
+    kind: ActionKind
+    args: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.args) != self.kind.arity:
+            raise ValueError(f"{self.kind.value} takes {self.kind.arity} argument(s), got {self.args}")
+
+    def __str__(self) -> str:
+        return f"{self.kind.value}({', '.join(self.args)})"
+
+    __repr__ = __str__
+
+    def pddl_str(self) -> str:
+        return f"({self.kind.value} {' '.join(self.args)})"
+
+
+@dataclass(frozen=True)
+class ActionOutcome:
+    """What executing one action through the skills did (reported, never raised)."""
+
+    action: SymbolicAction
+    success: bool
+    steps: int = 0
+    seconds: float = 0.0
+    failure: str | None = None  # e.g. "unreachable", "grasp_slipped", "collision", "planning_timeout"
+    info: dict = field(default_factory=dict, compare=False)
