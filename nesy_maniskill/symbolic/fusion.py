@@ -1,0 +1,151 @@
+"""Fusing a second look at the same objects into the current belief.
+
+An information action (look closer, push an obstacle aside) yields a fresh belief
+over the same objects. Treating looks as independent evidence, Bayes' rule in
+log-odds is a sum:
+
+    logit(posterior) = logit(prior belief) + logit(observation) - logit(base rate)
+
+where the base rate (default 0.5, i.e. logit 0) is the probability the translator
+would output with no information: subtracting it once stops the prior that every
+look bakes in from being counted again with each look. Input probabilities are
+clipped to ``[eps, 1 - eps]`` and the posterior logit to ``+-max_logit``, so no number
+of looks makes an atom certain enough that later contrary evidence is ignored.
+
+An atom is observed in the second look only if all its objects were: listed in the
+observation and, where it has an estimate, seen (visibility above
+``min_visibility``). Unobserved atoms keep the prior probability unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from nesy_maniskill.symbolic.atoms import (
+    RELATIONS,
+    ObjectEstimate,
+    ProbabilisticSymbolicState,
+)
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    base_rate: float = 0.5
+    eps: float = 1e-4
+    max_logit: float = 9.0  # p within about 1.2e-4 of 0 or 1
+    min_visibility: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.base_rate < 1.0:
+            raise ValueError(f"base_rate must lie in (0, 1), got {self.base_rate}")
+        if not 0.0 < self.eps < 0.5:
+            raise ValueError(f"eps must lie in (0, 0.5), got {self.eps}")
+        if not (np.isfinite(self.max_logit) and self.max_logit > 0):
+            raise ValueError(f"max_logit must be finite and > 0, got {self.max_logit}")
+        if not 0.0 <= self.min_visibility < 1.0:
+            raise ValueError(f"min_visibility must lie in [0, 1), got {self.min_visibility}")
+
+
+def _logit(p: np.ndarray, eps: float) -> np.ndarray:
+    p = np.clip(p, eps, 1.0 - eps)
+    return np.log(p) - np.log1p(-p)
+
+
+def observed_objects(
+    prior: ProbabilisticSymbolicState,
+    observation: ProbabilisticSymbolicState,
+    min_visibility: float = 0.0,
+) -> np.ndarray:
+    """Boolean (N,) over ``prior.objects``: which the observation actually saw."""
+    unknown = sorted((set(observation.objects) | set(observation.estimates)) - set(prior.objects))
+    if unknown:
+        raise ValueError(f"observation names objects {unknown} not in the prior {prior.objects}")
+    seen = set(observation.objects)
+    return np.array(
+        [
+            o in seen
+            and (
+                o not in observation.estimates
+                or observation.estimates[o].visibility > min_visibility
+            )
+            for o in prior.objects
+        ],
+        dtype=bool,
+    )
+
+
+def fuse_estimates(first: ObjectEstimate, second: ObjectEstimate) -> ObjectEstimate:
+    """Visibility-weighted average of position and size.
+
+    Yaw is taken from the more visible look rather than averaged: box yaws are only
+    defined up to the box's symmetry, so the mean of two equivalent angles can be wrong.
+    The fused visibility is the better of the two. Two unseen looks keep the first.
+    """
+    if first.name != second.name:
+        raise ValueError(
+            f"cannot fuse estimates of different objects {first.name!r}, {second.name!r}"
+        )
+    w1, w2 = max(first.visibility, 0.0), max(second.visibility, 0.0)
+    if w1 + w2 == 0:
+        return first
+
+    def mix(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float]:
+        return tuple(float((w1 * x + w2 * y) / (w1 + w2)) for x, y in zip(a, b, strict=True))
+
+    return ObjectEstimate(
+        name=first.name,
+        position=mix(first.position, second.position),
+        size=mix(first.size, second.size),
+        yaw=first.yaw if w1 >= w2 else second.yaw,
+        visibility=max(first.visibility, second.visibility),
+    )
+
+
+def fuse(
+    prior: ProbabilisticSymbolicState,
+    observation: ProbabilisticSymbolicState,
+    config: FusionConfig = FusionConfig(),
+) -> ProbabilisticSymbolicState:
+    """The posterior belief over ``prior.objects`` after ``observation``.
+
+    ``observation`` may cover a subset of the objects (in any order); atoms over
+    objects it did not see keep their prior probability, as do those objects' estimates.
+    """
+    seen = observed_objects(prior, observation, config.min_visibility)
+    n = len(prior.objects)
+    # positions of prior objects in the observation's arrays (0 where unseen; masked)
+    where = np.array(
+        [observation.index(o) if s else 0 for o, s in zip(prior.objects, seen, strict=True)]
+    )
+    base = math.log(config.base_rate) - math.log1p(-config.base_rate)
+    probs = {}
+    for rel in RELATIONS:
+        p0 = np.asarray(prior.probs[rel], dtype=np.float64)
+        if rel.arity == 1:
+            obs, mask = np.asarray(observation.probs[rel])[where], seen
+        else:
+            obs = np.asarray(observation.probs[rel])[np.ix_(where, where)]
+            mask = seen[:, None] & seen[None, :] & ~np.eye(n, dtype=bool)
+        z = _logit(p0, config.eps) + _logit(obs, config.eps) - base
+        post = 1.0 / (1.0 + np.exp(-np.clip(z, -config.max_logit, config.max_logit)))
+        probs[rel] = np.where(mask, post, p0)
+    estimates = dict(prior.estimates)
+    for name, est in observation.estimates.items():
+        estimates[name] = fuse_estimates(estimates[name], est) if name in estimates else est
+    return ProbabilisticSymbolicState(prior.objects, probs, estimates)
+
+
+def fuse_all(
+    looks: Sequence[ProbabilisticSymbolicState], config: FusionConfig = FusionConfig()
+) -> ProbabilisticSymbolicState:
+    """Fuse looks in order, the first being the prior for the rest."""
+    if not looks:
+        raise ValueError("need at least one look to fuse")
+    belief = looks[0]
+    for look in looks[1:]:
+        belief = fuse(belief, look, config)
+    return belief

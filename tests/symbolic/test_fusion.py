@@ -1,0 +1,133 @@
+import numpy as np
+import pytest
+
+from nesy_maniskill.symbolic.atoms import (
+    RELATIONS,
+    Clear,
+    ObjectEstimate,
+    On,
+    ProbabilisticSymbolicState,
+    Relation,
+    SymbolicState,
+)
+from nesy_maniskill.symbolic.fusion import (
+    FusionConfig,
+    fuse,
+    fuse_all,
+    fuse_estimates,
+    observed_objects,
+)
+from nesy_maniskill.symbolic.labels import atom_entries, truth_arrays
+from nesy_maniskill.symbolic.predicates import ground_truth_state
+from nesy_maniskill.symbolic.uncertainty import state_uncertainty
+
+OBJ = ("a", "b", "c")
+
+
+def mean_u(belief):
+    u = belief.atom_uncertainty()
+    return float(np.mean(np.concatenate([atom_entries(u[r]) for r in RELATIONS])))
+
+
+def test_two_agreeing_looks_add_their_log_odds(make_belief):
+    look = make_belief(OBJ, {On("a", "b"): 0.7, Clear("c"): 0.2}, default=0.5)
+    post = fuse(look, look)
+    assert post[On("a", "b")] == pytest.approx(0.49 / (0.49 + 0.09))  # odds 7/3 squared
+    assert post[Clear("c")] == pytest.approx(0.04 / (0.04 + 0.64))
+    assert post[On("b", "a")] == pytest.approx(0.5)  # two shrugs stay a shrug
+    assert np.all(np.diag(post.probs[Relation.ON]) == 0)
+
+
+def test_independent_noisy_looks_lower_uncertainty(make_belief):
+    """A translator that reads each atom with logit +-1 plus noise, looked at 1-4 times."""
+    rng = np.random.default_rng(0)
+    lo = np.array([[0, 0, 0], [0, 0, 0.04], [0.2, 0, 0]], float)
+    truth = truth_arrays(ground_truth_state(OBJ, lo, lo + 0.04))
+
+    def look():
+        probs = {}
+        for rel in RELATIONS:
+            z = np.where(truth[rel], 1.0, -1.0) + rng.normal(0, 0.7, truth[rel].shape)
+            p = 1 / (1 + np.exp(-z))
+            if rel.arity == 2:
+                np.fill_diagonal(p, 0.0)
+            probs[rel] = p
+        return ProbabilisticSymbolicState(OBJ, probs)
+
+    looks = [look() for _ in range(4)]
+    us = [mean_u(fuse_all(looks[:k])) for k in range(1, 5)]
+    assert all(b < a - 0.02 for a, b in zip(us, us[1:], strict=False))
+    errors = []
+    for k in (1, 4):
+        fused = fuse_all(looks[:k])
+        errors.append(
+            sum(int(np.sum(atom_entries((fused.probs[r] > 0.5) != truth[r]))) for r in RELATIONS)
+        )
+    assert errors[1] <= errors[0]
+    assert state_uncertainty(fuse_all(looks)) < state_uncertainty(looks[0])
+
+
+def test_unseen_objects_keep_the_prior(make_belief):
+    est = {o: ObjectEstimate(o, (0.0, 0.0, 0.0), (0.04,) * 3) for o in OBJ}
+    prior = make_belief(OBJ, {On("a", "b"): 0.6, On("a", "c"): 0.6, Clear("c"): 0.6}, 0.3, est)
+    # second look: c hidden (visibility 0), b absent from the observation altogether
+    hidden = dict(est, c=ObjectEstimate("c", (1.0, 1.0, 1.0), (0.04,) * 3, visibility=0.0))
+    obs = make_belief(("c", "a"), {On("a", "c"): 0.9, Clear("c"): 0.9, Clear("a"): 0.9}, 0.3)
+    obs = ProbabilisticSymbolicState(obs.objects, obs.probs, {k: hidden[k] for k in ("a", "c")})
+    assert observed_objects(prior, obs).tolist() == [True, False, False]
+    post = fuse(prior, obs)
+    for atom in (On("a", "b"), On("a", "c"), Clear("c")):
+        assert post[atom] == prior[atom]
+    assert post[Clear("a")] == pytest.approx(1 / (1 + (0.7 / 0.3) * (0.1 / 0.9)))
+    assert post.estimates["c"] == est["c"]  # an unseen look moves nothing
+
+
+def test_many_looks_are_clipped():
+    objs = ("a", "b")
+    sure = ProbabilisticSymbolicState.from_state(
+        SymbolicState.from_atoms(objs, [On("a", "b")]), 0.999, 0.001
+    )
+    cfg = FusionConfig(max_logit=5.0)
+    post = fuse_all([sure] * 10, cfg)
+    assert post[On("a", "b")] == pytest.approx(1 / (1 + np.exp(-5.0)))
+    assert post[On("b", "a")] == pytest.approx(1 / (1 + np.exp(5.0)))
+
+
+def test_base_rate_is_subtracted_once(make_belief):
+    prior = make_belief(OBJ, {On("a", "b"): 0.8}, 0.4)
+    uninformative = make_belief(OBJ, default=0.3)
+    post = fuse(prior, uninformative, FusionConfig(base_rate=0.3))
+    for rel in RELATIONS:
+        np.testing.assert_allclose(post.probs[rel], prior.probs[rel], atol=1e-12)
+
+
+def test_estimates_are_visibility_weighted():
+    a = ObjectEstimate("o", (0.0, 0.0, 0.0), (0.04, 0.04, 0.04), yaw=0.1, visibility=0.25)
+    b = ObjectEstimate("o", (0.4, 0.0, 0.08), (0.08, 0.04, 0.04), yaw=0.7, visibility=0.75)
+    f = fuse_estimates(a, b)
+    np.testing.assert_allclose(f.position, (0.3, 0.0, 0.06))
+    np.testing.assert_allclose(f.size, (0.07, 0.04, 0.04))
+    assert f.yaw == 0.7 and f.visibility == 0.75
+    with pytest.raises(ValueError, match="different objects"):
+        fuse_estimates(a, ObjectEstimate("p", (0, 0, 0), (1, 1, 1)))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"base_rate": 1.0}, "base_rate"),
+        ({"eps": 0.0}, "eps"),
+        ({"max_logit": float("inf")}, "max_logit"),
+        ({"min_visibility": 1.0}, "min_visibility"),
+    ],
+)
+def test_bad_config_raises(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        FusionConfig(**kwargs)
+
+
+def test_bad_looks_raise(make_belief):
+    with pytest.raises(ValueError, match="not in the prior"):
+        fuse(make_belief(("a", "b")), make_belief(("a", "z")))
+    with pytest.raises(ValueError, match="at least one"):
+        fuse_all([])
