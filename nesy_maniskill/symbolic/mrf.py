@@ -179,7 +179,8 @@ class PairwiseMRF:
 
     ``unary[i]`` is the evidence log-odds of variable i; factor e joins
     ``edges[e] = (u, v)`` with log-potential ``tables[e, x_u, x_v]`` of family
-    ``family_names[edge_family[e]]``. ``layout`` ties variables to atoms when the MRF was
+    ``family_names[edge_family[e]]``; at most one factor joins any pair (the star
+    form behind :func:`conditional_entropies` counts each neighbour once). ``layout`` ties variables to atoms when the MRF was
     built from a belief (:func:`build_mrf`); hand-made graphs (tests, other models)
     leave it ``None``.
     """
@@ -201,6 +202,8 @@ class PairwiseMRF:
             raise ValueError(f"tables must be finite with shape ({len(e)}, 2, 2), got {t.shape}")
         if len(e) and (e.min() < 0 or e.max() >= len(h) or np.any(e[:, 0] == e[:, 1])):
             raise ValueError(f"edges must join two distinct variables in [0, {len(h)})")
+        if len(np.unique(np.sort(e, axis=1), axis=0)) != len(e):
+            raise ValueError("at most one factor per pair of variables (add their tables)")
         fam = (
             np.zeros(len(e), np.intp)
             if self.edge_family is None
@@ -469,7 +472,7 @@ def conditional_entropies(
         raise ValueError("BP result does not belong to this MRF (shapes differ)")
     b = np.clip(result.marginals, 1e-300, 1.0)
     logb_i = np.stack([np.log1p(-np.minimum(b, 1 - 1e-16)), np.log(b)], axis=1)  # (V, 2)
-    # directed view: d < m sees edge d from u, d >= m from v; lp[d, x_src, x_dst]
+    # directed view: d < m sees edge d from u, d >= m from v; pw[d, x_src, x_dst]
     pw = np.clip(
         np.concatenate([result.pairwise, result.pairwise.transpose(0, 2, 1)]), 1e-300, None
     )

@@ -202,6 +202,7 @@ def test_weights_round_trip_through_json():
         (lambda: PairwiseMRF(np.zeros(2), [(0, 0)], np.zeros((1, 2, 2))), "distinct"),
         (lambda: PairwiseMRF(np.zeros(2), [(0, 2)], np.zeros((1, 2, 2))), r"\[0, 2\)"),
         (lambda: PairwiseMRF(np.zeros(2), [(0, 1)], np.zeros((2, 2))), "tables"),
+        (lambda: PairwiseMRF(np.zeros(2), [(0, 1), (1, 0)], np.zeros((2, 2, 2))), "one factor"),
         (lambda: PairwiseMRF(np.array([np.inf, 0.0]), [(0, 1)], np.zeros((1, 2, 2))), "unary"),
         (
             lambda: exact_inference(
