@@ -224,12 +224,19 @@ class Calibrator:
         return expit(self.scales[k] * logit(probs) + self.shifts[k])
 
     def apply(self, belief: ProbabilisticSymbolicState) -> ProbabilisticSymbolicState:
-        """The belief with every relation's probabilities mapped; diagonals stay 0."""
+        """The belief with every relation's probabilities mapped; diagonals stay 0.
+
+        Relations whose map is the identity are passed through untouched (not even
+        clipped), so a calibrator fitted on some relations leaves the others exact.
+        """
         if self.method == "identity":
             return belief
         n = len(belief.objects)
         probs = {}
-        for rel in RELATIONS:
+        for k, rel in enumerate(RELATIONS):
+            if self.scales[k] == 1.0 and self.shifts[k] == 0.0:
+                probs[rel] = belief.probs[rel]
+                continue
             p = self.calibrate(rel, belief.probs[rel])
             if rel.arity == 2:
                 p[np.eye(n, dtype=bool)] = 0.0

@@ -142,8 +142,10 @@ def test_fit_calibrator_per_relation_and_round_trip(make_belief):
     assert cal.temperature(Relation.TOUCHING) == 1.0  # not fitted: identity
     out = cal.apply(beliefs[0])
     assert np.all(np.diag(out.probs[Relation.ON]) == 0)
-    np.testing.assert_array_equal(
-        out.probs[Relation.TOUCHING] > 0.5, beliefs[0].probs[Relation.TOUCHING] > 0.5
+    np.testing.assert_array_equal(out.probs[Relation.TOUCHING], beliefs[0].probs[Relation.TOUCHING])
+    np.testing.assert_allclose(
+        out.probs[Relation.ON],
+        cal.calibrate(Relation.ON, beliefs[0].probs[Relation.ON]) * (1 - np.eye(2)),
     )
     again = Calibrator.from_dict(json.loads(json.dumps(cal.to_dict())))
     assert again.method == "temperature"
