@@ -8,13 +8,13 @@ Keeping both as plain frozen data lets every policy be tested without physics.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 TABLE = "table"
 """The name of the table surface in actions and PDDL problems (never an object name)."""
 
 
-class ActionKind(str, Enum):
+class ActionKind(StrEnum):
     PICK = "pick"  # pick(obj)
     PLACE = "place"  # place(obj, target) with target an object name or TABLE
     LOOK_CLOSER = "look_closer"  # look_closer(obj): information only

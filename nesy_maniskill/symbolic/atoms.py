@@ -12,12 +12,12 @@ from __future__ import annotations
 import itertools
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
 
-class Relation(str, Enum):
+class Relation(StrEnum):
     """The five spatial relations of the task family.
 
     The ground-truth definition of each lives in :mod:`nesy_maniskill.symbolic.predicates`.

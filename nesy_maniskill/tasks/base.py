@@ -1,0 +1,276 @@
+"""The shared ManiSkill environment behind the three stacking tasks.
+
+Every task is the same world (a table, a robot, 3-10 catalogue objects, three
+cameras) with a different goal template. Objects come from a fixed *pool* with one
+actor per catalogue model, built once; each episode picks its objects from the pool
+and parks the rest on the floor far out of view. This makes ``reset`` cheap (no
+reconfiguration) while object identity, count and layout still change per episode.
+
+Sensors are rendered only when asked: ``capture()`` renders chosen cameras on demand,
+so skills can step the physics without paying for images (rendering dominates on CPU).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import sapien
+import torch
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import Camera, CameraConfig
+from mani_skill.utils import sapien_utils
+from mani_skill.utils.scene_builder.table import TableSceneBuilder
+from mani_skill.utils.structs.pose import Pose
+from transforms3d.euler import euler2quat
+
+from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
+from nesy_maniskill.symbolic.predicates import ground_truth_state, relation_matrices
+from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
+from nesy_maniskill.tasks.scenes import (
+    MAX_OBJECTS,
+    GoalTemplate,
+    SceneLayout,
+    check_num_objects,
+    sample_scene,
+)
+
+ROBOT_BASE = (-0.615, 0.0, 0.0)
+SCENE_CAMERA = "base_camera"
+WRIST_CAMERA = "hand_camera"
+HUMAN_CAMERA = "render_camera"
+FLOOR_Z = -0.9196429
+_PARK_X = 4.0  # behind every camera, on the floor
+
+
+def _panda_wrist_mount_pose() -> sapien.Pose:
+    """Where panda_v3.urdf puts its RealSense, relative to ``panda_hand`` (for panda_v2)."""
+    base = sapien.Pose(p=[0.035, 0, 0.036], q=euler2quat(0, -1.5707, 3.1415))
+    return base * sapien.Pose(p=[0, 0.02, 0.0115])
+
+
+class NeSyStackEnv(BaseEnv):
+    """Base class; see the registered tasks in :mod:`nesy_maniskill.tasks.stacking`."""
+
+    SUPPORTED_ROBOTS = ["panda", "panda_wristcam", "ur5"]
+    SUPPORTED_REWARD_MODES = ["none", "sparse"]
+    TASK_NAME = "stack"
+    DEFAULT_GOAL = "On(A,B)"
+    DEFAULT_NUM_OBJECTS: tuple[int, int] = (3, 6)
+
+    def __init__(
+        self,
+        *args: Any,
+        robot_uids: str = "panda",
+        num_objects: int | Sequence[int] | None = None,
+        object_set: str = "auto",
+        goal_template: str | None = None,
+        prestack_prob: float = 0.5,
+        camera_size: int = 224,
+        robot_init_qpos_noise: float = 0.02,
+        **kwargs: Any,
+    ) -> None:
+        if robot_uids not in self.SUPPORTED_ROBOTS:
+            raise ValueError(f"unknown robot {robot_uids!r} for {type(self).__name__}; valid choices: {self.SUPPORTED_ROBOTS}")
+        if kwargs.get("num_envs", 1) != 1:
+            raise ValueError(
+                "NeSy stacking tasks vary their objects per episode and run one scene per env "
+                "(num_envs=1); run several with gymnasium's vector envs instead"
+            )
+        if not 0.0 <= prestack_prob <= 1.0:
+            raise ValueError(f"prestack_prob must lie in [0, 1], got {prestack_prob}")
+        self.num_objects_range = check_num_objects(
+            self.DEFAULT_NUM_OBJECTS if num_objects is None else num_objects
+        )
+        self.object_set = resolve_object_set(object_set)
+        self.goal_template = GoalTemplate.parse(goal_template or self.DEFAULT_GOAL)
+        if len(self.goal_template.variables) > self.num_objects_range[1]:
+            raise ValueError(
+                f"goal {self.goal_template.text!r} needs {len(self.goal_template.variables)} objects, "
+                f"num_objects allows at most {self.num_objects_range[1]}"
+            )
+        self.prestack_prob = prestack_prob
+        self.camera_size = int(camera_size)
+        self.robot_init_qpos_noise = robot_init_qpos_noise
+        self.layout: SceneLayout | None = None
+        super().__init__(*args, robot_uids=robot_uids, **kwargs)
+
+    # ------------------------------------------------------------------ sensors
+    @property
+    def _default_sensor_configs(self):
+        pose = sapien_utils.look_at(eye=[0.40, 0.0, 0.55], target=[-0.08, 0.0, 0.0])
+        cams = [CameraConfig(SCENE_CAMERA, pose, self.camera_size, self.camera_size, np.deg2rad(72), 0.01, 10)]
+        if self.robot_uids == "panda":  # panda_v2 has no camera of its own
+            cams.append(
+                CameraConfig(
+                    WRIST_CAMERA, _panda_wrist_mount_pose(), 128, 128, np.pi / 2, 0.01, 10,
+                    mount=self.agent.robot.links_map["panda_hand"],
+                )
+            )
+        return cams
+
+    @property
+    def _default_human_render_camera_configs(self):
+        pose = sapien_utils.look_at([0.55, 0.65, 0.55], [-0.05, 0.0, 0.05])
+        return CameraConfig(HUMAN_CAMERA, pose, 512, 512, 1.0, 0.01, 100)
+
+    def capture(self, cameras: Sequence[str] = (SCENE_CAMERA,)) -> dict[str, dict[str, torch.Tensor]]:
+        """Render the named cameras now: ``{uid: {rgb, depth, segmentation, intrinsic_cv, extrinsic_cv, cam2world_gl}}``.
+
+        Shapes follow ManiSkill's ``sensor_data``/``sensor_param`` (batched, rgb uint8,
+        depth int16 mm, segmentation int16 per-scene ids); works in every obs mode.
+        """
+        unknown = [c for c in cameras if c not in self.scene.sensors]
+        if unknown:
+            raise ValueError(f"unknown camera(s) {unknown}; valid choices: {list(self.scene.sensors)}")
+        self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
+        out: dict[str, dict[str, torch.Tensor]] = {}
+        for uid in cameras:
+            sensor = self.scene.sensors[uid]
+            assert isinstance(sensor, Camera)
+            sensor.capture()
+            data = sensor.get_obs(rgb=True, depth=True, position=False, segmentation=True)
+            data.update(sensor.get_params())
+            out[uid] = data
+        return out
+
+    # ------------------------------------------------------------------ loading
+    def _load_agent(self, options: dict):
+        super()._load_agent(options, sapien.Pose(p=list(ROBOT_BASE)))
+
+    def _load_scene(self, options: dict):
+        self.table_scene = TableSceneBuilder(env=self, robot_init_qpos_noise=self.robot_init_qpos_noise)
+        self.table_scene.build()
+        self.pool = {
+            spec.model_id: build_object(self.scene, spec, self.object_set, spec.model_id, self._park_pose(i, spec))
+            for i, spec in enumerate(CATALOGUE)
+        }
+
+    @staticmethod
+    def _park_pose(i: int, spec: ObjectSpec) -> sapien.Pose:
+        return sapien.Pose(p=[_PARK_X, 0.4 * i - 2.0, FLOOR_Z + spec.size[2] / 2 + 0.002])
+
+    # ------------------------------------------------------------------ episodes
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        rng = np.random.default_rng(int(self._episode_seed[0]))
+        self.layout = sample_scene(rng, self.num_objects_range, self.goal_template, self.prestack_prob)
+        self.objects = {o.name: self.pool[o.spec.model_id] for o in self.layout.objects}
+        self.object_specs = {o.name: o.spec for o in self.layout.objects}
+        used = {o.spec.model_id for o in self.layout.objects}
+        for i, spec in enumerate(CATALOGUE):
+            if spec.model_id not in used:
+                self.pool[spec.model_id].set_pose(self._park_pose(i, spec))
+        for o in self.layout.objects:
+            q = euler2quat(0, 0, o.yaw)
+            self.objects[o.name].set_pose(Pose.create_from_pq(p=torch.tensor([o.position]), q=torch.tensor([q])))
+        for actor in self.pool.values():
+            actor.set_linear_velocity(torch.zeros(1, 3))
+            actor.set_angular_velocity(torch.zeros(1, 3))
+        self._reset_robot(rng)
+        self._settle()
+
+    def _reset_robot(self, rng: np.random.Generator) -> None:
+        qpos = np.asarray(self.agent.keyframes["rest"].qpos, dtype=np.float64).copy()
+        noise = rng.normal(0.0, self.robot_init_qpos_noise, size=len(qpos))
+        noise[-self._num_gripper_joints():] = 0.0
+        self.agent.reset(torch.tensor(qpos + noise, dtype=torch.float32)[None])
+        self.agent.robot.set_pose(sapien.Pose(p=list(ROBOT_BASE)))
+        self._rest_qpos = self.agent.robot.get_qpos().clone()
+
+    def _num_gripper_joints(self) -> int:
+        return 2  # both robots carry a two-finger parallel gripper
+
+    def _settle(self, steps: int = 25) -> None:
+        """Let stacks come to rest so contacts (Touching, On) are real at t = 0."""
+        for _ in range(steps):
+            self.scene.step()
+        self.agent.robot.set_qpos(self._rest_qpos)
+        self.agent.robot.set_qvel(torch.zeros_like(self._rest_qpos))
+
+    # ------------------------------------------------------------------ symbols
+    @property
+    def object_names(self) -> tuple[str, ...]:
+        return self.layout.names if self.layout else ()
+
+    @property
+    def goal(self) -> tuple[GroundAtom, ...]:
+        """This episode's goal: a conjunction of On / Clear atoms over ``object_names``."""
+        return self.layout.goal if self.layout else ()
+
+    def object_segmentation_ids(self) -> dict[str, int]:
+        """Per-scene segmentation id of each episode object (what the segmentation image holds)."""
+        return {n: int(a.per_scene_id[0]) for n, a in self.objects.items()}
+
+    def object_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """True world AABBs (lo, hi), each (N, 3), of the episode's objects in name order."""
+        lo, hi = [], []
+        for name in self.object_names:
+            pose = self.objects[name].pose
+            rot = pose.to_transformation_matrix()[0, :3, :3].cpu().numpy()
+            half = np.abs(rot) @ self.object_specs[name].half_size
+            p = pose.p[0].cpu().numpy()
+            lo.append(p - half)
+            hi.append(p + half)
+        return np.asarray(lo), np.asarray(hi)
+
+    def object_contacts(self) -> np.ndarray:
+        """(N, N) bool: PhysX reports a contact with non-zero impulse between the two objects."""
+        names = self.object_names
+        index = {self.objects[n]._objs[0]: i for i, n in enumerate(names)}  # sapien entities
+        contacts = np.zeros((len(names), len(names)), dtype=bool)
+        for c in self.scene.get_contacts():
+            a = index.get(c.bodies[0].entity)
+            b = index.get(c.bodies[1].entity)
+            if a is None or b is None:
+                continue
+            impulse = sum(np.linalg.norm(p.impulse) for p in c.points)
+            if impulse > 1e-6:
+                contacts[a, b] = contacts[b, a] = True
+        return contacts
+
+    def symbolic_state(self) -> SymbolicState:
+        """Every true atom of the current scene (the simulator's ground truth, for labels and scoring)."""
+        lo, hi = self.object_boxes()
+        return ground_truth_state(self.object_names, lo, hi, self.object_contacts())
+
+    def holding(self) -> str | None:
+        """The object the gripper holds, if any."""
+        for name, actor in self.objects.items():
+            if bool(self.agent.is_grasping(actor)[0]):
+                return name
+        return None
+
+    # ------------------------------------------------------------------ scoring
+    def evaluate(self):
+        lo, hi = self.object_boxes()
+        truth = relation_matrices(lo, hi, self.object_contacts())
+        idx = {n: i for i, n in enumerate(self.object_names)}
+        holds = [bool(truth[a.relation][tuple(idx[x] for x in a.args)]) for a in self.goal]
+        involved = {x for a in self.goal for x in a.args}
+        static = all(bool(self.objects[n].is_static(lin_thresh=1e-2, ang_thresh=0.5)[0]) for n in involved)
+        grasping = self.holding() is not None
+        success = all(holds) and static and not grasping
+        return {
+            "success": torch.tensor([success]),
+            "goal_atoms_satisfied": torch.tensor([sum(holds)]),
+            "objects_static": torch.tensor([static]),
+            "is_grasping": torch.tensor([grasping]),
+        }
+
+    def compute_sparse_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return info["success"].float()
+
+    # ------------------------------------------------------------------ observations
+    def _get_obs_extra(self, info: dict):
+        obs = dict(tcp_pose=self.agent.tcp.pose.raw_pose)
+        if "state" in self.obs_mode:
+            poses = torch.zeros(1, MAX_OBJECTS, 7)
+            sizes = torch.zeros(1, MAX_OBJECTS, 3)
+            mask = torch.zeros(1, MAX_OBJECTS, dtype=torch.bool)
+            for i, name in enumerate(self.object_names):
+                poses[0, i] = self.objects[name].pose.raw_pose[0]
+                sizes[0, i] = torch.tensor(self.object_specs[name].size)
+                mask[0, i] = True
+            obs.update(object_pose=poses, object_size=sizes, object_mask=mask)
+        return obs

@@ -1,0 +1,102 @@
+"""The three registered stacking tasks: Simple Stack, Deep Stack, Clear+Stack."""
+
+from __future__ import annotations
+
+from mani_skill.utils.registration import register_env
+
+from nesy_maniskill.tasks.base import NeSyStackEnv
+
+MAX_EPISODE_STEPS = 5000
+"""Skills take a few hundred control steps each; episodes hold a dozen actions or more."""
+
+
+@register_env("NeSySimpleStack-v1", max_episode_steps=MAX_EPISODE_STEPS)
+class SimpleStackEnv(NeSyStackEnv):
+    """
+    **Task Description:**
+    Build a tower of three: the goal is ``On(A, B)`` and ``On(B, C)`` over three of the
+    scene's YCB objects (or their primitive stand-ins), among distractors.
+
+    **Randomizations:**
+    - 3-6 objects (``num_objects``: an int or a (low, high) range within 3-10), drawn
+      without replacement from 11 stackable YCB models
+    - tower bases get random xy positions in the workspace and random yaw, without overlap
+    - with ``prestack_prob``, up to two pickable objects start on top of others
+    - which objects play A, B, C, subject to feasibility: A and B can be picked, each
+      support is larger than what goes on it, and the goal does not hold at reset
+    - robot joint positions get Gaussian noise (``robot_init_qpos_noise``)
+
+    **Success Conditions:**
+    - every goal atom holds in the simulator's state (see ``nesy_maniskill.symbolic.predicates``)
+    - the objects named in the goal are static
+    - the robot holds nothing
+    """
+
+    TASK_NAME = "simple_stack"
+    DEFAULT_GOAL = "On(A,B), On(B,C)"
+    DEFAULT_NUM_OBJECTS = (3, 6)
+
+
+@register_env("NeSyDeepStack-v1", max_episode_steps=MAX_EPISODE_STEPS)
+class DeepStackEnv(NeSyStackEnv):
+    """
+    **Task Description:**
+    Three On relations at once: ``On(A, B)``, ``On(C, D)`` and ``On(D, E)`` (a pair and a
+    tower of three) over five of the scene's objects, among distractors.
+
+    **Randomizations:**
+    - 5-8 objects (``num_objects`` within 3-10, at least 5), from 11 stackable YCB models
+    - random non-overlapping layout and yaw; up to two pickable objects start stacked
+    - the binding of A-E to objects is feasible (A, C, D pickable; larger below smaller)
+      and the goal does not hold at reset
+    - robot joint noise
+
+    **Success Conditions:**
+    - all three On atoms hold in the simulator's state
+    - the five goal objects are static
+    - the robot holds nothing
+    """
+
+    TASK_NAME = "deep_stack"
+    DEFAULT_GOAL = "On(A,B), On(C,D), On(D,E)"
+    DEFAULT_NUM_OBJECTS = (5, 8)
+
+
+@register_env("NeSyClearStack-v1", max_episode_steps=MAX_EPISODE_STEPS)
+class ClearStackEnv(NeSyStackEnv):
+    """
+    **Task Description:**
+    Clear one object and stack two others: the goal is ``Clear(A)`` and ``On(B, C)``,
+    where A starts with a pickable object on top of it that must be moved away.
+
+    **Randomizations:**
+    - 4-7 objects (``num_objects`` within 3-10), from 11 stackable YCB models
+    - A is always covered at reset; up to two further distractor stacks
+    - random non-overlapping layout and yaw; feasible binding of A, B, C
+    - robot joint noise
+
+    **Success Conditions:**
+    - nothing is On A and On(B, C) holds in the simulator's state
+    - A, B and C are static
+    - the robot holds nothing
+    """
+
+    TASK_NAME = "clear_stack"
+    DEFAULT_GOAL = "Clear(A), On(B,C)"
+    DEFAULT_NUM_OBJECTS = (4, 7)
+
+
+TASKS: dict[str, str] = {
+    SimpleStackEnv.TASK_NAME: "NeSySimpleStack-v1",
+    DeepStackEnv.TASK_NAME: "NeSyDeepStack-v1",
+    ClearStackEnv.TASK_NAME: "NeSyClearStack-v1",
+}
+"""Short task names (used by the CLI, benchmarks and protocols) -> registered env ids."""
+
+
+def env_id(task: str) -> str:
+    """The registered env id of a short task name, with a clear error for unknown names."""
+    try:
+        return TASKS[task]
+    except KeyError:
+        raise ValueError(f"unknown task {task!r}; valid choices: {list(TASKS)}") from None
