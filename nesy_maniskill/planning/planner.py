@@ -1,0 +1,193 @@
+"""The planning entry points policies call: :func:`plan` and the plan simulators.
+
+:func:`plan` turns a certain :class:`SymbolicState` and goal atoms into a stacking
+problem, refuses goals that break the blocks-world invariants (see
+:func:`~nesy_maniskill.planning.problem.goal_conflict`), grounds the PDDL domain and
+searches. :func:`applicable`, :func:`apply`, :func:`expected_effects` and
+:func:`simulate` run single actions through the same PDDL domain, so a policy can
+predict what each step of a plan should change and monitor execution against it.
+Predictions are read back into atoms with the project's definitions
+(:func:`~nesy_maniskill.planning.problem.atoms_of`); pick and place predict ``On`` and
+``Clear`` only, because where a placed block ends up relative to the others
+(``LeftOf``, ``CloseTo``, ``Touching``) is the skills' business, not the planner's.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from nesy_maniskill.planning.domain import (
+    DomainSchema,
+    Fact,
+    from_symbolic,
+    load_domain,
+    to_symbolic,
+)
+from nesy_maniskill.planning.heuristics import BlocksLowerBound, HMax
+from nesy_maniskill.planning.problem import Problem, atoms_of, goal_conflict, make_problem
+from nesy_maniskill.planning.search import PlanStatus, astar, greedy
+from nesy_maniskill.planning.task import ground
+from nesy_maniskill.symbolic.actions import SymbolicAction
+from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
+
+ALGORITHMS = ("astar", "greedy")
+HEURISTICS = ("blocks", "hmax")
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The outcome of one planning call.
+
+    ``plan`` is empty unless ``status`` is solved. ``ms`` covers the whole call
+    (problem building, grounding and search); ``reason`` says why a problem is
+    unsolvable or which budget ran out.
+    """
+
+    plan: tuple[SymbolicAction, ...]
+    status: PlanStatus
+    expanded: int
+    generated: int
+    ms: float
+    algorithm: str
+    reason: str = ""
+
+    @property
+    def solved(self) -> bool:
+        return self.status is PlanStatus.SOLVED
+
+    @property
+    def optimal(self) -> bool:
+        """True when the plan is provably shortest (A* with an admissible heuristic)."""
+        return self.solved and self.algorithm == "astar"
+
+
+def plan(
+    state: SymbolicState,
+    goal: Sequence[GroundAtom],
+    holding: str | None = None,
+    *,
+    algorithm: str = "astar",
+    heuristic: str = "blocks",
+    known: Iterable[str] = (),
+    must_know: Iterable[str] = (),
+    timeout_s: float = 1.0,
+    max_expansions: int = 200_000,
+    domain: DomainSchema | str | Path | None = None,
+) -> PlanResult:
+    """Plan from ``state`` (its certain atoms) with ``holding`` in the gripper to ``goal``.
+
+    ``algorithm`` is ``"astar"`` (optimal) or ``"greedy"``; ``heuristic`` is ``"blocks"``
+    (fast, stacking-specific) or ``"hmax"`` (generic, for edited domains). ``known`` /
+    ``must_know`` are objects already known / to be made known (see
+    :func:`~nesy_maniskill.planning.problem.make_problem`); without ``must_know`` the
+    information actions are pruned and never planned. A budget (``timeout_s`` over the
+    whole call, ``max_expansions`` over the search) that runs out gives status timeout.
+    """
+    t0 = time.perf_counter()
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algorithm!r}; valid: {ALGORITHMS}")
+    if heuristic not in HEURISTICS:
+        raise ValueError(f"unknown heuristic {heuristic!r}; valid: {HEURISTICS}")
+    dom = domain if isinstance(domain, DomainSchema) else load_domain(domain)
+    problem = make_problem(state, goal, holding, known=known, must_know=must_know)
+    conflict = goal_conflict(problem)
+    if conflict is not None:
+        return PlanResult((), PlanStatus.UNSOLVABLE, 0, 0, _ms(t0), algorithm, conflict)
+    task = ground(dom, problem)
+    h = BlocksLowerBound(task, problem.objects) if heuristic == "blocks" else HMax(task)
+    left = timeout_s - (time.perf_counter() - t0)
+    if left <= 0:
+        return PlanResult((), PlanStatus.TIMEOUT, 0, 0, _ms(t0), algorithm,
+                          f"grounding alone took longer than {timeout_s} s")
+    search = astar if algorithm == "astar" else greedy
+    res = search(task, h, timeout_s=left, max_expansions=max_expansions)
+    reason = {
+        PlanStatus.SOLVED: "",
+        PlanStatus.UNSOLVABLE: "search exhausted every reachable state",
+        PlanStatus.TIMEOUT: f"budget ran out ({timeout_s} s or {max_expansions} expansions)",
+    }[res.status]
+    actions = tuple(to_symbolic(op.name, op.args) for op in res.operators)
+    return PlanResult(actions, res.status, res.expanded, res.generated, _ms(t0), algorithm,
+                      reason)
+
+
+def applicable(
+    action: SymbolicAction, state: SymbolicState, holding: str | None = None,
+    *, domain: DomainSchema | str | Path | None = None,
+) -> bool:
+    """Whether the domain allows ``action`` in ``state`` with ``holding`` in the gripper."""
+    try:
+        _step(action, state, holding, domain)
+    except ValueError:
+        return False
+    return True
+
+
+def expected_effects(
+    action: SymbolicAction, state: SymbolicState, holding: str | None = None,
+    *, domain: DomainSchema | str | Path | None = None,
+) -> tuple[frozenset[GroundAtom], frozenset[GroundAtom]]:
+    """The atoms ``action`` should make true and false: ``(add, delete)``.
+
+    E.g. ``pick(a)`` with a on b: add ``Clear(b)``, delete ``On(a, b)``; ``place(a, c)``:
+    add ``On(a, c)``, delete ``Clear(c)``. Raises ``ValueError`` if not applicable.
+    """
+    problem, after = _step(action, state, holding, domain)
+    before = atoms_of(problem.objects, problem.init)
+    now = atoms_of(problem.objects, after)
+    return now - before, before - now
+
+
+def apply(
+    action: SymbolicAction, state: SymbolicState, holding: str | None = None,
+    *, domain: DomainSchema | str | Path | None = None,
+) -> tuple[SymbolicState, str | None]:
+    """The predicted ``(state, holding)`` after ``action``; atoms it does not predict stay."""
+    add, delete = expected_effects(action, state, holding, domain=domain)
+    _, after = _step(action, state, holding, domain)
+    held = next((f[1] for f in after if f[0] == "holding"), None)
+    return SymbolicState(state.objects, (state.atoms - delete) | add), held
+
+
+def simulate(
+    actions: Iterable[SymbolicAction], state: SymbolicState, holding: str | None = None,
+    *, domain: DomainSchema | str | Path | None = None,
+) -> list[tuple[SymbolicState, str | None]]:
+    """The predicted ``(state, holding)`` after each action of a plan, in order."""
+    out = []
+    for action in actions:
+        state, holding = apply(action, state, holding, domain=domain)
+        out.append((state, holding))
+    return out
+
+
+def _step(
+    action: SymbolicAction, state: SymbolicState, holding: str | None,
+    domain: DomainSchema | str | Path | None,
+) -> tuple[Problem, frozenset[Fact]]:
+    dom = domain if isinstance(domain, DomainSchema) else load_domain(domain)
+    problem = make_problem(state, (), holding)
+    name, args = from_symbolic(action, problem.init)
+    schema = next((a for a in dom.actions if a.name == name), None)
+    if schema is None:
+        raise ValueError(f"{action}: domain {dom.name!r} has no action {name!r}")
+    for o in args:
+        if o not in problem.objects and o not in dom.constants:
+            raise ValueError(f"{action}: unknown object {o!r}; objects are {problem.objects}")
+    binding = {v: a for (v, _), a in zip(schema.params, args, strict=True)}
+
+    def sub(lits: tuple[Fact, ...]) -> set[Fact]:
+        return {(f[0], *(binding.get(x, x) for x in f[1:])) for f in lits}
+
+    missing = sub(schema.pre) - problem.init
+    if missing:
+        raise ValueError(f"{action} is not applicable: {sorted(missing)} do not hold")
+    add = sub(schema.add)
+    return problem, frozenset((problem.init - (sub(schema.delete) - add)) | add)
+
+
+def _ms(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1000.0
