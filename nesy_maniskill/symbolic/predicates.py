@@ -8,9 +8,10 @@ and perception's estimates alike.
 Definitions (frame: the robot base frame, +x away from the robot, +y to its left, +z up;
 the table top is z = 0):
 
-* ``Touching(a, b)``: the physics engine reports a contact between a and b (non-zero
-  contact impulse). Without a contact matrix, the boxes' gap is below
-  ``TOUCH_GAP`` (5 mm). Symmetric.
+* ``Touching(a, b)``: the physics engine's narrow phase finds a contact point between a
+  and b with separation below ``TOUCH_GAP`` (5 mm), i.e. their real shapes (meshes,
+  cylinders) touch or nearly do. Without a contact matrix, the boxes' gap stands in.
+  Symmetric.
 * ``On(a, b)``: a rests on b: ``Touching(a, b)``; a's bottom is within ``ON_Z_TOL``
   (2 cm) of b's top, and a's centre is higher than b's top; and a's footprint overlaps
   b's footprint in xy. Stacks are read bottom-up, so ``On`` is not transitive.

@@ -26,7 +26,7 @@ from mani_skill.utils.structs.pose import Pose
 from transforms3d.euler import euler2quat
 
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
-from nesy_maniskill.symbolic.predicates import ground_truth_state, relation_matrices
+from nesy_maniskill.symbolic.predicates import TOUCH_GAP, ground_truth_state, relation_matrices
 from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
 from nesy_maniskill.tasks.scenes import (
     MAX_OBJECTS,
@@ -41,6 +41,13 @@ SCENE_CAMERA = "base_camera"
 WRIST_CAMERA = "hand_camera"
 HUMAN_CAMERA = "render_camera"
 FLOOR_Z = -0.9196429
+OBSERVE_QPOS: dict[str, tuple[float, ...]] = {
+    "panda": (0.0, -0.6, 0.0, -2.6, 0.0, 2.0, 0.785, 0.04, 0.04),
+    "panda_wristcam": (0.0, -0.6, 0.0, -2.6, 0.0, 2.0, 0.785, 0.04, 0.04),
+    "ur5": (0.0, -2.0, 2.3, -1.87, -1.5708, 0.0, 0.04, 0.04),
+}
+"""Arm tucked back towards its base, gripper down and open, so the scene camera sees the
+whole workspace. Episodes start here and skills return here before perception looks."""
 _PARK_X = 4.0  # behind every camera, on the floor
 
 
@@ -99,8 +106,8 @@ class NeSyStackEnv(BaseEnv):
     # ------------------------------------------------------------------ sensors
     @property
     def _default_sensor_configs(self):
-        pose = sapien_utils.look_at(eye=[0.40, 0.0, 0.55], target=[-0.08, 0.0, 0.0])
-        cams = [CameraConfig(SCENE_CAMERA, pose, self.camera_size, self.camera_size, np.deg2rad(72), 0.01, 10)]
+        pose = sapien_utils.look_at(eye=[0.40, 0.0, 0.55], target=[-0.06, 0.0, 0.0])
+        cams = [CameraConfig(SCENE_CAMERA, pose, self.camera_size, self.camera_size, np.deg2rad(62), 0.01, 10)]
         if self.robot_uids == "panda":  # panda_v2 has no camera of its own
             cams.append(
                 CameraConfig(
@@ -163,7 +170,8 @@ class NeSyStackEnv(BaseEnv):
                 self.pool[spec.model_id].set_pose(self._park_pose(i, spec))
         for o in self.layout.objects:
             q = euler2quat(0, 0, o.yaw)
-            self.objects[o.name].set_pose(Pose.create_from_pq(p=torch.tensor([o.position]), q=torch.tensor([q])))
+            pose = Pose.create_from_pq(p=torch.tensor([o.position]), q=torch.tensor(np.asarray([q])))
+            self.objects[o.name].set_pose(pose)
         for actor in self.pool.values():
             actor.set_linear_velocity(torch.zeros(1, 3))
             actor.set_angular_velocity(torch.zeros(1, 3))
@@ -171,12 +179,14 @@ class NeSyStackEnv(BaseEnv):
         self._settle()
 
     def _reset_robot(self, rng: np.random.Generator) -> None:
-        qpos = np.asarray(self.agent.keyframes["rest"].qpos, dtype=np.float64).copy()
+        qpos = np.asarray(OBSERVE_QPOS[self.robot_uids], dtype=np.float64)
         noise = rng.normal(0.0, self.robot_init_qpos_noise, size=len(qpos))
         noise[-self._num_gripper_joints():] = 0.0
         self.agent.reset(torch.tensor(qpos + noise, dtype=torch.float32)[None])
         self.agent.robot.set_pose(sapien.Pose(p=list(ROBOT_BASE)))
         self._rest_qpos = self.agent.robot.get_qpos().clone()
+        # Hold the arm where it is while the objects settle, whatever the last episode commanded.
+        self.agent.robot.set_joint_drive_targets(self._rest_qpos, joints=self.agent.robot.get_active_joints())
 
     def _num_gripper_joints(self) -> int:
         return 2  # both robots carry a two-finger parallel gripper
@@ -215,17 +225,17 @@ class NeSyStackEnv(BaseEnv):
         return np.asarray(lo), np.asarray(hi)
 
     def object_contacts(self) -> np.ndarray:
-        """(N, N) bool: PhysX reports a contact with non-zero impulse between the two objects."""
+        """(N, N) bool: PhysX's narrow phase has a contact point between the two objects
+        closer than ``TOUCH_GAP`` (pressing contacts and near-touching sides alike)."""
         names = self.object_names
         index = {self.objects[n]._objs[0]: i for i, n in enumerate(names)}  # sapien entities
         contacts = np.zeros((len(names), len(names)), dtype=bool)
         for c in self.scene.get_contacts():
             a = index.get(c.bodies[0].entity)
             b = index.get(c.bodies[1].entity)
-            if a is None or b is None:
+            if a is None or b is None or a == b:
                 continue
-            impulse = sum(np.linalg.norm(p.impulse) for p in c.points)
-            if impulse > 1e-6:
+            if any(p.separation < TOUCH_GAP for p in c.points):
                 contacts[a, b] = contacts[b, a] = True
         return contacts
 
@@ -265,12 +275,13 @@ class NeSyStackEnv(BaseEnv):
     def _get_obs_extra(self, info: dict):
         obs = dict(tcp_pose=self.agent.tcp.pose.raw_pose)
         if "state" in self.obs_mode:
+            # Padded to MAX_OBJECTS and flattened, so the state space is fixed across episodes.
             poses = torch.zeros(1, MAX_OBJECTS, 7)
             sizes = torch.zeros(1, MAX_OBJECTS, 3)
-            mask = torch.zeros(1, MAX_OBJECTS, dtype=torch.bool)
+            mask = torch.zeros(1, MAX_OBJECTS)
             for i, name in enumerate(self.object_names):
                 poses[0, i] = self.objects[name].pose.raw_pose[0]
                 sizes[0, i] = torch.tensor(self.object_specs[name].size)
-                mask[0, i] = True
-            obs.update(object_pose=poses, object_size=sizes, object_mask=mask)
+                mask[0, i] = 1.0
+            obs.update(object_pose=poses.flatten(1), object_size=sizes.flatten(1), object_mask=mask)
         return obs
