@@ -1,0 +1,62 @@
+"""One evaluation episode: the closed loop of perception, policy and skills.
+
+The runner owns the loop so that policies stay pure deciders: it perceives through
+the perception wrapper, asks the policy for an action, executes it through the skills,
+and repeats until the policy stops, the action budget runs out, or the env reports
+success. Everything a report needs is returned as plain data in an
+:class:`EpisodeResult`; failures are recorded with a reason, never raised.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything that determines one episode (hashable, so it can key a results store)."""
+
+    task: str
+    robot: str
+    policy: str
+    seed: int
+    translator: str = "geometric"
+    object_set: str = "auto"
+    num_objects: int | tuple[int, int] | None = None
+    goal_template: str | None = None
+    max_actions: int = 20
+    policy_config: tuple[tuple[str, Any], ...] = ()
+    translator_config: tuple[tuple[str, Any], ...] = ()
+
+    def policy_settings(self) -> dict[str, Any]:
+        return dict(self.policy_config)
+
+    def translator_settings(self) -> dict[str, Any]:
+        return dict(self.translator_config)
+
+
+@dataclass(frozen=True)
+class DecisionRecord:
+    """One policy decision as the runner saw it."""
+
+    action: str | None
+    reason: str
+    plan_ms: float
+    uncertainty: float | None
+    outcome: str | None  # "ok" or the skill's failure reason
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    spec: EpisodeSpec
+    success: bool
+    actions: int  # all executed actions, information actions included
+    info_actions: int
+    plan_ms: tuple[float, ...]  # per decision
+    perception_ms: tuple[float, ...]  # per perception call
+    wall_s: float
+    failure: str | None = None  # why it did not succeed ("budget", "policy_stopped", "error: ...")
+    decisions: tuple[DecisionRecord, ...] = ()

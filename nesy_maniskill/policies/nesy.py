@@ -1,0 +1,266 @@
+"""The uncertainty-aware neuro-symbolic policy and its ablations.
+
+Each decision (the paper's closed loop, with execution monitoring added):
+
+1. split the belief's atoms at ``tau_plan`` into certain-true, certain-false and uncertain;
+2. plan on the certain state (optimal A*, :mod:`nesy_maniskill.planning`);
+3. find the *critical* uncertain atoms: those in the goal, those about objects the plan
+   touches, and those whose flip would change the plan's first action;
+4. if any are critical and the retry budget allows, take the information action with
+   the best value of information per cost (``look_closer`` on the object, or
+   ``push_obstacle`` when the object is mostly hidden behind a neighbour);
+5. otherwise execute the plan's first action; the next decision checks that action's
+   expected effects against the new belief and replans (every decision replans).
+
+Value of information is approximated by the entropy (bits) of the critical atoms an
+action observes, weighted by how much the action is expected to reveal: a closer look
+reveals most about visible objects, a push most about hidden ones. This is cheap (no
+nested planning per hypothetical observation) and ranks actions the way the exact
+myopic VOI does when observations are near-noiseless.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from nesy_maniskill.planning import PlanStatus, expected_effects, load_domain, plan
+from nesy_maniskill.policies.base import Decision, Policy
+from nesy_maniskill.policies.symbols import certain_stacking_state
+from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.atoms import (
+    GroundAtom,
+    ProbabilisticSymbolicState,
+    Relation,
+    SymbolicState,
+)
+from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
+
+
+@dataclass(frozen=True)
+class NesyConfig:
+    """Settings of the NeSy policy family (``policies/nesy.yaml`` holds the defaults)."""
+
+    tau_plan: float = 0.7
+    info_gathering: bool = True
+    max_retries: int = 3  # information actions in a row before committing anyway
+    monitor: bool = True  # re-perceive, check expected effects and replan every step
+    flip_checks: int = 8  # uncertain atoms tested for "would flipping change the plan"
+    look_cost: float = 1.0
+    push_cost: float = 2.0
+    occluded_below: float = 0.5  # visibility under which push_obstacle is considered
+    planner_timeout_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not 0.5 <= self.tau_plan < 1.0:
+            raise ValueError(f"tau_plan must lie in [0.5, 1), got {self.tau_plan}")
+        if self.max_retries < 0:
+            raise ValueError(f"max_retries must be >= 0, got {self.max_retries}")
+        if self.look_cost <= 0 or self.push_cost <= 0:
+            raise ValueError("information action costs must be positive")
+
+
+def _entropy(p: float) -> float:
+    p = min(max(p, 1e-9), 1 - 1e-9)
+    return float(-(p * np.log2(p) + (1 - p) * np.log2(1 - p)))
+
+
+class NesyPolicy(Policy):
+    """``nesy``: uncertainty-aware planning with information gathering."""
+
+    name = "nesy"
+
+    def __init__(self, config: NesyConfig | None = None, **settings) -> None:
+        self.config = replace(config or NesyConfig(), **settings)
+        self.objects: tuple[str, ...] = ()
+        self.goal: tuple[GroundAtom, ...] = ()
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:
+        load_domain()  # parse the PDDL domain now, not inside the first timed decision
+        self.objects, self.goal = tuple(objects), tuple(goal)
+        self.holding: str | None = None
+        self.retries = 0
+        self.looks: dict[str, int] = {}
+        self.expected: tuple[frozenset[GroundAtom], frozenset[GroundAtom]] | None = None
+        self.u_before_info: float | None = None
+        self.last_plan: tuple[SymbolicAction, ...] = ()
+
+    def _track(self, last: ActionOutcome | None) -> str | None:
+        """Update what the gripper holds from the last outcome; say what went wrong, if anything."""
+        if last is None:
+            return None
+        kind = last.action.kind
+        if "holding" in last.info:
+            self.holding = last.info["holding"]
+        elif kind is ActionKind.PICK:
+            self.holding = last.action.args[0] if last.success else None
+        elif kind is ActionKind.PLACE and last.success:
+            self.holding = None
+        if kind.informative:
+            self.retries += 1
+        else:
+            self.retries = 0
+        return None if last.success else f"{last.action} failed ({last.failure})"
+
+    def _monitor(self, belief: ProbabilisticSymbolicState) -> str | None:
+        """Compare the last action's expected effects with what is now believed."""
+        if self.expected is None:
+            return None
+        add, delete = self.expected
+        self.expected = None
+        wrong = [a for a in add if a.relation is Relation.ON and belief.prob(a) < 0.5]
+        wrong += [a for a in delete if a.relation is Relation.ON and belief.prob(a) > 0.5]
+        return f"expected effects not observed: {sorted(map(str, wrong))}" if wrong else None
+
+    # ------------------------------------------------------------------ deciding
+    def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
+        t0 = time.perf_counter()
+        cfg = self.config
+        notes = [n for n in (self._track(last), self._monitor(belief) if cfg.monitor else None) if n]
+        u_on = state_uncertainty(belief, AtomSubset.of_relations(Relation.ON))
+        info: dict = {"U_on": u_on}
+        if last is not None and last.action.kind.informative and self.u_before_info is not None:
+            info.update(U_before_info=self.u_before_info, U_after_info=u_on)
+        state = certain_stacking_state(belief, cfg.tau_plan, self.holding)
+        result = plan(state, self.goal, self.holding, timeout_s=cfg.planner_timeout_s)
+        self.last_plan = result.plan
+        info.update(plan=[str(a) for a in result.plan], plan_status=str(result.status))
+
+        if cfg.info_gathering and self.retries < cfg.max_retries:
+            critical = self._critical(belief, state, result.plan)
+            if critical:
+                choice = self._best_information_action(belief, critical)
+                if choice is not None:
+                    action, value = choice
+                    self.u_before_info = u_on
+                    info.update(critical=[str(a) for a in critical], voi_per_cost=value)
+                    why = f"critical uncertain atoms {sorted(map(str, critical))[:4]}; {action} has best VOI/cost {value:.2f}"
+                    return self._decide(action, "; ".join([*notes, why]), t0, u_on, info)
+
+        if result.status is not PlanStatus.SOLVED:
+            return self._decide(None, "; ".join([*notes, f"no plan: {result.reason}"]), t0, u_on, info)
+        if not result.plan:
+            return self._decide(None, "; ".join([*notes, "goal holds in the certain state"]), t0, u_on, info)
+        action = result.plan[0]
+        self.expected = expected_effects(action, state, self.holding)
+        return self._decide(action, "; ".join([*notes, f"first of a {len(result.plan)}-step optimal plan"]), t0, u_on, info)
+
+    def _decide(self, action, reason, t0, u, info) -> Decision:
+        return Decision(action, reason, (time.perf_counter() - t0) * 1e3, u, info)
+
+    def _critical(
+        self, belief: ProbabilisticSymbolicState, state: SymbolicState, planned: tuple[SymbolicAction, ...]
+    ) -> list[GroundAtom]:
+        """Uncertain On/Clear atoms that the goal or the plan depends on."""
+        tau = self.config.tau_plan
+        uncertain = [
+            a for a in belief.uncertain(tau)
+            if a.relation in (Relation.ON, Relation.CLEAR) and self.holding not in a.args
+        ]
+        if not uncertain:
+            return []
+        goal_objs = {x for a in self.goal for x in a.args}
+        plan_objs = {x for act in planned for x in act.args}
+        critical = [a for a in uncertain if set(a.args) & (goal_objs | plan_objs)]
+        rest = sorted((a for a in uncertain if a not in critical), key=lambda a: -_entropy(belief.prob(a)))
+        first = planned[0] if planned else None
+        for atom in rest[: self.config.flip_checks]:
+            if atom.relation is not Relation.ON:
+                continue
+            flipped = self._flip(state, atom)
+            if flipped is None:
+                continue
+            alt = plan(flipped, self.goal, self.holding, timeout_s=self.config.planner_timeout_s)
+            if (alt.plan[0] if alt.plan else None) != first:
+                critical.append(atom)
+        return critical
+
+    @staticmethod
+    def _flip(state: SymbolicState, atom: GroundAtom) -> SymbolicState | None:
+        """The state with ``atom`` toggled, or None if that would be physically inconsistent."""
+        if atom in state:
+            return SymbolicState(state.objects, state.atoms - {atom})
+        x, y = atom.args
+        if any(a.args[0] == x or a.args[1] == y for a in state.atoms if a.relation is Relation.ON):
+            return None
+        return SymbolicState(state.objects, state.atoms | {atom})
+
+    def _best_information_action(
+        self, belief: ProbabilisticSymbolicState, critical: list[GroundAtom]
+    ) -> tuple[SymbolicAction, float] | None:
+        cfg = self.config
+        value: dict[str, float] = {}
+        for atom in critical:
+            for x in atom.args:
+                value[x] = value.get(x, 0.0) + _entropy(belief.prob(atom))
+        best: tuple[SymbolicAction, float] | None = None
+        close = np.asarray(belief.probs[Relation.CLOSE_TO])
+        on = np.asarray(belief.probs[Relation.ON])
+        goal_objs = {x for a in self.goal for x in a.args}
+        for x, v in value.items():
+            if self.looks.get(x, 0) >= cfg.max_retries:
+                continue
+            vis = belief.estimates[x].visibility if x in belief.estimates else 1.0
+            candidates = [(SymbolicAction(ActionKind.LOOK_CLOSER, (x,)), v * (0.5 + 0.5 * vis) / cfg.look_cost)]
+            if vis < cfg.occluded_below:
+                i = belief.index(x)
+                for o in belief.objects:
+                    j = belief.index(o)
+                    pushable = o not in goal_objs and o != self.holding and on[:, j].max(initial=0) < 0.5 and on[j].max(initial=0) < 0.5
+                    if o != x and pushable and close[i, j] > 0.5:
+                        candidates.append((SymbolicAction(ActionKind.PUSH_OBSTACLE, (o, x)), v * (1.0 - vis) * 2 / cfg.push_cost))
+            for action, score in candidates:
+                if best is None or score > best[1]:
+                    best = (action, score)
+        if best is not None:
+            target = best[0].args[-1]
+            self.looks[target] = self.looks.get(target, 0) + 1
+        return best
+
+
+class NoInfoPolicy(NesyPolicy):
+    """``nesy-noinfo``: the same loop without information gathering (the ablation)."""
+
+    name = "nesy-noinfo"
+
+    def __init__(self, config: NesyConfig | None = None, **settings) -> None:
+        super().__init__(config, **{**settings, "info_gathering": False})
+
+
+class ThresholdPolicy(NesyPolicy):
+    """``symbolic-threshold``: symbols thresholded at 0.5, no uncertainty handling.
+
+    Like NS-CL-style pipelines it trusts one perception: it plans once, executes the plan
+    open loop, and replans only when the plan runs out or an action reports failure.
+    """
+
+    name = "symbolic-threshold"
+
+    def __init__(self, config: NesyConfig | None = None, **settings) -> None:
+        super().__init__(config, **{**settings, "tau_plan": 0.5, "info_gathering": False, "monitor": False})
+        self.queue: list[SymbolicAction] = []
+
+    def reset(self, objects, goal) -> None:
+        super().reset(objects, goal)
+        self.queue = []
+
+    def act(self, belief, last=None) -> Decision:
+        if last is not None and not last.success:
+            self.queue = []
+        if self.queue:
+            self._track(last)
+            t0 = time.perf_counter()
+            return self._decide(self.queue.pop(0), "next step of the open-loop plan", t0, None, {})
+        decision = super().act(belief, last)
+        self.queue = list(self.last_plan[1:]) if decision.action is not None else []
+        return decision
+
+
+class OraclePolicy(NesyPolicy):
+    """``oracle``: the NeSy loop on perfect perception (the upper bound)."""
+
+    name = "oracle"
+    needs_oracle_perception = True

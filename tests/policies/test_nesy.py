@@ -1,0 +1,138 @@
+"""The NeSy policy family on hand-written beliefs (no simulator)."""
+
+import numpy as np
+import pytest
+
+from nesy_maniskill.policies import POLICIES, load_policy_config, make_policy
+from nesy_maniskill.policies.symbols import certain_stacking_state
+from nesy_maniskill.symbolic import (
+    ActionKind,
+    ActionOutcome,
+    ObjectEstimate,
+    On,
+    ProbabilisticSymbolicState,
+    Relation,
+    SymbolicAction,
+    SymbolicState,
+)
+
+OBJS = ("a", "b", "c", "d")
+GOAL = (On("a", "b"), On("b", "c"))
+
+
+def belief(on_probs, visibility=None, objs=OBJS, close=()) -> ProbabilisticSymbolicState:
+    base = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(objs, []), p_true=0.97, p_false=0.03)
+    probs = {r: np.array(v, copy=True) for r, v in base.probs.items()}
+    for (x, y), p in on_probs.items():
+        probs[Relation.ON][objs.index(x), objs.index(y)] = p
+    for x, y in close:
+        probs[Relation.CLOSE_TO][objs.index(x), objs.index(y)] = 0.95
+        probs[Relation.CLOSE_TO][objs.index(y), objs.index(x)] = 0.95
+    vis = visibility or {}
+    est = {o: ObjectEstimate(o, (0.0, 0.1 * i, 0.03), (0.05, 0.05, 0.05), 0.0, vis.get(o, 1.0)) for i, o in enumerate(objs)}
+    return ProbabilisticSymbolicState(objs, probs, est)
+
+
+def test_registry_and_errors():
+    assert {"nesy", "nesy-noinfo", "symbolic-threshold", "oracle"} <= set(POLICIES)
+    with pytest.raises(ValueError, match="valid choices"):
+        make_policy("dqn")
+    with pytest.raises(ValueError, match="tau_plan"):
+        make_policy("nesy", tau_plan=0.3)
+    with pytest.raises(ValueError, match="bad settings"):
+        make_policy("nesy", colour="red")
+
+
+def test_shipped_config_loads():
+    settings = load_policy_config("policies/nesy.yaml")
+    assert make_policy("nesy", **settings).config.tau_plan == 0.7
+
+
+def test_certain_state_is_consistent():
+    b = belief({("a", "b"): 0.9, ("a", "c"): 0.8, ("d", "b"): 0.85, ("b", "a"): 0.75})
+    s = certain_stacking_state(b, 0.7)
+    assert s.atoms == frozenset({On("a", "b")})  # the rest contradict the most probable atom
+
+
+def test_certain_belief_acts_on_the_optimal_plan():
+    p = make_policy("nesy")
+    p.reset(OBJS, GOAL)
+    d = p.act(belief({}))
+    assert d.action == SymbolicAction(ActionKind.PICK, ("b",))
+    assert "optimal plan" in d.reason and d.plan_ms > 0
+
+
+def test_uncertain_critical_on_triggers_look_closer_only_with_information_gathering():
+    b = belief({("d", "c"): 0.55})  # is c covered? the plan must put b on c
+    nesy = make_policy("nesy")
+    nesy.reset(OBJS, GOAL)
+    d = nesy.act(b)
+    assert d.action == SymbolicAction(ActionKind.LOOK_CLOSER, ("c",)) or d.action == SymbolicAction(ActionKind.LOOK_CLOSER, ("d",))
+    assert "critical" in d.reason
+    noinfo = make_policy("nesy-noinfo")
+    noinfo.reset(OBJS, GOAL)
+    assert not noinfo.act(b).action.kind.informative
+
+
+def test_retries_are_bounded():
+    b = belief({("d", "c"): 0.55})
+    p = make_policy("nesy", max_retries=3)
+    p.reset(OBJS, GOAL)
+    kinds = []
+    last = None
+    for _ in range(6):
+        d = p.act(b, last)
+        kinds.append(d.action.kind)
+        last = ActionOutcome(d.action, success=True)
+        if not d.action.kind.informative:
+            break
+    assert kinds[:3] == [ActionKind.LOOK_CLOSER] * 3
+    assert not kinds[3].informative
+
+
+def test_hidden_object_gets_a_push_when_a_neighbour_is_close():
+    objs = ("a", "b", "c", "d", "e")
+    b = belief({("d", "c"): 0.5}, visibility={"c": 0.2, "d": 0.2}, objs=objs, close=[("e", "c")])
+    p = make_policy("nesy")
+    p.reset(objs, GOAL)
+    d = p.act(b)
+    assert d.action == SymbolicAction(ActionKind.PUSH_OBSTACLE, ("e", "c"))
+    look = make_policy("nesy", occluded_below=0.0)  # pushes disabled: a closer look instead
+    look.reset(objs, GOAL)
+    assert look.act(b).action.kind is ActionKind.LOOK_CLOSER
+
+
+def test_oracle_perception_never_gathers_information():
+    p = make_policy("oracle")
+    assert p.needs_oracle_perception
+    p.reset(OBJS, GOAL)
+    certain = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, [On("d", "c")]))
+    d = p.act(certain)
+    assert not d.action.kind.informative
+
+
+def test_skill_failure_triggers_replanning():
+    p = make_policy("nesy")
+    p.reset(OBJS, GOAL)
+    d1 = p.act(belief({}))
+    failed = ActionOutcome(d1.action, success=False, failure="grasp_slipped")
+    d2 = p.act(belief({}), failed)
+    assert "failed (grasp_slipped)" in d2.reason
+    assert d2.action == d1.action  # replanned from the same state: pick b again
+
+
+def test_goal_reached_stops():
+    p = make_policy("nesy")
+    p.reset(OBJS, GOAL)
+    done = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, [On("a", "b"), On("b", "c")]))
+    d = p.act(done)
+    assert d.action is None and "goal holds" in d.reason
+
+
+def test_threshold_policy_runs_its_plan_open_loop():
+    p = make_policy("symbolic-threshold")
+    p.reset(OBJS, GOAL)
+    d1 = p.act(belief({}))
+    d2 = p.act(belief({("d", "c"): 0.9}), ActionOutcome(d1.action, True))  # belief changed, plan did not
+    assert d2.reason == "next step of the open-loop plan"
+    assert d2.action == SymbolicAction(ActionKind.PLACE, ("b", "c"))
