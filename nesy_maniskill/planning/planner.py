@@ -145,11 +145,15 @@ def apply(
     action: SymbolicAction, state: SymbolicState, holding: str | None = None,
     *, domain: DomainSchema | str | Path | None = None,
 ) -> tuple[SymbolicState, str | None]:
-    """The predicted ``(state, holding)`` after ``action``; atoms it does not predict stay."""
-    add, delete = expected_effects(action, state, holding, domain=domain)
-    _, after = _step(action, state, holding, domain)
+    """The predicted ``(state, holding)`` after ``action``; raises ``ValueError`` if not applicable.
+
+    ``On`` and ``Clear`` of the result are the planner's completed view (Clear derived
+    from On, as the planner assumed); the scene relations carry over unless the action
+    predicts their change.
+    """
+    problem, after = _step(action, state, holding, domain)
     held = next((f[1] for f in after if f[0] == "holding"), None)
-    return SymbolicState(state.objects, (state.atoms - delete) | add), held
+    return SymbolicState(problem.objects, atoms_of(problem.objects, after)), held
 
 
 def simulate(
@@ -170,13 +174,13 @@ def _step(
 ) -> tuple[Problem, frozenset[Fact]]:
     dom = domain if isinstance(domain, DomainSchema) else load_domain(domain)
     problem = make_problem(state, (), holding)
+    for o in action.args:
+        if o not in problem.objects and o not in dom.constants:
+            raise ValueError(f"{action}: unknown object {o!r}; objects are {problem.objects}")
     name, args = from_symbolic(action, problem.init)
     schema = next((a for a in dom.actions if a.name == name), None)
     if schema is None:
         raise ValueError(f"{action}: domain {dom.name!r} has no action {name!r}")
-    for o in args:
-        if o not in problem.objects and o not in dom.constants:
-            raise ValueError(f"{action}: unknown object {o!r}; objects are {problem.objects}")
     binding = {v: a for (v, _), a in zip(schema.params, args, strict=True)}
 
     def sub(lits: tuple[Fact, ...]) -> set[Fact]:

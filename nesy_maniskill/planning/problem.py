@@ -86,22 +86,24 @@ def make_problem(
             if holding in (x, y):
                 raise ValueError(f"state has {atom} but {holding!r} is held")
             if x in below:
-                raise ValueError(f"state puts {x!r} on both {below[x]!r} and {y!r}")
+                first, second = sorted((below[x], y))
+                raise ValueError(f"state puts {x!r} on both {first!r} and {second!r}")
             if y in above:
-                raise ValueError(f"state puts both {above[y]!r} and {x!r} on {y!r}")
+                first, second = sorted((above[y], x))
+                raise ValueError(f"state puts both {first!r} and {second!r} on {y!r}")
             below[x], above[y] = y, x
         elif rel is Relation.CLEAR:
             clear.append(atom.args[0])
         else:
             scene.append((_PDDL_NAME[rel], *atom.args))
-    for x in below:
+    for x in sorted(below):
         chain, y = [x], below[x]
         while y in below:
             if y in chain:
                 raise ValueError(f"state's On atoms form a cycle through {chain}")
             chain.append(y)
             y = below[y]
-    for c in clear:
+    for c in sorted(clear):
         if c in above:
             raise ValueError(f"state has Clear({c}) but also On({above[c]}, {c})")
 

@@ -66,7 +66,7 @@ class _Grounding:
 
 
 class Task:
-    """A grounded STRIPS task with a precomputed successor generator.
+    """A grounded STRIPS task with a precomputed successor generator; built by :func:`ground`.
 
     The generator files every operator under one of its preconditions (the one the
     fewest operators share) in a table indexed by ``bit.bit_length()``. Successors of
@@ -78,34 +78,22 @@ class Task:
     def __init__(
         self,
         facts: tuple[Fact, ...],
+        index: dict[Fact, int],
         init: int,
         goal: int,
         operators: tuple[Operator, ...],
-        keys: tuple[int, ...],
-        *,
-        _index: dict[Fact, int] | None = None,
-        _generator: _Generator | None = None,
+        generator: _Generator,
     ) -> None:
-        if len(keys) != len(operators):
-            raise ValueError(f"{len(keys)} successor keys for {len(operators)} operators")
         self.facts = facts
-        self.index = _index if _index is not None else {f: i for i, f in enumerate(facts)}
+        self.index = index  # fact -> bit position
         self.init = init
         self.goal = goal
         self.operators = operators
-        gen = _generator if _generator is not None else _Generator.build(facts, operators, keys)
         #: ``table[bit.bit_length()]``: (pre, keep-mask, add, operator) filed under that bit.
-        self.table = gen.table
-        self.key_mask = gen.key_mask
+        self.table = generator.table
+        self.key_mask = generator.key_mask
         #: operators without preconditions, applicable everywhere.
-        self.unkeyed = gen.unkeyed
-
-    def bits(self, facts: Iterable[Fact]) -> int:
-        """The bitset of ``facts``; facts the task does not know raise ``KeyError``."""
-        s = 0
-        for f in facts:
-            s |= 1 << self.index[f]
-        return s
+        self.unkeyed = generator.unkeyed
 
     def facts_of(self, state: int) -> frozenset[Fact]:
         return frozenset(f for i, f in enumerate(self.facts) if state >> i & 1)
@@ -114,6 +102,7 @@ class Task:
         return state & self.goal == self.goal
 
     def successors(self, state: int) -> Iterator[tuple[Operator, int]]:
+        """``(operator, next state)`` for every operator applicable in ``state``."""
         x = state & self.key_mask
         table = self.table
         while x:
@@ -125,9 +114,6 @@ class Task:
         for pre, keep, add, op in self.unkeyed:
             if state & pre == pre:
                 yield op, (state & keep) | add
-
-    def applicable(self, state: int) -> list[Operator]:
-        return [op for op, _ in self.successors(state)]
 
 
 _Entry = tuple[int, int, int, Operator]
@@ -141,9 +127,9 @@ class _Generator:
 
     @classmethod
     def build(
-        cls, facts: tuple[Fact, ...], operators: tuple[Operator, ...], keys: tuple[int, ...]
+        cls, n_facts: int, operators: tuple[Operator, ...], keys: tuple[int, ...]
     ) -> _Generator:
-        table: list[list[_Entry]] = [[] for _ in range(len(facts) + 1)]
+        table: list[list[_Entry]] = [[] for _ in range(n_facts + 1)]
         unkeyed: list[_Entry] = []
         key_mask = 0
         for op, key in zip(operators, keys, strict=True):
@@ -191,10 +177,8 @@ def ground(domain: DomainSchema, problem: Problem, *, relevance: bool = True) ->
         goal |= 1 << index[f]
     static_key = init & g.static_mask
     relevant, kept = (_relevance if relevance else _no_relevance)(g, static_key, goal)
-    operators, keys, gen = _pruned(g, kept, relevant)
-    if missing:
-        return Task(facts, init & relevant, goal, operators, keys)
-    return Task(facts, init & relevant, goal, operators, keys, _index=index, _generator=gen)
+    operators, gen = _pruned(g, kept, relevant)
+    return Task(facts, index, init & relevant, goal, operators, gen)
 
 
 def _relevance(g: _Grounding, static_key: int, goal: int) -> tuple[int, int]:
@@ -244,13 +228,13 @@ def _no_relevance(g: _Grounding, static_key: int, goal: int) -> tuple[int, int]:
 @functools.lru_cache(maxsize=64)
 def _pruned(
     g: _Grounding, kept: int, relevant: int
-) -> tuple[tuple[Operator, ...], tuple[int, ...], _Generator]:
+) -> tuple[tuple[Operator, ...], _Generator]:
     operators = tuple(
         Operator(op.name, op.args, op.pre, op.add & relevant, op.delete & relevant)
         for op in (g.ops[k] for k in _indices(kept))
     )
     keys = tuple(g.keys[k] for k in _indices(kept))
-    return operators, keys, _Generator.build(g.facts, operators, keys)
+    return operators, _Generator.build(len(g.facts), operators, keys)
 
 
 @functools.lru_cache(maxsize=32)
