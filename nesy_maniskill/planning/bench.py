@@ -8,7 +8,7 @@ parses the domain (once per process) and grounds the schemas (once per object li
 which is what a policy pays once per episode, not per decision. Every call afterwards
 is timed in full: problem building, pruning, search.
 
-Usage: ``nesy-maniskill bench planning [--problems N] [--seed S] [--json PATH]``.
+Usage: ``nesy-maniskill bench planner [--problems N] [--seed S] [--json PATH]``.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def format_table(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="nesy-maniskill bench planning",
+        prog="nesy-maniskill bench planner",
         description="Time A* planning on random stacking problems of 3, 5, 7 and 10 objects.",
     )
     parser.add_argument("--problems", type=int, default=200, help="problems per size (200)")
