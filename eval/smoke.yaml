@@ -1,0 +1,20 @@
+# Smoke protocol: every part of the evaluator on a few short episodes (minutes on 2 CPU cores).
+#   nesy-maniskill eval --protocol eval/smoke.yaml
+name: smoke
+description: >
+  One task, one robot, the four registered NeSy-family policies, two paired seeds,
+  three primitive objects and a short action budget.
+tasks: [simple_stack]
+robots: [panda]
+policies:
+  - {name: nesy, config: policies/nesy.yaml}
+  - {name: nesy-noinfo, config: policies/nesy.yaml}
+  - {name: symbolic-threshold, config: policies/nesy.yaml}
+  - {name: oracle, config: policies/nesy.yaml}
+translator: geometric
+object_set: primitive
+num_objects: 3
+trials: 2
+seed_base: 0
+max_actions: 12
+workers: 2

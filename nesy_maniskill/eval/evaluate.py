@@ -1,0 +1,106 @@
+"""``nesy-maniskill eval --protocol eval/smoke.yaml [--workers N] [--out runs/NAME]``.
+
+Runs every episode of a protocol that its run folder does not hold yet, writing each
+row the moment it ends, then rebuilds the report there and prints the summary table.
+Re-running the same command resumes a killed run; a changed protocol needs a new
+``--out`` (see :func:`nesy_maniskill.eval.store.open_run`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from nesy_maniskill.eval.pool import DEFAULT_EPISODE_FN, EpisodeFn, RunContext, run_jobs
+from nesy_maniskill.eval.protocol import Protocol, ProtocolError
+from nesy_maniskill.eval.report import Report, build_report, cell_table, text_table
+from nesy_maniskill.eval.store import EpisodeRow, open_run, versions
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    out: Path
+    ran: int  # episodes run by this call
+    skipped: int  # episodes already in the store
+    errors: int  # crashed episodes among those run now
+    wall_s: float
+    missing_videos: list[str]  # requested recordings the episode function did not write
+    report: Report | None
+
+
+def evaluate(
+    protocol: Protocol,
+    out: str | Path,
+    workers: int | None = None,
+    episode_fn: str | EpisodeFn = DEFAULT_EPISODE_FN,
+    retry_errors: bool = False,
+    progress: bool = True,
+    report: bool = True,
+) -> RunOutcome:
+    """Run the protocol's missing episodes into ``out`` and (re)build the report there."""
+    t0 = time.perf_counter()
+    protocol.check_runnable()
+    out = Path(out)
+    workers = protocol.workers if workers is None else workers
+    with open_run(out, protocol) as store:
+        if retry_errors:
+            store.delete_errors(protocol.config_hash)
+        stored = store.rows(protocol.config_hash)
+        done = {r.key for r in stored}
+        all_jobs = protocol.jobs()
+        jobs = [j for j in all_jobs if j.key not in done]
+        ctx = RunContext(protocol.config_hash, versions(), str(out / "videos"))
+        wins, seen, errors = sum(r.success for r in stored), len(stored), 0
+        bar = tqdm(total=len(all_jobs), initial=len(done), desc=protocol.name, unit="ep",
+                   disable=not progress, dynamic_ncols=True)
+
+        def on_row(row: EpisodeRow) -> None:
+            nonlocal wins, seen, errors
+            store.add(row)
+            wins, seen, errors = wins + row.success, seen + 1, errors + (row.error is not None)
+            bar.set_postfix_str(f"success {wins}/{seen}" + (f", {errors} crashed" if errors else ""))
+            bar.update(1)
+
+        try:
+            run_jobs(jobs, on_row, ctx, workers=workers, episode_fn=episode_fn)
+        finally:
+            bar.close()
+    missing = [d for j in jobs if (d := ctx.video_dir(j)) is not None and not Path(d).exists()]
+    rep = build_report(out) if report else None
+    return RunOutcome(out, len(jobs), len(done), errors, time.perf_counter() - t0, missing, rep)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="nesy-maniskill eval",
+        description="run an evaluation protocol (resumable) and write its report",
+    )
+    parser.add_argument("--protocol", required=True, type=Path, help="protocol YAML, e.g. eval/smoke.yaml")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes (0: run in this process); default: the protocol's")
+    parser.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<protocol name>)")
+    parser.add_argument("--retry-errors", action="store_true", help="run crashed episodes again")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    try:
+        protocol = Protocol.load(args.protocol)
+        out = args.out or Path("runs") / protocol.name
+        result = evaluate(protocol, out, args.workers, retry_errors=args.retry_errors,
+                          progress=not args.no_progress)
+    except ProtocolError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    assert result.report is not None
+    print(text_table(*cell_table(result.report.cells)))
+    print(f"\n{result.ran} episodes run, {result.skipped} already stored, {result.errors} crashed; "
+          f"wall time {result.wall_s:.1f} s")
+    if result.missing_videos:
+        print(f"warning: {len(result.missing_videos)} requested videos were not recorded (the episode "
+              "function ignores cache['record_video_dir'])", file=sys.stderr)
+    print(f"report: {out / 'report.md'}  {out / 'report.html'}  {out / 'summary.json'}")
+    return 0

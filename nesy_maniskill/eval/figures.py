@@ -1,0 +1,197 @@
+"""Report figures (matplotlib, Agg backend: no display needed).
+
+Each function draws one figure from plain data and writes it to ``path``. What data
+each needs, and where the report gets it, is decided in :mod:`nesy_maniskill.eval.report`;
+nothing here reads a store.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (after choosing the backend)
+import numpy as np  # noqa: E402
+
+from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, SymbolicState  # noqa: E402
+from nesy_maniskill.symbolic.calibration import ece, reliability  # noqa: E402
+from nesy_maniskill.symbolic.labels import paired_arrays, truth_arrays  # noqa: E402
+
+
+def _save(fig: Any, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _grouped_axes(tasks: Sequence[str]) -> tuple[Any, list[Any]]:
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks) + 1, 3.8), squeeze=False)
+    return fig, list(axes[0])
+
+
+def grouped_bars(
+    cells: Sequence[Mapping[str, Any]],
+    value: str,
+    low: str | None,
+    high: str | None,
+    ylabel: str,
+    path: Path,
+    ylim: tuple[float, float] | None = None,
+    log: bool = False,
+) -> Path:
+    """One panel per task; bars per policy, one colour per robot; optional error bars.
+
+    ``cells`` are summary rows (task, robot, policy and the named numeric fields);
+    ``low``/``high`` name fields holding the error bar's ends.
+    """
+    tasks = list(dict.fromkeys(c["task"] for c in cells))
+    robots = list(dict.fromkeys(c["robot"] for c in cells))
+    policies = list(dict.fromkeys(c["policy"] for c in cells))
+    fig, axes = _grouped_axes(tasks)
+    width = 0.8 / max(1, len(robots))
+    colours = plt.get_cmap("tab10")
+    for ax, task in zip(axes, tasks, strict=True):
+        for j, robot in enumerate(robots):
+            xs, ys, errs = [], [], [[], []]
+            for i, policy in enumerate(policies):
+                cell = next((c for c in cells if (c["task"], c["robot"], c["policy"]) == (task, robot, policy)), None)
+                if cell is None or cell[value] is None or not np.isfinite(cell[value]):
+                    continue
+                xs.append(i + (j - (len(robots) - 1) / 2) * width)
+                ys.append(cell[value])
+                lo = cell[low] if low else None
+                hi = cell[high] if high else None
+                errs[0].append(max(0.0, cell[value] - lo) if lo is not None and np.isfinite(lo) else 0.0)
+                errs[1].append(max(0.0, hi - cell[value]) if hi is not None and np.isfinite(hi) else 0.0)
+            if xs:
+                ax.bar(xs, ys, width, yerr=errs if low else None, capsize=3, label=robot, color=colours(j))
+        ax.set_title(task)
+        ax.set_xticks(range(len(policies)), policies, rotation=30, ha="right")
+        ax.set_ylabel(ylabel)
+        if ylim:
+            ax.set_ylim(*ylim)
+        if log:
+            ax.set_yscale("log")
+        ax.grid(axis="y", alpha=0.3)
+    axes[-1].legend(title="robot", fontsize=8)
+    return _save(fig, path)
+
+
+def planning_times(samples: Mapping[tuple[str, str], Sequence[float]], path: Path) -> Path:
+    """Box plots of per-decision planning time, one panel per task, one box per policy
+    (robots pooled), on a log axis; ``samples`` maps (task, policy) to milliseconds."""
+    tasks = list(dict.fromkeys(t for t, _ in samples))
+    fig, axes = _grouped_axes(tasks)
+    for ax, task in zip(axes, tasks, strict=True):
+        names = [p for t, p in samples if t == task]
+        # a log axis cannot show 0 ms; decisions that fast are drawn at 1 microsecond
+        data = [np.maximum(np.asarray(samples[(task, p)], dtype=float), 1e-3) for p in names]
+        ax.boxplot(data, showfliers=True)
+        ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right")
+        ax.set_yscale("log")
+        ax.set_ylabel("planning time per decision (ms)")
+        ax.set_title(task)
+        ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def reliability_diagram(
+    pairs: Sequence[tuple[ProbabilisticSymbolicState, SymbolicState]], path: Path, n_bins: int = 10
+) -> Path:
+    """Reliability curve per relation over all (belief, truth) pairs, ECE in the legend."""
+    arrays = paired_arrays([b for b, _ in pairs], [t for _, t in pairs])
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.plot([0, 1], [0, 1], "k--", lw=1, label="perfect calibration")
+    for rel in RELATIONS:
+        probs, labels = arrays[rel]
+        if probs.size == 0:
+            continue
+        r = reliability(probs, labels, n_bins)
+        full = r.counts > 0
+        ax.plot(r.confidence[full], r.accuracy[full], "o-", ms=4,
+                label=f"{rel.value} (ECE {ece(probs, labels, n_bins):.3f}, n={probs.size})")
+    ax.set_xlabel("predicted probability")
+    ax.set_ylabel("fraction true")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7)
+    ax.set_title(f"reliability over {len(pairs)} beliefs")
+    return _save(fig, path)
+
+
+def confidence_heatmaps(
+    belief: ProbabilisticSymbolicState, truth: SymbolicState | None, path: Path, title: str
+) -> Path:
+    """One heatmap per relation of one belief; true atoms (if known) are outlined."""
+    names = list(belief.objects)
+    truth_arr = truth_arrays(truth) if truth is not None and tuple(truth.objects) == tuple(names) else None
+    fig, axes = plt.subplots(1, len(RELATIONS), figsize=(3.2 * len(RELATIONS), 3.6), squeeze=False)
+    for ax, rel in zip(axes[0], RELATIONS, strict=True):
+        p = np.asarray(belief.probs[rel], dtype=float)
+        grid = p[None, :] if rel.arity == 1 else p.copy()
+        if rel.arity == 2:
+            np.fill_diagonal(grid, np.nan)
+        im = ax.imshow(grid, vmin=0, vmax=1, cmap="viridis")
+        if truth_arr is not None:
+            t = truth_arr[rel][None, :] if rel.arity == 1 else truth_arr[rel]
+            for r, c in zip(*np.nonzero(t), strict=True):
+                ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, ec="red", lw=1.5))
+        ax.set_xticks(range(len(names)), names, rotation=90, fontsize=7)
+        ax.set_yticks(range(grid.shape[0]), [""] if rel.arity == 1 else names, fontsize=7)
+        ax.set_title(rel.value)
+    fig.colorbar(im, ax=list(axes[0]), shrink=0.7, label="P(atom)")
+    fig.suptitle(title + ("" if truth_arr is None else "  (red: true in the simulator)"), fontsize=9)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def sweep(
+    series: Mapping[str, Sequence[tuple[float, float, float, float]]], xlabel: str, path: Path
+) -> Path:
+    """Success rate against one setting; ``series`` maps a line's name to
+    (setting value, rate, CI low, CI high) points."""
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for name, points in series.items():
+        pts = sorted(points)
+        x = [p[0] for p in pts]
+        y = np.array([p[1] for p in pts])
+        lo = np.array([p[2] for p in pts])
+        hi = np.array([p[3] for p in pts])
+        ax.errorbar(x, y, yerr=[y - lo, hi - y], marker="o", capsize=3, label=name)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("success rate")
+    ax.set_ylim(0, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def episode_timeline(decisions: Sequence[Mapping[str, Any]], title: str, path: Path) -> Path:
+    """The decisions of one episode: belief uncertainty U and planning time per step,
+    each step labelled with its action and coloured by its outcome."""
+    steps = np.arange(len(decisions))
+    u = np.array([np.nan if d.get("uncertainty") is None else d["uncertainty"] for d in decisions], dtype=float)
+    ms = np.maximum(np.array([d.get("plan_ms") or 0.0 for d in decisions], dtype=float), 1e-3)
+    colour = ["tab:green" if d.get("outcome") == "ok" else "grey" if d.get("outcome") is None else "tab:red"
+              for d in decisions]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(max(6, 0.9 * len(decisions) + 2), 5), sharex=True)
+    top.plot(steps, u, "-", color="tab:blue", lw=1)
+    top.scatter(steps, u, c=colour, zorder=3)
+    top.set_ylabel("uncertainty U")
+    top.set_title(title, fontsize=9)
+    top.grid(alpha=0.3)
+    bottom.bar(steps, ms, color=colour)
+    bottom.set_yscale("log")
+    bottom.set_ylabel("planning (ms)")
+    labels = [d.get("action") or "stop" for d in decisions]
+    bottom.set_xticks(steps, labels, rotation=40, ha="right", fontsize=7)
+    bottom.grid(axis="y", alpha=0.3)
+    return _save(fig, path)

@@ -1,0 +1,105 @@
+"""Episode results as plain JSON, and the convention for beliefs kept in decision records.
+
+Rows of the results store must outlive the objects that made them: a report is rebuilt
+from ``results.sqlite`` alone, in a process that may not have the code version that ran
+the episode. So everything an :class:`~nesy_maniskill.eval.episode.EpisodeResult`
+carries is turned into JSON here, once, in the worker that ran the episode.
+
+Figures that need the beliefs themselves (the reliability diagram, the per-relation
+confidence heatmaps) read them from a decision's ``info``: a runner that puts
+``info["belief"]`` (a :class:`ProbabilisticSymbolicState`) and ``info["truth"]`` (the
+simulator's :class:`SymbolicState` when the belief was perceived) into a
+:class:`~nesy_maniskill.eval.episode.DecisionRecord` gets them stored as::
+
+    {"belief": {"objects": [...], "probs": {"On": [[...]], "Clear": [...], ...}},
+     "truth": {"objects": [...], "atoms": ["On(a,b)", ...]}}
+
+and :func:`belief_pairs` reads them back. A ``calibration.json`` in a run folder holds a
+list of such ``{"belief", "truth"}`` records for the same figures when the decisions
+carry none (e.g. from a perception benchmark run on the same scenes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from nesy_maniskill.symbolic.atoms import (
+    RELATIONS,
+    GroundAtom,
+    ProbabilisticSymbolicState,
+    Relation,
+    SymbolicState,
+)
+
+
+def belief_to_json(belief: ProbabilisticSymbolicState) -> dict[str, Any]:
+    return {
+        "objects": list(belief.objects),
+        "probs": {rel.value: np.asarray(belief.probs[rel], dtype=float).round(6).tolist() for rel in RELATIONS},
+    }
+
+
+def belief_from_json(data: Mapping[str, Any]) -> ProbabilisticSymbolicState:
+    probs = {Relation.parse(name): np.asarray(p, dtype=np.float64) for name, p in data["probs"].items()}
+    return ProbabilisticSymbolicState(tuple(data["objects"]), probs)
+
+
+def state_to_json(state: SymbolicState) -> dict[str, Any]:
+    return {"objects": list(state.objects), "atoms": sorted(str(a) for a in state.atoms)}
+
+
+def state_from_json(data: Mapping[str, Any]) -> SymbolicState:
+    return SymbolicState.from_atoms(data["objects"], [GroundAtom.parse(a) for a in data["atoms"]])
+
+
+def to_jsonable(value: Any) -> Any:
+    """``value`` as JSON data: numpy to lists/numbers, NaN/inf to ``None``, beliefs and
+    states in the layout above, dataclasses to dicts, anything else to its ``str``."""
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, enum.Enum):
+        return to_jsonable(value.value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, ProbabilisticSymbolicState):
+        return belief_to_json(value)
+    if isinstance(value, SymbolicState):
+        return state_to_json(value)
+    if isinstance(value, GroundAtom):
+        return str(value)
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, Mapping):
+        return {str(to_jsonable(k)): to_jsonable(v) for k, v in value.items()}
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: to_jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, list | tuple | set | frozenset):
+        return [to_jsonable(v) for v in value]
+    return str(value)
+
+
+def belief_pairs(
+    decisions: Iterable[Mapping[str, Any]],
+) -> list[tuple[ProbabilisticSymbolicState, SymbolicState]]:
+    """The (belief, true state) pairs stored in decision records' ``info`` (see module doc).
+
+    Pairs whose belief and truth name different objects are skipped: the dense arrays
+    would compare different atoms.
+    """
+    out = []
+    for decision in decisions:
+        info = decision.get("info") or {}
+        if not isinstance(info.get("belief"), Mapping) or not isinstance(info.get("truth"), Mapping):
+            continue
+        belief, truth = belief_from_json(info["belief"]), state_from_json(info["truth"])
+        if tuple(belief.objects) == tuple(truth.objects):
+            out.append((belief, truth))
+    return out

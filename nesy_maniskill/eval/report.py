@@ -1,0 +1,510 @@
+"""``nesy-maniskill report RUN_DIR``: tables, comparisons and figures from a results store.
+
+Everything is rebuilt from ``RUN_DIR/results.sqlite`` alone (the protocol is stored in
+it too), so a report can be regenerated at any time, also while a run is still going.
+Outputs, all in ``RUN_DIR``: ``report.md``, ``report.html`` (self-contained, figures
+referenced relatively), ``summary.json`` and ``figures/*.png``.
+
+Conventions, stated once:
+
+* a crashed episode (error row) counts as a trial and a failure, and is counted in
+  ``errors``; actions and the information-gathering ratio are over episodes that ran;
+* the information-gathering ratio is pooled: all information actions / all actions;
+* planning time is per decision, pooled over the cell's episodes;
+* comparisons pair the reference policy (``nesy``) with each other policy on the seeds
+  both ran in the same task x robot cell; ``diff`` is reference minus baseline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import html
+import json
+import math
+import sys
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from nesy_maniskill.eval.paper import PAPER_SOURCE, PAPER_SUCCESS
+from nesy_maniskill.eval.records import belief_pairs
+from nesy_maniskill.eval.stats import compare_success, mean_sd, percentile, wilson
+from nesy_maniskill.eval.store import EpisodeRow, load_rows
+
+REFERENCE = "nesy"
+CALIBRATION_FILE = "calibration.json"
+"""Optional file in a run folder: a list of ``{"belief", "truth"}`` records (see records.py)."""
+
+
+# ---------------------------------------------------------------------- tables
+@dataclass(frozen=True)
+class CellSummary:
+    task: str
+    robot: str
+    policy: str
+    trials: int
+    success_rate: float
+    ci95: tuple[float, float]
+    mean_actions: float
+    sd_actions: float
+    info_ratio: float
+    plan_ms_median: float
+    plan_ms_p95: float
+    errors: int
+
+
+@dataclass(frozen=True)
+class ComparisonRow:
+    task: str
+    robot: str
+    policy: str
+    baseline: str
+    pairs: int
+    diff: float
+    ci95: tuple[float, float]
+    p_mcnemar: float
+    p_ttest: float
+    cohens_h: float
+    cohens_d: float
+
+
+def _order(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> tuple[list, list, list]:
+    """Tasks, robots and policy labels in protocol order, then any others the rows hold."""
+    p = protocol or {}
+    tasks = list(dict.fromkeys([*p.get("tasks", []), *(r.task for r in rows)]))
+    robots = list(dict.fromkeys([*p.get("robots", []), *(r.robot for r in rows)]))
+    labels = [e["label"] for e in p.get("policies", [])]
+    labels = list(dict.fromkeys([*labels, *(r.policy for r in rows)]))
+    return tasks, robots, labels
+
+
+def _cells(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> Iterable[tuple[str, str, str, list[EpisodeRow]]]:
+    tasks, robots, labels = _order(rows, protocol)
+    for task in tasks:
+        for robot in robots:
+            for label in labels:
+                cell = [r for r in rows if (r.task, r.robot, r.policy) == (task, robot, label)]
+                if cell:
+                    yield task, robot, label, cell
+
+
+def summarize(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None) -> list[CellSummary]:
+    out = []
+    for task, robot, label, cell in _cells(rows, protocol):
+        ran = [r for r in cell if r.error is None]
+        wins = sum(r.success for r in cell)
+        actions = sum(r.actions for r in ran)
+        plan = [v for r in ran for v in r.plan_ms]
+        mean_a, sd_a = mean_sd([r.actions for r in ran])
+        out.append(CellSummary(
+            task=task, robot=robot, policy=label, trials=len(cell), success_rate=wins / len(cell),
+            ci95=wilson(wins, len(cell)), mean_actions=mean_a, sd_actions=sd_a,
+            info_ratio=sum(r.info_actions for r in ran) / actions if actions else math.nan,
+            plan_ms_median=percentile(plan, 50), plan_ms_p95=percentile(plan, 95),
+            errors=len(cell) - len(ran),
+        ))
+    return out
+
+
+def compare(
+    rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None, reference: str = REFERENCE
+) -> list[ComparisonRow]:
+    """Reference policy against every other policy, paired on common seeds per cell."""
+    tasks, robots, labels = _order(rows, protocol)
+    by_key = {r.key: r for r in rows}
+    out = []
+    for task in tasks:
+        for robot in robots:
+            ref = {r.seed: r for r in rows if (r.task, r.robot, r.policy) == (task, robot, reference)}
+            if not ref:
+                continue
+            for label in labels:
+                if label == reference:
+                    continue
+                seeds = sorted(s for s in ref if (task, robot, label, s) in by_key)
+                if not seeds:
+                    continue
+                a = [ref[s].success for s in seeds]
+                b = [by_key[(task, robot, label, s)].success for s in seeds]
+                c = compare_success(a, b)
+                out.append(ComparisonRow(
+                    task=task, robot=robot, policy=reference, baseline=label, pairs=c.pairs,
+                    diff=c.diff, ci95=c.ci95, p_mcnemar=c.p_mcnemar, p_ttest=c.p_ttest,
+                    cohens_h=c.cohens_h, cohens_d=c.cohens_d,
+                ))
+    return out
+
+
+def _versions(rows: Sequence[EpisodeRow]) -> dict[str, Any]:
+    """Each package's version, or the sorted list of versions when rows disagree."""
+    seen: dict[str, set[str]] = {}
+    for r in rows:
+        for k, v in r.versions.items():
+            seen.setdefault(k, set()).add(v)
+    return {k: next(iter(v)) if len(v) == 1 else sorted(v) for k, v in seen.items()}
+
+
+def _clean(value: Any) -> Any:
+    """JSON-safe: NaN/inf -> None, tuples -> lists."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    return value
+
+
+def summary_json(
+    cells: Sequence[CellSummary], comparisons: Sequence[ComparisonRow],
+    protocol: Mapping[str, Any] | None, versions: Mapping[str, Any],
+) -> dict[str, Any]:
+    comp = [{k: v for k, v in asdict(c).items() if k != "pairs"} for c in comparisons]
+    return _clean({
+        "rows": [asdict(c) for c in cells],
+        "comparisons": comp,
+        "protocol": dict(protocol or {}),
+        "versions": dict(versions),
+    })
+
+
+# ---------------------------------------------------------------------- formatting
+def _pct(x: float) -> str:
+    return "-" if not math.isfinite(x) else f"{100 * x:.0f} %"
+
+
+def _ci(ci: Sequence[float], pct: bool = True) -> str:
+    lo, hi = ci
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return "-"
+    return f"[{100 * lo:.0f}, {100 * hi:.0f}]" if pct else f"[{lo:+.2f}, {hi:+.2f}]"
+
+
+def _num(x: float, fmt: str = ".2f") -> str:
+    return "-" if x is None or not math.isfinite(x) else format(x, fmt)
+
+
+def cell_table(cells: Sequence[CellSummary]) -> tuple[list[str], list[list[str]]]:
+    header = ["task", "robot", "policy", "trials", "success", "95 % CI", "actions (mean ± sd)",
+              "info ratio", "plan ms (median / p95)", "errors"]
+    body = [
+        [c.task, c.robot, c.policy, str(c.trials), _pct(c.success_rate), _ci(c.ci95),
+         f"{_num(c.mean_actions, '.1f')} ± {_num(c.sd_actions, '.1f')}", _num(c.info_ratio),
+         f"{_num(c.plan_ms_median, '.1f')} / {_num(c.plan_ms_p95, '.1f')}", str(c.errors)]
+        for c in cells
+    ]
+    return header, body
+
+
+def comparison_table(comparisons: Sequence[ComparisonRow]) -> tuple[list[str], list[list[str]]]:
+    header = ["task", "robot", "policy", "baseline", "pairs", "diff", "95 % CI", "p McNemar",
+              "p paired t", "Cohen's h", "Cohen's d_z"]
+    body = [
+        [c.task, c.robot, c.policy, c.baseline, str(c.pairs), f"{100 * c.diff:+.0f} pp" if math.isfinite(c.diff) else "-",
+         _ci(c.ci95), _num(c.p_mcnemar, ".3g"), _num(c.p_ttest, ".3g"), _num(c.cohens_h), _num(c.cohens_d)]
+        for c in comparisons
+    ]
+    return header, body
+
+
+def paper_table(cells: Sequence[CellSummary]) -> tuple[list[str], list[list[str]]]:
+    """Our success rates next to the paper's, per task and policy (one column per robot)."""
+    robots = list(dict.fromkeys(c.robot for c in cells))
+    header = ["task", "policy", "paper", *[f"ours ({r})" for r in robots]]
+    body = []
+    tasks = list(dict.fromkeys(t for per_task in PAPER_SUCCESS.values() for t in per_task))
+    for task in tasks:
+        for policy, per_task in PAPER_SUCCESS.items():
+            if task not in per_task:
+                continue
+            ours = []
+            for robot in robots:
+                cell = next((c for c in cells if (c.task, c.robot, c.policy) == (task, robot, policy)), None)
+                ours.append("not run" if cell is None else f"{_pct(cell.success_rate)} {_ci(cell.ci95)} (n={cell.trials})")
+            body.append([task, policy, f"{per_task[task]:.0f} %", *ours])
+    return header, body
+
+
+def text_table(header: Sequence[str], body: Sequence[Sequence[str]]) -> str:
+    """A fixed-width table for the terminal."""
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *body, strict=True)]
+    lines = ["  ".join(str(x).ljust(w) for x, w in zip(row, widths, strict=True)) for row in [header, *body]]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+class _Doc:
+    """A tiny document written both as Markdown and as self-contained HTML."""
+
+    def __init__(self) -> None:
+        self.blocks: list[tuple[str, Any]] = []
+
+    def heading(self, level: int, text: str) -> None:
+        self.blocks.append(("h", (level, text)))
+
+    def para(self, text: str) -> None:
+        self.blocks.append(("p", text))
+
+    def table(self, header: Sequence[str], body: Sequence[Sequence[str]]) -> None:
+        self.blocks.append(("table", (list(header), [list(r) for r in body])))
+
+    def image(self, rel_path: str, caption: str) -> None:
+        self.blocks.append(("img", (rel_path, caption)))
+
+    def markdown(self) -> str:
+        out = []
+        for kind, data in self.blocks:
+            if kind == "h":
+                out.append("#" * data[0] + " " + data[1])
+            elif kind == "p":
+                out.append(data)
+            elif kind == "table":
+                header, body = data
+                esc = [[str(x).replace("|", "\\|") for x in row] for row in [header, *body]]
+                out.append("\n".join(
+                    ["| " + " | ".join(esc[0]) + " |", "|" + "---|" * len(header)]
+                    + ["| " + " | ".join(r) + " |" for r in esc[1:]]
+                ))
+            else:
+                out.append(f"![{data[1]}]({data[0]})\n\n*{data[1]}*")
+        return "\n\n".join(out) + "\n"
+
+    def html(self, title: str) -> str:
+        e = html.escape
+        parts = []
+        for kind, data in self.blocks:
+            if kind == "h":
+                parts.append(f"<h{data[0]}>{e(data[1])}</h{data[0]}>")
+            elif kind == "p":
+                parts.append(f"<p>{e(data)}</p>")
+            elif kind == "table":
+                header, body = data
+                rows = "".join("<tr>" + "".join(f"<td>{e(str(x))}</td>" for x in r) + "</tr>" for r in body)
+                parts.append("<table><thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in header)
+                             + f"</tr></thead><tbody>{rows}</tbody></table>")
+            else:
+                parts.append(f'<figure><img src="{e(data[0])}" alt="{e(data[1])}">'
+                             f"<figcaption>{e(data[1])}</figcaption></figure>")
+        style = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
+                 "table{border-collapse:collapse;margin:1em 0;font-size:90%}"
+                 "td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}th{background:#eee}"
+                 "img{max-width:100%}figcaption{font-style:italic;font-size:90%}")
+        return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{e(title)}</title>"
+                f"<style>{style}</style></head><body>\n" + "\n".join(parts) + "\n</body></html>\n")
+
+
+# ---------------------------------------------------------------------- figures
+def _sweeps(
+    rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None
+) -> tuple[str, dict[str, list[tuple[float, float, float, float]]]] | None:
+    """Success against a setting, for a policy listed several times with different values
+    of exactly one numeric setting (e.g. a threshold); None when the protocol has none."""
+    entries = (protocol or {}).get("policies", [])
+    by_name: dict[str, list[Mapping[str, Any]]] = {}
+    for e in entries:
+        by_name.setdefault(e["name"], []).append(e)
+    for name, group in by_name.items():
+        if len(group) < 2:
+            continue
+        keys = set().union(*(e["settings"] for e in group))
+        varying = [k for k in keys if len({json.dumps(e["settings"].get(k)) for e in group}) > 1]
+        if len(varying) != 1 or not all(isinstance(e["settings"].get(varying[0]), int | float) for e in group):
+            continue
+        setting = varying[0]
+        series: dict[str, list[tuple[float, float, float, float]]] = {}
+        for e in group:
+            for (task, robot), cell in _group_rows(r for r in rows if r.policy == e["label"]).items():
+                wins = sum(r.success for r in cell)
+                lo, hi = wilson(wins, len(cell))
+                series.setdefault(f"{name} {task}/{robot}", []).append(
+                    (float(e["settings"][setting]), wins / len(cell), lo, hi))
+        if series:
+            return setting, series
+    return None
+
+
+def _group_rows(rows: Iterable[EpisodeRow]) -> dict[tuple[str, str], list[EpisodeRow]]:
+    out: dict[tuple[str, str], list[EpisodeRow]] = {}
+    for r in rows:
+        out.setdefault((r.task, r.robot), []).append(r)
+    return out
+
+
+def _calibration_records(run_dir: Path) -> list[dict[str, Any]]:
+    path = run_dir / CALIBRATION_FILE
+    if not path.is_file():
+        return []
+    data = json.loads(path.read_text())
+    if not isinstance(data, list):
+        raise ValueError(f"{path} must hold a list of {{'belief', 'truth'}} records, got {type(data).__name__}")
+    return [{"info": rec} for rec in data]
+
+
+def _figures(run_dir: Path, rows: Sequence[EpisodeRow], cells: Sequence[CellSummary],
+             protocol: Mapping[str, Any] | None, reference: str, doc: _Doc) -> list[str]:
+    """Draw every figure the data allow into ``run_dir/figures``; say what the others need."""
+    from nesy_maniskill.eval import figures
+
+    fig_dir = run_dir / "figures"
+    made = []
+    cell_dicts = [
+        {**asdict(c), "ci_lo": c.ci95[0], "ci_hi": c.ci95[1],
+         "act_lo": c.mean_actions - c.sd_actions, "act_hi": c.mean_actions + c.sd_actions}
+        for c in cells
+    ]
+
+    def add(name: str, caption: str) -> None:
+        made.append(name)
+        doc.image(f"figures/{name}", caption)
+
+    figures.grouped_bars(cell_dicts, "success_rate", "ci_lo", "ci_hi", "success rate", fig_dir / "success.png", (0, 1.05))
+    add("success.png", "Success rate per task, robot and policy, with Wilson 95 % intervals.")
+    figures.grouped_bars(cell_dicts, "mean_actions", "act_lo", "act_hi", "actions per episode", fig_dir / "actions.png")
+    add("actions.png", "Actions per episode (mean ± sd; information actions included).")
+    samples: dict[tuple[str, str], list[float]] = {}
+    for r in rows:
+        samples.setdefault((r.task, r.policy), []).extend(r.plan_ms)
+    samples = {k: v for k, v in samples.items() if v}
+    if samples:
+        figures.planning_times(samples, fig_dir / "planning.png")
+        add("planning.png", "Planning time per decision (log scale; robots pooled).")
+
+    ordered = sorted(rows, key=lambda r: (r.policy != reference, not r.success))
+    pairs = [p for r in ordered for p in belief_pairs(r.decisions)]
+    source = "the decisions' stored beliefs"
+    if not pairs:
+        pairs = belief_pairs(_calibration_records(run_dir))
+        source = CALIBRATION_FILE
+    if pairs:
+        figures.reliability_diagram(pairs, fig_dir / "reliability.png")
+        add("reliability.png", f"Reliability diagram per relation, from {source}.")
+        belief, truth = pairs[0]
+        figures.confidence_heatmaps(belief, truth, fig_dir / "heatmaps.png", f"one scene's belief ({source})")
+        add("heatmaps.png", "Per-relation confidence heatmaps of one scene's belief (rows: first argument).")
+    else:
+        doc.para(
+            "Reliability diagram and confidence heatmaps: not drawn. They need beliefs paired with the "
+            "simulator's true state, which this run's decision records do not hold (a runner that puts "
+            "info['belief'] and info['truth'] into its DecisionRecords provides them; see "
+            f"nesy_maniskill/eval/records.py), or a {CALIBRATION_FILE} in the run folder."
+        )
+    found = _sweeps(rows, protocol)
+    if found:
+        setting, series = found
+        figures.sweep(series, setting, fig_dir / "sweep.png")
+        add("sweep.png", f"Success rate against {setting} (Wilson 95 % intervals).")
+    else:
+        doc.para(
+            "Threshold sweep: not drawn. It needs a protocol that lists one policy several times "
+            "(distinct labels) with different values of one numeric setting, e.g. tau_plan."
+        )
+    shown = next((r for r in ordered if r.decisions), None)
+    if shown is not None:
+        title = f"{shown.task} / {shown.robot} / {shown.policy} / seed {shown.seed}: " + (
+            "success" if shown.success else str(shown.failure))
+        figures.episode_timeline(shown.decisions, title, fig_dir / "timeline.png")
+        add("timeline.png", "One episode's decisions: belief uncertainty U and planning time per step "
+            "(green: action succeeded, red: failed, grey: stop). Camera frames are not stored, so "
+            "the pipeline's image stage is not shown.")
+    return made
+
+
+# ---------------------------------------------------------------------- report
+@dataclass(frozen=True)
+class Report:
+    cells: list[CellSummary]
+    comparisons: list[ComparisonRow]
+    summary: dict[str, Any]  # the content of summary.json
+    figures: list[str]  # file names under figures/
+
+
+def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
+    """Write report.md, report.html, summary.json and figures/ into ``run_dir``."""
+    run_dir = Path(run_dir)
+    rows, protocol = load_rows(run_dir)
+    cells = summarize(rows, protocol)
+    comparisons = compare(rows, protocol, reference)
+    versions = _versions(rows)
+    summary = summary_json(cells, comparisons, protocol, versions)
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+
+    name = (protocol or {}).get("name", run_dir.name)
+    doc = _Doc()
+    doc.heading(1, f"Evaluation report: {name}")
+    if protocol:
+        doc.para(
+            f"Tasks {', '.join(protocol['tasks'])}; robots {', '.join(protocol['robots'])}; policies "
+            f"{', '.join(e['label'] for e in protocol['policies'])}; {protocol['trials']} trials per cell on "
+            f"seeds {protocol['seed_base']}..{protocol['seed_base'] + protocol['trials'] - 1} (common to all "
+            f"policies); translator {protocol['translator']['name']}; object set {protocol['object_set']}; "
+            f"num_objects {protocol['num_objects'] or 'task default'}; goal "
+            f"{protocol['goal_template'] or 'task default'}; at most {protocol['max_actions']} actions."
+        )
+    expected = (len(protocol["tasks"]) * len(protocol["robots"]) * len(protocol["policies"]) * protocol["trials"]
+                if protocol else len(rows))
+    errors = sum(r.error is not None for r in rows)
+    doc.para(f"{len(rows)} of {expected} episodes stored; {errors} crashed (counted as failures).")
+    doc.para("Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + ".")
+
+    doc.heading(2, "Results")
+    doc.table(*cell_table(cells))
+    doc.para("Info ratio: information-gathering actions / all actions (pooled). Planning time: per "
+             "decision, pooled over the cell's episodes.")
+
+    doc.heading(2, f"Paired comparisons: {reference} against each baseline")
+    if comparisons:
+        doc.table(*comparison_table(comparisons))
+        doc.para(
+            "Pairs: seeds both policies ran. diff: success-rate difference (reference - baseline) with "
+            "Newcombe's paired 95 % interval. McNemar: exact binomial test on discordant pairs. Paired t "
+            "and Cohen's d_z (mean / sd of the per-seed differences) are on the success indicators; "
+            "Cohen's h = 2 asin sqrt(p1) - 2 asin sqrt(p2)."
+        )
+    else:
+        doc.para(f"No comparisons: the run holds no episodes of {reference!r} paired with another policy.")
+
+    doc.heading(2, "Against the paper")
+    doc.table(*paper_table(cells))
+    doc.para(f"Paper numbers: {PAPER_SOURCE}.")
+
+    doc.heading(2, "Failure reasons")
+    reasons = Counter((r.task, r.robot, r.policy, (r.failure or "").split(":")[0]) for r in rows if not r.success)
+    if reasons:
+        doc.table(["task", "robot", "policy", "reason", "episodes"],
+                  [[*k, str(n)] for k, n in sorted(reasons.items())])
+    else:
+        doc.para("Every stored episode succeeded.")
+    crashed = [r for r in rows if r.error is not None]
+    if crashed:
+        doc.para("Crashed episodes (full tracebacks are in results.sqlite, column 'error'):")
+        doc.table(["task", "robot", "policy", "seed", "error"],
+                  [[r.task, r.robot, r.policy, str(r.seed), str(r.failure)] for r in crashed])
+
+    doc.heading(2, "Figures")
+    made = _figures(run_dir, rows, cells, protocol, reference, doc) if rows else []
+    if not rows:
+        doc.para("No episodes stored yet.")
+    (run_dir / "report.md").write_text(doc.markdown())
+    (run_dir / "report.html").write_text(doc.html(f"Evaluation report: {name}"))
+    return Report(cells, comparisons, summary, made)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="nesy-maniskill report", description="rebuild a run folder's report from its results store"
+    )
+    parser.add_argument("run_dir", type=Path, help="run folder holding results.sqlite")
+    parser.add_argument("--reference", default=REFERENCE, help="policy label compared against the others")
+    args = parser.parse_args(argv)
+    try:
+        report = build_report(args.run_dir, args.reference)
+    except FileNotFoundError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(text_table(*cell_table(report.cells)))
+    print(f"\nreport: {args.run_dir / 'report.md'}, {args.run_dir / 'report.html'}, {args.run_dir / 'summary.json'}")
+    return 0
+
+

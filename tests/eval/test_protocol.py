@@ -1,0 +1,139 @@
+from pathlib import Path
+
+import pytest
+import yaml
+from episode_fns import make_protocol
+
+from nesy_maniskill.eval.protocol import Protocol, ProtocolError, registered_policies
+from nesy_maniskill.policies import POLICIES
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_shipped_protocols_load():
+    smoke = Protocol.load(ROOT / "eval" / "smoke.yaml")
+    assert smoke.tasks == ("simple_stack",) and smoke.robots == ("panda",)
+    assert smoke.labels() == ["nesy", "nesy-noinfo", "symbolic-threshold", "oracle"]
+    assert dict(smoke.policies[0].settings)["tau_plan"] == 0.7  # read from policies/nesy.yaml
+    smoke.check_runnable()
+
+    paper = Protocol.load(ROOT / "eval" / "paper.yaml")
+    assert paper.tasks == ("simple_stack", "deep_stack", "clear_stack") and paper.robots == ("panda", "ur5")
+    assert set(paper.labels()) == {"nesy", "nesy-noinfo", "symbolic-threshold", "oracle", "pomcp", "despot"}
+    assert len(paper.episodes()) == 3 * 2 * 6 * 50
+
+    complex_stack = Protocol.load(ROOT / "eval" / "ycb_complex.yaml")
+    spec = complex_stack.episodes()[0]
+    assert (spec.object_set, spec.num_objects, spec.goal_template) == ("ycb", 5, "On(A,B), On(C,D)")
+
+
+def test_unregistered_policies_fail_only_at_run_time():
+    paper = Protocol.load(ROOT / "eval" / "paper.yaml")
+    missing = [p for p in ("pomcp", "despot") if p not in registered_policies()]
+    if missing:
+        with pytest.raises(ProtocolError, match="not registered") as e:
+            paper.check_runnable()
+        assert all(p in str(e.value) for p in missing)
+    else:
+        paper.check_runnable()
+
+
+def test_seeds_are_common_to_all_policies(protocol):
+    seeds: dict[tuple, set] = {}
+    for job in protocol.jobs():
+        seeds.setdefault((job.spec.task, job.spec.robot, job.label), set()).add(job.spec.seed)
+    assert set(map(frozenset, seeds.values())) == {frozenset({0, 1, 2})}
+    shifted = make_protocol(seed_base=100)
+    assert shifted.seeds() == [100, 101, 102]
+    assert len({job.key for job in protocol.jobs()}) == 2 * 2 * 2 * 3
+
+
+@pytest.mark.parametrize(
+    "override,message",
+    [
+        ({"tasks": ["tall_stack"]}, r"unknown task 'tall_stack'; valid choices: \['simple_stack'"),
+        ({"robots": ["kuka"]}, r"unknown robot 'kuka'; valid choices: \['panda'"),
+        ({"policies": ["nesyy"]}, r"unknown policy 'nesyy'; valid choices: .*'nesy'"),
+        ({"translator": "magic"}, r"unknown translator 'magic'; valid choices: .*'geometric'"),
+        ({"object_set": "lego"}, r"unknown object_set 'lego'; valid choices: \['ycb', 'primitive', 'auto'\]"),
+        ({"trials": 0}, "trials must be >= 1, got 0"),
+        ({"trials": "many"}, "trials must be an integer"),
+        ({"max_actions": 0}, "max_actions must be >= 1"),
+        ({"num_objects": 12}, "num_objects=12 is outside the valid range"),
+        ({"goal_template": "Above(A,B)"}, "bad goal_template"),
+        ({"trails": 3}, r"unknown key\(s\) \['trails'\]"),
+        ({"policies": ["nesy", "nesy"]}, "policy labels must be unique"),
+        ({"policies": [{"name": "nesy", "colour": "red"}]}, r"unknown key\(s\) \['colour'\]"),
+        ({"policies": [{"name": "nesy", "config": "policies/none.yaml"}]}, "policy config file not found"),
+        ({"videos": [{"policy": "despot"}]}, "unknown video policy 'despot'"),
+        ({"tasks": []}, "tasks must be a non-empty list"),
+    ],
+)
+def test_validation_errors_name_the_problem(override, message):
+    with pytest.raises(ProtocolError, match=message):
+        make_protocol(**override)
+
+
+def test_missing_keys_file_and_malformed_yaml(tmp_path):
+    with pytest.raises(ProtocolError, match=r"missing required key\(s\) \['trials'\]"):
+        Protocol.from_dict({"name": "x", "tasks": ["simple_stack"], "robots": ["panda"], "policies": ["nesy"]})
+    with pytest.raises(ProtocolError, match="protocol file not found"):
+        Protocol.load(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\ntasks: [simple_stack\n")
+    with pytest.raises(ProtocolError, match="malformed YAML"):
+        Protocol.load(bad)
+    bad.write_text("- just\n- a list\n")
+    with pytest.raises(ProtocolError, match="must be a mapping"):
+        Protocol.load(bad)
+
+
+def test_policy_config_files_and_inline_settings(tmp_path):
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "policies").mkdir()
+    (tmp_path / "policies" / "p.yaml").write_text("tau_plan: 0.8\nmax_retries: 2\n")
+    path = tmp_path / "eval" / "x.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "x", "tasks": ["simple_stack"], "robots": ["panda"], "trials": 1,
+        "policies": [
+            {"name": "nesy", "config": "policies/p.yaml"},
+            {"name": "nesy", "label": "nesy-tau9", "config": "policies/p.yaml", "settings": {"tau_plan": 0.9}},
+        ],
+    }))
+    p = Protocol.load(path)
+    assert [dict(e.settings) for e in p.policies] == [
+        {"tau_plan": 0.8, "max_retries": 2}, {"tau_plan": 0.9, "max_retries": 2}]
+    assert [j.spec.policy_settings() for j in p.jobs()] == [{"max_retries": 2, "tau_plan": 0.8},
+                                                           {"max_retries": 2, "tau_plan": 0.9}]
+    assert {j.label for j in p.jobs()} == {"nesy", "nesy-tau9"}
+    (tmp_path / "policies" / "p.yaml").write_text("[not, a, mapping]\n")
+    with pytest.raises(ProtocolError, match="must be a mapping of settings"):
+        Protocol.load(path)
+
+
+def test_config_hash_and_round_trip(tmp_path, protocol):
+    assert make_protocol(workers=4, description="other").config_hash == protocol.config_hash
+    assert make_protocol(trials=4).config_hash != protocol.config_hash
+    nested = make_protocol(policies=[{"name": "nesy", "settings": {"weights": {"On": 2.0}, "xs": [1, 2]}}])
+    for p in (protocol, nested):
+        p.save(tmp_path / "saved.yaml")
+        again = Protocol.load(tmp_path / "saved.yaml")
+        assert again == p and again.config_hash == p.config_hash
+    assert nested.to_dict()["policies"][0]["settings"] == {"weights": {"On": 2.0}, "xs": [1, 2]}
+    assert hash(nested.episodes()[0])  # specs stay hashable with nested settings
+    diffs = protocol.differences(make_protocol(trials=5, max_actions=9))
+    assert diffs == ["trials: 3 -> 5", "max_actions: 6 -> 9"]
+
+
+def test_videos_select_episodes():
+    p = make_protocol(videos=[{"task": "clear_stack", "policy": "nesy", "trial": 1}, {"robot": "ur5", "trial": 0}])
+    chosen = {(j.spec.task, j.spec.robot, j.label, j.trial) for j in p.jobs() if j.record_video}
+    assert chosen == {
+        ("clear_stack", "panda", "nesy", 1), ("clear_stack", "ur5", "nesy", 1),
+        ("simple_stack", "ur5", "nesy", 0), ("simple_stack", "ur5", "symbolic-threshold", 0),
+        ("clear_stack", "ur5", "nesy", 0), ("clear_stack", "ur5", "symbolic-threshold", 0),
+    }
+
+
+def test_registered_policies_come_from_the_registry():
+    assert registered_policies() == sorted(POLICIES)

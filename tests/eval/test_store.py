@@ -1,0 +1,113 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import episode_fns
+import pytest
+from episode_fns import expected_actions, expected_success, make_protocol
+
+from nesy_maniskill.eval.evaluate import evaluate
+from nesy_maniskill.eval.protocol import ProtocolError
+from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def stored(out: Path):
+    with ResultStore(out / DB_NAME) as store:
+        return store.rows()
+
+
+def run(protocol, out, fn=episode_fns.scripted, **kw):
+    return evaluate(protocol, out, workers=0, episode_fn=fn, progress=False, report=False, **kw)
+
+
+def test_rows_hold_every_field(tmp_path, protocol):
+    result = run(protocol, tmp_path)
+    rows = stored(tmp_path)
+    assert result.ran == len(rows) == 24 and result.errors == 0
+    by_job = {j.key: j for j in protocol.jobs()}
+    assert set(by_job) == {r.key for r in rows}
+    for r in rows:
+        spec = by_job[r.key].spec
+        assert r.success == expected_success(spec) and r.actions == expected_actions(spec)
+        assert r.info_actions == (r.policy == "nesy") and r.policy_name == r.policy
+        assert len(r.plan_ms) == r.actions and r.perception_ms == [5.0] * (r.actions + 1)
+        assert r.failure == (None if r.success else "budget") and r.error is None
+        assert r.config_hash == protocol.config_hash and r.trial == r.seed
+        assert set(r.versions) == {"nesy_maniskill", "mani_skill", "sapien", "torch", "python"}
+        assert r.spec["task"] == r.task and r.spec["object_set"] == "primitive"
+        info = r.decisions[0]["info"]
+        assert info["belief"]["objects"] == ["a", "b", "c"] and info["truth"]["atoms"] == ["On(a, b)"]
+        assert info["array"] == [0, 1]
+    assert (tmp_path / PROTOCOL_NAME).is_file()
+
+
+def test_rerun_resumes_and_skips_finished(tmp_path, protocol):
+    run(protocol, tmp_path)
+    first = {r.key: r.finished_at for r in stored(tmp_path)}
+    again = run(protocol, tmp_path)
+    assert again.ran == 0 and again.skipped == 24
+    assert {r.key: r.finished_at for r in stored(tmp_path)} == first
+
+
+def test_crash_becomes_error_row_and_run_continues(tmp_path, protocol):
+    result = run(protocol, tmp_path, episode_fns.crash_on_seed_1)
+    rows = stored(tmp_path)
+    errors = [r for r in rows if r.error is not None]
+    assert len(rows) == 24 and result.errors == len(errors) == 4  # seed 1 of nesy in 4 cells
+    for r in errors:
+        assert r.seed == 1 and r.policy == "nesy" and not r.success
+        assert r.failure.startswith("error: RuntimeError: scripted crash in")
+        assert "Traceback (most recent call last)" in r.error and "crash_on_seed_1" in r.error
+    # crashed episodes count as finished; --retry-errors runs them again
+    assert run(protocol, tmp_path).ran == 0
+    assert run(protocol, tmp_path, retry_errors=True).ran == 4
+    assert all(r.error is None for r in stored(tmp_path))
+
+
+def test_wrong_return_type_is_an_error_row(tmp_path):
+    p = make_protocol(tasks=["simple_stack"], robots=["panda"], policies=["nesy"], trials=1)
+    run(p, tmp_path, episode_fns.wrong_type)
+    (row,) = stored(tmp_path)
+    assert row.failure == "error: TypeError: episode function returned dict, not EpisodeResult"
+
+
+def test_kill_loses_no_finished_row(tmp_path, protocol):
+    """A run killed outright (os._exit in the 7th episode) keeps its first six rows."""
+    code = (
+        "import episode_fns\n"
+        "from nesy_maniskill.eval.evaluate import evaluate\n"
+        f"evaluate(episode_fns.make_protocol(), {str(tmp_path)!r}, workers=0, "
+        "episode_fn=episode_fns.exit_on_call(7), progress=False, report=False)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(episode_fns.__file__).parent)}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True)
+    assert proc.returncode == 9, proc.stderr
+    before = {r.key: r.finished_at for r in stored(tmp_path)}
+    first_six = [j.key for j in protocol.jobs()][:6]  # one worker runs the first cell in order
+    assert sorted(before) == sorted(first_six)
+    resumed = run(protocol, tmp_path)
+    assert resumed.skipped == 6 and resumed.ran == 18
+    rows = stored(tmp_path)
+    assert len(rows) == 24 and all(r.error is None for r in rows)
+    assert {r.key: r.finished_at for r in rows if r.key in before} == before
+
+
+def test_ctrl_c_stops_the_run_and_keeps_rows(tmp_path, protocol):
+    with pytest.raises(KeyboardInterrupt):
+        run(protocol, tmp_path, episode_fns.interrupt_on_call(4))
+    assert len(stored(tmp_path)) == 3  # the interrupted episode is not an error row
+    assert run(protocol, tmp_path).ran == 21
+
+
+def test_changed_protocol_is_refused(tmp_path, protocol):
+    run(protocol, tmp_path)
+    with pytest.raises(ProtocolError, match=r"different protocol.*trials: 3 -> 4.*new --out"):
+        run(make_protocol(trials=4), tmp_path)
+    with pytest.raises(ProtocolError, match=r"policies: .*tau_plan"):
+        run(make_protocol(policies=["nesy", {"name": "symbolic-threshold", "settings": {"tau_plan": 0.6}}]),
+            tmp_path)
+    # execution-only fields may change
+    assert run(make_protocol(workers=3, description="resumed"), tmp_path).ran == 0
