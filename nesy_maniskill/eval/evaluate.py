@@ -63,7 +63,7 @@ def evaluate(
             nonlocal wins, seen, errors
             store.add(row)
             wins, seen, errors = wins + row.success, seen + 1, errors + (row.error is not None)
-            bar.set_postfix_str(f"success {wins}/{seen}" + (f", {errors} crashed" if errors else ""))
+            bar.set_postfix_str(f"success {wins}/{seen}" + (f", {errors} crashed" if errors else ""), refresh=False)
             bar.update(1)
 
         try:

@@ -1,0 +1,126 @@
+import json
+import statistics
+
+import episode_fns
+import pytest
+from episode_fns import expected_actions, expected_success, make_protocol
+
+from nesy_maniskill.eval import report as report_mod
+from nesy_maniskill.eval.evaluate import evaluate
+from nesy_maniskill.eval.paper import PAPER_SUCCESS
+from nesy_maniskill.eval.stats import compare_success, wilson
+from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore
+
+ROW_KEYS = ["task", "robot", "policy", "trials", "success_rate", "ci95", "mean_actions", "sd_actions",
+            "info_ratio", "plan_ms_median", "plan_ms_p95", "errors"]
+COMPARISON_KEYS = ["task", "robot", "policy", "baseline", "diff", "ci95", "p_mcnemar", "p_ttest",
+                   "cohens_h", "cohens_d"]
+
+
+@pytest.fixture
+def run_dir(tmp_path, protocol):
+    evaluate(protocol, tmp_path, workers=0, episode_fn=episode_fns.crash_on_seed_1, progress=False)
+    return tmp_path
+
+
+def test_summary_json_layout_and_values(run_dir, protocol):
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert list(summary) == ["rows", "comparisons", "protocol", "versions"]
+    assert all(list(r) == ROW_KEYS for r in summary["rows"])
+    assert all(list(c) == COMPARISON_KEYS for c in summary["comparisons"])
+    assert summary["protocol"] == protocol.to_dict()
+    assert set(summary["versions"]) == {"nesy_maniskill", "mani_skill", "sapien", "torch", "python"}
+    assert len(summary["rows"]) == 8 and len(summary["comparisons"]) == 4
+
+    jobs = {j.key: j.spec for j in protocol.jobs()}
+    row = next(r for r in summary["rows"] if (r["task"], r["robot"], r["policy"]) == ("simple_stack", "ur5", "nesy"))
+    specs = [s for k, s in jobs.items() if k[:3] == ("simple_stack", "ur5", "nesy")]
+    # seed 1 of nesy crashed: a trial and a failure, left out of the action statistics
+    wins = sum(expected_success(s) for s in specs if s.seed != 1)
+    assert row["trials"] == 3 and row["errors"] == 1
+    assert row["success_rate"] == pytest.approx(wins / 3)
+    assert row["ci95"] == pytest.approx(list(wilson(wins, 3)))
+    ran = [expected_actions(s) for s in specs if s.seed != 1]
+    assert row["mean_actions"] == pytest.approx(sum(ran) / 2)
+    assert row["info_ratio"] == pytest.approx(2 / sum(ran))  # one info action per nesy episode
+    plan = [1.0 + i + s.seed for s in specs if s.seed != 1 for i in range(expected_actions(s))]
+    assert row["plan_ms_median"] == pytest.approx(statistics.median(plan))
+
+    comp = next(c for c in summary["comparisons"] if (c["task"], c["robot"]) == ("simple_stack", "ur5"))
+    assert (comp["policy"], comp["baseline"]) == ("nesy", "symbolic-threshold")
+    seeds = protocol.seeds()
+    a = [expected_success(jobs[("simple_stack", "ur5", "nesy", s)]) and s != 1 for s in seeds]
+    b = [expected_success(jobs[("simple_stack", "ur5", "symbolic-threshold", s)]) for s in seeds]
+    ref = compare_success(a, b)
+    assert comp["diff"] == pytest.approx(ref.diff) and comp["ci95"] == pytest.approx(list(ref.ci95))
+    assert comp["p_mcnemar"] == pytest.approx(ref.p_mcnemar)
+
+
+def test_report_files_and_figures(run_dir):
+    figs = sorted(p.name for p in (run_dir / "figures").iterdir())
+    assert figs == ["actions.png", "heatmaps.png", "planning.png", "reliability.png", "success.png", "timeline.png"]
+    md = (run_dir / "report.md").read_text()
+    html = (run_dir / "report.html").read_text()
+    for name in figs:
+        assert f"(figures/{name})" in md and f'src="figures/{name}"' in html
+    assert "Threshold sweep: not drawn" in md  # this protocol sweeps nothing
+    assert "scripted crash" in md and "4 crashed" in md
+    assert "| simple_stack | nesy | 94 % |" in md  # the paper's number beside ours
+    assert html.startswith("<!DOCTYPE html>") and "<table>" in html and "http" not in html
+
+
+def test_report_rebuilds_from_the_store_alone(run_dir, capsys):
+    before = json.loads((run_dir / "summary.json").read_text())
+    for name in ("summary.json", "report.md", "report.html", PROTOCOL_NAME):
+        (run_dir / name).unlink()
+    for fig in (run_dir / "figures").iterdir():
+        fig.unlink()
+    assert report_mod.main([str(run_dir)]) == 0
+    assert json.loads((run_dir / "summary.json").read_text()) == before
+    assert (run_dir / "figures" / "success.png").is_file() and (run_dir / "report.html").is_file()
+    out = capsys.readouterr().out
+    assert "symbolic-threshold" in out and "report.md" in out
+
+
+def test_missing_store_is_a_clear_error(tmp_path, capsys):
+    assert report_mod.main([str(tmp_path)]) == 2
+    assert "no results store" in capsys.readouterr().err
+
+
+def test_figures_that_need_data_say_so(tmp_path):
+    p = make_protocol(tasks=["simple_stack"], robots=["panda"], trials=2)
+    evaluate(p, tmp_path, workers=0, episode_fn=episode_fns.scripted, progress=False, report=False)
+    with ResultStore(tmp_path / DB_NAME) as store:  # strip the beliefs the decisions carried
+        for r in store.rows():
+            store.add(type(r)(**{**r.__dict__, "decisions": [{**d, "info": {}} for d in r.decisions]}))
+    rep = report_mod.build_report(tmp_path)
+    assert "reliability.png" not in rep.figures and "heatmaps.png" not in rep.figures
+    assert "Reliability diagram and confidence heatmaps: not drawn" in (tmp_path / "report.md").read_text()
+    # a calibration file in the run folder supplies them
+    belief = {"objects": ["a", "b"], "probs": {"On": [[0, 0.9], [0.2, 0]], "LeftOf": [[0, 0.5], [0.5, 0]],
+                                              "CloseTo": [[0, 1], [1, 0]], "Clear": [0.1, 0.8],
+                                              "Touching": [[0, 0.7], [0.7, 0]]}}
+    truth = {"objects": ["a", "b"], "atoms": ["On(a,b)", "Clear(a)", "CloseTo(a,b)", "CloseTo(b,a)"]}
+    (tmp_path / report_mod.CALIBRATION_FILE).write_text(json.dumps([{"belief": belief, "truth": truth}]))
+    rep = report_mod.build_report(tmp_path)
+    assert {"reliability.png", "heatmaps.png"} <= set(rep.figures)
+    assert "from calibration.json" in (tmp_path / "report.md").read_text()
+
+
+def test_sweep_figure_from_one_policy_at_several_settings(tmp_path):
+    p = make_protocol(tasks=["simple_stack"], robots=["panda"], trials=2, policies=[
+        {"name": "nesy", "label": "nesy-0.6", "settings": {"tau_plan": 0.6}},
+        {"name": "nesy", "label": "nesy-0.8", "settings": {"tau_plan": 0.8}},
+    ])
+    evaluate(p, tmp_path, workers=0, episode_fn=episode_fns.scripted, progress=False)
+    assert (tmp_path / "figures" / "sweep.png").is_file()
+    assert "Success rate against tau_plan" in (tmp_path / "report.md").read_text()
+    # no policy labelled nesy: no comparisons, and the report says why
+    assert "No comparisons" in (tmp_path / "report.md").read_text()
+
+
+def test_paper_table_lists_only_published_numbers():
+    header, body = report_mod.paper_table([])
+    assert header == ["task", "policy", "paper"]
+    assert {(r[0], r[1]) for r in body} == {(t, p) for p, per in PAPER_SUCCESS.items() for t in per}
+    assert ["simple_stack", "nesy", "94 %"] in body and ["clear_stack", "pomcp", "74 %"] in body
