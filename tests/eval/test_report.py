@@ -1,5 +1,7 @@
 import json
+import shutil
 import statistics
+from pathlib import Path
 
 import episode_fns
 import pytest
@@ -17,10 +19,12 @@ COMPARISON_KEYS = ["task", "robot", "policy", "baseline", "diff", "ci95", "p_mcn
                    "cohens_h", "cohens_d"]
 
 
-@pytest.fixture
-def run_dir(tmp_path, protocol):
-    evaluate(protocol, tmp_path, workers=0, episode_fn=episode_fns.crash_on_seed_1, progress=False)
-    return tmp_path
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """One run (with crashes) whose report the tests read; tests that change it copy it."""
+    out = tmp_path_factory.mktemp("run")
+    evaluate(make_protocol(), out, workers=0, episode_fn=episode_fns.crash_on_seed_1, progress=False)
+    return out
 
 
 def test_summary_json_layout_and_values(run_dir, protocol):
@@ -69,8 +73,9 @@ def test_report_files_and_figures(run_dir):
     assert html.startswith("<!DOCTYPE html>") and "<table>" in html and "http" not in html
 
 
-def test_report_rebuilds_from_the_store_alone(run_dir, capsys):
+def test_report_rebuilds_from_the_store_alone(run_dir, tmp_path, capsys):
     before = json.loads((run_dir / "summary.json").read_text())
+    run_dir = Path(shutil.copytree(run_dir, tmp_path / "copy"))
     for name in ("summary.json", "report.md", "report.html", PROTOCOL_NAME):
         (run_dir / name).unlink()
     for fig in (run_dir / "figures").iterdir():
