@@ -20,6 +20,8 @@ BENCHMARKS: dict[str, str] = {
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("nesy_maniskill.tasks.demo", "render one scene to a PNG and print its goal and true state"),
+    "eval": ("nesy_maniskill.eval.evaluate", "run an evaluation protocol and write its report"),
+    "report": ("nesy_maniskill.eval.report", "rebuild a run folder's report from its stored results"),
 }
 """Top-level sub-commands -> (module with ``main(argv) -> int``, help line)."""
 
