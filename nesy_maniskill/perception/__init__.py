@@ -1,0 +1,49 @@
+"""Perception: camera views in, probabilistic symbolic states out.
+
+``make_translator(name)`` builds a translator (``geometric`` by default; ``oracle`` and
+``noisy`` read the simulator), and :class:`SymbolicPerceptionWrapper` puts its belief
+into every observation of a NeSy stacking env.
+"""
+
+from nesy_maniskill.perception.base import (
+    SCENE_CAMERA,
+    WRIST_CAMERA,
+    PerceptionFrame,
+    Translator,
+    capture_frame,
+)
+from nesy_maniskill.perception.geometric import GeometricConfig, GeometricTranslator
+from nesy_maniskill.perception.noise import SensorNoise
+from nesy_maniskill.perception.oracle import NoiseConfig, NoisyTranslator, OracleTranslator
+from nesy_maniskill.perception.registry import (
+    available_translators,
+    make_translator,
+    register_translator,
+)
+from nesy_maniskill.perception.wrapper import (
+    BeliefSpace,
+    SymbolicPerceptionWrapper,
+    fuse_view,
+    restrict,
+)
+
+__all__ = [
+    "SCENE_CAMERA",
+    "WRIST_CAMERA",
+    "BeliefSpace",
+    "GeometricConfig",
+    "GeometricTranslator",
+    "NoiseConfig",
+    "NoisyTranslator",
+    "OracleTranslator",
+    "PerceptionFrame",
+    "SensorNoise",
+    "SymbolicPerceptionWrapper",
+    "Translator",
+    "available_translators",
+    "capture_frame",
+    "fuse_view",
+    "make_translator",
+    "register_translator",
+    "restrict",
+]

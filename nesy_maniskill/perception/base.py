@@ -1,0 +1,187 @@
+"""What a translator sees (:class:`PerceptionFrame`) and what it must do (:class:`Translator`).
+
+A translator turns one camera view into a :class:`ProbabilisticSymbolicState`. The frame
+holds only what a real robot's sensor stack would give it: an RGB image, metric depth,
+an instance segmentation whose ids are tracked to the object names, and the camera's
+calibration. Translators that cheat on purpose (``oracle``, ``noisy``: upper bounds and
+controlled-noise baselines) say so with ``reads_simulator = True`` and are handed the
+env as well; every other translator gets a frame without it, so it *cannot* cheat.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState
+
+SCENE_CAMERA = "base_camera"
+WRIST_CAMERA = "hand_camera"
+
+
+@dataclass(frozen=True, eq=False)
+class PerceptionFrame:
+    """One camera view, unbatched, in SI units.
+
+    ``depth`` is the z-depth along the optical axis in metres (0 where the sensor gave
+    nothing); ``cam2world`` maps OpenCV camera coordinates (x right, y down, z forward)
+    to the world frame; ``seg_ids[k]`` is the segmentation id of ``object_names[k]``.
+    ``env`` is set only for translators with ``reads_simulator`` (see module docstring).
+    """
+
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres
+    segmentation: np.ndarray  # (H, W) int32
+    intrinsics: np.ndarray  # (3, 3)
+    cam2world: np.ndarray  # (4, 4)
+    object_names: tuple[str, ...]
+    seg_ids: tuple[int, ...]
+    camera: str = SCENE_CAMERA
+    env: Any = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        rgb = np.asarray(self.rgb)
+        depth = np.asarray(self.depth, dtype=np.float32)
+        seg = np.asarray(self.segmentation).astype(np.int32, copy=False)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ValueError(f"rgb must be an (H, W, 3) uint8 image, got {rgb.shape} {rgb.dtype}")
+        if depth.shape != rgb.shape[:2] or seg.shape != rgb.shape[:2]:
+            raise ValueError(
+                f"depth {depth.shape} and segmentation {seg.shape} must match rgb {rgb.shape[:2]}"
+            )
+        k = np.asarray(self.intrinsics, dtype=np.float64)
+        t = np.asarray(self.cam2world, dtype=np.float64)
+        if k.shape != (3, 3) or t.shape != (4, 4):
+            raise ValueError(f"intrinsics must be 3x3 and cam2world 4x4, got {k.shape}, {t.shape}")
+        if len(self.object_names) != len(self.seg_ids):
+            raise ValueError(
+                f"{len(self.object_names)} object names but {len(self.seg_ids)} segmentation ids"
+            )
+        for name, value in (
+            ("rgb", rgb),
+            ("depth", depth),
+            ("segmentation", seg),
+            ("intrinsics", k),
+            ("cam2world", t),
+        ):
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "object_names", tuple(str(n) for n in self.object_names))
+        object.__setattr__(self, "seg_ids", tuple(int(i) for i in self.seg_ids))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.depth.shape  # type: ignore[return-value]
+
+    @property
+    def world2cam(self) -> np.ndarray:
+        return np.linalg.inv(self.cam2world)
+
+    def with_images(
+        self, rgb: np.ndarray | None = None, depth: np.ndarray | None = None
+    ) -> PerceptionFrame:
+        """A copy with replaced images (how sensor noise is applied)."""
+        return PerceptionFrame(
+            rgb=self.rgb if rgb is None else rgb,
+            depth=self.depth if depth is None else depth,
+            segmentation=self.segmentation,
+            intrinsics=self.intrinsics,
+            cam2world=self.cam2world,
+            object_names=self.object_names,
+            seg_ids=self.seg_ids,
+            camera=self.camera,
+            env=self.env,
+        )
+
+    @classmethod
+    def from_capture(
+        cls,
+        data: Mapping[str, Any],
+        object_names: Sequence[str],
+        seg_ids: Mapping[str, int],
+        camera: str = SCENE_CAMERA,
+        env: Any = None,
+    ) -> PerceptionFrame:
+        """Build a frame from one camera's entry of ``NeSyStackEnv.capture()``.
+
+        ``data`` holds ManiSkill's batched tensors (batch size 1): ``rgb`` uint8,
+        ``depth`` int16 millimetres, ``segmentation`` int16, ``intrinsic_cv``,
+        ``extrinsic_cv`` (world -> OpenCV camera, 3x4).
+        """
+        missing = [
+            k
+            for k in ("rgb", "depth", "segmentation", "intrinsic_cv", "extrinsic_cv")
+            if k not in data
+        ]
+        if missing:
+            raise ValueError(f"capture of {camera!r} lacks {missing}; got {sorted(data)}")
+
+        def first(key: str) -> np.ndarray:
+            value = data[key]
+            value = value.cpu().numpy() if hasattr(value, "cpu") else np.asarray(value)
+            return value[0]
+
+        extrinsic = np.vstack([first("extrinsic_cv").astype(np.float64), [0.0, 0.0, 0.0, 1.0]])
+        unknown = [n for n in object_names if n not in seg_ids]
+        if unknown:
+            raise ValueError(f"no segmentation id for objects {unknown}")
+        return cls(
+            rgb=first("rgb"),
+            depth=first("depth")[..., 0].astype(np.float32) / 1000.0,
+            segmentation=first("segmentation")[..., 0],
+            intrinsics=first("intrinsic_cv"),
+            cam2world=np.linalg.inv(extrinsic),
+            object_names=tuple(object_names),
+            seg_ids=tuple(int(seg_ids[n]) for n in object_names),
+            camera=camera,
+            env=env,
+        )
+
+
+def capture_frame(env: Any, camera: str = SCENE_CAMERA, with_env: bool = False) -> PerceptionFrame:
+    """Render ``camera`` of a NeSy stacking env now and wrap it as a frame.
+
+    ``with_env`` attaches the env for simulator-reading translators only.
+    """
+    base = env.unwrapped
+    data = base.capture((camera,))[camera]
+    return PerceptionFrame.from_capture(
+        data,
+        base.object_names,
+        base.object_segmentation_ids(),
+        camera=camera,
+        env=base if with_env else None,
+    )
+
+
+class Translator(ABC):
+    """Camera view in, probabilistic symbolic state over the frame's objects out.
+
+    Every translator returns a belief over *all* of ``frame.object_names``, in that
+    order; objects it could not see get uninformative probabilities and no estimate.
+    """
+
+    name: ClassVar[str]
+    #: True only for translators that read the simulator's truth (``oracle``, ``noisy``).
+    reads_simulator: ClassVar[bool] = False
+
+    @abstractmethod
+    def translate(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:
+        """The belief about the scene in ``frame``."""
+
+    def __repr__(self) -> str:
+        config = getattr(self, "config", None)
+        return f"{type(self).__name__}({config!r})" if config is not None else type(self).__name__
+
+
+def require_env(translator: Translator, frame: PerceptionFrame) -> Any:
+    """The env handle of a simulator-reading translator's frame, with a clear error."""
+    if frame.env is None:
+        raise ValueError(
+            f"translator {translator.name!r} reads the simulator and needs a frame built with "
+            "the env (capture_frame(env, with_env=True) or PerceptionFrame(..., env=env))"
+        )
+    return frame.env.unwrapped if hasattr(frame.env, "unwrapped") else frame.env

@@ -1,0 +1,94 @@
+"""Shared envs and hand-built scenes for the perception tests.
+
+Building an env and its renderer's first capture (shader compilation on the CPU
+renderer) take ~30 s each, so the tests share two envs for the whole session: a
+primitive-object env with ``obs_mode="none"`` and a YCB env with
+``obs_mode="rgb+depth+segmentation"``.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MS_ASSET_DIR", "/work/shared/maniskill_assets")
+os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
+
+from dataclasses import dataclass  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import torch  # noqa: E402
+from mani_skill.utils.structs.pose import Pose  # noqa: E402
+
+import nesy_maniskill  # noqa: E402,F401  (registers the envs)
+from nesy_maniskill.tasks.base import FLOOR_Z  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def primitive_env():
+    env = gym.make(
+        "NeSySimpleStack-v1", obs_mode="none", object_set="primitive", num_objects=(3, 10)
+    )
+    env.reset(seed=0)
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="session")
+def ycb_rgbd_env():
+    env = gym.make(
+        "NeSySimpleStack-v1", obs_mode="rgb+depth+segmentation", object_set="ycb", num_objects=3
+    )
+    env.reset(seed=0)
+    yield env
+    env.close()
+
+
+@dataclass(frozen=True)
+class StackScene:
+    """Who is where in a scene built by :func:`build_stack_scene`."""
+
+    top: str
+    base: str
+    far: str
+    parked: tuple[str, ...]  # moved off the table, out of every camera's view
+
+
+def _place(env, name: str, xyz, yaw: float = 0.0) -> None:
+    actor = env.unwrapped.objects[name]
+    q = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+    actor.set_pose(
+        Pose.create_from_pq(
+            p=torch.tensor([xyz], dtype=torch.float32), q=torch.tensor([q], dtype=torch.float32)
+        )
+    )
+    actor.set_linear_velocity(torch.zeros(1, 3))
+    actor.set_angular_velocity(torch.zeros(1, 3))
+
+
+def build_stack_scene(env, seed: int, far_xy=(0.05, -0.25), steps: int = 30) -> StackScene:
+    """Reset, then put a smaller object on a larger one at (0.05, 0.1), a third object at
+    ``far_xy`` and every other object on the floor behind the scene camera; settle."""
+    env.reset(seed=seed)
+    base_env = env.unwrapped
+    specs = base_env.object_specs
+    names = list(base_env.object_names)
+    pairs = [(t, b) for t in names for b in names if t != b and specs[t].fits_on(specs[b])]
+    top, base = max(pairs, key=lambda tb: np.prod(specs[tb[1]].size[:2]))
+    far = next(n for n in names if n not in (top, base))
+    parked = tuple(n for n in names if n not in (top, base, far))
+    h_base, h_top = specs[base].size[2], specs[top].size[2]
+    _place(env, base, (0.05, 0.10, h_base / 2 + 0.001), yaw=0.3)
+    _place(env, top, (0.05, 0.10, h_base + h_top / 2 + 0.003), yaw=0.5)
+    _place(env, far, (*far_xy, specs[far].size[2] / 2 + 0.001), yaw=-0.2)
+    for i, name in enumerate(parked):
+        _place(env, name, (4.0, 0.4 * i - 2.0, FLOOR_Z + specs[name].size[2] / 2 + 0.002))
+    for _ in range(steps):
+        base_env.scene.step()
+    return StackScene(top, base, far, parked)
+
+
+@pytest.fixture(scope="session")
+def stack_scene_builder():
+    return build_stack_scene
