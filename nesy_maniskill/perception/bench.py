@@ -1,0 +1,404 @@
+"""Benchmark: how well each translator reads rendered scenes, and how honest it is.
+
+Fresh scenes are rendered from the stacking tasks (one env per task, ``obs_mode="none"``,
+scene camera via ``capture``, sensor noise as in the wrapper's defaults), ``--scenes``
+per object-count band (3-4, 5-6, 7-10 objects; scenes are drawn by resetting with
+successive seeds from ``1e6 * (seed + 1)`` on, away from the seeds the tests and the
+translator's tuning used, and kept when their band still needs scenes). Each translator reads
+the same noisy frames. The scenes are split per band into a validation part
+(``--calibration-split``) and a test part; on validation a per-relation temperature
+calibrator is fitted to the raw translator output and F1-maximising thresholds to the
+calibrated, MRF-refined beliefs; everything reported is measured on the test part:
+
+* precision / recall / F1 (micro-averaged over atoms) overall, per relation and per band;
+* ECE / MCE / Brier of the final beliefs, and ECE of the MRF-refined beliefs before
+  calibration; the mean MRF energy decrease (BP report) of the final beliefs;
+* ms per translation (translator only; capture and MRF are timed apart), and the
+  mean position error of the object estimates against the true box centres.
+
+Runtime on a 2-core CPU, software rendering: about 0.3 s per kept scene for all three
+translators plus ~40 ms per rejected reset and ~1 min to build the envs, so the
+default ``--scenes 1000`` (3000 scenes) takes on the order of 20-25 minutes; the
+printed estimate is measured on the run at hand.
+
+    nesy-maniskill bench perception --scenes 30 --json perception.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from nesy_maniskill.perception.base import PerceptionFrame, Translator, capture_frame
+from nesy_maniskill.perception.noise import SensorNoise
+from nesy_maniskill.perception.registry import available_translators, make_translator
+from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, SymbolicState
+from nesy_maniskill.symbolic.calibration import brier, ece, fit_calibrator, mce
+from nesy_maniskill.symbolic.labels import paired_arrays
+from nesy_maniskill.symbolic.mrf import refine
+from nesy_maniskill.symbolic.thresholds import Thresholds, fit_thresholds, precision_recall_f1
+
+BANDS: dict[str, tuple[int, int]] = {"3-4": (3, 4), "5-6": (5, 6), "7-10": (7, 10)}
+PAPER = {"overall": 0.68, "On": 0.52, "LeftOf": 0.68, "CloseTo": 0.58, "Clear": 0.75, "ece": 0.073}
+"""The paper's learned translator (F1 per relation, overall F1, ECE), printed for comparison."""
+PAPER_RELATIONS = ("On", "LeftOf", "CloseTo", "Clear")
+
+
+@dataclasses.dataclass
+class Scene:
+    band: str
+    truth: SymbolicState
+    raw: dict[str, ProbabilisticSymbolicState]
+    ms: dict[str, float]
+    errors: dict[str, list[tuple[float, float]]]  # translator -> (error m, true visibility)
+
+
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    from nesy_maniskill.tasks.stacking import TASKS
+
+    p = argparse.ArgumentParser(
+        prog="nesy-maniskill bench perception",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--scenes", type=int, default=1000, help="scenes per object-count band")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--translators", default="geometric,noisy,oracle", help="comma-separated translator names"
+    )
+    p.add_argument(
+        "--task",
+        default="mix",
+        choices=["mix", *TASKS],
+        help="which task's scenes (mix: round-robin over all three)",
+    )
+    p.add_argument(
+        "--calibration-split",
+        type=float,
+        default=0.3,
+        help="fraction of each band's scenes used to fit calibration and thresholds",
+    )
+    p.add_argument("--object-set", default="auto", choices=["auto", "ycb", "primitive"])
+    p.add_argument("--rgb-noise", type=float, default=2.0, help="RGB noise std (levels)")
+    p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std (m)")
+    p.add_argument(
+        "--depth-dropout", type=float, default=0.01, help="fraction of depth pixels lost"
+    )
+    p.add_argument("--no-mrf", action="store_true", help="score translator output without the MRF")
+    p.add_argument("--json", metavar="PATH", help="write the results as JSON")
+    args = p.parse_args(argv)
+    if args.scenes < 2:
+        p.error("--scenes must be at least 2 (one validation and one test scene per band)")
+    if not 0.0 < args.calibration_split < 1.0:
+        p.error("--calibration-split must lie strictly between 0 and 1")
+    args.translators = [t.strip() for t in args.translators.split(",") if t.strip()]
+    unknown = [t for t in args.translators if t not in available_translators()]
+    if unknown or not args.translators:
+        p.error(f"unknown translator(s) {unknown}; valid choices: {available_translators()}")
+    return args
+
+
+def _make_envs(task: str, object_set: str) -> dict[str, object]:
+    os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
+    import gymnasium as gym
+    from mani_skill.utils.registration import REGISTERED_ENVS
+
+    import nesy_maniskill  # noqa: F401  (registers the envs)
+    from nesy_maniskill.tasks.scenes import MAX_OBJECTS, GoalTemplate
+    from nesy_maniskill.tasks.stacking import TASKS
+
+    envs = {}
+    for name in TASKS if task == "mix" else [task]:
+        env_cls = REGISTERED_ENVS[TASKS[name]].cls
+        n_vars = len(GoalTemplate.parse(env_cls.DEFAULT_GOAL).variables)
+        envs[name] = gym.make(
+            TASKS[name],
+            obs_mode="none",
+            object_set=object_set,
+            num_objects=(max(3, n_vars), MAX_OBJECTS),
+        )
+    return envs
+
+
+def _band_of(n: int) -> str | None:
+    for name, (lo, hi) in BANDS.items():
+        if lo <= n <= hi:
+            return name
+    return None
+
+
+def _position_errors(
+    belief: ProbabilisticSymbolicState, env, vis: dict[str, float]
+) -> list[tuple[float, float]]:
+    lo, hi = env.object_boxes()
+    centres = dict(zip(env.object_names, (lo + hi) / 2, strict=True))
+    return [
+        (float(np.linalg.norm(np.asarray(est.position) - centres[name])), vis[name])
+        for name, est in belief.estimates.items()
+    ]
+
+
+def collect(
+    args: argparse.Namespace, translators: dict[str, Translator], envs: dict | None = None
+) -> tuple[list[Scene], dict]:
+    """Render and translate the scenes; returns them and timing totals.
+
+    ``envs`` (task name -> env, e.g. one already built) replaces building them; they
+    are then left open. Envs must allow 3-10 objects to fill every band.
+    """
+    from nesy_maniskill.perception.truth import true_visibility
+
+    t_start = time.perf_counter()
+    owned = envs is None
+    envs = _make_envs(args.task, args.object_set) if envs is None else envs
+    t_built = time.perf_counter()
+    noise = SensorNoise(args.rgb_noise, args.depth_noise, args.depth_dropout)
+    rng = np.random.default_rng(args.seed)
+    need = {band: args.scenes for band in BANDS}
+    scenes: list[Scene] = []
+    counter, resets, ms_reset = 0, 0, 0.0
+    warm: set[str] = set()  # envs whose renderer has compiled its shaders (first capture)
+    warmup: list[float] = []
+    captures: list[float] = []
+    names = list(envs)
+    while any(need.values()):
+        task = names[counter % len(names)]
+        counter += 1
+        env = envs[task]
+        t0 = time.perf_counter()
+        env.reset(seed=1_000_000 * (args.seed + 1) + counter)
+        ms_reset += 1000 * (time.perf_counter() - t0)
+        resets += 1
+        if resets > 200 * 3 * args.scenes:
+            raise RuntimeError(f"could not fill the bands {need} after {resets} resets")
+        base = env.unwrapped
+        band = _band_of(len(base.object_names))
+        if band is None or need[band] == 0:
+            continue
+        need[band] -= 1
+        first_capture = task not in warm
+        warm.add(task)
+        t0 = time.perf_counter()
+        frame = noise.apply(capture_frame(env, with_env=True), rng)
+        (warmup if first_capture else captures).append(time.perf_counter() - t0)
+        blind = dataclasses.replace(frame, env=None)
+        truth = base.symbolic_state()
+        vis = true_visibility(base, frame)
+        raw, ms, errors = {}, {}, {}
+        for name, tr in translators.items():
+            f: PerceptionFrame = frame if tr.reads_simulator else blind
+            t0 = time.perf_counter()
+            raw[name] = tr.translate(f)
+            ms[name] = 1000 * (time.perf_counter() - t0)
+            errors[name] = _position_errors(raw[name], base, vis)
+        scenes.append(Scene(band, truth, raw, ms, errors))
+        done = len(scenes)
+        if done % 50 == 0:
+            print(f"  {done}/{3 * args.scenes} scenes", file=sys.stderr, flush=True)
+    if owned:
+        for env in envs.values():
+            env.close()
+    t_end = time.perf_counter()
+    # steady state per kept scene: everything after building, less the one-off first
+    # captures (shader compilation), spread over the kept scenes
+    steady = (t_end - t_built - sum(warmup)) / len(scenes)
+    ms_capture = 1000 * float(np.mean(captures)) if captures else float("nan")
+    timing = {
+        "seconds_total": t_end - t_start,
+        "seconds_building_envs": t_built - t_start,
+        "seconds_first_captures": sum(warmup),
+        "seconds_per_scene": steady,
+        "ms_capture": ms_capture,
+        "ms_reset": ms_reset / resets,
+        "resets": resets,
+        "estimated_seconds_for_1000_per_band": (t_built - t_start) + sum(warmup) + 3000 * steady,
+    }
+    return scenes, timing
+
+
+def _split(scenes: list[Scene], fraction: float, seed: int) -> tuple[list[Scene], list[Scene]]:
+    rng = np.random.default_rng(seed + 1)
+    val, test = [], []
+    for band in BANDS:
+        members = [s for s in scenes if s.band == band]
+        order = rng.permutation(len(members))
+        k = min(max(1, int(round(fraction * len(members)))), len(members) - 1)
+        val += [members[i] for i in order[:k]]
+        test += [members[i] for i in order[k:]]
+    return val, test
+
+
+def _prf(beliefs, truths, thresholds, relations=RELATIONS) -> dict[str, float]:
+    data = paired_arrays(beliefs, truths, relations)
+    pred = np.concatenate([p > thresholds[rel] for rel, (p, _) in data.items()])
+    lab = np.concatenate([y for _, y in data.values()])
+    prec, rec, f1 = precision_recall_f1(pred, lab)
+    return {"precision": float(prec), "recall": float(rec), "f1": float(f1)}
+
+
+def _pooled(beliefs, truths) -> tuple[np.ndarray, np.ndarray]:
+    data = paired_arrays(beliefs, truths)
+    return (
+        np.concatenate([p for p, _ in data.values()]),
+        np.concatenate([y for _, y in data.values()]),
+    )
+
+
+def evaluate(name: str, val: list[Scene], test: list[Scene], use_mrf: bool) -> tuple[dict, dict]:
+    """The JSON entry of one translator, and extras outside the fixed layout."""
+
+    def refined(beliefs):
+        if not use_mrf:
+            return beliefs, []
+        out = [refine(b) for b in beliefs]
+        return [b for b, _ in out], [r for _, r in out]
+
+    val_truth = [s.truth for s in val]
+    test_truth = [s.truth for s in test]
+    before, _ = refined([s.raw[name] for s in test])
+    calibrator = fit_calibrator([s.raw[name] for s in val], val_truth, "temperature")
+    final_val, _ = refined([calibrator.apply(s.raw[name]) for s in val])
+    final_test, reports = refined([calibrator.apply(s.raw[name]) for s in test])
+    thresholds: Thresholds = fit_thresholds(final_val, val_truth)
+
+    data = paired_arrays(final_test, test_truth)
+    per_relation = {}
+    for rel, (p, y) in data.items():
+        prec, rec, f1 = precision_recall_f1(p > thresholds[rel], y)
+        per_relation[rel.value] = {"precision": float(prec), "recall": float(rec), "f1": float(f1)}
+    per_band = {}
+    for band in BANDS:
+        idx = [k for k, s in enumerate(test) if s.band == band]
+        per_band[band] = _prf(
+            [final_test[k] for k in idx], [test_truth[k] for k in idx], thresholds
+        )
+    p_final, y_final = _pooled(final_test, test_truth)
+    p_before, y_before = _pooled(before, test_truth)
+    entry = {
+        "overall": _prf(final_test, test_truth, thresholds),
+        "per_relation": per_relation,
+        "per_object_count": per_band,
+        "ece": ece(p_final, y_final),
+        "mce": mce(p_final, y_final),
+        "brier": brier(p_final, y_final),
+        "ece_before_calibration": ece(p_before, y_before),
+        "mrf_energy_decrease": float(np.mean([r.energy_decrease for r in reports]))
+        if reports
+        else 0.0,
+        "ms_per_translation": float(np.mean([s.ms[name] for s in val + test])),
+    }
+    errors = np.array([e for s in val + test for e in s.errors[name]]).reshape(-1, 2)
+    visible = errors[errors[:, 1] >= 0.9, 0]
+    paper_rel = [r for r in RELATIONS if r.value in PAPER_RELATIONS]
+    extras = {
+        "overall_paper_relations": _prf(final_test, test_truth, thresholds, paper_rel),
+        "mce_before_calibration": mce(p_before, y_before),
+        "brier_before_calibration": brier(p_before, y_before),
+        "mrf_violations_before": float(np.mean([r.violations_before for r in reports]))
+        if reports
+        else 0.0,
+        "mrf_violations_after": float(np.mean([r.violations_after for r in reports]))
+        if reports
+        else 0.0,
+        "thresholds": thresholds.to_dict(),
+        "calibrator": calibrator.to_dict(),
+        "position_error_m": _error_summary(errors[:, 0]),
+        "position_error_visible_m": _error_summary(visible),
+        "estimated_objects": int(len(errors)),
+        "n_validation_scenes": len(val),
+        "n_test_scenes": len(test),
+    }
+    return entry, extras
+
+
+def _error_summary(e: np.ndarray) -> dict[str, float | int]:
+    if e.size == 0:
+        return {"n": 0}
+    return {
+        "n": int(e.size),
+        "mean": float(e.mean()),
+        "median": float(np.median(e)),
+        "p90": float(np.percentile(e, 90)),
+        "within_2cm": float(np.mean(e < 0.02)),
+    }
+
+
+def _table(results: dict, extras: dict) -> str:
+    rels = [r.value for r in RELATIONS]
+    head = (
+        f"{'translator':<10} {'F1':>5} {'P':>5} {'R':>5} "
+        + " ".join(f"{r:>8}" for r in rels)
+        + f" {'3-4':>5} {'5-6':>5} {'7-10':>5} {'ECE':>6} {'ECE0':>6} {'MCE':>5}"
+        + f" {'Brier':>6} {'dE_MRF':>7} {'ms':>6} {'pos_err':>8}"
+    )
+    lines = [head, "-" * len(head)]
+    for name, r in results.items():
+        pe = extras[name]["position_error_m"].get("mean", float("nan"))
+        lines.append(
+            f"{name:<10} {r['overall']['f1']:5.2f} {r['overall']['precision']:5.2f} "
+            f"{r['overall']['recall']:5.2f} "
+            + " ".join(f"{r['per_relation'][rel]['f1']:8.2f}" for rel in rels)
+            + " "
+            + " ".join(f"{r['per_object_count'][b]['f1']:5.2f}" for b in BANDS)
+            + f" {r['ece']:6.3f} {r['ece_before_calibration']:6.3f} {r['mce']:5.2f}"
+            + f" {r['brier']:6.3f} {r['mrf_energy_decrease']:7.2f} {r['ms_per_translation']:6.1f}"
+            + f" {pe:8.4f}"
+        )
+    lines.append(
+        f"{'paper':<10} {PAPER['overall']:5.2f} {'':>5} {'':>5} "
+        + " ".join(f"{PAPER[rel]:8.2f}" if rel in PAPER else f"{'-':>8}" for rel in rels)
+        + f" {'':>5} {'':>5} {'':>5} {PAPER['ece']:6.3f}"
+        + "   (learned translator; overall over On/LeftOf/CloseTo/Clear)"
+    )
+    for name in results:
+        o = extras[name]["overall_paper_relations"]
+        lines.append(
+            f"{name}: F1 over the paper's four relations {o['f1']:.2f}; "
+            f"position error of visible objects (>= 90 %): "
+            f"{extras[name]['position_error_visible_m'].get('mean', float('nan')):.4f} m"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None, envs: dict | None = None) -> int:
+    """Run the benchmark; ``envs`` as in :func:`collect` (tests pass a shared env)."""
+    args = _parse(argv)
+    translators = {name: make_translator(name) for name in args.translators}
+    scenes, timing = collect(args, translators, envs)
+    val, test = _split(scenes, args.calibration_split, args.seed)
+    results, extras = {}, {}
+    t0 = time.perf_counter()
+    for name in translators:
+        results[name], extras[name] = evaluate(name, val, test, not args.no_mrf)
+    timing["seconds_evaluating"] = time.perf_counter() - t0
+    timing["estimated_seconds_for_1000_per_band"] += (
+        timing["seconds_evaluating"] * 3000 / len(scenes)
+    )
+    print(_table(results, extras))
+    print(
+        f"{len(scenes)} scenes ({len(val)} validation, {len(test)} test), "
+        f"{timing['resets']} resets; capture {timing['ms_capture']:.0f} ms, "
+        f"reset {timing['ms_reset']:.0f} ms; total {timing['seconds_total']:.0f} s; "
+        f"estimated {timing['estimated_seconds_for_1000_per_band'] / 60:.0f} min "
+        "for --scenes 1000"
+    )
+    if args.json:
+        settings = {k: v for k, v in vars(args).items() if k != "json"}
+        with open(args.json, "w") as fh:
+            json.dump(
+                {"translators": results, "extras": extras, "timing": timing, "settings": settings},
+                fh,
+                indent=2,
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
