@@ -38,7 +38,11 @@ import numpy as np
 
 from nesy_maniskill.perception.base import PerceptionFrame, Translator, capture_frame
 from nesy_maniskill.perception.noise import SensorNoise
-from nesy_maniskill.perception.registry import available_translators, make_translator
+from nesy_maniskill.perception.registry import (
+    available_translators,
+    make_translator,
+    translator_settings,
+)
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, SymbolicState
 from nesy_maniskill.symbolic.calibration import brier, ece, fit_calibrator, mce
 from nesy_maniskill.symbolic.labels import paired_arrays
@@ -370,7 +374,13 @@ def _table(results: dict, extras: dict) -> str:
 def main(argv: list[str] | None = None, envs: dict | None = None) -> int:
     """Run the benchmark; ``envs`` as in :func:`collect` (tests pass a shared env)."""
     args = _parse(argv)
-    translators = {name: make_translator(name) for name in args.translators}
+    # translators with random parts (noisy) are seeded from --seed, so runs repeat
+    translators = {
+        name: make_translator(
+            name, **({"seed": args.seed} if "seed" in translator_settings(name) else {})
+        )
+        for name in args.translators
+    }
     scenes, timing = collect(args, translators, envs)
     val, test = _split(scenes, args.calibration_split, args.seed)
     results, extras = {}, {}

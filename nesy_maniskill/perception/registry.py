@@ -68,6 +68,16 @@ def available_translators() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def translator_settings(name: str) -> list[str]:
+    """The setting names ``make_translator(name, ...)`` accepts."""
+    if name not in _REGISTRY and isinstance(name, str) and name.isidentifier():
+        _load_plugin(name)
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown translator {name!r}; valid choices: {available_translators()}")
+    config = _REGISTRY[name].config
+    return [] if config is None else [f.name for f in dataclasses.fields(config) if f.init]
+
+
 def _load_plugin(name: str) -> None:
     for module in (f"{PLUGIN_PACKAGE}.translator_{name}", f"{PLUGIN_PACKAGE}.translator"):
         if name in _REGISTRY:
@@ -87,7 +97,7 @@ def make_translator(name: str, **settings: Any) -> Translator:
         if settings:
             raise ValueError(f"translator {name!r} takes no settings, got {sorted(settings)}")
         return entry.factory()
-    valid = [f.name for f in dataclasses.fields(entry.config) if f.init]
+    valid = translator_settings(name)
     unknown = sorted(set(settings) - set(valid))
     if unknown:
         raise ValueError(f"unknown setting(s) {unknown} for translator {name!r}; valid: {valid}")

@@ -26,6 +26,7 @@ from nesy_maniskill.perception.geometry import (
     project,
     rect_separation,
 )
+from nesy_maniskill.perception.registry import translator_settings
 from nesy_maniskill.perception.soft_relations import BoxEstimates, soft_relations
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, Relation
 
@@ -89,6 +90,9 @@ def test_registry_names_and_errors():
         make_translator("noisy", sigma=1.0)
     with pytest.raises(ValueError, match="takes no settings"):
         make_translator("oracle", seed=1)
+    assert "logit_std" in translator_settings("noisy") and translator_settings("oracle") == []
+    with pytest.raises(ValueError, match="valid choices"):
+        translator_settings("magic")
 
 
 @pytest.mark.parametrize(
