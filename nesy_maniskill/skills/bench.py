@@ -1,0 +1,268 @@
+"""Skills benchmark: an oracle executor runs the stacking tasks with the motion-planned skills.
+
+The oracle knows the truth (estimates are the true poses, the plan is recomputed from the
+true symbolic state after every move; see :mod:`nesy_maniskill.skills.oracle`), so what is
+measured is the skills alone: per-call pick and place success, checked against the ground
+truth (a pick must leave the object in the hand, a place must make ``On(x, y)`` true, or
+leave x on the table), whole-task success by the env's own ``evaluate``, seconds and
+control steps per skill call, and failures by reason. A failed call or episode is
+recorded and the run goes on. When no grasp of an object can be planned, the oracle
+pushes it once away from its nearest neighbour and tries again (``push_calls``); the
+failed pick still counts.
+
+Run: ``python -m nesy_maniskill.skills.bench --seeds 10 --robots panda,ur5 --json out.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+import nesy_maniskill  # noqa: F401  (registers the envs and the ur5 agent)
+from nesy_maniskill.skills.library import SkillConfig, SkillLibrary
+from nesy_maniskill.skills.oracle import next_move, true_estimates
+from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction
+from nesy_maniskill.symbolic.atoms import On, Relation
+from nesy_maniskill.tasks import env_id
+from nesy_maniskill.tasks.base import ROBOT_BASE
+
+TASK_NAMES = ("simple_stack", "deep_stack", "clear_stack")
+ROBOT_NAMES = ("panda", "ur5")
+PLANNING_FAILURES = ("planning_timeout", "unreachable")
+TABLE_MIDDLE = (-0.035, 0.0)
+GROUND_TRUTH_MISMATCH = {"pick": "grasp_slipped", "place": "missed_target"}
+"""Reason recorded when a skill reported success that the ground truth contradicts."""
+
+
+@dataclass
+class CallRecord:
+    kind: str  # "pick" or "place"
+    success: bool  # reported success confirmed by the ground truth
+    failure: str | None
+    steps: int
+    seconds: float
+
+
+@dataclass
+class EpisodeRecord:
+    seed: int
+    success: bool
+    calls: list[CallRecord] = field(default_factory=list)
+    failure: str | None = None
+    seconds: float = 0.0
+
+
+def _table_rest(env, name: str) -> bool:
+    """Ground truth: ``name`` stands on the table (its bottom near z = 0) and on no object."""
+    u = env.unwrapped
+    lo, _ = u.object_boxes()
+    bottom = float(lo[u.object_names.index(name), 2])
+    on_something = any(a.args[0] == name for a in u.symbolic_state().of(Relation.ON))
+    return bottom < 0.01 and not on_something
+
+
+def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = None) -> EpisodeRecord:
+    """One oracle episode: reset, then pick-and-place moves until the goal holds or a budget ends."""
+    t0 = time.perf_counter()
+    env.reset(seed=seed)
+    u = env.unwrapped
+    lib = SkillLibrary(env, config=config)
+    rec = EpisodeRecord(seed, success=False)
+
+    def nudge(obj: str) -> None:
+        """A grasp no plan reaches (a tall neighbour in the way of the hand, the edge of the
+        reach): push the object 6 cm, away from its nearest neighbour or sideways, never
+        farther from the robot, then let the next move try again. Objects on others stay."""
+        est = true_estimates(env)
+        if any(a.args[0] == obj for a in u.symbolic_state().of(Relation.ON)):
+            return
+        here = np.asarray(est[obj].position[:2])
+        others = [np.asarray(e.position[:2]) for n, e in est.items() if n != obj]
+        away = here - min(others, key=lambda p: float(np.linalg.norm(p - here)))
+        away /= max(1e-6, float(np.linalg.norm(away)))
+        inward = np.asarray(TABLE_MIDDLE) - here
+        inward /= max(1e-6, float(np.linalg.norm(inward)))
+        base = np.asarray(ROBOT_BASE[:2])
+        out = None
+        for d in (away + inward, inward, np.array([-away[1], away[0]]), np.array([away[1], -away[0]]), away):
+            d = d / max(1e-6, float(np.linalg.norm(d)))
+            if np.linalg.norm(here + 0.06 * d - base) > np.linalg.norm(here - base) + 0.01:
+                continue
+            out = lib.push(obj, est[obj], d, 0.06, est)
+            if out.steps > 0 or out.failure not in PLANNING_FAILURES:
+                break
+        if out is not None:
+            rec.calls.append(CallRecord("push", out.success, out.failure, out.steps, out.seconds))
+
+    def call(action: SymbolicAction) -> bool:
+        out = lib.execute(action, true_estimates(env))
+        obj = action.args[0]
+        if action.kind is ActionKind.PICK:
+            truth = u.holding() == obj
+        elif action.args[1] == TABLE:
+            truth = _table_rest(env, obj)
+        else:
+            truth = On(obj, action.args[1]) in u.symbolic_state()
+        failure = out.failure
+        if out.success and not truth:
+            failure = GROUND_TRUTH_MISMATCH[action.kind.value]
+        rec.calls.append(CallRecord(action.kind.value, out.success and truth, failure, out.steps, out.seconds))
+        if failure is not None:
+            rec.failure = failure
+        return out.success and truth
+
+    nudged: set[str] = set()
+    for _ in range(max_moves):
+        move = next_move(u.symbolic_state(), u.goal)
+        if move is None:
+            break
+        obj, dest = move
+        if not call(SymbolicAction(ActionKind.PICK, (obj,))):
+            if rec.calls[-1].failure not in PLANNING_FAILURES:
+                continue  # a physical miss: try again
+            if obj in nudged:
+                break  # planning failed again after the nudge: give the episode up
+            nudged.add(obj)
+            nudge(obj)
+            continue
+        if not call(SymbolicAction(ActionKind.PLACE, (obj, dest))) and lib.held is not None:
+            call(SymbolicAction(ActionKind.PLACE, (obj, TABLE)))  # recovery: put it down anywhere
+            if lib.held is not None:
+                rec.failure = "stuck_holding"
+                break
+    else:
+        if next_move(u.symbolic_state(), u.goal) is not None:
+            rec.failure = rec.failure or "move_budget"
+    lib.wait(10)
+    rec.success = bool(u.evaluate()["success"][0])
+    if rec.success:
+        rec.failure = None
+    elif rec.failure is None:
+        rec.failure = "goal_not_met"
+    rec.seconds = time.perf_counter() - t0
+    return rec
+
+
+@dataclass
+class Row:
+    robot: str
+    task: str
+    episodes: int
+    task_success: float
+    pick_success: float
+    place_success: float
+    sec_per_skill: float
+    steps_per_skill: float
+    pick_calls: int
+    place_calls: int
+    sec_per_episode: float
+    push_calls: int
+    failures: dict[str, int]
+    episode_failures: dict[str, int]
+    failed_seeds: list[int]
+
+
+def summarise(robot: str, task: str, episodes: Sequence[EpisodeRecord]) -> Row:
+    calls = [c for e in episodes for c in e.calls]
+    picks = [c for c in calls if c.kind == "pick"]
+    places = [c for c in calls if c.kind == "place"]
+
+    def frac(xs: Sequence[bool]) -> float:
+        return float(sum(xs)) / len(xs) if xs else float("nan")
+
+    return Row(
+        robot=robot,
+        task=task,
+        episodes=len(episodes),
+        task_success=frac([e.success for e in episodes]),
+        pick_success=frac([c.success for c in picks]),
+        place_success=frac([c.success for c in places]),
+        sec_per_skill=sum(c.seconds for c in calls) / max(1, len(calls)),
+        steps_per_skill=sum(c.steps for c in calls) / max(1, len(calls)),
+        pick_calls=len(picks),
+        place_calls=len(places),
+        push_calls=sum(c.kind == "push" for c in calls),
+        sec_per_episode=sum(e.seconds for e in episodes) / max(1, len(episodes)),
+        failures=dict(Counter(c.failure for c in calls if c.failure is not None)),
+        episode_failures=dict(Counter(e.failure for e in episodes if not e.success)),
+        failed_seeds=[e.seed for e in episodes if not e.success],
+    )
+
+
+def format_table(rows: Sequence[Row]) -> str:
+    head = f"{'robot':<7} {'task':<13} {'eps':>4} {'task':>6} {'pick':>6} {'place':>6} {'s/skill':>8} {'steps':>6}  failures"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        fails = ", ".join(f"{k}={v}" for k, v in sorted(r.failures.items())) or "-"
+        lines.append(
+            f"{r.robot:<7} {r.task:<13} {r.episodes:>4} {r.task_success:>6.1%} {r.pick_success:>6.1%} "
+            f"{r.place_success:>6.1%} {r.sec_per_skill:>8.3f} {r.steps_per_skill:>6.1f}  {fails}"
+        )
+    return "\n".join(lines)
+
+
+def _csv(text: str, valid: Sequence[str], what: str) -> list[str]:
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in items if t not in valid]
+    if bad or not items:
+        raise argparse.ArgumentTypeError(f"unknown {what} {bad or text!r}; valid choices: {list(valid)}")
+    return items
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="nesy-maniskill bench skills", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, default=50, help="episodes per task and robot (default 50)")
+    parser.add_argument("--seed-offset", type=int, default=0, help="first episode seed")
+    parser.add_argument("--robots", default="panda,ur5", type=lambda s: _csv(s, ROBOT_NAMES, "robot"))
+    parser.add_argument("--tasks", default=",".join(TASK_NAMES), type=lambda s: _csv(s, TASK_NAMES, "task"))
+    parser.add_argument("--object-set", default="auto", choices=("ycb", "primitive", "auto"))
+    parser.add_argument("--max-moves", type=int, default=8, help="pick-and-place moves per episode")
+    parser.add_argument("--no-park", action="store_true", help="do not move the arm out of view after each skill")
+    parser.add_argument("--json", metavar="PATH", help="write the rows as JSON")
+    parser.add_argument("-v", "--verbose", action="store_true", help="print one line per episode")
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error("--seeds must be at least 1")
+
+    config = SkillConfig(park=not args.no_park)
+    rows = []
+    for robot in args.robots:
+        for task in args.tasks:
+            env = gym.make(
+                env_id(task), obs_mode="none", control_mode="pd_joint_pos", robot_uids=robot,
+                object_set=args.object_set, sim_backend="cpu", render_mode=None,
+            )
+            episodes = []
+            for seed in range(args.seed_offset, args.seed_offset + args.seeds):
+                ep = run_episode(env, seed, args.max_moves, config)
+                episodes.append(ep)
+                if args.verbose:
+                    calls = " ".join(f"{c.kind}{'' if c.success else '!' + str(c.failure)}" for c in ep.calls)
+                    print(f"{robot} {task} seed {seed}: {'ok' if ep.success else 'FAIL ' + str(ep.failure)} "
+                          f"{ep.seconds:.1f}s  {calls}", file=sys.stderr, flush=True)
+            env.close()
+            rows.append(summarise(robot, task, episodes))
+    print(format_table(rows))
+    if args.json:
+        payload = {
+            "rows": [asdict(r) for r in rows],
+            "seeds": args.seeds,
+            "seed_offset": args.seed_offset,
+            "object_set": args.object_set,
+            "config": asdict(config),
+        }
+        with open(args.json, "w") as f:
+            json.dump(payload, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

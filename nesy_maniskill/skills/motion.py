@@ -1,0 +1,400 @@
+"""Collision-aware arm motion through mplib 0.1.1, for any robot with a :class:`RobotConfig`.
+
+The planning world holds the table and one box per *estimated* object (from perception,
+grown by a safety margin). mplib 0.1.1 checks a held (attached) object only against a
+point cloud, not against its boxes, so while the robot holds something the same obstacle
+boxes are also given as surface points; the held object then cannot be swung through a
+neighbour either.
+
+Motions are planned as straight Cartesian lines of the TCP (cheap and predictable: what
+mplib's screw motion does, solved waypoint by waypoint with mplib's kinematics) and fall
+back to RRTConnect when the line collides or leaves the joint limits.
+Failures are reported as values: ``unreachable`` when no collision-free inverse
+kinematics exists, ``planning_timeout`` when RRTConnect found no path in its time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+
+import mplib
+import numpy as np
+import sapien
+from mplib.pymp.collision_detection import fcl
+from scipy.spatial.transform import Rotation, Slerp
+
+from nesy_maniskill.skills.geometry import Box
+from nesy_maniskill.skills.robots import RobotConfig
+
+TABLE = "__table__"
+UNREACHABLE = "unreachable"
+PLANNING_TIMEOUT = "planning_timeout"
+TABLE_BOX = ((-0.50, 0.60), (-0.80, 0.80), 0.10)
+"""x range, y range and thickness of the table slab in the planning world: in front of the
+robot base (x = -0.615) so that the base links, which stand on the table edge, never count."""
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Arm joint positions, one row per control step, and how it was planned."""
+
+    positions: np.ndarray  # (T, arm_dof)
+    method: str  # "cartesian" or "rrt"
+
+    @property
+    def final(self) -> np.ndarray:
+        return self.positions[-1]
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    trajectory: Trajectory | None
+    failure: str | None = None
+    detail: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.trajectory is not None
+
+
+def _box_object(box: Box, margin: float) -> fcl.CollisionObject:
+    size = np.asarray(box.size, dtype=np.float64) + 2 * margin
+    quat = np.array([np.cos(box.yaw / 2), 0.0, 0.0, np.sin(box.yaw / 2)])
+    return fcl.CollisionObject(fcl.Box(size), np.asarray(box.center, dtype=np.float64), quat)
+
+
+def box_surface_points(box: Box, margin: float, spacing: float) -> np.ndarray:
+    """Points on the faces of ``box`` grown by ``margin``, at most ``spacing`` apart (N, 3)."""
+    half = np.asarray(box.size, dtype=np.float64) / 2 + margin
+    axes = [np.linspace(-h, h, max(2, int(np.ceil(2 * h / spacing)) + 1)) for h in half]
+    pts = []
+    for k in range(3):
+        i, j = [a for a in range(3) if a != k]
+        gi, gj = np.meshgrid(axes[i], axes[j], indexing="ij")
+        for sign in (-1.0, 1.0):
+            face = np.zeros((gi.size, 3))
+            face[:, i], face[:, j], face[:, k] = gi.ravel(), gj.ravel(), sign * half[k]
+            pts.append(face)
+    local = np.concatenate(pts)
+    c, s = np.cos(box.yaw), np.sin(box.yaw)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return local @ rot.T + np.asarray(box.center)
+
+
+def time_parameterize(path: np.ndarray, vel: float, acc: float, dt: float) -> np.ndarray:
+    """Resample a joint path into one row per control step with a trapezoidal speed profile.
+
+    The path parameter is the largest joint displacement, so no joint exceeds ``vel``; the
+    profile speeds up and slows down at ``acc``. The first row is one step after the start
+    and the last row is the path's end (a path that does not move gives its end only).
+    """
+    path = np.asarray(path, dtype=np.float64)
+    seg = np.max(np.abs(np.diff(path, axis=0)), axis=1) if len(path) > 1 else np.zeros(0)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    total = float(s[-1])
+    if total < 1e-9:
+        return path[-1:].copy()
+    if total < vel * vel / acc:  # never reaches full speed: triangular profile
+        t_acc = np.sqrt(total / acc)
+        duration, vel = 2 * t_acc, acc * t_acc
+    else:
+        t_acc = vel / acc
+        duration = total / vel + t_acc
+    t = np.minimum(np.arange(1, int(np.ceil(duration / dt - 1e-9)) + 1) * dt, duration)
+    s_t = np.where(
+        t < t_acc,
+        0.5 * acc * t**2,
+        np.where(t > duration - t_acc, total - 0.5 * acc * (duration - t) ** 2, 0.5 * acc * t_acc**2 + vel * (t - t_acc)),
+    )
+    s_t[-1] = total
+    return np.stack([np.interp(s_t, s, path[:, j]) for j in range(path.shape[1])], axis=1)
+
+
+class ArmPlanner:
+    """One mplib planner for one robot, with a planning world built from object estimates."""
+
+    def __init__(
+        self,
+        robot: RobotConfig,
+        link_names: Sequence[str],
+        joint_names: Sequence[str],
+        base_pose: sapien.Pose,
+        time_step: float,
+        margin: float = 0.01,
+        rrt_time: float = 1.0,
+        cloud_spacing: float = 0.01,
+        pos_step: float = 0.015,
+        rot_step: float = 0.06,
+        max_joint_jump: float = 0.3,
+    ) -> None:
+        self.robot = robot
+        self.time_step = float(time_step)
+        self._margin = float(margin)
+        self.rrt_time = float(rrt_time)
+        self.cloud_spacing = float(cloud_spacing)
+        self.pos_step, self.rot_step, self.max_joint_jump = float(pos_step), float(rot_step), float(max_joint_jump)
+        dof = robot.arm_dof
+        self.planner = mplib.Planner(
+            urdf=robot.urdf_path,
+            srdf=robot.srdf_path,
+            user_link_names=list(link_names),
+            user_joint_names=list(joint_names),
+            move_group=robot.move_group,
+            joint_vel_limits=np.full(dof, robot.joint_vel_limit),
+            joint_acc_limits=np.full(dof, robot.joint_acc_limit),
+        )
+        if len(self.planner.move_group_joint_indices) != dof:
+            raise ValueError(
+                f"robot {robot.uid!r}: mplib's move group {robot.move_group!r} has "
+                f"{len(self.planner.move_group_joint_indices)} joints, the config says {dof}"
+            )
+        self.base_pose = base_pose
+        self.planner.set_base_pose(np.hstack([base_pose.p, base_pose.q]))
+        self.world = self.planner.planning_world
+        (x0, x1), (y0, y1), thick = TABLE_BOX
+        self._table = Box(((x0 + x1) / 2, (y0 + y1) / 2, -thick / 2), (x1 - x0, y1 - y0, thick))
+        self.planner.set_normal_object(TABLE, _box_object(self._table, 0.0))
+        self._boxes: dict[str, Box] = {}
+        self._ignored: set[str] = set()
+        self._in_world: list[str] = []
+        self._held: tuple[np.ndarray, np.ndarray] | None = None  # (size, pose in TCP frame)
+        # The planner's own model carries every joint. The fingers are kept open in it: the
+        # open hand's envelope contains the closed one's, so plans are safe either way.
+        limits = np.asarray(self.planner.joint_limits, dtype=np.float64).reshape(-1, 2)
+        self._limits = limits
+        arm_idx = list(self.planner.move_group_joint_indices)
+        if arm_idx != list(range(dof)):
+            raise ValueError(f"robot {robot.uid!r}: the arm joints must come first in the joint order")
+        self._fingers = limits[dof:, 1].copy()
+        self._revolute = np.array([t.startswith("JointModelR") for t in self.planner.joint_types[:dof]])
+
+    # ------------------------------------------------------------------ world
+    def set_obstacles(self, boxes: Mapping[str, Box]) -> None:
+        """Replace the obstacle boxes (the table stays)."""
+        self._boxes = dict(boxes)
+        self._ignored = set()
+        self._sync()
+
+    def _sync(self) -> None:
+        """Make mplib's world hold exactly the active boxes at the current margin."""
+        for name in self._in_world:
+            self.planner.remove_normal_object(name)
+        self._in_world = [n for n in self._boxes if n not in self._ignored]
+        for name in self._in_world:
+            self.planner.set_normal_object(name, _box_object(self._boxes[name], self._margin))
+        if TABLE in self._ignored:
+            self.planner.remove_normal_object(TABLE)
+        else:
+            self.planner.set_normal_object(TABLE, _box_object(self._table, 0.0))
+        self._refresh_cloud()
+
+    @contextlib.contextmanager
+    def ignoring(self, names: Sequence[str]) -> Iterator[None]:
+        """Leave some obstacles (the object being grasped, a placement target) out for a while."""
+        added = {n for n in names if n not in self._ignored and (n in self._boxes or n == TABLE)}
+        if not added:
+            yield
+            return
+        self._ignored |= added
+        self._sync()
+        try:
+            yield
+        finally:
+            self._ignored -= added
+            self._sync()
+
+    @contextlib.contextmanager
+    def tight(self, margin: float) -> Iterator[None]:
+        """Plan with a smaller safety margin for a while: the last centimetres of an approach
+        pass close to neighbours by design (a flat object beside a tall one)."""
+        old = self._margin
+        self._margin = min(old, float(margin))
+        self._sync()
+        try:
+            yield
+        finally:
+            self._margin = old
+            self._sync()
+
+    def hold(self, size: Sequence[float], pose_in_tcp: sapien.Pose) -> None:
+        """Attach the held object (a box at ``pose_in_tcp``) so that it is collision-checked."""
+        self._held = (np.asarray(size, dtype=np.float64), np.hstack([pose_in_tcp.p, pose_in_tcp.q]))
+        self.world.update_attached_box(self._held[0], self.planner.move_group_link_id, self._held[1])
+        self._refresh_cloud()
+
+    def release(self) -> None:
+        self._held = None
+
+    @property
+    def holding(self) -> bool:
+        return self._held is not None
+
+    def _refresh_cloud(self) -> None:
+        if self._held is None:
+            return
+        active = [b for n, b in self._boxes.items() if n not in self._ignored]
+        if active:
+            pts = np.concatenate([box_surface_points(b, self._margin, self.cloud_spacing) for b in active])
+        else:  # mplib needs some cloud; one point far below the floor stands for none
+            pts = np.array([[0.0, 0.0, -5.0]])
+        self.planner.update_point_cloud(pts, self.cloud_spacing)
+
+    def _set_flags(self) -> None:
+        self.world.set_use_point_cloud(self._held is not None)
+        self.world.set_use_attach(self._held is not None)
+
+    # ------------------------------------------------------------------ queries
+    def _full(self, arm_q: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.asarray(arm_q, dtype=np.float64), self._fingers])
+
+    def _nearest_turn(self, q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """Shift revolute joints by whole turns towards ``ref`` within the limits.
+
+        mplib's IK wraps angles into [lower, lower + 2 pi), which for joints with +-2 pi
+        limits (the UR5's) would turn a joint a full revolution for nothing.
+        """
+        q = q.copy()
+        lo, hi = self._limits[: len(q), 0], self._limits[: len(q), 1]
+        for i in np.flatnonzero(self._revolute):
+            k = np.round((ref[i] - q[i]) / (2 * np.pi))
+            cands = q[i] + 2 * np.pi * np.array([k - 1, k, k + 1])
+            cands = np.append(cands[(cands >= lo[i]) & (cands <= hi[i])], q[i])
+            q[i] = cands[np.argmin(np.abs(cands - ref[i]))]
+        return q
+
+    def colliding_obstacles(self, arm_q: np.ndarray) -> set[str]:
+        """Obstacles (names) the robot touches at ``arm_q``: a start state may legitimately be
+        in contact, e.g. with an object it has just put down."""
+        self._set_flags()
+        self.world.set_qpos_all(np.asarray(arm_q, dtype=np.float64))
+        known = set(self._boxes) | {TABLE}
+        names = {c.link_name2 for c in self.world.collide_full() if c.link_name2 in known}
+        if self._held is not None:  # mplib only says "point_cloud"; find the boxes ourselves
+            size, rel = self._held
+            pose = self.tcp_pose(arm_q) * sapien.Pose(rel[:3], rel[3:])
+            held = fcl.CollisionObject(fcl.Box(size), pose.p.astype(np.float64), pose.q.astype(np.float64))
+            grow = self._margin + self.cloud_spacing
+            for name, box in self._boxes.items():
+                if fcl.collide(held, _box_object(box, grow), fcl.CollisionRequest()).is_collision():
+                    names.add(name)
+        return names
+
+    def tcp_pose(self, arm_q: np.ndarray) -> sapien.Pose:
+        """Forward kinematics of the TCP in the world frame."""
+        model = self.planner.pinocchio_model
+        model.compute_forward_kinematics(self._full(arm_q))
+        p = model.get_link_pose(self.planner.move_group_link_id)
+        return self.base_pose * sapien.Pose(p[:3], p[3:])
+
+    def ik(self, pose: sapien.Pose, start_q: np.ndarray, attempts: int = 8) -> list[np.ndarray]:
+        """Collision-free arm configurations that put the TCP at ``pose`` (may be empty)."""
+        self._set_flags()
+        goal = self.planner.transform_goal_to_wrt_base(np.hstack([pose.p, pose.q]))
+        status, sols = self.planner.IK(goal, self._full(start_q), n_init_qpos=attempts)
+        if status != "Success":
+            return []
+        dof = self.robot.arm_dof
+        sols = [self._nearest_turn(np.asarray(s[:dof]), np.asarray(start_q)) for s in sols]
+        return sorted(sols, key=lambda s: float(np.linalg.norm(s - start_q)))
+
+    # ------------------------------------------------------------------ planning
+    def _collides(self, arm_q: np.ndarray) -> bool:
+        self.world.set_qpos_all(np.asarray(arm_q, dtype=np.float64))
+        return bool(self.world.collide())
+
+    def cartesian(self, start_q: np.ndarray, pose: sapien.Pose) -> Trajectory | None:
+        """A straight TCP line (and slerped rotation) to ``pose``, or None where that fails.
+
+        Waypoints every ``pos_step`` m / ``rot_step`` rad are solved by mplib's pinocchio
+        CLIK from the previous one, within the joint limits, and checked for collision and
+        for jumps (a jump means the arm would have to flip its configuration). This replaces
+        mplib's ``plan_screw``, which spends most of its time in toppra (about 0.14 s per call
+        here) for a trajectory the simple profile of :func:`time_parameterize` serves as well.
+        """
+        self._set_flags()
+        start_q = np.asarray(start_q, dtype=np.float64)
+        p0 = self.tcp_pose(start_q)
+        dist = float(np.linalg.norm(pose.p - p0.p))
+        dot = float(np.clip(abs(np.dot(p0.q, pose.q)), 0.0, 1.0))
+        angle = 2.0 * np.arccos(dot)
+        n = max(1, int(np.ceil(max(dist / self.pos_step, angle / self.rot_step))))
+        rots = Slerp([0.0, 1.0], Rotation.from_quat([_xyzw(p0.q), _xyzw(pose.q)]))(np.linspace(0, 1, n + 1))
+        base_inv = self.base_pose.inv()
+        model, ee = self.planner.pinocchio_model, self.planner.move_group_link_id
+        lo, hi = self._limits[:, 0].copy(), self._limits[:, 1].copy()
+        lo[self.robot.arm_dof :] = hi[self.robot.arm_dof :] = self._fingers
+        dof = self.robot.arm_dof
+        q_full = self._full(start_q)
+        path = [start_q]
+        for k in range(1, n + 1):
+            a = k / n
+            goal = base_inv * sapien.Pose((1 - a) * p0.p + a * pose.p, _wxyz(rots[k].as_quat()))
+            q_new, ok, _ = model.compute_IK_CLIK_JL(ee, np.hstack([goal.p, goal.q]), q_full, lo, hi, eps=1e-5, max_iter=100, dt=1.0)
+            arm = np.asarray(q_new[:dof])
+            if not ok or np.max(np.abs(arm - path[-1])) > self.max_joint_jump or self._collides(arm):
+                return None
+            path.append(arm)
+            q_full = np.asarray(q_new)
+        return Trajectory(self._timed(np.asarray(path)), "cartesian")
+
+    def _timed(self, path: np.ndarray) -> np.ndarray:
+        return time_parameterize(path, self.robot.joint_vel_limit, self.robot.joint_acc_limit, self.time_step)
+
+    def rrt_to_qpos(self, start_q: np.ndarray, goals: Sequence[np.ndarray]) -> PlanResult:
+        """RRTConnect (OMPL through mplib) in joint space to any of ``goals``."""
+        self._set_flags()
+        start_q = np.asarray(start_q, dtype=np.float64)
+        self.planner.robot.set_qpos(self._full(start_q), True)
+        status, path = self.planner.planner.plan(
+            start_q,
+            [np.asarray(g, dtype=np.float64) for g in goals],
+            range=0.1,
+            time=self.rrt_time,
+            fixed_joints=set(),
+            planner_name="RRTConnect",
+            no_simplification=False,
+            constraint_function=None,
+            constraint_jacobian=None,
+            constraint_tolerance=1e-3,
+            verbose=False,
+        )
+        if status != "Exact solution":
+            return PlanResult(None, PLANNING_TIMEOUT, f"RRTConnect: {status}")
+        return PlanResult(Trajectory(self._timed(np.asarray(path)), "rrt"))
+
+    def to_pose(self, start_q: np.ndarray, pose: sapien.Pose, straight: bool = False) -> PlanResult:
+        """Plan to a TCP pose: a straight line first, RRTConnect if that fails (unless ``straight``).
+
+        Obstacles the robot already touches at ``start_q`` are left out for this motion (it
+        must be able to move away from them).
+        """
+        start_q = np.asarray(start_q, dtype=np.float64)
+        with self.ignoring(sorted(self.colliding_obstacles(start_q))):
+            traj = self.cartesian(start_q, pose)
+            if traj is not None:
+                return PlanResult(traj)
+            goals = self.ik(pose, start_q)
+            if not goals:
+                return PlanResult(None, UNREACHABLE, f"no collision-free IK for {pose}")
+            if straight:
+                return PlanResult(None, PLANNING_TIMEOUT, "the straight-line motion collides")
+            return self.rrt_to_qpos(start_q, goals[:4])
+
+    def to_qpos(self, start_q: np.ndarray, goal_q: np.ndarray) -> PlanResult:
+        """Plan to a joint configuration with RRTConnect."""
+        start_q = np.asarray(start_q, dtype=np.float64)
+        with self.ignoring(sorted(self.colliding_obstacles(start_q))):
+            return self.rrt_to_qpos(start_q, [np.asarray(goal_q, dtype=np.float64)])
+
+
+def _xyzw(wxyz: np.ndarray) -> np.ndarray:
+    return np.asarray([wxyz[1], wxyz[2], wxyz[3], wxyz[0]], dtype=np.float64)
+
+
+def _wxyz(xyzw: np.ndarray) -> np.ndarray:
+    return np.asarray([xyzw[3], xyzw[0], xyzw[1], xyzw[2]], dtype=np.float64)

@@ -1,0 +1,107 @@
+"""The oracle for the skills benchmark: true estimates and a hand-written stacking plan.
+
+This module may read the simulator (that is what makes it an oracle): estimates are the
+objects' true poses and catalogue sizes, and the plan is recomputed from the true
+symbolic state after every move, so the benchmark measures the skills alone.
+
+The plan, per goal: first clear whatever sits on an object that must move or must
+receive one (moving the top of the pile to the table), then build each goal tower
+bottom-up, then clear the objects the goal wants clear.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nesy_maniskill.symbolic.actions import TABLE
+from nesy_maniskill.symbolic.atoms import GroundAtom, ObjectEstimate, Relation, SymbolicState
+
+
+def true_estimates(env) -> dict[str, ObjectEstimate]:
+    """Every episode object's true pose and size as an :class:`ObjectEstimate` (oracle only)."""
+    u = env.unwrapped
+    out = {}
+    for name in u.object_names:
+        pose = u.objects[name].pose
+        rot = pose.to_transformation_matrix()[0, :3, :3].cpu().numpy()
+        p = pose.p[0].cpu().numpy()
+        yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
+        out[name] = ObjectEstimate(name, tuple(map(float, p)), tuple(map(float, u.object_specs[name].size)), yaw)
+    return out
+
+
+def _top_of(name: str, on: dict[str, str]) -> str | None:
+    """The topmost object of the pile standing on ``name`` (None if nothing is on it)."""
+    above = {b: a for a, b in on.items()}
+    top = None
+    cur = name
+    seen = {name}
+    while cur in above and above[cur] not in seen:
+        cur = above[cur]
+        seen.add(cur)
+        top = cur
+    return top
+
+
+def next_move(state: SymbolicState, goal: tuple[GroundAtom, ...]) -> tuple[str, str] | None:
+    """The next (object, destination) move towards ``goal``; destination may be ``TABLE``.
+
+    None when the goal holds. Objects the goal wants clear are cleared first (building a
+    tower first could bury them), then goal On atoms are built bottom-up: On(a, b) waits
+    until b, and everything under b, stands where it will stay; when nothing can be built,
+    the pile on the lowest object that still has to move is taken down. Whatever is moved
+    out of the way goes straight to its own goal position when that is ready, else to the
+    table.
+    """
+    on = {a.args[0]: a.args[1] for a in state.of(Relation.ON)}
+    goal_on = {a.args[0]: a.args[1] for a in goal if a.relation is Relation.ON}
+    goal_clear = [a.args[0] for a in goal if a.relation is Relation.CLEAR]
+    limit = len(state.objects)
+
+    def placed(x: str) -> bool:
+        """x stands where the goal wants it (or the goal does not care where)."""
+        return x not in goal_on or on.get(x) == goal_on[x]
+
+    def settled(x: str, depth: int = 0) -> bool:
+        """x and everything under it stay where they are: a safe foundation to build on."""
+        if not placed(x) or depth > limit:
+            return False
+        return x not in on or settled(on[x], depth + 1)
+
+    def ready(a: str) -> bool:
+        """a's goal support is settled and free, so a can go onto it now."""
+        b = goal_on.get(a)
+        return b is not None and settled(b) and _top_of(b, on) is None and b not in goal_clear
+
+    def away(top: str) -> tuple[str, str]:
+        return (top, goal_on[top]) if ready(top) and not placed(top) else (top, TABLE)
+
+    for x in goal_clear:
+        top = _top_of(x, on)
+        if top is not None:
+            return away(top)
+
+    def depth(x: str) -> int:
+        d = 0
+        while x in goal_on and d <= len(goal_on):
+            x, d = goal_on[x], d + 1
+        return d
+
+    pending = [(a, b) for a, b in goal_on.items() if on.get(a) != b]
+    for a, b in sorted(pending, key=lambda ab: depth(ab[1])):
+        if not settled(b):
+            continue  # b, or something under it, has yet to move
+        for x in (a, b):
+            top = _top_of(x, on)
+            if top is not None:
+                return away(top)
+        return a, b
+    # Nothing can be built yet: free the lowest object under a support that must move.
+    for _, b in sorted(pending, key=lambda ab: depth(ab[1])):
+        x, hops = b, 0
+        while placed(x) and x in on and hops <= limit:
+            x, hops = on[x], hops + 1
+        if not placed(x):
+            top = _top_of(x, on)
+            return away(x if top is None else top)
+    return None

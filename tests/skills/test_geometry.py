@@ -1,0 +1,168 @@
+"""Pure geometry of the skills: grasp and place choices, free spots, pushes, views, timing."""
+
+import numpy as np
+import pytest
+import sapien
+
+from nesy_maniskill.skills.geometry import (
+    Box,
+    closing_angle,
+    free_table_spots,
+    grasp_angles,
+    grasp_tcp_height,
+    look_at_pose,
+    place_yaws,
+    push_aside,
+    push_path,
+    tilted_quat,
+    top_down_quat,
+    wrap_angle,
+)
+from nesy_maniskill.skills.motion import box_surface_points, time_parameterize
+from nesy_maniskill.symbolic.atoms import ObjectEstimate
+from nesy_maniskill.tasks.scenes import rects_overlap
+
+REGION = ((-0.22, 0.15), (-0.30, 0.30))
+
+
+def _rot(q):
+    return sapien.Pose(q=q).to_transformation_matrix()[:3, :3]
+
+
+def _same_axis(a: float, b: float) -> bool:
+    """Two closing angles close along the same line (equal modulo pi)."""
+    return abs(wrap_angle(2 * (a - b))) < 1e-6
+
+
+def test_box_from_estimate_top_bottom_and_extent():
+    est = ObjectEstimate("o0", (0.1, 0.2, 0.05), (0.04, 0.08, 0.10), yaw=np.pi / 2)
+    box = Box.from_estimate(est)
+    assert box.top == pytest.approx(0.10) and box.bottom == pytest.approx(0.0)
+    # turned a quarter: its 8 cm side now runs along world x
+    assert box.extent_along([1, 0]) == pytest.approx(0.04)
+    assert box.extent_along([0, 1]) == pytest.approx(0.02)
+
+
+def test_top_down_quat_points_down_and_closes_along_the_angle():
+    for angle in (-2.0, 0.0, 0.7, 3.0):
+        rot = _rot(top_down_quat(angle))
+        np.testing.assert_allclose(rot[:, 2], [0, 0, -1], atol=1e-6)
+        np.testing.assert_allclose(rot[:, 1], [np.cos(angle), np.sin(angle), 0], atol=1e-6)
+        assert np.linalg.det(rot) == pytest.approx(1.0)
+        assert closing_angle(sapien.Pose(q=top_down_quat(angle))) == pytest.approx(wrap_angle(angle), abs=1e-6)
+
+
+def test_tilted_quat_keeps_the_closing_axis_and_tilts_the_approach():
+    rot = _rot(tilted_quat(0.3, 0.4))
+    np.testing.assert_allclose(rot[:, 1], [np.cos(0.3), np.sin(0.3), 0], atol=1e-6)
+    assert np.arccos(-rot[2, 2]) == pytest.approx(0.4, abs=1e-5)
+
+
+def test_grasp_closes_across_the_short_side_nearest_wrist_turn_first():
+    box = Box((0, 0, 0.05), (0.05, 0.10, 0.10), yaw=0.3)  # short side along the object's x
+    angles = grasp_angles(box, current=0.3, max_width=0.072)
+    assert len(angles) == 2 and all(_same_axis(a, 0.3) for a in angles)
+    assert angles[0] == pytest.approx(0.3)
+    turned = grasp_angles(box, current=0.3 + np.pi, max_width=0.072)
+    assert turned[0] == pytest.approx(wrap_angle(0.3 + np.pi))
+
+
+def test_square_footprints_allow_either_side_and_too_wide_gives_nothing():
+    square = Box((0, 0, 0.03), (0.06, 0.062, 0.06))
+    assert len(grasp_angles(square, 0.0, 0.072)) == 4
+    wide = Box((0, 0, 0.07), (0.10, 0.10, 0.14))
+    assert grasp_angles(wide, 0.0, 0.072) == []
+
+
+def test_grasp_height_near_top_for_tall_and_mid_height_for_flat():
+    tall = Box((0, 0, 0.05), (0.06, 0.06, 0.10))
+    assert grasp_tcp_height(tall, 0.01, 0.025) == pytest.approx(0.075)
+    flat = Box((0, 0, 0.015), (0.06, 0.06, 0.03))
+    z = grasp_tcp_height(flat, 0.01, 0.025)
+    assert z == pytest.approx(0.015)
+    very_flat = Box((0, 0, 0.2 + 0.008), (0.06, 0.06, 0.016))  # on a support at 0.2
+    assert grasp_tcp_height(very_flat, 0.01, 0.025) - 0.01 >= 0.2 + 0.005 - 1e-9
+
+
+def test_place_yaws_line_up_long_sides():
+    held = (0.05, 0.09, 0.04)  # long along its y
+    target = Box((0, 0, 0.02), (0.20, 0.12, 0.04), yaw=0.5)  # long along its x
+    yaws = place_yaws(held, held_yaw=0.0, target=target)
+    assert len(yaws) == 2
+    for yaw in yaws:  # the held object's y axis (its long side) along the target's x axis
+        held_long = np.array([-np.sin(yaw), np.cos(yaw)])
+        assert abs(held_long @ [np.cos(0.5), np.sin(0.5)]) == pytest.approx(1.0)
+    assert place_yaws(held, 0.7, None) == [0.7]
+    assert len(place_yaws((0.06, 0.06, 0.06), 0.0, target)) == 4
+
+
+def test_free_table_spots_avoid_others_and_prefer_the_given_point():
+    others = [Box((0.0, 0.0, 0.05), (0.10, 0.10, 0.10)), Box((-0.1, 0.2, 0.05), (0.10, 0.10, 0.10))]
+    box = Box((0, 0, 0.03), (0.06, 0.06, 0.06))
+    spots = free_table_spots(box, others, REGION, prefer=(0.0, 0.0))
+    assert spots
+    cand = np.stack([box.moved((x, y, 0.03)).corners() for x, y in spots[:50]])
+    assert not rects_overlap(cand, np.stack([o.corners() for o in others])).any()
+    first = np.array(spots[0])
+    assert np.linalg.norm(first) < 0.2  # near the preferred point, yet clear of the box there
+    crowded = [Box((x, y, 0.05), (0.1, 0.1, 0.1)) for x in np.arange(-0.25, 0.2, 0.09) for y in np.arange(-0.35, 0.35, 0.09)]
+    assert free_table_spots(box, crowded, REGION, prefer=(0, 0)) == []
+
+
+def test_push_path_starts_behind_the_object_and_moves_it_forward():
+    box = Box((0.0, 0.0, 0.03), (0.06, 0.06, 0.06))
+    path = push_path(box, [0, 1], 0.05, finger_half_thickness=0.011, tip_below_tcp=0.01, current_angle=0.0)
+    assert path.start[1] < -0.03 - 0.011 and abs(path.start[0]) < 1e-9
+    assert path.end[1] - path.start[1] == pytest.approx(0.02 + 0.05)
+    assert 0.016 <= path.tcp_z <= 0.04
+    for angle in path.closing_angles:  # the fingers close across the push direction
+        assert abs(np.array([np.cos(angle), np.sin(angle)]) @ [0, 1]) < 1e-9
+    with pytest.raises(ValueError, match="distance"):
+        push_path(box, [0, 1], 0.0, 0.011, 0.01, 0.0)
+    with pytest.raises(ValueError, match="horizontal"):
+        push_path(box, [0, 0, 1], 0.05, 0.011, 0.01, 0.0)
+
+
+def test_push_aside_is_perpendicular_to_the_ray_and_clears_it():
+    camera = (0.4, 0.0)
+    hidden = Box((-0.15, 0.0, 0.03), (0.06, 0.06, 0.06))
+    obstacle = Box((0.0, 0.01, 0.05), (0.08, 0.08, 0.10))  # in front of it, a bit to the left
+    direction, dist = push_aside(camera, hidden, obstacle, REGION)
+    ray = np.array([-0.55, 0.0]) / 0.55
+    assert abs(direction @ ray) < 1e-9
+    assert direction[1] > 0  # to the side it already leans to
+    moved = obstacle.xy + direction * dist
+    normal = np.array([-ray[1], ray[0]])
+    gap = abs(normal @ (moved - hidden.xy)) - hidden.extent_along(normal) - obstacle.extent_along(normal)
+    assert gap >= 0.03 - 1e-9
+
+
+def test_look_at_pose_looks_at_the_target():
+    pose = look_at_pose([0.1, 0.2, 0.5], [0.1, 0.2, 0.0], [1.0, 0.0, 0.0])
+    rot = pose.to_transformation_matrix()[:3, :3]
+    np.testing.assert_allclose(rot[:, 0], [0, 0, -1], atol=1e-6)  # x forward, straight down
+    np.testing.assert_allclose(rot[:, 2], [1, 0, 0], atol=1e-6)  # rolled as hinted
+    with pytest.raises(ValueError, match="parallel"):
+        look_at_pose([0, 0, 1], [0, 0, 0], [0, 0, 1])
+
+
+def test_box_surface_points_lie_on_the_grown_faces():
+    box = Box((0.1, 0.0, 0.05), (0.04, 0.06, 0.10), yaw=0.4)
+    pts = box_surface_points(box, margin=0.01, spacing=0.01)
+    c, s = np.cos(0.4), np.sin(0.4)
+    local = (pts - box.center) @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    half = np.array([0.03, 0.04, 0.06])
+    assert np.all(np.abs(local) <= half + 1e-9)
+    assert np.all(np.isclose(np.abs(local), half).any(axis=1))  # every point on some face
+
+
+def test_time_parameterize_respects_the_speed_limit_and_ends_at_the_goal():
+    path = np.array([[0.0, 0.0], [0.5, 0.1], [1.0, -0.3]])
+    traj = time_parameterize(path, vel=1.0, acc=2.0, dt=0.05)
+    np.testing.assert_allclose(traj[-1], path[-1])
+    steps = np.abs(np.diff(np.vstack([path[:1], traj]), axis=0)).max(axis=1)
+    assert steps.max() <= 1.0 * 0.05 + 1e-9
+    assert len(traj) == pytest.approx((1.0 / 1.0 + 1.0 / 2.0) / 0.05, abs=1)
+    short = time_parameterize(np.array([[0.0], [0.01]]), vel=1.0, acc=2.0, dt=0.05)
+    np.testing.assert_allclose(short[-1], [0.01])
+    np.testing.assert_allclose(time_parameterize(np.array([[0.2], [0.2]]), 1.0, 2.0, 0.05), [[0.2]])

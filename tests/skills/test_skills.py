@@ -1,0 +1,179 @@
+"""Each skill on a simple scene, on each robot, checked against the simulator's ground truth.
+
+The skills get the true poses as estimates (the oracle), so these tests check the motion,
+not perception. Scenes: NeSySimpleStack with three primitive objects, none stacked, and
+the goal objects A (pickable) and B (A fits on it) both well inside the workspace.
+"""
+
+import os
+
+os.environ.setdefault("MS_ASSET_DIR", "/work/shared/maniskill_assets")
+os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
+
+import dataclasses  # noqa: E402
+import json  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import nesy_maniskill  # noqa: E402,F401
+from nesy_maniskill.skills import Failure, SkillLibrary  # noqa: E402
+from nesy_maniskill.skills.bench import main as bench_main  # noqa: E402
+from nesy_maniskill.skills.oracle import true_estimates  # noqa: E402
+from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction  # noqa: E402
+from nesy_maniskill.symbolic.atoms import On, Relation  # noqa: E402
+from nesy_maniskill.tasks.base import SCENE_CAMERA, WRIST_CAMERA  # noqa: E402
+
+ROBOTS = ["panda", "ur5"]
+
+
+class Scene:
+    """One env per robot and a seed whose goal objects lie comfortably within reach."""
+
+    def __init__(self, robot: str):
+        self.env = gym.make(
+            "NeSySimpleStack-v1", obs_mode="none", control_mode="pd_joint_pos", robot_uids=robot,
+            object_set="primitive", num_objects=3, prestack_prob=0.0, sim_backend="cpu",
+        )
+        self.seed = next(s for s in range(100) if self._easy(s))
+
+    def _easy(self, seed: int) -> bool:
+        self.env.reset(seed=seed)
+        u = self.env.unwrapped
+        a, b = self.a_b()
+        return all(abs(u.layout.by_name(n).position[1]) < 0.22 and u.layout.by_name(n).position[0] < 0.08 for n in (a, b))
+
+    def a_b(self) -> tuple[str, str]:
+        goal = self.env.unwrapped.goal  # On(A, B), On(B, C)
+        return goal[0].args[0], goal[0].args[1]
+
+    def reset(self) -> tuple[SkillLibrary, str, str]:
+        self.env.reset(seed=self.seed)
+        return SkillLibrary(self.env), *self.a_b()
+
+    def pos(self, name: str) -> np.ndarray:
+        return self.env.unwrapped.objects[name].pose.p[0].cpu().numpy()
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def scene(request):
+    s = Scene(request.param)
+    yield s
+    s.env.close()
+
+
+def test_pick_lifts_the_object_into_the_grasp(scene):
+    lib, a, _ = scene.reset()
+    z0 = scene.pos(a)[2]
+    est = true_estimates(scene.env)
+    out = lib.pick(a, est[a], est)
+    assert out.success, out
+    assert out.action == SymbolicAction(ActionKind.PICK, (a,)) and out.steps > 0 and out.seconds > 0
+    assert scene.pos(a)[2] - z0 > 0.05
+    assert lib.grasping(a) and scene.env.unwrapped.holding() == a
+    again = lib.pick(a, est[a], est)
+    assert not again.success and again.failure == Failure.ALREADY_HOLDING and again.steps == 0
+
+
+def test_place_leaves_it_on_the_target(scene):
+    lib, a, b = scene.reset()
+    est = true_estimates(scene.env)
+    assert lib.pick(a, est[a], est).success
+    far = lib.place(a, at=(2.0, 0.0), obstacles=est)
+    assert not far.success and far.failure == Failure.UNREACHABLE and far.steps == 0
+    out = lib.place(a, on=est[b], obstacles=est)
+    assert out.success, out
+    lib.wait(10)
+    assert On(a, b) in scene.env.unwrapped.symbolic_state()
+    assert lib.held is None and scene.env.unwrapped.holding() is None
+
+
+def test_place_on_the_table_finds_a_free_spot(scene):
+    lib, a, b = scene.reset()
+    est = true_estimates(scene.env)
+    assert lib.execute(SymbolicAction(ActionKind.PICK, (a,)), est).success
+    before = scene.pos(a)
+    out = lib.execute(SymbolicAction(ActionKind.PLACE, (a, TABLE)), true_estimates(scene.env))
+    assert out.success, out
+    lib.wait(10)
+    u = scene.env.unwrapped
+    assert not any(atom.args[0] == a for atom in u.symbolic_state().of(Relation.ON))
+    lo, _ = u.object_boxes()
+    assert lo[u.object_names.index(a), 2] < 0.01  # on the table
+    assert not any(atom.args[0] == a for atom in u.symbolic_state().of(Relation.TOUCHING))
+    assert np.linalg.norm(scene.pos(a)[:2] - before[:2]) < 0.5
+
+
+def test_push_moves_the_object_along_the_direction(scene):
+    lib, _, b = scene.reset()
+    est = true_estimates(scene.env)
+    start = scene.pos(b)
+    direction = -start[:2] / np.linalg.norm(start[:2])  # towards the middle of the table
+    out = lib.push(b, est[b], direction, 0.06, est)
+    assert out.success, out
+    assert out.action == SymbolicAction(ActionKind.PUSH_OBSTACLE, (b, TABLE))
+    lib.wait(5)
+    moved = scene.pos(b)[:2] - start[:2]
+    assert moved @ direction > 0.02
+    assert abs(scene.pos(b)[2] - start[2]) < 0.01  # slid, not tipped or lifted
+
+
+@pytest.mark.slow  # the first render of a scene compiles its shaders (tens of seconds on CPU)
+def test_look_closer_sees_the_object_bigger_than_the_scene_camera(scene):
+    lib, a, _ = scene.reset()
+    u = scene.env.unwrapped
+    seg_id = u.object_segmentation_ids()[a]
+    before = u.capture((SCENE_CAMERA,))[SCENE_CAMERA]["segmentation"]
+    est = true_estimates(scene.env)
+    out = lib.execute(SymbolicAction(ActionKind.LOOK_CLOSER, (a,)), est)
+    assert out.success, out
+    cap = out.info["capture"]
+    assert set(cap) == {WRIST_CAMERA, SCENE_CAMERA}
+    wrist = int((cap[WRIST_CAMERA]["segmentation"] == seg_id).sum())
+    far = int((before == seg_id).sum())
+    assert wrist > far > 0
+    # the camera really was above the object, looking down at it
+    cam = out.info["camera_pose"]
+    assert np.linalg.norm(cam.p[:2] - scene.pos(a)[:2]) < 0.1 and cam.p[2] > scene.pos(a)[2] + 0.1
+
+
+def test_unreachable_and_misuse_are_results_or_clear_errors(scene):
+    lib, a, b = scene.reset()
+    est = true_estimates(scene.env)
+    far = dataclasses.replace(est[a], position=(2.0, 0.0, est[a].position[2]))
+    out = lib.pick(a, far, est)
+    assert not out.success and out.failure == Failure.UNREACHABLE and out.steps == 0
+    wide = dataclasses.replace(est[a], size=(0.12, 0.12, est[a].size[2]))
+    assert lib.pick(a, wide, est).failure == Failure.TOO_WIDE
+    assert lib.place(a, on=est[b], obstacles=est).failure == Failure.NOT_HOLDING
+    assert lib.execute(SymbolicAction(ActionKind.PLACE, (a, TABLE)), est).failure == Failure.NOT_HOLDING
+    with pytest.raises(ValueError, match="no estimate"):
+        lib.execute(SymbolicAction(ActionKind.PICK, ("nope",)), est)
+    with pytest.raises(ValueError, match="exactly one"):
+        lib.place(a, obstacles=est)
+
+
+def test_skills_need_joint_position_control():
+    env = gym.make("NeSySimpleStack-v1", obs_mode="none", control_mode="pd_ee_delta_pose", robot_uids="panda",
+                   object_set="primitive", sim_backend="cpu")
+    with pytest.raises(ValueError, match="pd_joint_pos"):
+        SkillLibrary(env)
+    env.close()
+
+
+@pytest.mark.slow
+def test_benchmark_writes_its_table_as_json(tmp_path, capsys):
+    path = tmp_path / "skills.json"
+    assert bench_main(["--seeds", "1", "--robots", "panda", "--tasks", "simple_stack",
+                       "--object-set", "primitive", "--json", str(path)]) == 0
+    assert "simple_stack" in capsys.readouterr().out
+    rows = json.loads(path.read_text())["rows"]
+    assert len(rows) == 1
+    row = rows[0]
+    assert row["robot"] == "panda" and row["task"] == "simple_stack" and row["episodes"] == 1
+    for key in ("task_success", "pick_success", "place_success"):
+        assert 0.0 <= row[key] <= 1.0
+    assert row["sec_per_skill"] > 0 and isinstance(row["failures"], dict)
+    with pytest.raises(SystemExit):
+        bench_main(["--robots", "kuka"])
