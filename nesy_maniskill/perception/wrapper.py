@@ -240,18 +240,25 @@ class SymbolicPerceptionWrapper(gym.Wrapper):
         return info
 
     # ------------------------------------------------------------------ perception
-    def frame(self, camera: str | None = None) -> PerceptionFrame:
-        """Render ``camera`` now, with sensor noise, as the translator will see it."""
-        frame = capture_frame(
-            self.env, camera or self.camera, with_env=self.translator.reads_simulator
-        )
+    def frame(self, camera: str | None = None, capture: Mapping | None = None) -> PerceptionFrame:
+        """Render ``camera`` now (or wrap an earlier ``capture`` of it), with sensor noise,
+        as the translator will see it."""
+        camera = camera or self.camera
+        if capture is None:
+            frame = capture_frame(self.env, camera, with_env=self.translator.reads_simulator)
+        else:
+            base = self.base_env
+            frame = PerceptionFrame.from_capture(
+                capture, base.object_names, base.object_segmentation_ids(), camera=camera,
+                env=base if self.translator.reads_simulator else None,
+            )
         return self.noise.apply(frame, self._rng)
 
     def _translate(
-        self, camera: str, use_mrf: bool
+        self, camera: str, use_mrf: bool, capture: Mapping | None = None
     ) -> tuple[ProbabilisticSymbolicState, PerceptionInfo]:
         t0 = time.perf_counter()
-        frame = self.frame(camera)
+        frame = self.frame(camera, capture)
         t1 = time.perf_counter()
         evidence = self.translator.translate(frame)
         if self.calibrator is not None:
@@ -280,22 +287,25 @@ class SymbolicPerceptionWrapper(gym.Wrapper):
         self.belief, self.last_perception = self._translate(camera, self.refine_with_mrf)
         return self.belief
 
-    def perceive_wrist(self) -> ProbabilisticSymbolicState:
+    def perceive_wrist(self, capture: Mapping | None = None) -> ProbabilisticSymbolicState:
         """The translated (and calibrated) wrist-camera view, as evidence to fuse.
 
-        It is not MRF-refined, and does not replace :attr:`belief`: refined marginals
-        are not independent evidence, so fusing them would count the constraints twice.
+        ``capture`` is a wrist-camera capture taken earlier (e.g. by the ``look_closer``
+        skill at its close viewpoint, before the arm moved away); without it the wrist
+        camera renders now. The view is not MRF-refined, and does not replace
+        :attr:`belief`: refined marginals are not independent evidence, so fusing them
+        would count the constraints twice.
         """
         self._check_camera(WRIST_CAMERA)
-        view, self.last_perception = self._translate(WRIST_CAMERA, use_mrf=False)
+        view, self.last_perception = self._translate(WRIST_CAMERA, use_mrf=False, capture=capture)
         return view
 
-    def look_closer(self) -> ProbabilisticSymbolicState:
-        """Perceive with the wrist camera and fuse the view into :attr:`belief`."""
+    def look_closer(self, capture: Mapping | None = None) -> ProbabilisticSymbolicState:
+        """Fuse a wrist-camera view (``capture``, or one rendered now) into :attr:`belief`."""
         if self.belief is None:
             self.perceive()
         assert self.belief is not None
-        self.belief = fuse_view(self.belief, self.perceive_wrist(), self.fusion)
+        self.belief = fuse_view(self.belief, self.perceive_wrist(capture), self.fusion)
         return self.belief
 
     def _check_camera(self, camera: str) -> None:

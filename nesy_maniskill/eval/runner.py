@@ -1,0 +1,133 @@
+"""``run_episode``: one closed-loop episode of perception, policy and skills.
+
+The runner is the only place where the three meet. It builds (and caches, per worker)
+the env, the perception wrapper and the skill library, then loops: the policy sees the
+newest belief and the last outcome, returns an action, the skills execute it on the
+belief's object estimates, and perception looks again (a ``look_closer`` fuses the
+wrist view it brought back into the belief). The simulator's state is read only to
+score the episode at the end.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from typing import Any
+
+from nesy_maniskill.eval.episode import DecisionRecord, EpisodeResult, EpisodeSpec
+from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome
+from nesy_maniskill.tasks.base import WRIST_CAMERA
+
+ORACLE_TRANSLATOR = "oracle"
+
+
+def _env_key(spec: EpisodeSpec) -> tuple:
+    return (spec.task, spec.robot, spec.object_set, spec.num_objects, spec.goal_template)
+
+
+def _world(spec: EpisodeSpec, translator: str, cache: dict) -> tuple[Any, Any, Any]:
+    """(env, perception wrapper, skills) for the spec, built once per worker and reused."""
+    import gymnasium as gym
+
+    import nesy_maniskill  # noqa: F401  (registers envs and robots)
+    from nesy_maniskill.perception import SymbolicPerceptionWrapper, make_translator
+    from nesy_maniskill.skills import SkillLibrary
+    from nesy_maniskill.tasks import env_id
+
+    key = _env_key(spec)
+    if cache.get("env_key") != key:
+        if "env" in cache:
+            cache["env"].close()
+        num = spec.num_objects if not isinstance(spec.num_objects, list) else tuple(spec.num_objects)
+        env = gym.make(
+            env_id(spec.task), robot_uids=spec.robot, obs_mode="none", render_mode="rgb_array",
+            control_mode=SkillLibrary.CONTROL_MODE,
+            object_set=spec.object_set, num_objects=num, goal_template=spec.goal_template,
+        )
+        cache.clear()
+        cache.update(env_key=key, env=env, wrappers={})
+    settings = spec.translator_settings() if translator == spec.translator else {}
+    wkey = (translator, tuple(sorted(settings.items())))
+    if wkey not in cache["wrappers"]:
+        cache["wrappers"][wkey] = SymbolicPerceptionWrapper(cache["env"], translator=make_translator(translator, **settings))
+    # Skills hold per-episode state (what is in the hand): a fresh library per episode.
+    return cache["env"], cache["wrappers"][wkey], SkillLibrary(cache["env"], robot=spec.robot)
+
+
+def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
+    """Run one episode; episode-level failures are recorded in the result, not raised."""
+    from nesy_maniskill.policies import make_policy
+
+    cache = {} if cache is None else cache
+    t_start = time.perf_counter()
+    policy = make_policy(spec.policy, **spec.policy_settings())
+    translator = ORACLE_TRANSLATOR if policy.needs_oracle_perception else spec.translator
+    env, perception, skills = _world(spec, translator, cache)
+    base = env.unwrapped
+
+    obs, _ = perception.reset(seed=spec.seed)
+    belief = obs["symbolic"]
+    perception_ms = [_perception_ms(perception)]
+    policy.reset(base.object_names, base.goal)
+
+    decisions: list[DecisionRecord] = []
+    actions = info_actions = 0
+    last: ActionOutcome | None = None
+    failure: str | None = "budget"
+    for _ in range(spec.max_actions):
+        decision = policy.act(belief, last)
+        if decision.action is None:
+            decisions.append(DecisionRecord(None, decision.reason, decision.plan_ms, decision.uncertainty, None, _jsonable(decision.info)))
+            failure = None
+            break
+        action = decision.action
+        try:
+            outcome = skills.execute(action, belief.estimates)
+        except ValueError as e:  # an action the skills cannot even attempt (e.g. unknown object)
+            outcome = ActionOutcome(action, False, failure=f"invalid_action: {e}")
+        actions += 1
+        info_actions += action.kind.informative
+        if action.kind is ActionKind.LOOK_CLOSER and outcome.success and "capture" in outcome.info:
+            belief = perception.look_closer(capture=outcome.info["capture"][WRIST_CAMERA])
+        else:
+            belief = perception.perceive()
+        perception_ms.append(_perception_ms(perception))
+        decisions.append(DecisionRecord(
+            str(action), decision.reason, decision.plan_ms, decision.uncertainty,
+            "ok" if outcome.success else str(outcome.failure), _jsonable(decision.info),
+        ))
+        last = outcome
+
+    success = bool(base.evaluate()["success"][0])
+    if success:
+        failure = None
+    elif failure is None:
+        failure = f"policy_stopped: {decisions[-1].reason}" if decisions else "policy_stopped"
+    return EpisodeResult(
+        spec=spec, success=success, actions=actions, info_actions=info_actions,
+        plan_ms=tuple(d.plan_ms for d in decisions), perception_ms=tuple(perception_ms),
+        wall_s=time.perf_counter() - t_start, failure=failure, decisions=tuple(decisions),
+    )
+
+
+def _perception_ms(perception) -> float:
+    p = perception.last_perception
+    return p.ms_capture + p.ms_translate + p.ms_mrf
+
+
+def _jsonable(info: dict) -> dict:
+    """Keep only what a JSON results store can hold."""
+    out = {}
+    for k, v in info.items():
+        if isinstance(v, str | int | float | bool) or v is None:
+            out[k] = v
+        elif isinstance(v, list | tuple):
+            out[k] = [x if isinstance(x, str | int | float | bool) else str(x) for x in v]
+        else:
+            out[k] = str(v)
+    return out
+
+
+def format_error(exc: BaseException) -> str:
+    """A traceback string for an episode that crashed."""
+    return "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
