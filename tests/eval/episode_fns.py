@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -110,3 +111,10 @@ def interrupt_on_call(k: int):
 
 def wrong_type(spec: EpisodeSpec, cache: dict) -> dict:
     return {"success": True}
+
+
+def note_video_dir(spec: EpisodeSpec, cache: dict) -> EpisodeResult:
+    """Creates the folder it is asked to record into, as a recording runner would."""
+    if "record_video_dir" in cache:
+        Path(cache["record_video_dir"]).mkdir(parents=True)
+    return scripted(spec, cache)

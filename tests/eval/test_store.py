@@ -111,3 +111,12 @@ def test_changed_protocol_is_refused(tmp_path, protocol):
             tmp_path)
     # execution-only fields may change
     assert run(make_protocol(workers=3, description="resumed"), tmp_path).ran == 0
+
+
+def test_chosen_episodes_get_a_video_folder(tmp_path):
+    p = make_protocol(videos=[{"task": "clear_stack", "robot": "ur5", "policy": "nesy", "trial": 1}])
+    result = run(p, tmp_path / "a", episode_fns.note_video_dir)
+    assert result.missing_videos == []
+    assert [d.name for d in (tmp_path / "a" / "videos").iterdir()] == ["clear_stack-ur5-nesy-seed1"]
+    ignored = run(p, tmp_path / "b")  # an episode function that records nothing is reported
+    assert ignored.missing_videos == [str(tmp_path / "b" / "videos" / "clear_stack-ur5-nesy-seed1")]
