@@ -4,8 +4,8 @@ Fresh scenes are rendered from the stacking tasks (one env per task, ``obs_mode=
 scene camera via ``capture``, sensor noise as in the wrapper's defaults), ``--scenes``
 per object-count band (3-4, 5-6, 7-10 objects; scenes are drawn by resetting with
 successive seeds from ``1e6 * (seed + 1)`` on, away from the seeds the tests and the
-translator's tuning used, and kept when their band still needs scenes). Each translator reads
-the same noisy frames. The scenes are split per band into a validation part
+translator's tuning used, and kept when their band still needs scenes). Each
+translator reads the same noisy frames. The scenes are split per band into a validation part
 (``--calibration-split``) and a test part; on validation a per-relation temperature
 calibrator is fitted to the raw translator output and F1-maximising thresholds to the
 calibrated, MRF-refined beliefs; everything reported is measured on the test part:
@@ -13,13 +13,14 @@ calibrated, MRF-refined beliefs; everything reported is measured on the test par
 * precision / recall / F1 (micro-averaged over atoms) overall, per relation and per band;
 * ECE / MCE / Brier of the final beliefs, and ECE of the MRF-refined beliefs before
   calibration; the mean MRF energy decrease (BP report) of the final beliefs;
-* ms per translation (translator only; capture and MRF are timed apart), and the
+* ms per translation (the translator alone; capture is timed apart), and the
   mean position error of the object estimates against the true box centres.
 
-Runtime on a 2-core CPU, software rendering: about 0.3 s per kept scene for all three
-translators plus ~40 ms per rejected reset and ~1 min to build the envs, so the
-default ``--scenes 1000`` (3000 scenes) takes on the order of 20-25 minutes; the
-printed estimate is measured on the run at hand.
+Runtime on a shared 2-core CPU with software rendering, measured with
+``--scenes 30``: ~0.8 s per kept scene with all three translators (capture ~270 ms,
+~3.7 resets of ~100 ms per kept scene, translators 30-40 ms each), plus ~20 s of
+first-capture shader compilation per run; the default ``--scenes 1000`` (3000 scenes)
+is estimated at ~42 minutes. Every run prints its own estimate.
 
     nesy-maniskill bench perception --scenes 30 --json perception.json
 """
@@ -72,7 +73,12 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--scenes", type=int, default=1000, help="scenes per object-count band")
+    p.add_argument(
+        "--scenes",
+        type=int,
+        default=1000,
+        help="scenes per object-count band (default 1000: ~40 min on 2 CPU cores)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--translators", default="geometric,noisy,oracle", help="comma-separated translator names"

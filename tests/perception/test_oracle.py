@@ -10,6 +10,7 @@ import pytest
 
 from nesy_maniskill.perception import NoiseConfig, capture_frame, make_translator
 from nesy_maniskill.symbolic.atoms import RELATIONS, Relation
+from nesy_maniskill.symbolic.calibration import ece
 from nesy_maniskill.symbolic.labels import atom_entries, truth_arrays
 
 
@@ -143,3 +144,27 @@ def test_noisy_positions_carry_the_configured_noise(scene):
         ]
     )
     assert errs.std() == pytest.approx(0.01, rel=0.15)
+
+
+def test_noise_with_matched_spread_is_calibrated_on_a_balanced_relation(scene):
+    # logit_std**2 == 2 * confidence makes the logit the evidence's log-odds; LeftOf holds
+    # for about half the ordered pairs of a scene, so its probabilities come out calibrated
+    frame, truth = scene
+    t = atom_entries(truth_arrays(truth)[Relation.LEFT_OF])
+    assert 0.35 < t.mean() < 0.65
+    tr = make_translator(
+        "noisy", confidence=2.0, logit_std=2.0, flip_prob=0.0, occlusion=0.0, seed=4
+    )
+    p = np.concatenate(
+        [atom_entries(tr.translate(frame).probs[Relation.LEFT_OF]) for _ in range(60)]
+    )
+    y = np.tile(t, 60)
+    assert ece(p, y) < 0.05
+    # far more noise than the confidence accounts for: p = sigmoid(z) overstates it
+    overconfident = make_translator(
+        "noisy", confidence=1.0, logit_std=3.0, flip_prob=0.0, occlusion=0.0, seed=4
+    )
+    q = np.concatenate(
+        [atom_entries(overconfident.translate(frame).probs[Relation.LEFT_OF]) for _ in range(60)]
+    )
+    assert ece(q, y) > 0.1 > 2 * ece(p, y)
