@@ -1,0 +1,546 @@
+"""Stacking as a POMDP: world states, the four models, and beliefs from perception.
+
+**States** are stacking configurations: a tuple ``below`` with ``below[i]`` the index
+of the object object ``i`` stands on, :data:`TABLE_ID` for the table, or
+:data:`HELD` for the object in the gripper. Tuples hash and copy fast, and every
+configuration built here is physically consistent (each object on one support, each
+object carrying at most one, no cycles, at most one held).
+
+**Actions** are small ints indexing :attr:`StackingWorld.actions` (the project's
+:class:`SymbolicAction`\\ s): pick, place, look_closer and push_obstacle.
+
+**Transitions.** pick(x) fails with ``pick_fail`` and always when something stands on
+x (unsafe); place(x, y) fails with ``place_fail`` and always when y is not clear, and a
+failed place leaves x in the hand (the skills abort before releasing). Information
+actions change no configuration.
+
+**Observations** are ints, kept few so that histories branch sensibly. pick and place
+report their success flag (1 or 0), which also makes the hand state a function of the
+history. look_closer(x) reports the translator's view of x's On atoms as one value,
+``(support + 1) * (n + 1) + (top + 1)``: what x stands on (or the table) and what stands
+on x (or nothing), each wrong with the On confusion rate of the truth (false negative
+when the truth is an On atom, false positive when it is "none"), errors uniform over
+the other values. A closer look scales both rates by ``closer_factor``, but not for an
+occluded object (visibility below ``occluded_below``): the camera cannot see through
+the occluder. push_obstacle(o, x) fails (-1) with ``push_fail`` and always when o is
+not a free block on the table; otherwise x is in plain view and reported like a closer
+look.
+
+**Rewards**: ``-step_cost`` per action, ``-failure_penalty`` when pick or place fails
+or a push is unsafe, ``+goal_reward`` on reaching the goal, which is terminal. (A push
+that merely fails at random reveals nothing and costs its step only: its failure
+shows in the observation, not in the world state a reward model sees.)
+
+**Beliefs** come from the perception's On marginals: reading the On atoms of each
+object as independent, conditioned on standing on at most one support, gives the
+support distribution ``P(i on j) ~ odds(On(i, j))`` and ``P(i on table) ~ 1``. Supports
+are sampled object by object in random order, each among the supports still
+consistent (free, no cycle); the particle's importance weight is the product of the
+normalisers, which makes the weighted particles a sample of the consistent
+configurations with probability proportional to the product of those odds.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from nesy_maniskill.planning import goal_conflict, make_problem
+from nesy_maniskill.policies.pomdp.framework import (
+    POMDP,
+    ObservationModel,
+    ParticleBelief,
+    PolicyModel,
+    RewardModel,
+    TransitionModel,
+    Uniform,
+)
+from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction
+from nesy_maniskill.symbolic.atoms import (
+    GroundAtom,
+    ProbabilisticSymbolicState,
+    Relation,
+    SymbolicState,
+)
+from nesy_maniskill.symbolic.labels import paired_arrays
+
+TABLE_ID = -1
+HELD = -2
+Config = tuple[int, ...]
+
+PICK, PLACE, LOOK, PUSH = range(4)
+_KINDS = {ActionKind.PICK: PICK, ActionKind.PLACE: PLACE,
+          ActionKind.LOOK_CLOSER: LOOK, ActionKind.PUSH_OBSTACLE: PUSH}
+FAILED = -1  # the observation of a push that revealed nothing
+
+
+@dataclass(frozen=True)
+class StackingModelConfig:
+    """Numbers of the stacking POMDP (the ``model:`` block of the policies' YAMLs).
+
+    Failure rates are guesses until the skills benchmark measures them; the On
+    confusion rates can be measured with :func:`on_confusion_rates`.
+    """
+
+    pick_fail: float = 0.03
+    place_fail: float = 0.03
+    push_fail: float = 0.05
+    on_false_positive: float = 0.15
+    on_false_negative: float = 0.15
+    closer_factor: float = 0.3
+    occluded_below: float = 0.5
+    goal_reward: float = 100.0
+    step_cost: float = 1.0
+    failure_penalty: float = 10.0
+
+    def __post_init__(self) -> None:
+        for f in ("pick_fail", "place_fail", "push_fail", "on_false_positive",
+                  "on_false_negative", "occluded_below"):
+            v = getattr(self, f)
+            if not 0 <= v < 1:
+                raise ValueError(f"{f} must lie in [0, 1), got {v}")
+        if not 0 < self.closer_factor <= 1:
+            raise ValueError(f"closer_factor must lie in (0, 1], got {self.closer_factor}")
+        if self.goal_reward <= 0 or self.step_cost < 0 or self.failure_penalty < 0:
+            raise ValueError("need goal_reward > 0, step_cost >= 0 and failure_penalty >= 0")
+
+
+def on_confusion_rates(
+    beliefs: Sequence[ProbabilisticSymbolicState], truths: Sequence[SymbolicState],
+    threshold: float = 0.5,
+) -> tuple[float, float]:
+    """``(false positive, false negative)`` rates of On read at ``threshold``, from validation
+    pairs (e.g. the calibration data), for ``on_false_positive`` / ``on_false_negative``."""
+    p, y = paired_arrays(beliefs, truths, (Relation.ON,))[Relation.ON]
+    if not y.any() or y.all():
+        raise ValueError("need On atoms that hold and atoms that do not to measure confusion")
+    said = p > threshold
+    return float(np.mean(said[~y])), float(np.mean(~said[y]))
+
+
+def _discounted_steps(k: int, discount: float) -> float:
+    return float(k) if discount == 1 else (1 - discount**k) / (1 - discount)
+
+
+class StackingWorld:
+    """One episode's objects, goal and action table, with caches shared by all decisions.
+
+    The goal test, the default policy (:meth:`greedy`) and the lower bound on remaining
+    actions (:meth:`actions_needed`) depend on the configuration and goal only, so they
+    are memoised per configuration for the whole episode (solvers ask millions of times
+    about a few thousand configurations).
+    """
+
+    def __init__(
+        self, objects: Sequence[str], goal: Sequence[GroundAtom],
+        config: StackingModelConfig | None = None,
+    ) -> None:
+        self.objects = tuple(objects)
+        self.config = config or StackingModelConfig()
+        n = self.n = len(self.objects)
+        if n < 1:
+            raise ValueError("a stacking world needs at least one object")
+        conflict = goal_conflict(make_problem(SymbolicState(self.objects, frozenset()), goal))
+        if conflict is not None:
+            raise ValueError(f"goal {list(map(str, goal))} cannot be reached: {conflict}")
+        self.goal = tuple(goal)
+        idx = {o: i for i, o in enumerate(self.objects)}
+        self.goal_below: dict[int, int] = {}
+        self.goal_clear: list[int] = []
+        for atom in self.goal:
+            if atom.relation is Relation.ON:
+                self.goal_below[idx[atom.args[0]]] = (
+                    TABLE_ID if atom.args[1] == TABLE else idx[atom.args[1]])
+            else:
+                self.goal_clear.append(idx[atom.args[0]])
+        self._on_goals = tuple(self.goal_below.items())
+        self._reserved = {y: x for x, y in self.goal_below.items() if y != TABLE_ID}
+
+        acts: list[SymbolicAction] = []
+        self.kind: list[int] = []
+        self.arg0: list[int] = []
+        self.arg1: list[int] = []
+
+        def add(kind: ActionKind, a: int, b: int) -> None:
+            names = [self.objects[a]] + ([] if b == -3 else [TABLE if b == TABLE_ID else self.objects[b]])
+            acts.append(SymbolicAction(kind, tuple(names)))
+            self.kind.append(_KINDS[kind])
+            self.arg0.append(a)
+            self.arg1.append(b)
+
+        for x in range(n):
+            add(ActionKind.PICK, x, -3)
+        for x in range(n):
+            for y in range(-1, n):
+                if y != x:
+                    add(ActionKind.PLACE, x, y)
+        for x in range(n):
+            add(ActionKind.LOOK_CLOSER, x, -3)
+        for o in range(n):
+            for x in range(n):
+                if o != x:
+                    add(ActionKind.PUSH_OBSTACLE, o, x)
+        self.actions: tuple[SymbolicAction, ...] = tuple(acts)
+        self.action_id = {a: i for i, a in enumerate(acts)}
+        self.picks = tuple(range(n))
+        self.looks = tuple(self.action_id[SymbolicAction(ActionKind.LOOK_CLOSER, (o,))]
+                           for o in self.objects)
+        self.places = tuple(
+            tuple(i for i in range(len(acts)) if self.kind[i] == PLACE and self.arg0[i] == x)
+            for x in range(n))
+        self._greedy: dict[Config, int] = {}
+        self._goal: dict[Config, bool] = {}
+        self._needed: dict[Config, int] = {}
+        # per object: the values a look may report for its support / its top (n each)
+        self._support_values = [[TABLE_ID] + [j for j in range(n) if j != x] for x in range(n)]
+
+    # ------------------------------------------------------------------ configurations
+    def config_of(self, state: SymbolicState, holding: str | None = None) -> Config:
+        """The configuration of a consistent certain state (objects without On on the table)."""
+        idx = {o: i for i, o in enumerate(self.objects)}
+        below = [TABLE_ID] * self.n
+        for atom in state.of(Relation.ON):
+            x, y = atom.args
+            below[idx[x]] = TABLE_ID if y == TABLE else idx[y]
+        if holding is not None:
+            below[idx[holding]] = HELD
+        return tuple(below)
+
+    def goal_holds(self, s: Config) -> bool:
+        g = self._goal.get(s)
+        if g is None:
+            g = self._goal[s] = all(s[x] == y for x, y in self._on_goals) and all(
+                x not in s and s[x] != HELD for x in self.goal_clear)
+        return g
+
+    def _well_placed(self, s: Config) -> list[bool]:
+        """Whether each object already stands where the goal wants it, on a correct tower."""
+        memo: dict[int, bool] = {}
+        gb, reserved, clear = self.goal_below, self._reserved, self.goal_clear
+
+        def wp(x: int) -> bool:
+            if x in memo:
+                return memo[x]
+            b = s[x]
+            want = gb.get(x)
+            if b == HELD or (want is not None and b != want):
+                ok = False
+            elif b == TABLE_ID:
+                ok = True
+            else:
+                ok = reserved.get(b, x) == x and b not in clear and wp(b)
+            memo[x] = ok
+            return ok
+
+        return [wp(x) for x in range(self.n)]
+
+    def greedy(self, s: Config) -> int:
+        """The default policy: the classic blocks-world strategy, deterministic, memoised.
+
+        Holding x: put it on its goal support if that is clear and correctly placed,
+        else on the table. Hand empty: pick a clear misplaced block whose goal support
+        is ready, else a clear misplaced block standing on another (to unstack it).
+        It solves every consistent goal in at most twice the optimal number of actions.
+        """
+        a = self._greedy.get(s)
+        if a is not None:
+            return a
+        wp = self._well_placed(s)
+
+        def ready(y: int) -> bool:
+            return y == TABLE_ID or (y not in s and wp[y])
+
+        gb = self.goal_below
+        if HELD in s:
+            x = s.index(HELD)
+            y = gb.get(x, TABLE_ID)
+            target = y if ready(y) else TABLE_ID
+            a = self.action_id[SymbolicAction(ActionKind.PLACE, (
+                self.objects[x], TABLE if target == TABLE_ID else self.objects[target]))]
+        else:
+            clear_misplaced = [x for x in range(self.n) if not wp[x] and x not in s]
+            first = next((x for x in clear_misplaced if x in gb and ready(gb[x])), None)
+            if first is None:
+                first = next((x for x in clear_misplaced if s[x] != TABLE_ID), None)
+            if first is None:
+                raise RuntimeError(f"greedy stacking policy found no move in {s} (goal holds?)")
+            a = first
+        self._greedy[s] = a
+        return a
+
+    def actions_needed(self, s: Config) -> int:
+        """An admissible lower bound on the actions from ``s`` to the goal.
+
+        Every block that must be picked (misplaced with an On goal, on a block that must
+        be clear or is another's goal support, or above such a block) costs a pick and,
+        except possibly the last, a place; a held block costs a place first.
+        """
+        h = self._needed.get(s)
+        if h is not None:
+            return h
+        if self.goal_holds(s):
+            h = 0
+        else:
+            must = {x for x, y in self._on_goals if s[x] != HELD and s[x] != y}
+            for y in self.goal_clear:
+                if y in s:
+                    must.add(s.index(y))
+            for y, x in self._reserved.items():
+                if y in s and s.index(y) != x:
+                    must.add(s.index(y))
+            todo = list(must)
+            while todo:
+                x = todo.pop()
+                if x in s:
+                    top = s.index(x)
+                    if top not in must:
+                        must.add(top)
+                        todo.append(top)
+            h = 2 * len(must) - 1 + (HELD in s) if must else 1
+        self._needed[s] = h
+        return h
+
+    def upper_bound(self, s: Config, steps_left: int, discount: float) -> float:
+        """No policy earns more: reach the goal in :meth:`actions_needed` steps, none failing."""
+        cfg = self.config
+        h = self.actions_needed(s)
+        if h == 0:
+            return 0.0
+        if h > steps_left:
+            return -cfg.step_cost * _discounted_steps(steps_left, discount)
+        return -cfg.step_cost * _discounted_steps(h, discount) + discount ** (h - 1) * cfg.goal_reward
+
+    # ------------------------------------------------------------------ beliefs
+    def particle_belief(
+        self, belief: ProbabilisticSymbolicState, n_particles: int, rng: np.random.Generator,
+        holding: str | None = None, eps: float = 1e-6,
+    ) -> ParticleBelief:
+        """Weighted configurations sampled from ``belief``'s On marginals (see module doc)."""
+        if tuple(belief.objects) != self.objects:
+            raise ValueError(f"belief objects {belief.objects} differ from the episode's {self.objects}")
+        if n_particles < 1:
+            raise ValueError(f"need at least one particle, got {n_particles}")
+        n, P = self.n, n_particles
+        p = np.clip(np.asarray(belief.probs[Relation.ON], dtype=np.float64), eps, 1 - eps)
+        odds = p / (1 - p)
+        np.fill_diagonal(odds, 0.0)
+        held = None if holding is None else self.objects.index(holding)
+        if held is not None:
+            odds[held, :] = 0.0
+            odds[:, held] = 0.0
+        rows = np.arange(P)
+        order = np.argsort(rng.random((P, n)), axis=1)
+        below = np.full((P, n), TABLE_ID, dtype=np.int64)
+        occupied = np.zeros((P, n), dtype=bool)
+        above = np.zeros((P, n, n), dtype=bool)  # above[p, a, b]: a stands (transitively) on b
+        log_w = np.zeros(P)
+        for t in range(n):
+            i = order[:, t]
+            w = odds[i].copy()
+            w[occupied] = 0.0
+            w[above[rows, :, i]] = 0.0  # j above i: i on j would close a cycle
+            cum = np.cumsum(np.concatenate([np.ones((P, 1)), w], axis=1), axis=1)
+            z = cum[:, -1]
+            log_w += np.log(z)
+            pick = (cum < (rng.random(P) * z)[:, None]).sum(axis=1)
+            sup = np.minimum(pick, n) - 1
+            below[rows, i] = sup
+            on = np.nonzero(sup >= 0)[0]
+            if on.size:
+                ri, si = i[on], sup[on]
+                occupied[on, si] = True
+                lifted = above[on, :, ri]  # everything standing on i, and i itself
+                lifted[np.arange(on.size), ri] = True
+                under = above[on, si, :]  # j and everything j stands on
+                under[np.arange(on.size), si] = True
+                above[on] |= lifted[:, :, None] & under[:, None, :]
+        if held is not None:
+            below[:, held] = HELD
+        weights = np.exp(log_w - log_w.max())
+        return ParticleBelief([tuple(r) for r in below.tolist()], weights.tolist())
+
+    def pomdp(self, belief: ProbabilisticSymbolicState, holding: str | None = None) -> POMDP:
+        """The models for one decision: look noise and push options follow ``belief``."""
+        sensing = Sensing.of(self, belief, holding)
+        return POMDP(StackingTransition(self), StackingObservation(self, sensing),
+                     StackingReward(self), StackingPolicy(self, sensing))
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """What the current perception allows: per-object look noise and the possible pushes."""
+
+    look_noise: tuple[tuple[float, float], ...]  # per object: (false positive, false negative)
+    push_noise: tuple[float, float]
+    pushes: tuple[int, ...]  # action ids of the push_obstacle actions worth considering
+
+    @classmethod
+    def of(cls, world: StackingWorld, belief: ProbabilisticSymbolicState,
+           holding: str | None) -> Sensing:
+        cfg = world.config
+        base = (cfg.on_false_positive, cfg.on_false_negative)
+        closer = (base[0] * cfg.closer_factor, base[1] * cfg.closer_factor)
+        vis = [belief.estimates[o].visibility if o in belief.estimates else 1.0
+               for o in world.objects]
+        occluded = [v < cfg.occluded_below for v in vis]
+        on = np.asarray(belief.probs[Relation.ON])
+        close = np.asarray(belief.probs[Relation.CLOSE_TO])
+        goal_objs = {x for a in world.goal for x in a.args}
+        pushes = []
+        for x in range(world.n):
+            if not occluded[x]:
+                continue
+            for o in range(world.n):
+                name = world.objects[o]
+                free = on[:, o].max(initial=0) < 0.5 and on[o].max(initial=0) < 0.5
+                if (o != x and free and close[x, o] > 0.5 and name not in goal_objs
+                        and name != holding):
+                    pushes.append(world.action_id[SymbolicAction(
+                        ActionKind.PUSH_OBSTACLE, (name, world.objects[x]))])
+        noise = tuple(base if occ else closer for occ in occluded)
+        return cls(noise, closer, tuple(pushes))
+
+
+class StackingTransition(TransitionModel):
+    def __init__(self, world: StackingWorld) -> None:
+        self.w = world
+        self.kind, self.arg0, self.arg1 = world.kind, world.arg0, world.arg1
+        self.pick_fail, self.place_fail = world.config.pick_fail, world.config.place_fail
+
+    def sample(self, state: Config, action: int, rng: Uniform) -> Config:
+        kind, x = self.kind[action], self.arg0[action]
+        if kind == PICK:
+            if x in state or rng.random() < self.pick_fail:
+                return state
+            return state[:x] + (HELD,) + state[x + 1:]
+        if kind == PLACE:
+            y = self.arg1[action]
+            if (y >= 0 and y in state) or rng.random() < self.place_fail:
+                return state
+            return state[:x] + (y,) + state[x + 1:]
+        return state
+
+
+def _free_on_table(s: Config, o: int) -> bool:
+    return s[o] == TABLE_ID and o not in s
+
+
+class StackingObservation(ObservationModel):
+    def __init__(self, world: StackingWorld, sensing: Sensing) -> None:
+        self.w, self.sensing = world, sensing
+        self.kind, self.arg0, self.arg1 = world.kind, world.arg0, world.arg1
+        self.n = world.n
+        self.push_fail = world.config.push_fail
+
+    def _truth(self, s: Config, x: int) -> tuple[int, int]:
+        return s[x], (s.index(x) if x in s else TABLE_ID)
+
+    def _noisy(self, truth: int, x: int, noise: tuple[float, float], rng: Uniform) -> int:
+        err = noise[1] if truth >= 0 else noise[0]
+        if rng.random() >= err:
+            return truth
+        vals = self.w._support_values[x]  # the same n values serve for support and top
+        k = vals.index(truth)
+        m = int(rng.random() * (self.n - 1))
+        return vals[m if m < k else m + 1]
+
+    def _p_noisy(self, report: int, truth: int, x: int, noise: tuple[float, float]) -> float:
+        if report == x or not TABLE_ID <= report < self.n:
+            return 0.0  # not a value a look at x can report
+        err = noise[1] if truth >= 0 else noise[0]
+        return 1.0 - err if report == truth else err / (self.n - 1)
+
+    def sample(self, next_state: Config, action: int, rng: Uniform) -> int:
+        kind, x = self.kind[action], self.arg0[action]
+        if kind == PICK:
+            return int(next_state[x] == HELD)
+        if kind == PLACE:
+            return int(next_state[x] != HELD)
+        if kind == PUSH:
+            if not _free_on_table(next_state, x) or rng.random() < self.push_fail:
+                return FAILED
+            x, noise = self.arg1[action], self.sensing.push_noise
+        else:
+            noise = self.sensing.look_noise[x]
+        if self.n == 1:
+            return 0
+        sup, top = self._truth(next_state, x)
+        r_sup = self._noisy(sup, x, noise, rng)
+        r_top = self._noisy(top, x, noise, rng)
+        return (r_sup + 1) * (self.n + 1) + (r_top + 1)
+
+    def probability(self, observation: int, next_state: Config, action: int) -> float:
+        kind, x = self.kind[action], self.arg0[action]
+        if kind in (PICK, PLACE):
+            return float(observation == self.sample(next_state, action, _NoDraws()))
+        scale = 1.0
+        if kind == PUSH:
+            if not _free_on_table(next_state, x):
+                return float(observation == FAILED)
+            if observation == FAILED:
+                return self.push_fail
+            scale, x, noise = 1.0 - self.push_fail, self.arg1[action], self.sensing.push_noise
+        else:
+            noise = self.sensing.look_noise[x]
+        if self.n == 1:
+            return scale * float(observation == 0)
+        if observation < 0:
+            return 0.0
+        r_sup, r_top = divmod(observation, self.n + 1)
+        sup, top = self._truth(next_state, x)
+        return (scale * self._p_noisy(r_sup - 1, sup, x, noise)
+                * self._p_noisy(r_top - 1, top, x, noise))
+
+
+class _NoDraws:
+    """For observations that are deterministic: asking it for a number is a bug."""
+
+    def random(self) -> float:
+        raise RuntimeError("a deterministic observation drew a random number")
+
+
+class StackingReward(RewardModel):
+    def __init__(self, world: StackingWorld) -> None:
+        self.w = world
+        cfg = world.config
+        self.kind, self.arg0 = world.kind, world.arg0
+        self.step, self.penalty, self.goal = cfg.step_cost, cfg.failure_penalty, cfg.goal_reward
+        self.goal_holds = world.goal_holds
+
+    def reward(self, state: Config, action: int, next_state: Config) -> float:
+        kind, x = self.kind[action], self.arg0[action]
+        r = -self.step
+        if kind == PICK:
+            if next_state[x] != HELD:
+                r -= self.penalty
+        elif kind == PLACE:
+            if next_state[x] == HELD:
+                r -= self.penalty
+        elif kind == PUSH and not _free_on_table(state, x):
+            r -= self.penalty
+        if self.goal_holds(next_state) and not self.goal_holds(state):
+            r += self.goal
+        return r
+
+    def terminal(self, state: Config) -> bool:
+        return self.goal_holds(state)
+
+
+class StackingPolicy(PolicyModel):
+    """Actions by hand state (history-determined); rollouts follow :meth:`StackingWorld.greedy`."""
+
+    deterministic_rollout = True
+
+    def __init__(self, world: StackingWorld, sensing: Sensing) -> None:
+        self.w = world
+        self.empty_hand = world.picks + world.looks + sensing.pushes
+
+    def actions(self, state: Config) -> Sequence[int]:
+        if HELD in state:
+            return self.w.places[state.index(HELD)]
+        return self.empty_hand
+
+    def rollout(self, state: Config, rng: Uniform) -> int:
+        return self.w.greedy(state)

@@ -1,0 +1,24 @@
+# Settings of the `despot` policy (nesy_maniskill.policies.pomdp.DESPOTConfig).
+# AR-DESPOT: Ye, Somani, Hsu & Lee, "DESPOT: Online POMDP Planning with
+# Regularization", JAIR 58, 2017; K, xi and the 1 s budget are the paper's defaults.
+time_budget_s: 1.0       # anytime search per decision (s)
+sims: null               # or a cap on trials per decision; with both, the first to run out
+scenarios: 500           # K sampled scenarios
+xi: 0.95                 # target gap: stop descending where the gap is below xi * root gap
+pruning_constant: 0.01   # lambda, the regularisation per policy node (0 = plain DESPOT)
+discount: 0.95
+max_depth: 30            # search horizon (steps)
+particles: 1000          # configurations sampled from each new perception; K drawn from them
+stop_at: 0.9             # stop when the particles put this much mass on the goal holding
+seed: 0
+model:                   # the stacking POMDP (StackingModelConfig), as in pomcp.yaml
+  pick_fail: 0.03
+  place_fail: 0.03
+  push_fail: 0.05
+  on_false_positive: 0.15
+  on_false_negative: 0.15
+  closer_factor: 0.3
+  occluded_below: 0.5
+  goal_reward: 100.0
+  step_cost: 1.0
+  failure_penalty: 10.0

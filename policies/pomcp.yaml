@@ -1,0 +1,21 @@
+# Settings of the `pomcp` policy (nesy_maniskill.policies.pomdp.POMCPConfig).
+# POMCP: Silver & Veness, "Monte-Carlo Planning in Large POMDPs", NeurIPS 2010.
+time_budget_s: 1.0       # search time per decision (s)
+sims: null               # or a cap on simulations per decision; with both, the first to run out
+exploration_const: 50.0  # UCB1 c; S&V: R_hi - R_lo of rollout returns (60-100 here), halved
+discount: 0.95
+max_depth: 30            # simulated steps per simulation, tree and rollout together
+particles: 1000          # configurations sampled from each new perception
+stop_at: 0.9             # stop when the particles put this much mass on the goal holding
+seed: 0
+model:                   # the stacking POMDP (StackingModelConfig)
+  pick_fail: 0.03        # until the skills benchmark measures them
+  place_fail: 0.03
+  push_fail: 0.05
+  on_false_positive: 0.15  # On confusion of one look; measure with on_confusion_rates()
+  on_false_negative: 0.15
+  closer_factor: 0.3     # a closer look's confusion relative to the plain view
+  occluded_below: 0.5    # a closer look cannot see objects less visible than this
+  goal_reward: 100.0
+  step_cost: 1.0
+  failure_penalty: 10.0  # failed pick / place, unsafe push

@@ -1,0 +1,124 @@
+"""The ``pomcp`` and ``despot`` policies on hand-written beliefs (no simulator)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from nesy_maniskill.planning import plan
+from nesy_maniskill.policies import load_policy_config
+from nesy_maniskill.policies.pomdp import (
+    DESPOTConfig,
+    DESPOTPolicy,
+    POMCPConfig,
+    POMCPPolicy,
+    StackingModelConfig,
+)
+from nesy_maniskill.policies.pomdp.bench import main as bench_main
+from nesy_maniskill.symbolic import (
+    ActionKind,
+    ActionOutcome,
+    On,
+    ProbabilisticSymbolicState,
+    Relation,
+    SymbolicAction,
+    SymbolicState,
+)
+
+OBJS = ("a", "b", "c", "d")
+GOAL = (On("a", "b"), On("b", "c"))
+FAST = {POMCPPolicy: {"sims": 3000}, DESPOTPolicy: {"sims": 40, "scenarios": 50}}
+
+
+def make(cls, **settings):
+    policy = cls(**{"time_budget_s": None, **FAST[cls], **settings})
+    policy.reset(OBJS, GOAL)
+    return policy
+
+
+def certain(atoms):
+    return ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, atoms))
+
+
+def test_shipped_configs_load_with_literature_defaults():
+    pomcp = POMCPPolicy(**load_policy_config("policies/pomcp.yaml"))
+    despot = DESPOTPolicy(**load_policy_config("policies/despot.yaml"))
+    assert pomcp.name == "pomcp" and despot.name == "despot"
+    assert pomcp.config.discount == despot.config.discount == 0.95
+    assert pomcp.config.time_budget_s == despot.config.time_budget_s == 1.0
+    assert despot.config.scenarios == 500 and despot.config.xi == 0.95
+    assert isinstance(pomcp.config.model, StackingModelConfig)
+    assert pomcp.config == POMCPConfig() and despot.config == DESPOTConfig()
+
+
+def test_bad_settings_raise_clear_errors():
+    with pytest.raises(TypeError, match="colour"):
+        POMCPPolicy(colour="red")
+    with pytest.raises(ValueError, match="budget"):
+        DESPOTPolicy(time_budget_s=None, sims=None)
+    with pytest.raises(ValueError, match="pick_fail"):
+        POMCPPolicy(model={"pick_fail": 1.5})
+    with pytest.raises(ValueError, match="stop_at"):
+        DESPOTPolicy(stop_at=0.0)
+    with pytest.raises(RuntimeError, match="reset"):
+        POMCPPolicy().act(certain([]))
+
+
+@pytest.mark.parametrize("cls", [POMCPPolicy, DESPOTPolicy])
+def test_certain_belief_acts_on_the_optimal_plan(cls):
+    policy = make(cls)
+    d = policy.act(certain([On("d", "c")]))
+    assert d.action == plan(SymbolicState.from_atoms(OBJS, [On("d", "c")]), GOAL).plan[0]
+    assert d.info["sims"] == FAST[cls]["sims"] and d.info["p_goal"] == 0.0
+    assert d.plan_ms >= d.info["search_ms"] > 0 and d.uncertainty == pytest.approx(0.0)
+    assert policy.name.upper() in d.reason
+
+
+@pytest.mark.parametrize("cls", [POMCPPolicy, DESPOTPolicy])
+def test_stops_when_the_goal_holds_and_tracks_the_hand(cls):
+    policy = make(cls)
+    d = policy.act(certain([On("a", "b"), On("b", "c")]))
+    assert d.action is None and "goal holds" in d.reason
+    # holding d after a successful pick: only places are possible, and d goes to the table
+    picked = ActionOutcome(SymbolicAction(ActionKind.PICK, ("d",)), success=True)
+    d = make(cls).act(certain([On("d", "c")]), picked)
+    assert d.action == SymbolicAction(ActionKind.PLACE, ("d", "table"))
+    # the skills' own report of the hand wins over the inference from the action
+    lost = ActionOutcome(SymbolicAction(ActionKind.PICK, ("d",)), success=True, info={"holding": None})
+    d = make(cls).act(certain([On("d", "c")]), lost)
+    assert d.action.kind is ActionKind.PICK
+
+
+def test_despot_looks_before_risking_a_place_onto_a_covered_block():
+    """P(On(c, b)) = 0.3: placing a on b blindly fails 30 % of the time (-10), unstacking
+    c blindly wastes two steps 70 % of the time; one closer look is cheaper than both."""
+    base = certain([])
+    on = np.array(base.probs[Relation.ON], copy=True)
+    on[2, 1] = 0.3
+    belief = base.with_probs({**base.probs, Relation.ON: on})
+    for seed in range(3):
+        policy = DESPOTPolicy(time_budget_s=None, sims=100, scenarios=200, seed=seed)
+        policy.reset(OBJS, (On("a", "b"),))
+        d = policy.act(belief)
+        assert d.action.kind is ActionKind.LOOK_CLOSER and d.action.args[0] in ("b", "c")
+        assert not d.info["used_default"] and d.info["lower"] <= d.info["upper"] + 1e-9
+
+
+def test_time_budget_bounds_the_decision():
+    policy = POMCPPolicy(time_budget_s=0.2)
+    policy.reset(OBJS, GOAL)
+    d = policy.act(certain([On("d", "c")]))
+    assert d.info["search_ms"] < 400 and d.info["sims"] > 10
+
+
+def test_benchmark_writes_rows(tmp_path, capsys):
+    out = tmp_path / "pomdp.json"
+    assert bench_main(["--objects", "3", "4", "--problems", "1", "--sims", "20",
+                       "--scenarios", "20", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert {(r["solver"], r["objects"]) for r in rows} <= {(s, n) for s in ("pomcp", "despot")
+                                                            for n in (3, 4)}
+    assert rows and all(r["sims_per_s"] > 0 and r["ms_per_decision"] > 0 for r in rows)
+    assert "sims/s" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        bench_main(["--sims", "0"])
