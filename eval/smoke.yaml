@@ -3,7 +3,7 @@
 name: smoke
 description: >
   One task, one robot, the four registered NeSy-family policies, two paired seeds,
-  three primitive objects and a short action budget.
+  three objects (YCB when installed) and a short action budget.
 tasks: [simple_stack]
 robots: [panda]
 policies:
@@ -12,7 +12,7 @@ policies:
   - {name: symbolic-threshold, config: policies/nesy.yaml}
   - {name: oracle, config: policies/nesy.yaml}
 translator: geometric
-object_set: primitive
+object_set: auto
 num_objects: 3
 trials: 2
 seed_base: 0

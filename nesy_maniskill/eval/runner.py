@@ -5,16 +5,17 @@ the env, the perception wrapper and the skill library, then loops: the policy se
 newest belief and the last outcome, returns an action, the skills execute it on the
 belief's object estimates, and perception looks again (a ``look_closer`` fuses the
 wrist view it brought back into the belief). The simulator's state is read only to
-score the episode at the end.
+score the episode at the end, and to store the true state beside the first belief of
+each episode (for the report's reliability diagram; the policy never sees it).
 """
 
 from __future__ import annotations
 
 import time
-import traceback
 from typing import Any
 
 from nesy_maniskill.eval.episode import DecisionRecord, EpisodeResult, EpisodeSpec
+from nesy_maniskill.eval.records import to_jsonable
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome
 from nesy_maniskill.tasks.base import WRIST_CAMERA
 
@@ -74,10 +75,13 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
     actions = info_actions = 0
     last: ActionOutcome | None = None
     failure: str | None = "budget"
+    scoring = {"belief": belief, "truth": base.symbolic_state()}  # stored, never shown to the policy
     for _ in range(spec.max_actions):
         decision = policy.act(belief, last)
+        info = to_jsonable({**decision.info, **scoring})
+        scoring = {}
         if decision.action is None:
-            decisions.append(DecisionRecord(None, decision.reason, decision.plan_ms, decision.uncertainty, None, _jsonable(decision.info)))
+            decisions.append(DecisionRecord(None, decision.reason, decision.plan_ms, decision.uncertainty, None, info))
             failure = None
             break
         action = decision.action
@@ -94,7 +98,7 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
         perception_ms.append(_perception_ms(perception))
         decisions.append(DecisionRecord(
             str(action), decision.reason, decision.plan_ms, decision.uncertainty,
-            "ok" if outcome.success else str(outcome.failure), _jsonable(decision.info),
+            "ok" if outcome.success else str(outcome.failure), info,
         ))
         last = outcome
 
@@ -113,21 +117,3 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
 def _perception_ms(perception) -> float:
     p = perception.last_perception
     return p.ms_capture + p.ms_translate + p.ms_mrf
-
-
-def _jsonable(info: dict) -> dict:
-    """Keep only what a JSON results store can hold."""
-    out = {}
-    for k, v in info.items():
-        if isinstance(v, str | int | float | bool) or v is None:
-            out[k] = v
-        elif isinstance(v, list | tuple):
-            out[k] = [x if isinstance(x, str | int | float | bool) else str(x) for x in v]
-        else:
-            out[k] = str(v)
-    return out
-
-
-def format_error(exc: BaseException) -> str:
-    """A traceback string for an episode that crashed."""
-    return "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
