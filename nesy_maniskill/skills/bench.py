@@ -141,12 +141,17 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
     else:
         if next_move(u.symbolic_state(), u.goal) is not None:
             rec.failure = rec.failure or "move_budget"
-    lib.wait(10)
-    rec.success = bool(u.evaluate()["success"][0])
+    for _ in range(3):  # let the last placement settle (the env wants the goal objects static)
+        lib.wait(10)
+        result = u.evaluate()
+        if bool(result["success"][0]):
+            break
+    rec.success = bool(result["success"][0])
     if rec.success:
         rec.failure = None
     elif rec.failure is None:
-        rec.failure = "goal_not_met"
+        all_hold = int(result["goal_atoms_satisfied"][0]) == len(u.goal)
+        rec.failure = "not_static" if all_hold and not bool(result["objects_static"][0]) else "goal_broken"
     rec.seconds = time.perf_counter() - t0
     return rec
 

@@ -11,9 +11,10 @@ physical failures; only misuse (unknown names, contradictory arguments) raises.
 Speed: ``env.step`` evaluates the task and builds observations after every control
 step, which here costs about ten times the physics, and ManiSkill's controller spends
 more time in Python than the physics takes. The skills therefore write the PD joint
-targets straight into PhysX (exactly what the ``pd_joint_pos`` controllers would write:
-arm targets as given, both fingers at the gripper action mapped onto [lower, upper]) and
-step the scene themselves, counting the steps in the env's ``elapsed_steps``. Images are
+targets straight into PhysX (what the ``pd_joint_pos`` controllers would write: arm
+targets as given, both fingers at the gripper action mapped onto [lower, upper], plus the
+planned joint velocities as velocity targets, as ``pd_joint_pos_vel`` would) and step the
+scene themselves, counting the steps in the env's ``elapsed_steps``. Images are
 rendered only by :meth:`SkillLibrary.look_closer`, through ``env.capture``. Set
 ``SkillConfig(step_through_env=True)`` when a wrapper (a recorder) must see every step.
 """
@@ -107,6 +108,7 @@ class Held:
     in_tcp: sapien.Pose  # object centre pose in the TCP frame
     yaw_offset: float  # object yaw minus the TCP closing angle
     hang: float  # how far the object's bottom hangs below the TCP
+    picked_at: tuple[float, float]  # where it was picked (x, y): free table nearby is likely
 
 
 @dataclass
@@ -278,6 +280,11 @@ class SkillLibrary:
         boxes.update(extra or {})
         return boxes
 
+    def _beyond_reach(self, point: Sequence[float]) -> bool:
+        """A cheap bound before any planning: far-off estimates (a perception outlier) fail
+        at once instead of after every grasp option's inverse kinematics has failed."""
+        return float(np.linalg.norm(np.asarray(point[:3]) - self.planner.base_pose.p)) > self.robot.reach
+
     def _carry_z(self, boxes: Mapping[str, Box], hang: float) -> float:
         """TCP height at which the hand (and what hangs below it) clears every estimated object."""
         top = max([b.top for b in boxes.values()] + [0.0])
@@ -337,6 +344,8 @@ class SkillLibrary:
         if self._check_held():
             return self._done(run, Failure.ALREADY_HOLDING, holding=self.held.name)
         box = Box.from_estimate(estimate)
+        if self._beyond_reach(box.center):
+            return self._done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"])
         others = self._boxes({n: e for n, e in (obstacles or {}).items() if n != obj})
         self.planner.set_obstacles({**others, obj: box})
         q0 = self.arm_qpos()
@@ -391,7 +400,7 @@ class SkillLibrary:
         # Squeezed between the pads the object lies flat against them: it keeps the pose it
         # has relative to the hand without its roll.
         in_tcp = unrolled.inv() * sapien.Pose(list(box.center), [np.cos(box.yaw / 2), 0, 0, np.sin(box.yaw / 2)])
-        self.held = Held(obj, box.size, in_tcp, wrap_angle(box.yaw - angle), hang)
+        self.held = Held(obj, box.size, in_tcp, wrap_angle(box.yaw - angle), hang, (box.center[0], box.center[1]))
         self.planner.hold(np.asarray(box.size) - 0.004, in_tcp)
         self._execute([lift], run)  # lifting may lag under load; what matters is the grasp
         if not self.grasping(obj):
@@ -432,9 +441,8 @@ class SkillLibrary:
         target_name = TABLE if on is None else on.name
         run = self._start(SymbolicAction(ActionKind.PLACE, (obj, target_name)))
         cfg = self.config
-        was_held = self.held is not None and self.held.name == obj
-        if not self._check_held() or self.held.name != obj:
-            failure = Failure.GRASP_SLIPPED if was_held else Failure.NOT_HOLDING
+        failure = self._holding_failure(obj)
+        if failure is not None:
             return self._done(run, failure, holding=None if self.held is None else self.held.name)
         held = self.held
         others = self._boxes({n: e for n, e in (obstacles or {}).items() if n not in (obj, target_name)})
@@ -448,7 +456,12 @@ class SkillLibrary:
             if len(at) not in (2, 3):
                 raise ValueError(f"at= takes (x, y) or (x, y, yaw), got {tuple(at)}")
             surface, xy = 0.0, np.asarray(at[:2], dtype=np.float64)
-            yaws = [float(at[2])] if len(at) == 3 else [held_yaw]
+            # Without a yaw asked for, a quarter turn either way is fine too: it lets the
+            # hand's long side avoid a tall neighbour.
+            turns = [held_yaw, wrap_angle(held_yaw + np.pi / 2), wrap_angle(held_yaw - np.pi / 2)]
+            yaws = [float(at[2])] if len(at) == 3 else turns
+        if self._beyond_reach([xy[0], xy[1], surface]):
+            return self._done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"])
         self.planner.set_obstacles(others)
         carry_z = self._carry_z(others, held.hang)
         q0 = self.arm_qpos()
@@ -500,6 +513,13 @@ class SkillLibrary:
         self._park(run)
         return self._done(run)
 
+    def _holding_failure(self, obj: str) -> Failure | None:
+        """Why ``obj`` cannot be placed now: it slipped out, or another (or nothing) is held."""
+        was_held = self.held is not None and self.held.name == obj
+        if not self._check_held() or self.held.name != obj:
+            return Failure.GRASP_SLIPPED if was_held else Failure.NOT_HOLDING
+        return None
+
     def _retreat(self, pose: sapien.Pose, run: _Run) -> None:
         q = self.arm_qpos()
         up = sapien.Pose([pose.p[0], pose.p[1], pose.p[2] + self.config.retreat], pose.q)
@@ -526,6 +546,8 @@ class SkillLibrary:
         if self._check_held():
             return self._done(run, Failure.ALREADY_HOLDING, holding=self.held.name)
         box = Box.from_estimate(estimate)
+        if self._beyond_reach(box.center):
+            return self._done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"])
         d = unit2(direction)
         path = push_path(box, d, distance, hand.finger_half_thickness, hand.tip_below_tcp, closing_angle(self.tcp_pose()))
         others = self._boxes({n: e for n, e in (obstacles or {}).items() if n != obj})
@@ -612,6 +634,8 @@ class SkillLibrary:
         """
         run = self._start(SymbolicAction(ActionKind.LOOK_CLOSER, (obj,)))
         box = Box.from_estimate(estimate)
+        if self._beyond_reach(box.center):
+            return self._done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"])
         others = self._boxes({n: e for n, e in (obstacles or {}).items() if n != obj})
         self.planner.set_obstacles({**others, obj: box})
         hang = self.held.hang if self._check_held() else self.robot.hand.tip_below_tcp
@@ -640,20 +664,23 @@ class SkillLibrary:
         return np.asarray(cam.p[:2], dtype=np.float64)
 
     def table_spots(self, obj: str, estimates: Mapping[str, ObjectEstimate]) -> list[tuple[float, float]]:
-        """Free table positions for the held object ``obj`` given the other estimates, best first."""
+        """Free table positions for the held object ``obj`` given the other estimates, best first.
+
+        The footprint is taken square (its longer side both ways), so any yaw fits; spots
+        near where the object was picked come first (there was room there before).
+        """
         if self.held is None or self.held.name != obj:
             return []
-        yaw = wrap_angle(closing_angle(self.tcp_pose()) + self.held.yaw_offset)
         others = [Box.from_estimate(e) for n, e in estimates.items() if n != obj]
-        box = Box((0.0, 0.0, self.held.size[2] / 2), self.held.size, yaw)
-        tcp = self.tcp_pose().p
-        return free_table_spots(box, others, self.config.table_region, prefer=tcp[:2])
+        side = max(self.held.size[:2])
+        box = Box((0.0, 0.0, self.held.size[2] / 2), (side, side, self.held.size[2]))
+        return free_table_spots(box, others, self.config.table_region, prefer=self.held.picked_at)
 
     def execute(self, action: SymbolicAction, estimates: Mapping[str, ObjectEstimate]) -> ActionOutcome:
         """Run a symbolic action with the skills, on the given estimates of every object.
 
         ``pick(x)``, ``place(x, y)`` (on y's estimate), ``place(x, table)`` (a free table
-        spot, nearest first, up to three tried), ``look_closer(x)`` and
+        spot, nearest the pick first, up to four tried), ``look_closer(x)`` and
         ``push_obstacle(o, x)`` (o pushed sideways off the scene camera's line of sight
         to x).
         """
@@ -677,17 +704,22 @@ class SkillLibrary:
         obj, target = args
         if target != TABLE:
             return self.place(obj, on=estimates[target], obstacles=estimates)
+        run = self._start(action)
+        failure = self._holding_failure(obj)
+        if failure is not None:
+            return self._done(run, failure)
         spots = self.table_spots(obj, estimates)
-        if self.held is None or self.held.name != obj:
-            return self.place(obj, at=(0.0, 0.0), obstacles=estimates)  # reports not_holding
         if not spots:
-            run = self._start(action)
             return self._done(run, Failure.NO_FREE_SPOT)
-        # Spread the tries out: neighbouring grid cells fail for the same reason.
-        tries = [spots[0]] + [s for s in spots[1:] if min(np.hypot(s[0] - t[0], s[1] - t[1]) for t in spots[:1]) > 0.1][:2]
-        outcome = None
+        tries: list[tuple[float, float]] = []
+        for spot in spots:  # spread out: neighbouring grid cells fail for the same reason
+            if all(np.hypot(spot[0] - t[0], spot[1] - t[1]) > 0.1 for t in tries):
+                tries.append(spot)
+            if len(tries) == 4:
+                break
         for spot in tries:
             outcome = self.place(obj, at=spot, obstacles=estimates)
             if outcome.success or outcome.failure not in (Failure.UNREACHABLE, Failure.PLANNING_TIMEOUT):
                 break
-        return outcome
+        run.info.update(outcome.info, spot=spot)
+        return self._done(run, None if outcome.success else outcome.failure)

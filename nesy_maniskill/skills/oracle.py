@@ -18,15 +18,23 @@ from nesy_maniskill.symbolic.atoms import GroundAtom, ObjectEstimate, Relation, 
 
 
 def true_estimates(env) -> dict[str, ObjectEstimate]:
-    """Every episode object's true pose and size as an :class:`ObjectEstimate` (oracle only)."""
+    """Every episode object's true pose and size as an :class:`ObjectEstimate` (oracle only).
+
+    An upright object's estimate is exact. One that fell over is described by the upright
+    box around it, yawed along its most horizontal axis, so that it can still be picked.
+    """
     u = env.unwrapped
     out = {}
     for name in u.object_names:
         pose = u.objects[name].pose
-        rot = pose.to_transformation_matrix()[0, :3, :3].cpu().numpy()
+        rot = pose.to_transformation_matrix()[0, :3, :3].cpu().numpy().astype(np.float64)
         p = pose.p[0].cpu().numpy()
-        yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
-        out[name] = ObjectEstimate(name, tuple(map(float, p)), tuple(map(float, u.object_specs[name].size)), yaw)
+        axis = rot[:, int(np.argmin(np.abs(rot[2, :2])))]  # the object's x or y, the flatter one
+        yaw = float(np.arctan2(axis[1], axis[0]))
+        c, s = np.cos(yaw), np.sin(yaw)
+        in_yaw_frame = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
+        size = np.abs(in_yaw_frame) @ np.asarray(u.object_specs[name].size)
+        out[name] = ObjectEstimate(name, tuple(map(float, p)), tuple(map(float, size)), yaw)
     return out
 
 

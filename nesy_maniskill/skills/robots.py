@@ -39,6 +39,7 @@ class RobotConfig:
     arm_dof: int
     joint_vel_limit: float  # rad/s for every arm joint, used by mplib's time parameterisation
     joint_acc_limit: float  # rad/s^2
+    reach: float = 1.2  # no TCP pose farther than this from the base origin is reachable (m)
     gripper_open: float = 1.0  # normalised gripper action (pd_joint_pos)
     gripper_closed: float = -1.0
     hand: HandGeometry = HandGeometry()

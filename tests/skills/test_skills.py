@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import nesy_maniskill  # noqa: E402,F401
-from nesy_maniskill.skills import Failure, SkillLibrary  # noqa: E402
+from nesy_maniskill.skills import Failure, SkillConfig, SkillLibrary  # noqa: E402
 from nesy_maniskill.skills.bench import main as bench_main  # noqa: E402
 from nesy_maniskill.skills.oracle import true_estimates  # noqa: E402
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction  # noqa: E402
@@ -67,9 +67,11 @@ def test_pick_lifts_the_object_into_the_grasp(scene):
     lib, a, _ = scene.reset()
     z0 = scene.pos(a)[2]
     est = true_estimates(scene.env)
+    t0 = int(scene.env.unwrapped.elapsed_steps[0])
     out = lib.pick(a, est[a], est)
     assert out.success, out
     assert out.action == SymbolicAction(ActionKind.PICK, (a,)) and out.steps > 0 and out.seconds > 0
+    assert int(scene.env.unwrapped.elapsed_steps[0]) - t0 == out.steps
     assert scene.pos(a)[2] - z0 > 0.05
     assert lib.grasping(a) and scene.env.unwrapped.holding() == a
     again = lib.pick(a, est[a], est)
@@ -144,6 +146,10 @@ def test_unreachable_and_misuse_are_results_or_clear_errors(scene):
     far = dataclasses.replace(est[a], position=(2.0, 0.0, est[a].position[2]))
     out = lib.pick(a, far, est)
     assert not out.success and out.failure == Failure.UNREACHABLE and out.steps == 0
+    # within the coarse reach bound, so inverse kinematics has to find out
+    off_table = dataclasses.replace(est[a], position=(0.38, 0.3, est[a].position[2]))
+    out = lib.pick(a, off_table, est)
+    assert not out.success and out.failure == Failure.UNREACHABLE and out.steps == 0, out
     wide = dataclasses.replace(est[a], size=(0.12, 0.12, est[a].size[2]))
     assert lib.pick(a, wide, est).failure == Failure.TOO_WIDE
     assert lib.place(a, on=est[b], obstacles=est).failure == Failure.NOT_HOLDING
@@ -152,6 +158,17 @@ def test_unreachable_and_misuse_are_results_or_clear_errors(scene):
         lib.execute(SymbolicAction(ActionKind.PICK, ("nope",)), est)
     with pytest.raises(ValueError, match="exactly one"):
         lib.place(a, obstacles=est)
+
+
+def test_stepping_through_env_step_works_too(scene):
+    """The slow path (every step through ``env.step``, e.g. for a recorder) picks as well."""
+    scene.env.reset(seed=scene.seed)
+    lib = SkillLibrary(scene.env, config=SkillConfig(step_through_env=True, park=False))
+    a, _ = scene.a_b()
+    est = true_estimates(scene.env)
+    out = lib.pick(a, est[a], est)
+    assert out.success, out
+    assert scene.env.unwrapped.holding() == a
 
 
 def test_skills_need_joint_position_control():
