@@ -14,6 +14,8 @@ from collections.abc import Sequence
 BENCHMARKS: dict[str, str] = {
     "tasks": "nesy_maniskill.tasks.bench",
     "planner": "nesy_maniskill.planning.bench",
+    "perception": "nesy_maniskill.perception.bench",
+    "skills": "nesy_maniskill.skills.bench",
     "mrf": "nesy_maniskill.symbolic.bench_mrf",
 }
 """``nesy-maniskill bench NAME`` -> module with ``main(argv) -> int``."""
