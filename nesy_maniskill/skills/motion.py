@@ -230,10 +230,6 @@ class ArmPlanner:
     def release(self) -> None:
         self._held = None
 
-    @property
-    def holding(self) -> bool:
-        return self._held is not None
-
     def _refresh_cloud(self) -> None:
         if self._held is None:
             return
@@ -367,8 +363,8 @@ class ArmPlanner:
             return PlanResult(None, PLANNING_TIMEOUT, f"RRTConnect: {status}")
         return PlanResult(Trajectory(self._timed(np.asarray(path)), "rrt"))
 
-    def to_pose(self, start_q: np.ndarray, pose: sapien.Pose, straight: bool = False) -> PlanResult:
-        """Plan to a TCP pose: a straight line first, RRTConnect if that fails (unless ``straight``).
+    def to_pose(self, start_q: np.ndarray, pose: sapien.Pose) -> PlanResult:
+        """Plan to a TCP pose: a straight line first, RRTConnect if that fails.
 
         Obstacles the robot already touches at ``start_q`` are left out for this motion (it
         must be able to move away from them).
@@ -381,15 +377,7 @@ class ArmPlanner:
             goals = self.ik(pose, start_q)
             if not goals:
                 return PlanResult(None, UNREACHABLE, f"no collision-free IK for {pose}")
-            if straight:
-                return PlanResult(None, PLANNING_TIMEOUT, "the straight-line motion collides")
             return self.rrt_to_qpos(start_q, goals[:4])
-
-    def to_qpos(self, start_q: np.ndarray, goal_q: np.ndarray) -> PlanResult:
-        """Plan to a joint configuration with RRTConnect."""
-        start_q = np.asarray(start_q, dtype=np.float64)
-        with self.ignoring(sorted(self.colliding_obstacles(start_q))):
-            return self.rrt_to_qpos(start_q, [np.asarray(goal_q, dtype=np.float64)])
 
 
 def _xyzw(wxyz: np.ndarray) -> np.ndarray:

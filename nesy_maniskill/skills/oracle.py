@@ -16,12 +16,16 @@ import numpy as np
 from nesy_maniskill.symbolic.actions import TABLE
 from nesy_maniskill.symbolic.atoms import GroundAtom, ObjectEstimate, Relation, SymbolicState
 
+UPRIGHT_TILT = np.deg2rad(10.0)
+
 
 def true_estimates(env) -> dict[str, ObjectEstimate]:
     """Every episode object's true pose and size as an :class:`ObjectEstimate` (oracle only).
 
-    An upright object's estimate is exact. One that fell over is described by the upright
-    box around it, yawed along its most horizontal axis, so that it can still be picked.
+    An upright object (tilted less than ``UPRIGHT_TILT``: YCB models rest a degree or two
+    off) is given its catalogue size and its yaw. One that fell over is described by the
+    upright box around it, yawed along its most horizontal axis, so that it can still be
+    picked.
     """
     u = env.unwrapped
     out = {}
@@ -29,11 +33,14 @@ def true_estimates(env) -> dict[str, ObjectEstimate]:
         pose = u.objects[name].pose
         rot = pose.to_transformation_matrix()[0, :3, :3].cpu().numpy().astype(np.float64)
         p = pose.p[0].cpu().numpy()
-        axis = rot[:, int(np.argmin(np.abs(rot[2, :2])))]  # the object's x or y, the flatter one
-        yaw = float(np.arctan2(axis[1], axis[0]))
-        c, s = np.cos(yaw), np.sin(yaw)
-        in_yaw_frame = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ rot
-        size = np.abs(in_yaw_frame) @ np.asarray(u.object_specs[name].size)
+        size = np.asarray(u.object_specs[name].size, dtype=np.float64)
+        if rot[2, 2] > np.cos(UPRIGHT_TILT):
+            yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
+        else:
+            axis = rot[:, int(np.argmin(np.abs(rot[2, :2])))]  # the object's x or y, the flatter one
+            yaw = float(np.arctan2(axis[1], axis[0]))
+            c, s = np.cos(yaw), np.sin(yaw)
+            size = np.abs(np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ rot) @ size
         out[name] = ObjectEstimate(name, tuple(map(float, p)), tuple(map(float, size)), yaw)
     return out
 

@@ -121,6 +121,19 @@ def test_push_moves_the_object_along_the_direction(scene):
     assert abs(scene.pos(b)[2] - start[2]) < 0.01  # slid, not tipped or lifted
 
 
+def test_push_obstacle_moves_it_sideways_off_the_cameras_line(scene):
+    lib, a, b = scene.reset()
+    est = true_estimates(scene.env)
+    start = scene.pos(b)
+    out = lib.execute(SymbolicAction(ActionKind.PUSH_OBSTACLE, (b, a)), est)
+    assert out.success, out
+    lib.wait(5)
+    ray = scene.pos(a)[:2] - lib.scene_camera_xy()
+    normal = np.array([-ray[1], ray[0]]) / np.linalg.norm(ray)
+    moved = scene.pos(b)[:2] - start[:2]
+    assert abs(moved @ normal) > 0.02
+
+
 @pytest.mark.slow  # the first render of a scene compiles its shaders (tens of seconds on CPU)
 def test_look_closer_sees_the_object_bigger_than_the_scene_camera(scene):
     lib, a, _ = scene.reset()
