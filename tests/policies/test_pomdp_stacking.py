@@ -12,6 +12,7 @@ from nesy_maniskill.planning.random_problems import random_problem
 from nesy_maniskill.policies.pomdp import (
     DESPOT,
     POMCP,
+    POMDP,
     Agent,
     StackingModelConfig,
     StackingWorld,
@@ -153,6 +154,27 @@ def test_look_observations_are_a_distribution_that_sampling_follows():
     assert m.observation.probability(truth_c, s, look_c) == pytest.approx(0.8 * 0.7)  # occluded
     truth_a = 0 * 5 + 0  # a on the table, nothing on a
     assert m.observation.probability(truth_a, s, look_a) == pytest.approx((1 - 0.2 * 0.3) ** 2)
+
+
+def test_fused_step_equals_the_composed_models():
+    rng = random.Random(5)
+    prob = random_problem(rng, 5, hold_prob=0.5)
+    world = StackingWorld(prob.state.objects, prob.goal, StackingModelConfig(pick_fail=0.3,
+                                                                           place_fail=0.3))
+    belief = blurred_belief(prob.state, rng, blur=0.4, spurious=4)
+    fused = world.pomdp(belief, prob.holding)
+    composed = POMDP(fused.transition, fused.observation, fused.reward, fused.policy)
+    particles = world.particle_belief(belief, 300, np.random.default_rng(0), prob.holding)
+    states = [s for s in set(particles.particles) if not world.goal_holds(s)]
+    checked = 0
+    for s in states:
+        for a in list(fused.policy.actions(s)) + list(world.picks):
+            if (HELD in s) != (world.kind[a] == 1):
+                continue  # only what the hand allows
+            for seed in range(3):
+                assert fused.step(s, a, random.Random(seed)) == composed.step(s, a, random.Random(seed))
+                checked += 1
+    assert checked > 100
 
 
 def test_pushes_need_an_occluded_target_and_a_free_obstacle():

@@ -48,8 +48,8 @@ UpperBound = Callable[[State, int], float]
 """``upper_bound(state, steps_left)``: no policy earns more (discounted, from now) from
 ``state`` within ``steps_left`` steps, whatever the random outcomes."""
 
-_STEP_DRAWS = 8  # uniforms a scenario offers one simulated step (transition + observation)
-_POLICY_DRAWS = 2  # uniforms it offers the default policy at one depth
+_STEP_DRAWS = 6  # uniforms a scenario offers one simulated step (transition + observation)
+_POLICY_DRAWS = 1  # uniforms it offers the default policy at one depth
 
 
 class _Draws:
@@ -98,6 +98,10 @@ class _Node:
 class DESPOT:
     """The planner: ``plan(agent)`` builds a DESPOT and answers; ``update`` filters the belief.
 
+    The time budget is checked before every node expansion, so a decision overruns it
+    by at most one expansion; if even the root is not expanded in time, the answer is
+    the default policy's action.
+
     ``scenarios`` is K; ``xi`` the target gap fraction (0 < xi < 1); ``pruning_constant``
     is lambda. Give a budget of ``trials``, ``time_budget_s`` seconds, or both.
     ``upper_bound`` is the problem's optimistic value (see :data:`UpperBound`).
@@ -145,9 +149,9 @@ class DESPOT:
         t0 = time.perf_counter()
         deadline = None if self.time_budget_s is None else t0 + self.time_budget_s
         self.model: POMDP = agent.model
-        gen = np.random.default_rng(self.rng.getrandbits(63))
-        self._step_u = gen.random((self.k, self.max_depth, _STEP_DRAWS)).tolist()
-        self._policy_u = gen.random((self.k, self.max_depth, _POLICY_DRAWS)).tolist()
+        self._gen = np.random.default_rng(self.rng.getrandbits(63))
+        self._step_u: list[list[list[float]]] = []  # [depth][scenario] -> uniforms, made lazily
+        self._policy_u: list[list[list[float]]] = []
         self.last_steps, self.last_nodes = 0, 0
         # A scenario's step is a function of (scenario, state, depth, action) only, and
         # sibling nodes keep meeting the same scenario states: memoise both the steps
@@ -165,7 +169,7 @@ class DESPOT:
             while (self.trials is None or trials < self.trials) and (
                 deadline is None or time.perf_counter() < deadline
             ) and root.upper - root.lower > self.gap_tolerance:
-                leaf, changed = self._explore(root)
+                leaf, changed = self._explore(root, deadline)
                 trials += 1
                 if not changed:
                     break  # the excess-uncertainty walk is stuck: no trial can improve the tree
@@ -191,12 +195,15 @@ class DESPOT:
             return {}
         return {a: (br.lower(), br.upper()) for a, br in self.root.branches.items()}
 
-    def _explore(self, b: _Node) -> tuple[_Node, bool]:
+    def _explore(self, b: _Node, deadline: float | None) -> tuple[_Node, bool]:
+        """One trial's descent; it expands every leaf it meets until the time is up."""
         changed = False
         while b.depth < self.max_depth and not b.pruned and self._excess(b) > 0:
             if self._prune(b):
                 return b, True
             if b.branches is None:
+                if deadline is not None and time.perf_counter() >= deadline:
+                    break  # an expansion can take long (|A| x |Phi_b| steps): stay in budget
                 self._expand(b)
                 changed = True
             branch = max(b.branches.values(), key=_Branch.upper)  # type: ignore[union-attr]
@@ -286,13 +293,23 @@ class DESPOT:
     def _default_action(self, b: _Node) -> Action:
         k = b.scenarios[0][0]
         states = [s for _, s in b.scenarios]
-        return self.model.policy.default_action(states, _Draws(self._policy_u[k][b.depth]))
+        return self.model.policy.default_action(states, self._policy_draws(k, b.depth))
+
+    def _step_draws(self, k: int, d: int) -> _Draws:
+        while len(self._step_u) <= d:  # a depth's numbers are made when first needed
+            self._step_u.append(self._gen.random((self.k, _STEP_DRAWS)).tolist())
+        return _Draws(self._step_u[d][k])
+
+    def _policy_draws(self, k: int, d: int) -> _Draws:
+        while len(self._policy_u) <= d:
+            self._policy_u.append(self._gen.random((self.k, _POLICY_DRAWS)).tolist())
+        return _Draws(self._policy_u[d][k])
 
     def _step(self, k: int, s: State, d: int, a: Action) -> tuple[State, Observation, float, bool]:
         key = (k, s, d, a)
         out = self._steps.get(key)
         if out is None:
-            out = self._steps[key] = self.model.step(s, a, _Draws(self._step_u[k][d]))
+            out = self._steps[key] = self.model.step(s, a, self._step_draws(k, d))
             self.last_steps += 1
         return out
 
@@ -312,7 +329,7 @@ class DESPOT:
                     total += sum(self._scenario_value(k, s, depth) for k, s in g)
                     continue
                 states = [s for _, s in g]
-                a = policy.default_action(states, _Draws(self._policy_u[g[0][0]][depth]))
+                a = policy.default_action(states, self._policy_draws(g[0][0], depth))
                 by_obs: dict[Observation, list[tuple[int, State]]] = {}
                 for k, s in g:
                     nxt, obs, r, done = self._step(k, s, depth, a)
@@ -338,7 +355,7 @@ class DESPOT:
             if known is not None:
                 value = known
                 break
-            a = rollout(s, _Draws(self._policy_u[k][depth]))
+            a = rollout(s, self._policy_draws(k, depth))
             nxt, _, r, done = self._step(k, s, depth, a)
             path.append((key, self._scale[depth] * r))
             if done:

@@ -364,8 +364,8 @@ class StackingWorld:
     def pomdp(self, belief: ProbabilisticSymbolicState, holding: str | None = None) -> POMDP:
         """The models for one decision: look noise and push options follow ``belief``."""
         sensing = Sensing.of(self, belief, holding)
-        return POMDP(StackingTransition(self), StackingObservation(self, sensing),
-                     StackingReward(self), StackingPolicy(self, sensing))
+        return StackingPOMDP(StackingTransition(self), StackingObservation(self, sensing),
+                             StackingReward(self), StackingPolicy(self, sensing))
 
 
 @dataclass(frozen=True)
@@ -544,3 +544,46 @@ class StackingPolicy(PolicyModel):
 
     def rollout(self, state: Config, rng: Uniform) -> int:
         return self.w.greedy(state)
+
+
+@dataclass(frozen=True)
+class StackingPOMDP(POMDP):
+    """The four stacking models with :meth:`step` fused into one call.
+
+    Solvers spend most of their time in ``step``; composing the models costs four calls
+    and a goal test per step, so this computes the same next state, observation and
+    reward (from the same random numbers, drawn in the same order) inline. Steps are
+    taken from non-terminal states only, as both solvers do.
+    """
+
+    def __post_init__(self) -> None:
+        w = self.transition.w  # type: ignore[attr-defined]
+        cfg = w.config
+        object.__setattr__(self, "_fast", (
+            w.kind, w.arg0, w.arg1, cfg.pick_fail, cfg.place_fail, cfg.step_cost,
+            cfg.step_cost + cfg.failure_penalty, cfg.goal_reward, w.goal_holds))
+
+    def step(self, state: Config, action: int, rng: Uniform) -> tuple[Config, int, float, bool]:
+        kind, arg0, arg1, pick_fail, place_fail, cost, fail_cost, goal, goal_holds = self._fast
+        x = arg0[action]
+        k = kind[action]
+        if k == PICK:
+            if x in state or rng.random() < pick_fail:
+                return state, 0, -fail_cost, False
+            nxt = state[:x] + (HELD,) + state[x + 1:]
+        elif k == PLACE:
+            y = arg1[action]
+            if (y >= 0 and y in state) or rng.random() < place_fail:
+                return state, 0, -fail_cost, False
+            nxt = state[:x] + (y,) + state[x + 1:]
+        else:  # information actions leave the configuration (non-terminal) as it is
+            obs = self.observation.sample(state, action, rng)
+            unsafe = k == PUSH and not _free_on_table(state, x)
+            return state, obs, -fail_cost if unsafe else -cost, False
+        if goal_holds(nxt):
+            return nxt, 1, goal - cost, True
+        return nxt, 1, -cost, False
+
+    def step_unobserved(self, state: Config, action: int, rng: Uniform) -> tuple[Config, float, bool]:
+        nxt, _, r, done = self.step(state, action, rng)
+        return nxt, r, done
