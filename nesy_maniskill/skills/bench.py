@@ -16,6 +16,7 @@ Run: ``python -m nesy_maniskill.skills.bench --seeds 10 --robots panda,ur5 --jso
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import sys
 import time
@@ -60,6 +61,9 @@ class EpisodeRecord:
     seconds: float = 0.0
 
 
+_LIBC = ctypes.CDLL(None)
+
+
 def _table_rest(env, name: str) -> bool:
     """Ground truth: ``name`` stands on the table (its bottom near z = 0) and on no object."""
     u = env.unwrapped
@@ -72,6 +76,7 @@ def _table_rest(env, name: str) -> bool:
 def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = None) -> EpisodeRecord:
     """One oracle episode: reset, then pick-and-place moves until the goal holds or a budget ends."""
     t0 = time.perf_counter()
+    _LIBC.srand(seed)  # mplib's IK restarts draw from the C library's rand(): repeatable runs
     env.reset(seed=seed)
     u = env.unwrapped
     lib = SkillLibrary(env, config=config)
@@ -141,7 +146,7 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
     else:
         if next_move(u.symbolic_state(), u.goal) is not None:
             rec.failure = rec.failure or "move_budget"
-    for _ in range(3):  # let the last placement settle (the env wants the goal objects static)
+    for _ in range(6):  # let the last placement settle (the env wants the goal objects static)
         lib.wait(10)
         result = u.evaluate()
         if bool(result["success"][0]):

@@ -188,6 +188,10 @@ class SkillLibrary:
     def arm_qpos(self) -> np.ndarray:
         return self.agent.robot.get_qpos()[0, : self.robot.arm_dof].cpu().numpy().astype(np.float64)
 
+    def finger_qpos(self) -> np.ndarray:
+        """Finger joint positions (m): the gripper's width reading."""
+        return self.agent.robot.get_qpos()[0, self.robot.arm_dof :].cpu().numpy().astype(np.float64)
+
     def tcp_pose(self) -> sapien.Pose:
         return self.agent.tcp.pose.sp
 
@@ -246,10 +250,19 @@ class SkillLibrary:
         return self.arm_qpos() if self._last_target is None else self._last_target
 
     def _set_gripper(self, value: float, steps: int) -> None:
+        """Command the gripper and hold the arm for ``steps``; opening waits (up to twice as
+        long) until the fingers are nearly fully open, as a gripper's width reading tells,
+        so that a retreat never drags a released object along."""
         self._gripper = value
         q = self._hold_q()
         for _ in range(steps):
             self._step(q)
+        if value == self.robot.gripper_open:
+            wide = 0.95 * self._finger_range[1]
+            for _ in range(steps):
+                if np.all(self.finger_qpos() >= wide):
+                    break
+                self._step(q)
 
     # ================================================================== outcomes
     def _start(self, action: SymbolicAction) -> _Run:
