@@ -7,10 +7,12 @@ action-observation histories, choosing actions by UCB1,
 
 with the observation sampled by the generative model deciding which child history
 to enter. A history reached for the first time is expanded (all its actions get a
-child) and valued by a rollout of the default policy to the maximum depth. Every
-state a simulation passes through is kept as a particle of the history it reached,
-so after the real action and observation the matching child's particles are the new
-belief (no probabilities needed). When too few particles reached that child
+count and a value) and valued by a rollout of the default policy to the maximum
+depth. Every state a simulation reaches after the root's action is kept as a particle
+of that child history, so after the real action and observation the matching child's
+particles are the new belief (no probabilities needed). Silver & Veness keep particles
+at every depth; only the root's children ever become a belief, and a reused subtree
+collects its children's particles in the next search, so deeper ones are not kept. When too few particles reached that child
 (particle deprivation), it is reinvigorated: states drawn from the previous belief
 are pushed through the real action and kept when they reproduce the observation.
 """
@@ -20,6 +22,7 @@ from __future__ import annotations
 import math
 import random
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from nesy_maniskill.policies.pomdp.framework import (
@@ -33,22 +36,24 @@ from nesy_maniskill.policies.pomdp.framework import (
 )
 
 
-class _ActionNode:
-    __slots__ = ("children", "n", "value")
+class _Node:
+    """A history: visit count, per-action counts and values, child histories, particles.
+
+    Per-action statistics are two lists rather than an object per action, and children
+    and particles are made when first needed: a search creates one node per simulation,
+    and every container it allocates is one more object for the garbage collector to
+    walk when the search ends.
+    """
+
+    __slots__ = ("actions", "children", "n", "na", "particles", "q")
 
     def __init__(self) -> None:
         self.n = 0
-        self.value = 0.0
-        self.children: dict[Observation, _HistoryNode] = {}
-
-
-class _HistoryNode:
-    __slots__ = ("actions", "n", "particles")
-
-    def __init__(self) -> None:
-        self.n = 0
-        self.actions: dict[Action, _ActionNode] | None = None  # None until expanded
-        self.particles: list[State] = []
+        self.actions: Sequence[Action] | None = None  # None until expanded
+        self.na: list[int] = []
+        self.q: list[float] = []
+        self.children: dict[tuple[int, Observation], _Node] | None = None
+        self.particles: list[State] | None = None
 
 
 @dataclass(frozen=True)
@@ -94,7 +99,7 @@ class POMCP:
         self.sims, self.time_budget_s = sims, time_budget_s
         self.min_particles, self.reinvigoration_tries = min_particles, reinvigoration_tries
         self.rng = random.Random(seed)
-        self.root: _HistoryNode | None = None
+        self.root: _Node | None = None
         self._root_belief: ParticleBelief | None = None
         self.last_num_sims = 0
         self.last_planning_time = 0.0  # seconds
@@ -104,7 +109,7 @@ class POMCP:
     def plan(self, agent: Agent) -> Action:
         """Search from the agent's belief within the budget; the action of highest value."""
         if self.root is None or self._root_belief is not agent.belief:
-            self.root, self._root_belief = _HistoryNode(), agent.belief
+            self.root, self._root_belief = _Node(), agent.belief
         model, belief, rng = agent.model, agent.belief, self.rng
         t0 = time.perf_counter()
         deadline = None if self.time_budget_s is None else t0 + self.time_budget_s
@@ -128,42 +133,51 @@ class POMCP:
 
     def action_stats(self) -> dict[Action, ActionStats]:
         """Value and visit count of every root action (empty before the first plan)."""
-        if self.root is None or self.root.actions is None:
+        root = self.root
+        if root is None or root.actions is None:
             return {}
-        return {a: ActionStats(n.value, n.n) for a, n in self.root.actions.items()}
+        return {a: ActionStats(q, n) for a, q, n in zip(root.actions, root.q, root.na, strict=True)}
 
-    def _simulate(self, model: POMDP, state: State, node: _HistoryNode, depth: int) -> float:
+    def _simulate(self, model: POMDP, state: State, node: _Node, depth: int) -> float:
         if depth >= self.max_depth or model.reward.terminal(state):
             return 0.0
         if depth > self.last_max_depth:
             self.last_max_depth = depth
         if node.actions is None:
-            node.actions = {a: _ActionNode() for a in model.policy.actions(state)}
-            if not node.actions:
+            actions = model.policy.actions(state)
+            if not actions:
                 raise ValueError(f"the policy model offers no action in state {state!r}")
+            node.actions, node.na, node.q = actions, [0] * len(actions), [0.0] * len(actions)
             return self._rollout(model, state, depth)
-        action, child = self._ucb(node)
-        nxt, obs, reward, done = model.step(state, action, self.rng)
-        hist = child.children.get(obs)
-        if hist is None:
-            hist = child.children[obs] = _HistoryNode()
-        hist.particles.append(nxt)
-        ret = reward if done else reward + self.discount * self._simulate(model, nxt, hist, depth + 1)
+        i = self._ucb(node)
+        nxt, obs, reward, done = model.step(state, node.actions[i], self.rng)
+        if node.children is None:
+            node.children = {}
+        child = node.children.get((i, obs))
+        if child is None:
+            child = node.children[(i, obs)] = _Node()
+        if depth == 0:  # only the root's children can become the next belief
+            if child.particles is None:
+                child.particles = [nxt]
+            else:
+                child.particles.append(nxt)
+        ret = reward if done else reward + self.discount * self._simulate(model, nxt, child, depth + 1)
         node.n += 1
-        child.n += 1
-        child.value += (ret - child.value) / child.n
+        n = node.na[i] = node.na[i] + 1
+        node.q[i] += (ret - node.q[i]) / n
         return ret
 
-    def _ucb(self, node: _HistoryNode) -> tuple[Action, _ActionNode]:
+    def _ucb(self, node: _Node) -> int:
+        na, q, c = node.na, node.q, self.c
         log_n = math.log(node.n) if node.n > 0 else 0.0
-        best, best_score = None, -math.inf
-        for a, child in node.actions.items():  # type: ignore[union-attr]
-            if child.n == 0:
-                return a, child
-            score = child.value + self.c * math.sqrt(log_n / child.n)
+        best, best_score = 0, -math.inf
+        for i, n in enumerate(na):
+            if n == 0:
+                return i
+            score = q[i] + c * math.sqrt(log_n / n)
             if score > best_score:
-                best, best_score = (a, child), score
-        return best  # type: ignore[return-value]
+                best, best_score = i, score
+        return best
 
     def _rollout(self, model: POMDP, state: State, depth: int) -> float:
         total, scale, rng = 0.0, 1.0, self.rng
@@ -183,13 +197,15 @@ class POMCP:
 
         Raises ``ValueError`` when no particle can be found for that history.
         """
-        if self.root is None or self._root_belief is not agent.belief:
+        root = self.root
+        if root is None or self._root_belief is not agent.belief:
             raise RuntimeError("update() must follow plan() on the same agent belief")
-        child = self.root.actions.get(action) if self.root.actions else None
-        node = child.children.get(observation) if child is not None else None
+        node = None
+        if root.actions is not None and root.children is not None and action in root.actions:
+            node = root.children.get((list(root.actions).index(action), observation))
         if node is None:
-            node = _HistoryNode()
-        particles = list(node.particles)
+            node = _Node()
+        particles = list(node.particles or ())
         if len(particles) < self.min_particles:
             particles += self._reinvigorate(agent, action, observation,
                                             self.min_particles - len(particles))
