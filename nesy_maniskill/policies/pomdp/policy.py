@@ -188,6 +188,7 @@ class DESPOTPolicy(_SearchPolicy):
         root = p.root
         info.update(lower=root.lower, upper=root.upper, bounds=bounds, nodes=p.last_nodes,
                     steps=p.last_steps, used_default=p.last_used_default)
-        src = "the default policy beats the tree" if p.last_used_default else "highest lower bound"
+        src = ("the default policy's: no tree policy beats it by more than its regularisation"
+               if p.last_used_default else "highest lower bound of the tree")
         return (f"DESPOT: {action} ({src}); value in [{root.lower:.1f}, {root.upper:.1f}] after "
                 f"{info['sims']} trials; P(goal) = {info['p_goal']:.2f}")
