@@ -165,10 +165,6 @@ class ParticleBelief:
             out[s] = out.get(s, 0.0) + w
         return out
 
-    def effective_size(self) -> float:
-        """Kish's effective sample size, ``1 / sum w^2``."""
-        return 1.0 / math.fsum(w * w for w in self.weights)
-
     def update(
         self, model: POMDP, action: Action, observation: Observation, rng: Uniform, n: int | None = None
     ) -> ParticleBelief:
