@@ -16,6 +16,7 @@ BENCHMARKS: dict[str, str] = {
     "planner": "nesy_maniskill.planning.bench",
     "perception": "nesy_maniskill.perception.bench",
     "skills": "nesy_maniskill.skills.bench",
+    "pomdp": "nesy_maniskill.policies.pomdp.bench",
     "mrf": "nesy_maniskill.symbolic.bench_mrf",
 }
 """``nesy-maniskill bench NAME`` -> module with ``main(argv) -> int``."""

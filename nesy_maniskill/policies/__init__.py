@@ -22,7 +22,18 @@ POLICIES: dict[str, type[Policy]] = {
     ThresholdPolicy.name: ThresholdPolicy,
     OraclePolicy.name: OraclePolicy,
 }
-"""Registered policy names -> classes. POMDP baselines register here when imported."""
+"""Registered policy names -> classes."""
+
+
+def _register_pomdp() -> None:
+    # Imported here, after POLICIES exists, so the POMDP package can use the NeSy pieces.
+    from nesy_maniskill.policies.pomdp import DESPOTPolicy, POMCPPolicy
+
+    POLICIES[POMCPPolicy.name] = POMCPPolicy
+    POLICIES[DESPOTPolicy.name] = DESPOTPolicy
+
+
+_register_pomdp()
 
 
 def make_policy(name: str, **settings: Any) -> Policy:
