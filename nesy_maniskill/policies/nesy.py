@@ -29,7 +29,7 @@ import numpy as np
 from nesy_maniskill.planning import PlanStatus, expected_effects, load_domain, plan
 from nesy_maniskill.policies.base import Decision, Policy
 from nesy_maniskill.policies.symbols import certain_stacking_state
-from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import (
     GroundAtom,
     ProbabilisticSymbolicState,
@@ -142,6 +142,12 @@ class NesyPolicy(Policy):
 
         if result.status is not PlanStatus.SOLVED:
             return self._decide(None, "; ".join([*notes, f"no plan: {result.reason}"]), t0, u_on, info)
+        if not result.plan and self.holding is not None:
+            # The goal holds, but success also needs an empty hand (e.g. Clear(A) reached by
+            # lifting what covered A): put the held object down on the table.
+            action = SymbolicAction(ActionKind.PLACE, (self.holding, TABLE))
+            self.expected = expected_effects(action, state, self.holding)
+            return self._decide(action, "; ".join([*notes, "goal holds; emptying the hand"]), t0, u_on, info)
         if not result.plan:
             return self._decide(None, "; ".join([*notes, "goal holds in the certain state"]), t0, u_on, info)
         action = result.plan[0]

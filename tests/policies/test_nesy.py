@@ -136,3 +136,18 @@ def test_threshold_policy_runs_its_plan_open_loop():
     d2 = p.act(belief({("d", "c"): 0.9}), ActionOutcome(d1.action, True))  # belief changed, plan did not
     assert d2.reason == "next step of the open-loop plan"
     assert d2.action == SymbolicAction(ActionKind.PLACE, ("b", "c"))
+
+
+def test_goal_reached_with_object_in_hand_puts_it_down():
+    from nesy_maniskill.symbolic import Clear
+
+    p = make_policy("nesy")
+    p.reset(OBJS, (Clear("a"),))
+    covered = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, [On("d", "a")]))
+    d1 = p.act(covered)
+    assert d1.action == SymbolicAction(ActionKind.PICK, ("d",))
+    lifted = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, []))
+    d2 = p.act(lifted, ActionOutcome(d1.action, True))
+    assert d2.action == SymbolicAction(ActionKind.PLACE, ("d", "table")) and "emptying the hand" in d2.reason
+    d3 = p.act(lifted, ActionOutcome(d2.action, True))
+    assert d3.action is None
