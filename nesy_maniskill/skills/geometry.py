@@ -154,21 +154,27 @@ def free_table_spots(
     others: Sequence[Box],
     region: tuple[tuple[float, float], tuple[float, float]],
     prefer: Sequence[float],
-    clearances: Sequence[float] = (0.06, 0.04, 0.025, 0.012),
+    clearances: Sequence[float] = (0.10, 0.06, 0.04, 0.025, 0.012),
+    tall_extra: float = 0.05,
     step: float = 0.01,
 ) -> list[tuple[float, float]]:
     """Table positions (x, y) for ``box`` (at its own yaw) that overlap none of ``others``.
 
     Candidates lie on a ``step`` grid over ``region`` (bounds for the centre). The widest
     clearance that leaves any candidate wins; within it, spots nearest ``prefer`` come
-    first. Empty when nothing fits even at the smallest clearance.
+    first. Objects taller than ``box`` are kept ``tall_extra`` farther away: the hand,
+    wider than what it holds, must later come down beside them to grasp ``box`` again.
+    Empty when nothing fits even at the smallest clearance.
     """
     (x0, x1), (y0, y1) = region
     xs, ys = np.meshgrid(np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step), indexing="ij")
     cand = np.stack([xs.ravel(), ys.ravel()], axis=1)
     dist = np.hypot(cand[:, 0] - prefer[0], cand[:, 1] - prefer[1])
+    tall = [o for o in others if o.top > box.size[2]]
+    low = [o for o in others if o.top <= box.size[2]]
     for clearance in clearances if others else (0.0,):
-        free = ~footprints_overlap(cand, box.size[:2], box.yaw, others, clearance).any(axis=1)
+        free = ~footprints_overlap(cand, box.size[:2], box.yaw, low, clearance).any(axis=1)
+        free &= ~footprints_overlap(cand, box.size[:2], box.yaw, tall, clearance + tall_extra).any(axis=1)
         if free.any():
             idx = np.flatnonzero(free)
             idx = idx[np.argsort(dist[idx], kind="stable")]

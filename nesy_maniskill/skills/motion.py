@@ -1,10 +1,10 @@
 """Collision-aware arm motion through mplib 0.1.1, for any robot with a :class:`RobotConfig`.
 
 The planning world holds the table and one box per *estimated* object (from perception,
-grown by a safety margin). mplib 0.1.1 checks a held (attached) object only against a
-point cloud, not against its boxes, so while the robot holds something the same obstacle
-boxes are also given as surface points; the held object then cannot be swung through a
-neighbour either.
+grown by a safety margin). A held object is checked here, as a box carried by the TCP,
+against the same boxes: mplib 0.1.1's attached objects are checked against a point cloud
+only, and the attached pose it uses lacks the robot's base pose (it is off by the base
+offset whenever the base is not at the origin, as in these scenes).
 
 Motions are planned as straight Cartesian lines of the TCP (cheap and predictable: what
 mplib's screw motion does, solved waypoint by waypoint with mplib's kinematics) and fall
@@ -68,24 +68,6 @@ def _box_object(box: Box, margin: float) -> fcl.CollisionObject:
     return fcl.CollisionObject(fcl.Box(size), np.asarray(box.center, dtype=np.float64), quat)
 
 
-def box_surface_points(box: Box, margin: float, spacing: float) -> np.ndarray:
-    """Points on the faces of ``box`` grown by ``margin``, at most ``spacing`` apart (N, 3)."""
-    half = np.asarray(box.size, dtype=np.float64) / 2 + margin
-    axes = [np.linspace(-h, h, max(2, int(np.ceil(2 * h / spacing)) + 1)) for h in half]
-    pts = []
-    for k in range(3):
-        i, j = [a for a in range(3) if a != k]
-        gi, gj = np.meshgrid(axes[i], axes[j], indexing="ij")
-        for sign in (-1.0, 1.0):
-            face = np.zeros((gi.size, 3))
-            face[:, i], face[:, j], face[:, k] = gi.ravel(), gj.ravel(), sign * half[k]
-            pts.append(face)
-    local = np.concatenate(pts)
-    c, s = np.cos(box.yaw), np.sin(box.yaw)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return local @ rot.T + np.asarray(box.center)
-
-
 def time_parameterize(path: np.ndarray, vel: float, acc: float, dt: float) -> np.ndarray:
     """Resample a joint path into one row per control step with a trapezoidal speed profile.
 
@@ -127,7 +109,6 @@ class ArmPlanner:
         time_step: float,
         margin: float = 0.01,
         rrt_time: float = 1.0,
-        cloud_spacing: float = 0.01,
         pos_step: float = 0.015,
         rot_step: float = 0.06,
         max_joint_jump: float = 0.3,
@@ -136,7 +117,6 @@ class ArmPlanner:
         self.time_step = float(time_step)
         self._margin = float(margin)
         self.rrt_time = float(rrt_time)
-        self.cloud_spacing = float(cloud_spacing)
         self.pos_step, self.rot_step, self.max_joint_jump = float(pos_step), float(rot_step), float(max_joint_jump)
         dof = robot.arm_dof
         self.planner = mplib.Planner(
@@ -162,7 +142,9 @@ class ArmPlanner:
         self._boxes: dict[str, Box] = {}
         self._ignored: set[str] = set()
         self._in_world: list[str] = []
-        self._held: tuple[np.ndarray, np.ndarray] | None = None  # (size, pose in TCP frame)
+        self._held: tuple[fcl.Box, sapien.Pose] | None = None  # (box, pose in the TCP frame)
+        self._fcl: dict[str, fcl.CollisionObject] = {}
+        self._request = fcl.CollisionRequest()
         # The planner's own model carries every joint. The fingers are kept open in it: the
         # open hand's envelope contains the closed one's, so plans are safe either way.
         limits = np.asarray(self.planner.joint_limits, dtype=np.float64).reshape(-1, 2)
@@ -185,13 +167,14 @@ class ArmPlanner:
         for name in self._in_world:
             self.planner.remove_normal_object(name)
         self._in_world = [n for n in self._boxes if n not in self._ignored]
-        for name in self._in_world:
-            self.planner.set_normal_object(name, _box_object(self._boxes[name], self._margin))
+        self._fcl = {n: _box_object(self._boxes[n], self._margin) for n in self._in_world}
+        for name, obj in self._fcl.items():
+            self.planner.set_normal_object(name, obj)
         if TABLE in self._ignored:
             self.planner.remove_normal_object(TABLE)
         else:
-            self.planner.set_normal_object(TABLE, _box_object(self._table, 0.0))
-        self._refresh_cloud()
+            self._fcl[TABLE] = _box_object(self._table, 0.0)
+            self.planner.set_normal_object(TABLE, self._fcl[TABLE])
 
     @contextlib.contextmanager
     def ignoring(self, names: Sequence[str]) -> Iterator[None]:
@@ -222,27 +205,20 @@ class ArmPlanner:
             self._sync()
 
     def hold(self, size: Sequence[float], pose_in_tcp: sapien.Pose) -> None:
-        """Attach the held object (a box at ``pose_in_tcp``) so that it is collision-checked."""
-        self._held = (np.asarray(size, dtype=np.float64), np.hstack([pose_in_tcp.p, pose_in_tcp.q]))
-        self.world.update_attached_box(self._held[0], self.planner.move_group_link_id, self._held[1])
-        self._refresh_cloud()
+        """Carry a held object (a box at ``pose_in_tcp``): it is collision-checked from now on."""
+        self._held = (fcl.Box(np.asarray(size, dtype=np.float64)), pose_in_tcp)
 
     def release(self) -> None:
         self._held = None
 
-    def _refresh_cloud(self) -> None:
+    def _held_hits(self, arm_q: np.ndarray) -> list[str]:
+        """Names of the active obstacles (the table included) the held object overlaps at ``arm_q``."""
         if self._held is None:
-            return
-        active = [b for n, b in self._boxes.items() if n not in self._ignored]
-        if active:
-            pts = np.concatenate([box_surface_points(b, self._margin, self.cloud_spacing) for b in active])
-        else:  # mplib needs some cloud; one point far below the floor stands for none
-            pts = np.array([[0.0, 0.0, -5.0]])
-        self.planner.update_point_cloud(pts, self.cloud_spacing)
-
-    def _set_flags(self) -> None:
-        self.world.set_use_point_cloud(self._held is not None)
-        self.world.set_use_attach(self._held is not None)
+            return []
+        geom, rel = self._held
+        pose = self.tcp_pose(arm_q) * rel
+        held = fcl.CollisionObject(geom, pose.p.astype(np.float64), pose.q.astype(np.float64))
+        return [n for n, obj in self._fcl.items() if fcl.collide(held, obj, self._request).is_collision()]
 
     # ------------------------------------------------------------------ queries
     def _full(self, arm_q: np.ndarray) -> np.ndarray:
@@ -266,19 +242,10 @@ class ArmPlanner:
     def colliding_obstacles(self, arm_q: np.ndarray) -> set[str]:
         """Obstacles (names) the robot touches at ``arm_q``: a start state may legitimately be
         in contact, e.g. with an object it has just put down."""
-        self._set_flags()
         self.world.set_qpos_all(np.asarray(arm_q, dtype=np.float64))
         known = set(self._boxes) | {TABLE}
         names = {c.link_name2 for c in self.world.collide_full() if c.link_name2 in known}
-        if self._held is not None:  # mplib only says "point_cloud"; find the boxes ourselves
-            size, rel = self._held
-            pose = self.tcp_pose(arm_q) * sapien.Pose(rel[:3], rel[3:])
-            held = fcl.CollisionObject(fcl.Box(size), pose.p.astype(np.float64), pose.q.astype(np.float64))
-            grow = self._margin + self.cloud_spacing
-            for name, box in self._boxes.items():
-                if fcl.collide(held, _box_object(box, grow), fcl.CollisionRequest()).is_collision():
-                    names.add(name)
-        return names
+        return names | set(self._held_hits(arm_q))
 
     def tcp_pose(self, arm_q: np.ndarray) -> sapien.Pose:
         """Forward kinematics of the TCP in the world frame."""
@@ -289,19 +256,19 @@ class ArmPlanner:
 
     def ik(self, pose: sapien.Pose, start_q: np.ndarray, attempts: int = 8) -> list[np.ndarray]:
         """Collision-free arm configurations that put the TCP at ``pose`` (may be empty)."""
-        self._set_flags()
         goal = self.planner.transform_goal_to_wrt_base(np.hstack([pose.p, pose.q]))
         status, sols = self.planner.IK(goal, self._full(start_q), n_init_qpos=attempts)
         if status != "Success":
             return []
         dof = self.robot.arm_dof
         sols = [self._nearest_turn(np.asarray(s[:dof]), np.asarray(start_q)) for s in sols]
+        sols = [s for s in sols if not self._held_hits(s)]
         return sorted(sols, key=lambda s: float(np.linalg.norm(s - start_q)))
 
     # ------------------------------------------------------------------ planning
     def _collides(self, arm_q: np.ndarray) -> bool:
         self.world.set_qpos_all(np.asarray(arm_q, dtype=np.float64))
-        return bool(self.world.collide())
+        return bool(self.world.collide()) or bool(self._held_hits(arm_q))
 
     def cartesian(self, start_q: np.ndarray, pose: sapien.Pose) -> Trajectory | None:
         """A straight TCP line (and slerped rotation) to ``pose``, or None where that fails.
@@ -312,7 +279,6 @@ class ArmPlanner:
         mplib's ``plan_screw``, which spends most of its time in toppra (about 0.14 s per call
         here) for a trajectory the simple profile of :func:`time_parameterize` serves as well.
         """
-        self._set_flags()
         start_q = np.asarray(start_q, dtype=np.float64)
         p0 = self.tcp_pose(start_q)
         dist = float(np.linalg.norm(pose.p - p0.p))
@@ -342,8 +308,12 @@ class ArmPlanner:
         return time_parameterize(path, self.robot.joint_vel_limit, self.robot.joint_acc_limit, self.time_step)
 
     def rrt_to_qpos(self, start_q: np.ndarray, goals: Sequence[np.ndarray]) -> PlanResult:
-        """RRTConnect (OMPL through mplib) in joint space to any of ``goals``."""
-        self._set_flags()
+        """RRTConnect (OMPL through mplib) in joint space to any of ``goals``.
+
+        OMPL checks the robot against the boxes; the held object is checked here afterwards,
+        along the path every ``rot_step`` rad, and a path that swings it through an obstacle
+        counts as not found.
+        """
         start_q = np.asarray(start_q, dtype=np.float64)
         self.planner.robot.set_qpos(self._full(start_q), True)
         status, path = self.planner.planner.plan(
@@ -361,7 +331,13 @@ class ArmPlanner:
         )
         if status != "Exact solution":
             return PlanResult(None, PLANNING_TIMEOUT, f"RRTConnect: {status}")
-        return PlanResult(Trajectory(self._timed(np.asarray(path)), "rrt"))
+        path = np.asarray(path)
+        if self._held is not None:
+            for a, b in zip(path[:-1], path[1:], strict=True):
+                n = max(1, int(np.ceil(np.max(np.abs(b - a)) / self.rot_step)))
+                if any(self._held_hits(a + (b - a) * t) for t in np.linspace(0, 1, n + 1)):
+                    return PlanResult(None, PLANNING_TIMEOUT, "RRTConnect path swings the held object into an obstacle")
+        return PlanResult(Trajectory(self._timed(path), "rrt"))
 
     def to_pose(self, start_q: np.ndarray, pose: sapien.Pose) -> PlanResult:
         """Plan to a TCP pose: a straight line first, RRTConnect if that fails.

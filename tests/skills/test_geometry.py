@@ -18,7 +18,7 @@ from nesy_maniskill.skills.geometry import (
     top_down_quat,
     wrap_angle,
 )
-from nesy_maniskill.skills.motion import box_surface_points, time_parameterize
+from nesy_maniskill.skills.motion import time_parameterize
 from nesy_maniskill.symbolic.atoms import ObjectEstimate
 from nesy_maniskill.tasks.scenes import rects_overlap
 
@@ -98,13 +98,15 @@ def test_place_yaws_line_up_long_sides():
 
 def test_free_table_spots_avoid_others_and_prefer_the_given_point():
     others = [Box((0.0, 0.0, 0.05), (0.10, 0.10, 0.10)), Box((-0.1, 0.2, 0.05), (0.10, 0.10, 0.10))]
-    box = Box((0, 0, 0.03), (0.06, 0.06, 0.06))
+    box = Box((0, 0, 0.06), (0.06, 0.06, 0.12))
     spots = free_table_spots(box, others, REGION, prefer=(0.0, 0.0))
     assert spots
-    cand = np.stack([box.moved((x, y, 0.03)).corners() for x, y in spots[:50]])
+    cand = np.stack([box.moved((x, y, 0.06)).corners() for x, y in spots[:50]])
     assert not rects_overlap(cand, np.stack([o.corners() for o in others])).any()
     first = np.array(spots[0])
     assert np.linalg.norm(first) < 0.2  # near the preferred point, yet clear of the box there
+    flat = Box((0, 0, 0.01), (0.06, 0.06, 0.02))  # lower than the others: kept farther from them
+    assert np.linalg.norm(free_table_spots(flat, others, REGION, prefer=(0.0, 0.0))[0]) > np.linalg.norm(first) + 0.04
     crowded = [Box((x, y, 0.05), (0.1, 0.1, 0.1)) for x in np.arange(-0.25, 0.2, 0.09) for y in np.arange(-0.35, 0.35, 0.09)]
     assert free_table_spots(box, crowded, REGION, prefer=(0, 0)) == []
 
@@ -144,16 +146,6 @@ def test_look_at_pose_looks_at_the_target():
     np.testing.assert_allclose(rot[:, 2], [1, 0, 0], atol=1e-6)  # rolled as hinted
     with pytest.raises(ValueError, match="parallel"):
         look_at_pose([0, 0, 1], [0, 0, 0], [0, 0, 1])
-
-
-def test_box_surface_points_lie_on_the_grown_faces():
-    box = Box((0.1, 0.0, 0.05), (0.04, 0.06, 0.10), yaw=0.4)
-    pts = box_surface_points(box, margin=0.01, spacing=0.01)
-    c, s = np.cos(0.4), np.sin(0.4)
-    local = (pts - box.center) @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-    half = np.array([0.03, 0.04, 0.06])
-    assert np.all(np.abs(local) <= half + 1e-9)
-    assert np.all(np.isclose(np.abs(local), half).any(axis=1))  # every point on some face
 
 
 def test_time_parameterize_respects_the_speed_limit_and_ends_at_the_goal():
