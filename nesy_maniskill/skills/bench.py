@@ -38,6 +38,8 @@ from nesy_maniskill.tasks.base import ROBOT_BASE
 TASK_NAMES = ("simple_stack", "deep_stack", "clear_stack")
 ROBOT_NAMES = ("panda", "ur5")
 PLANNING_FAILURES = ("planning_timeout", "unreachable")
+PHYSICAL_MISSES = ("grasp_missed", "grasp_slipped", "collision")
+"""Pick failures worth simply trying again; planning failures get one nudge, others end the episode."""
 TABLE_MIDDLE = (-0.035, 0.0)
 GROUND_TRUTH_MISMATCH = {"pick": "grasp_slipped", "place": "missed_target"}
 """Reason recorded when a skill reported success that the ground truth contradicts."""
@@ -131,10 +133,10 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
             break
         obj, dest = move
         if not call(SymbolicAction(ActionKind.PICK, (obj,))):
-            if rec.calls[-1].failure not in PLANNING_FAILURES:
-                continue  # a physical miss: try again
-            if obj in nudged:
-                break  # planning failed again after the nudge: give the episode up
+            if rec.calls[-1].failure in PHYSICAL_MISSES:
+                continue  # try again
+            if rec.calls[-1].failure not in PLANNING_FAILURES or obj in nudged:
+                break  # nothing more to try (planning failed again after the nudge, too wide, ...)
             nudged.add(obj)
             nudge(obj)
             continue

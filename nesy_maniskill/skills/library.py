@@ -522,7 +522,11 @@ class SkillLibrary:
         self._set_gripper(self.robot.gripper_open, cfg.open_steps)
         self.held = None
         self.planner.release()
-        self._retreat(release, run)
+        # The object now stands where it was put: an obstacle for the way out.
+        placed = Box(tuple(map(float, obj_pose.p)), held.size, yaw)
+        self.planner.set_obstacles({**others, obj: placed})
+        with self.planner.ignoring([obj]):
+            self._retreat(release, run)
         self._park(run)
         return self._done(run)
 
@@ -534,10 +538,16 @@ class SkillLibrary:
         return None
 
     def _retreat(self, pose: sapien.Pose, run: _Run) -> None:
+        """Straight up from ``pose`` (never sideways: open fingers still straddle the object),
+        by ``retreat`` or, where that is out of reach, by half of it."""
         q = self.arm_qpos()
-        up = sapien.Pose([pose.p[0], pose.p[1], pose.p[2] + self.config.retreat], pose.q)
-        res = self.planner.to_pose(q, up)
-        run.info["retreated"] = bool(res.ok and self._execute([res.trajectory], run))
+        with self.planner.ignoring(sorted(self.planner.colliding_obstacles(q))):
+            for height in (self.config.retreat, self.config.retreat / 2):
+                up = self.planner.cartesian(q, sapien.Pose([pose.p[0], pose.p[1], pose.p[2] + height], pose.q))
+                if up is not None:
+                    run.info["retreated"] = self._execute([up], run)
+                    return
+        run.info["retreated"] = False
 
     # ================================================================== push
     def push(
