@@ -45,11 +45,13 @@ def test_wrapper_noise_is_seeded_per_reset(primitive_env):
     first, _ = env.reset(seed=6)
     again, _ = env.reset(seed=6)
     for rel, p in first["symbolic"].probs.items():
-        np.testing.assert_array_equal(p, again["symbolic"].probs[rel])
+        # PhysX settles a reset scene to within a fraction of a millimetre of the last time (contact caches
+        # depend on history), which is far below what sensor noise changes.
+        np.testing.assert_allclose(p, again["symbolic"].probs[rel], rtol=0, atol=1e-3)
     other = SymbolicPerceptionWrapper(primitive_env, seed=2, refine_with_mrf=False)
     differs, _ = other.reset(seed=6)
     assert any(
-        not np.array_equal(p, differs["symbolic"].probs[rel])
+        not np.allclose(p, differs["symbolic"].probs[rel], rtol=0, atol=1e-2)
         for rel, p in first["symbolic"].probs.items()
     )
 
