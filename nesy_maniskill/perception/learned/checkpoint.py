@@ -1,0 +1,128 @@
+"""Saving and loading trained translators: fp16 weights plus everything needed to use them.
+
+A checkpoint is a plain dict that ``torch.load(weights_only=True)`` can read (no
+pickled classes): the format tag and version, the architecture (``model_config``), the
+input resolution, the weights in fp16 (half the size; the network runs in fp32 after
+loading), the post-hoc decision settings (per-relation thresholds, the temperature
+calibrator, the On geometry check) and JSON-like metadata (training settings, data set,
+history, test metrics). Anything else (a truncated file, another kind of checkpoint, a
+state dict that does not fit the architecture) raises :class:`CheckpointError` saying
+what is wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from nesy_maniskill.perception.learned.model import ModelConfig, RelationNet
+from nesy_maniskill.symbolic.calibration import Calibrator
+from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds
+
+FORMAT = "nesy-maniskill-learned-translator"
+VERSION = 1
+_KEYS = ("format", "version", "model_config", "image_size", "state_dict", "thresholds",
+         "calibrator", "on_geometry", "metadata")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used: unreadable, of another format, or mismatched."""
+
+
+@dataclass(frozen=True, eq=False)
+class Checkpoint:
+    """A loaded checkpoint: the network (fp32, eval mode) and its decision settings."""
+
+    model: RelationNet
+    image_size: int
+    thresholds: Thresholds | None = None
+    calibrator: Calibrator | None = None
+    on_geometry: OnGeometry = OnGeometry()
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> Path:
+    """Write ``checkpoint`` to ``path`` (parents created); returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {
+        k: v.detach().to("cpu", torch.float16) if v.is_floating_point() else v.detach().cpu()
+        for k, v in checkpoint.model.state_dict().items()
+    }
+    g = checkpoint.on_geometry
+    data = {
+        "format": FORMAT,
+        "version": VERSION,
+        "model_config": checkpoint.model.config.to_dict(),
+        "image_size": int(checkpoint.image_size),
+        "state_dict": state,
+        "thresholds": None if checkpoint.thresholds is None else checkpoint.thresholds.to_dict(),
+        "calibrator": None if checkpoint.calibrator is None else checkpoint.calibrator.to_dict(),
+        "on_geometry": {"min_z_gap": g.min_z_gap, "max_xy_dist": g.max_xy_dist, "decay": g.decay},
+        # through JSON, so that only plain types reach the file (weights_only loading
+        # refuses anything else, e.g. torch's own version string class)
+        "metadata": json.loads(json.dumps(checkpoint.metadata)),
+    }
+    tmp = path.with_suffix(path.suffix + ".partial")
+    torch.save(data, tmp)
+    tmp.replace(path)
+    return path
+
+
+def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Checkpoint:
+    """Read a checkpoint written by :func:`save_checkpoint` (see the module docstring)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, pickle.UnpicklingError, EOFError, zipfile.BadZipFile, OSError) as e:
+        raise CheckpointError(
+            f"{path} is not a readable torch checkpoint (corrupted or truncated?): {e}"
+        ) from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        got = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint (format: {got!r})")
+    if data.get("version") != VERSION:
+        raise CheckpointError(
+            f"{path} has checkpoint version {data.get('version')!r}; this code reads {VERSION}"
+        )
+    missing = [k for k in _KEYS if k not in data]
+    if missing:
+        raise CheckpointError(f"{path} lacks {missing}")
+    try:
+        config = ModelConfig.from_dict(dict(data["model_config"]))
+        thresholds = None if data["thresholds"] is None else Thresholds.from_dict(data["thresholds"])
+        calibrator = None if data["calibrator"] is None else Calibrator.from_dict(data["calibrator"])
+        on_geometry = OnGeometry(**data["on_geometry"])
+        image_size = int(data["image_size"])
+    except (TypeError, ValueError, KeyError) as e:
+        raise CheckpointError(f"{path} has invalid settings: {e}") from None
+    model = RelationNet(config)
+    _load_weights(model, data["state_dict"], path)
+    model.to(device).eval()
+    return Checkpoint(model, image_size, thresholds, calibrator, on_geometry, dict(data["metadata"]))
+
+
+def _load_weights(model: RelationNet, state: Any, path: Path) -> None:
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise CheckpointError(f"{path}: state_dict is not a mapping of names to tensors")
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = [f"{k}: {tuple(state[k].shape)} vs {tuple(v.shape)}"
+              for k, v in own.items() if k in state and state[k].shape != v.shape]
+    if missing or unexpected or shapes:
+        raise CheckpointError(
+            f"{path}: weights do not fit the architecture {model.config.to_dict()}: "
+            f"missing {missing[:5]}{'...' if len(missing) > 5 else ''}, "
+            f"unexpected {unexpected[:5]}{'...' if len(unexpected) > 5 else ''}, "
+            f"shape mismatches {shapes[:5]}{'...' if len(shapes) > 5 else ''}"
+        )
+    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})

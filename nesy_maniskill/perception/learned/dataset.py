@@ -1,0 +1,544 @@
+"""The learned translator's dataset: scenes of our own stacking env, in HDF5 shards.
+
+Each scene is one reset of ``NeSySimpleStack-v1`` (YCB objects, goal template
+``On(A,B)``, the least constraining one: the goal plays no part in perception) seen by
+the scene camera: RGB, depth and instance segmentation, plus its ground truth: dense
+label arrays of all five relations from ``env.symbolic_state()``, 2D boxes of every
+object's segment, the median back-projected point of each segment (the 3D input of
+the edge features) and the objects' true AABBs (for evaluation only; no model input
+comes from them).
+
+Balancing, as we read the paper:
+
+* object counts: 3-10, with 3- and 4-object scenes drawn ``small_scene_ratio`` (3) times
+  as often as each larger count, i.e. P(3) = P(4) = 1/4 and P(5..10) = 1/12 each;
+* stacking: a 3-4-object scene is a stacking configuration with probability
+  ``small_stack_prob`` (0.4): the env then tries to start two objects stacked
+  (``prestack_prob = 1``; fewer when the drawn objects do not fit on each other),
+  otherwise none (``prestack_prob = 0``); larger scenes use ``large_prestack_prob``;
+* "scenes with On duplicated 100 % / 50 %": in the *training* split, a scene whose true
+  state has an On atom is seen twice per epoch if it has 3-4 objects (100 %
+  duplicated) and, for every second such scene with more objects, twice as well (50 %
+  duplicated). This is done by repeating indices (:func:`training_indices`), not by
+  storing copies.
+
+The per-scene object count and stacking choice are set on the env before each reset
+(``num_objects_range`` and ``prestack_prob``, the attributes its constructor fills), so
+one env serves all scenes. Generation is resumable (finished shards are skipped) and
+deterministic per seed: scene ``i`` depends only on ``(seed, i)``, up to PhysX's
+contact caches, which depend on what the process simulated before (settled poses may
+differ in the last digits between a fresh and a resumed run).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import cv2
+import h5py
+import numpy as np
+
+from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame
+from nesy_maniskill.perception.learned.features import mask_points, segmentation_boxes
+from nesy_maniskill.symbolic.atoms import RELATIONS, GroundAtom, Relation, SymbolicState
+from nesy_maniskill.symbolic.labels import truth_arrays
+from nesy_maniskill.tasks.scenes import MAX_OBJECTS, MIN_OBJECTS
+
+FORMAT = "nesy-maniskill-learned-dataset"
+VERSION = 1
+ENV_ID = "NeSySimpleStack-v1"
+GOAL_TEMPLATE = "On(A,B)"
+MANIFEST = "manifest.json"
+SPLITS = ("train", "val", "test")
+LABEL_KEYS: dict[Relation, str] = {rel: rel.name.lower() for rel in RELATIONS}
+"""HDF5 dataset name of each relation's labels (``on``, ``left_of``, ...)."""
+
+
+@dataclass(frozen=True)
+class GenerationConfig:
+    """What ``generate`` renders; everything that changes the data is in here."""
+
+    scenes: int = 10047
+    seed: int = 0
+    shard_size: int = 256
+    image_size: int = 224
+    object_set: str = "ycb"
+    small_scene_ratio: float = 3.0
+    small_stack_prob: float = 0.4
+    large_prestack_prob: float = 0.5
+    val_fraction: float = 0.1
+    test_fraction: float = 0.1
+    min_pixels: int = 10
+
+    def __post_init__(self) -> None:
+        for name in ("scenes", "shard_size", "image_size", "min_pixels"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if self.object_set not in ("ycb", "primitive"):
+            raise ValueError(f"object_set must be 'ycb' or 'primitive', got {self.object_set!r}")
+        if not self.small_scene_ratio > 0:
+            raise ValueError(f"small_scene_ratio must be > 0, got {self.small_scene_ratio}")
+        for name in ("small_stack_prob", "large_prestack_prob", "val_fraction", "test_fraction"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}")
+        if self.val_fraction + self.test_fraction >= 1.0:
+            raise ValueError("val_fraction + test_fraction must be < 1 (some scenes must train)")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> GenerationConfig:
+        valid = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - valid)
+        if unknown:
+            raise ValueError(f"unknown generation setting(s) {unknown}; valid: {sorted(valid)}")
+        return cls(**data)
+
+    @property
+    def num_shards(self) -> int:
+        return -(-self.scenes // self.shard_size)
+
+
+@dataclass(frozen=True)
+class ScenePlan:
+    """How scene ``index`` is drawn: object count, stacking probability, reset seed."""
+
+    index: int
+    num_objects: int
+    prestack_prob: float
+    reset_seed: int
+
+
+def object_count_probs(config: GenerationConfig) -> np.ndarray:
+    """P(n objects) for n = 3..10 (see the module docstring)."""
+    counts = np.arange(MIN_OBJECTS, MAX_OBJECTS + 1)
+    w = np.where(counts <= 4, config.small_scene_ratio, 1.0)
+    return w / w.sum()
+
+
+def plan_scene(config: GenerationConfig, index: int) -> ScenePlan:
+    """The plan of scene ``index``, a pure function of ``(config.seed, index)``."""
+    rng = np.random.default_rng([config.seed, index])
+    n = int(rng.choice(np.arange(MIN_OBJECTS, MAX_OBJECTS + 1), p=object_count_probs(config)))
+    if n <= 4:
+        prestack = 1.0 if rng.random() < config.small_stack_prob else 0.0
+    else:
+        prestack = config.large_prestack_prob
+    return ScenePlan(index, n, prestack, int(rng.integers(0, 2**31 - 1)))
+
+
+def split_indices(config: GenerationConfig) -> dict[str, list[int]]:
+    """Scene indices of each split: a seeded permutation cut into test, val and train."""
+    perm = np.random.default_rng([config.seed, 2**31]).permutation(config.scenes)
+    n_test = int(round(config.test_fraction * config.scenes))
+    n_val = int(round(config.val_fraction * config.scenes))
+    return {
+        "test": sorted(int(i) for i in perm[:n_test]),
+        "val": sorted(int(i) for i in perm[n_test:n_test + n_val]),
+        "train": sorted(int(i) for i in perm[n_test + n_val:]),
+    }
+
+
+# ---------------------------------------------------------------------- one scene
+@dataclass(frozen=True, eq=False)
+class SceneRecord:
+    """One rendered scene, as stored (objects padded to ``MAX_OBJECTS`` where arrays are)."""
+
+    plan: ScenePlan
+    names: tuple[str, ...]
+    model_ids: tuple[str, ...]
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth_mm: np.ndarray  # (H, W) uint16, 0 = no return
+    instance: np.ndarray  # (H, W) uint8: 0 = no object, k + 1 = object k
+    intrinsics: np.ndarray
+    cam2world: np.ndarray
+    boxes: np.ndarray  # (n, 4) normalised segmentation boxes
+    pixels: np.ndarray  # (n,) segment sizes
+    points: np.ndarray  # (n, 3) median back-projected points, NaN when unseen
+    aabb_lo: np.ndarray  # (n, 3) true
+    aabb_hi: np.ndarray
+    labels: dict[Relation, np.ndarray]
+
+    @property
+    def num_objects(self) -> int:
+        return len(self.names)
+
+
+def render_scene(env: Any, plan: ScenePlan, min_pixels: int) -> SceneRecord:
+    """Reset ``env`` as ``plan`` says and record what the scene camera and the truth say."""
+    base = env.unwrapped
+    base.num_objects_range = (plan.num_objects, plan.num_objects)
+    base.prestack_prob = plan.prestack_prob
+    env.reset(seed=plan.reset_seed)
+    names = base.object_names
+    seg_ids = base.object_segmentation_ids()
+    frame = PerceptionFrame.from_capture(
+        base.capture((SCENE_CAMERA,))[SCENE_CAMERA], names, seg_ids
+    )
+    instance = np.zeros(frame.shape, dtype=np.uint8)
+    for k, sid in enumerate(frame.seg_ids):
+        instance[frame.segmentation == sid] = k + 1
+    ids = np.arange(1, len(names) + 1)
+    boxes, pixels = segmentation_boxes(instance, ids, min_pixels)
+    points = mask_points(frame.depth, instance, ids, frame.intrinsics, frame.cam2world, min_pixels)
+    lo, hi = base.object_boxes()
+    return SceneRecord(
+        plan=plan,
+        names=tuple(names),
+        model_ids=tuple(base.object_specs[n].model_id for n in names),
+        rgb=frame.rgb,
+        depth_mm=np.rint(frame.depth * 1000.0).astype(np.uint16),
+        instance=instance,
+        intrinsics=frame.intrinsics,
+        cam2world=frame.cam2world,
+        boxes=boxes,
+        pixels=pixels,
+        points=points,
+        aabb_lo=lo,
+        aabb_hi=hi,
+        labels=truth_arrays(base.symbolic_state()),
+    )
+
+
+# ---------------------------------------------------------------------- shards
+def shard_name(k: int) -> str:
+    return f"shard_{k:05d}.h5"
+
+
+def shard_range(config: GenerationConfig, k: int) -> range:
+    return range(k * config.shard_size, min((k + 1) * config.shard_size, config.scenes))
+
+
+def _pad(a: np.ndarray, shape: tuple[int, ...], fill: float | bool = 0) -> np.ndarray:
+    out = np.full(shape, fill, dtype=a.dtype)
+    out[tuple(slice(0, s) for s in a.shape)] = a
+    return out
+
+
+def write_shard(path: Path, records: Sequence[SceneRecord], config: GenerationConfig, k: int) -> None:
+    """Write ``records`` to ``path`` atomically (a ``.partial`` file renamed when complete)."""
+    m = MAX_OBJECTS
+    s = len(records)
+    tmp = path.with_suffix(".partial")
+    with h5py.File(tmp, "w") as f:
+        f.attrs.update(format=FORMAT, version=VERSION, shard=k, count=s,
+                       config=json.dumps(config.to_dict(), sort_keys=True))
+
+        def put(name: str, data: np.ndarray, image: bool = False) -> None:
+            kw = dict(compression="gzip", compression_opts=4, chunks=(1, *data.shape[1:])) if image else {}
+            f.create_dataset(name, data=data, **kw)
+
+        put("index", np.array([r.plan.index for r in records], dtype=np.int64))
+        put("reset_seed", np.array([r.plan.reset_seed for r in records], dtype=np.int64))
+        put("prestack_prob", np.array([r.plan.prestack_prob for r in records], dtype=np.float32))
+        put("num_objects", np.array([r.num_objects for r in records], dtype=np.int8))
+        put("names", np.array([_pad(np.array(r.names, dtype="S8"), (m,), b"") for r in records]))
+        put("model_ids", np.array([_pad(np.array(r.model_ids, dtype="S32"), (m,), b"") for r in records]))
+        put("rgb", np.stack([r.rgb for r in records]), image=True)
+        put("depth_mm", np.stack([r.depth_mm for r in records]), image=True)
+        put("instance", np.stack([r.instance for r in records]), image=True)
+        put("intrinsics", np.stack([r.intrinsics for r in records]))
+        put("cam2world", np.stack([r.cam2world for r in records]))
+        put("boxes", np.stack([_pad(r.boxes, (m, 4)) for r in records]).astype(np.float32))
+        put("pixels", np.stack([_pad(r.pixels, (m,)) for r in records]).astype(np.int32))
+        put("points", np.stack([_pad(r.points, (m, 3), np.nan) for r in records]).astype(np.float32))
+        put("aabb_lo", np.stack([_pad(r.aabb_lo, (m, 3)) for r in records]).astype(np.float32))
+        put("aabb_hi", np.stack([_pad(r.aabb_hi, (m, 3)) for r in records]).astype(np.float32))
+        for rel, key in LABEL_KEYS.items():
+            shape = (m,) if rel.arity == 1 else (m, m)
+            put(key, np.stack([_pad(r.labels[rel], shape, False) for r in records]))
+    os.replace(tmp, path)
+
+
+def shard_is_complete(path: Path, config: GenerationConfig, k: int) -> bool:
+    """A finished shard of this very config (a different or broken file is not)."""
+    if not path.is_file():
+        return False
+    try:
+        with h5py.File(path, "r") as f:
+            same = json.loads(f.attrs["config"]) == config.to_dict()
+            count = int(f.attrs["count"])
+    except (OSError, KeyError, ValueError):
+        return False
+    return same and count == len(shard_range(config, k))
+
+
+# ---------------------------------------------------------------------- generation
+def _manifest(config: GenerationConfig, complete: bool, stats: dict | None = None) -> dict:
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "complete": complete,
+        "config": config.to_dict(),
+        "env": {"id": ENV_ID, "goal_template": GOAL_TEMPLATE, "robot": "panda",
+                "camera": SCENE_CAMERA},
+        "shards": [
+            {"file": shard_name(k), "first": shard_range(config, k).start,
+             "count": len(shard_range(config, k))}
+            for k in range(config.num_shards)
+        ],
+        "splits": split_indices(config),
+        "stats": stats or {},
+    }
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".partial")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def _check_existing(out: Path, config: GenerationConfig) -> None:
+    path = out / MANIFEST
+    if not path.is_file():
+        return
+    try:
+        old = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path} is not valid JSON ({e}); delete it or use another --out") from None
+    if old.get("format") != FORMAT or old.get("config") != config.to_dict():
+        raise ValueError(
+            f"{out} holds a dataset made with different settings {old.get('config')}; "
+            f"resuming needs the same settings {config.to_dict()} (or another --out)"
+        )
+
+
+def make_env(config: GenerationConfig) -> Any:
+    """The one env all scenes are rendered in (``obs_mode="none"``: capture renders)."""
+    import gymnasium as gym
+
+    import nesy_maniskill.tasks  # noqa: F401  (registers the envs)
+
+    return gym.make(
+        ENV_ID,
+        obs_mode="none",
+        object_set=config.object_set,
+        goal_template=GOAL_TEMPLATE,
+        num_objects=(MIN_OBJECTS, MAX_OBJECTS),
+        camera_size=config.image_size,
+    )
+
+
+@dataclass(frozen=True)
+class GenerationReport:
+    rendered: int
+    skipped_shards: int
+    seconds: float
+
+    @property
+    def scenes_per_second(self) -> float:
+        return self.rendered / self.seconds if self.seconds > 0 else float("nan")
+
+
+def generate(config: GenerationConfig, out: str | Path, progress: bool = True) -> GenerationReport:
+    """Render every missing shard of ``config`` into ``out`` and write the manifest."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_existing(out, config)
+    _write_json(out / MANIFEST, _manifest(config, complete=False))
+    todo = [k for k in range(config.num_shards)
+            if not shard_is_complete(out / shard_name(k), config, k)]
+    total = sum(len(shard_range(config, k)) for k in todo)
+    t0 = time.perf_counter()
+    rendered = 0
+    if todo:
+        env = make_env(config)
+        try:
+            with tqdm(total=total, unit="scene", disable=not progress, desc="generate-data") as bar:
+                for k in todo:
+                    records = []
+                    for i in shard_range(config, k):
+                        records.append(render_scene(env, plan_scene(config, i), config.min_pixels))
+                        bar.update(1)
+                    write_shard(out / shard_name(k), records, config, k)
+                    rendered += len(records)
+        finally:
+            env.close()
+    seconds = time.perf_counter() - t0
+    _write_json(out / MANIFEST, _manifest(config, complete=True, stats=dataset_stats(out, config)))
+    return GenerationReport(rendered, config.num_shards - len(todo), seconds)
+
+
+def dataset_stats(out: Path, config: GenerationConfig) -> dict[str, Any]:
+    """Realised balance: scenes per object count, share of scenes with On, label rates."""
+    n_obj, has_on, positives, atoms = [], [], {k: 0 for k in LABEL_KEYS.values()}, {}
+    for k in range(config.num_shards):
+        with h5py.File(out / shard_name(k), "r") as f:
+            n = f["num_objects"][:].astype(int)
+            on = f["on"][:]
+            n_obj.append(n)
+            has_on.append(on.reshape(len(n), -1).any(1))
+            for rel, key in LABEL_KEYS.items():
+                positives[key] += int(f[key][:].sum())
+                atoms[key] = atoms.get(key, 0) + int(
+                    sum(m if rel.arity == 1 else m * (m - 1) for m in n)
+                )
+    n_all, on_all = np.concatenate(n_obj), np.concatenate(has_on)
+    small = n_all <= 4
+    return {
+        "scenes_per_object_count": {str(c): int((n_all == c).sum()) for c in range(MIN_OBJECTS, MAX_OBJECTS + 1)},
+        "share_with_on": float(on_all.mean()),
+        "share_with_on_3_4_objects": float(on_all[small].mean()) if small.any() else None,
+        "positive_rate": {key: positives[key] / max(atoms[key], 1) for key in positives},
+    }
+
+
+# ---------------------------------------------------------------------- reading
+class DatasetError(ValueError):
+    """A dataset directory that is missing, incomplete or of another format."""
+
+
+class SceneDataset:
+    """Read access to a generated dataset: splits, in-memory training arrays, frames."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        path = self.root / MANIFEST
+        if not path.is_file():
+            raise DatasetError(f"no {MANIFEST} in {self.root}; run `nesy-maniskill generate-data` first")
+        try:
+            manifest = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            raise DatasetError(f"{path} is not valid JSON: {e}") from None
+        if manifest.get("format") != FORMAT or manifest.get("version") != VERSION:
+            raise DatasetError(
+                f"{path} is not a {FORMAT} v{VERSION} manifest "
+                f"(format={manifest.get('format')!r}, version={manifest.get('version')!r})"
+            )
+        if not manifest.get("complete"):
+            raise DatasetError(f"{self.root} is incomplete; rerun generate-data to finish it")
+        self.manifest = manifest
+        self.config = GenerationConfig.from_dict(manifest["config"])
+        self.splits: dict[str, list[int]] = {k: list(v) for k, v in manifest["splits"].items()}
+
+    def __len__(self) -> int:
+        return self.config.scenes
+
+    def split(self, name: str) -> list[int]:
+        if name not in SPLITS:
+            raise ValueError(f"unknown split {name!r}; valid choices: {list(SPLITS)}")
+        return self.splits[name]
+
+    def _by_shard(self, indices: Sequence[int]) -> dict[int, list[tuple[int, int]]]:
+        groups: dict[int, list[tuple[int, int]]] = {}
+        for pos, i in enumerate(indices):
+            if not 0 <= i < len(self):
+                raise IndexError(f"scene {i} out of range 0..{len(self) - 1}")
+            groups.setdefault(i // self.config.shard_size, []).append((pos, i % self.config.shard_size))
+        return groups
+
+    def read(self, indices: Sequence[int], keys: Sequence[str]) -> dict[str, np.ndarray]:
+        """``keys`` of the scenes ``indices``, stacked in that order."""
+        out: dict[str, np.ndarray] = {}
+        for k, items in self._by_shard(list(indices)).items():
+            with h5py.File(self.root / shard_name(k), "r") as f:
+                uniq, inverse = np.unique([loc for _, loc in items], return_inverse=True)
+                whole = len(uniq) > int(f.attrs["count"]) // 2  # one big read beats many small
+                rows = [pos for pos, _ in items]
+                for key in keys:
+                    data = f[key][:][uniq] if whole else f[key][uniq]  # h5py wants increasing
+                    if key not in out:
+                        out[key] = np.empty((len(indices), *data.shape[1:]), dtype=data.dtype)
+                    out[key][rows] = data[inverse]
+        return out
+
+    def scene(self, index: int) -> tuple[PerceptionFrame, SymbolicState]:
+        """Scene ``index`` as a translator would see it, and its true state."""
+        keys = ["rgb", "depth_mm", "instance", "intrinsics", "cam2world", "num_objects", "names",
+                *LABEL_KEYS.values()]
+        d = {k: v[0] for k, v in self.read([index], keys).items()}
+        n = int(d["num_objects"])
+        names = tuple(s.decode() for s in d["names"][:n])
+        frame = PerceptionFrame(
+            rgb=d["rgb"],
+            depth=d["depth_mm"].astype(np.float32) / 1000.0,
+            segmentation=d["instance"].astype(np.int32),
+            intrinsics=d["intrinsics"],
+            cam2world=d["cam2world"],
+            object_names=names,
+            seg_ids=tuple(range(1, n + 1)),
+        )
+        atoms = []
+        for rel, key in LABEL_KEYS.items():
+            lab = d[key][:n] if rel.arity == 1 else d[key][:n, :n]
+            atoms += [GroundAtom(rel, tuple(names[i] for i in idx)) for idx in np.argwhere(lab)]
+        return frame, SymbolicState.from_atoms(names, atoms)
+
+
+def training_indices(dataset: SceneDataset, indices: Sequence[int]) -> list[int]:
+    """``indices`` with On scenes repeated: all 3-4-object ones, every second larger one."""
+    d = dataset.read(indices, ["num_objects", "on"])
+    out, big_seen = list(indices), 0
+    for i, n, on in zip(indices, d["num_objects"], d["on"], strict=True):
+        if not on.any():
+            continue
+        if n <= 4:
+            out.append(i)
+        else:
+            big_seen += 1
+            if big_seen % 2 == 1:
+                out.append(i)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class TrainArrays:
+    """A split in memory, images resized to the network's input (M = ``MAX_OBJECTS``)."""
+
+    indices: np.ndarray  # (K,) scene indices
+    images: np.ndarray  # (K, 3, S, S) uint8
+    boxes: np.ndarray  # (K, M, 4) float32
+    valid: np.ndarray  # (K, M) bool: seen objects
+    points: np.ndarray  # (K, M, 3) float32, 0 where unseen
+    pairs: np.ndarray  # (K, M, M, 4) bool, PAIR_RELATIONS order
+    clear: np.ndarray  # (K, M) bool
+    num_objects: np.ndarray  # (K,) int64
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def take(self, rows: np.ndarray) -> TrainArrays:
+        return TrainArrays(**{f.name: getattr(self, f.name)[rows] for f in fields(self)})
+
+
+def load_arrays(
+    dataset: SceneDataset, indices: Sequence[int], image_size: int,
+    pair_relations: Sequence[Relation],
+) -> TrainArrays:
+    """Load scenes into memory; images are area-resized to ``image_size`` squared."""
+    keys = ["rgb", "boxes", "pixels", "points", "num_objects", *LABEL_KEYS.values()]
+    images, rest = [], {k: [] for k in keys if k != "rgb"}
+    step = 512  # bounded memory while reading full-size images
+    for start in range(0, len(indices), step):
+        d = dataset.read(indices[start:start + step], keys)
+        for img in d["rgb"]:
+            if img.shape[0] != image_size:
+                img = cv2.resize(img, (image_size, image_size), interpolation=cv2.INTER_AREA)
+            images.append(img.transpose(2, 0, 1))
+        for k in rest:
+            rest[k].append(d[k])
+    cat = {k: np.concatenate(v) for k, v in rest.items()}
+    points = np.nan_to_num(cat["points"], nan=0.0)
+    return TrainArrays(
+        indices=np.asarray(indices, dtype=np.int64),
+        images=np.stack(images) if images else np.zeros((0, 3, image_size, image_size), np.uint8),
+        boxes=cat["boxes"].astype(np.float32),
+        valid=cat["pixels"] >= dataset.config.min_pixels,
+        points=points.astype(np.float32),
+        pairs=np.stack([cat[LABEL_KEYS[r]] for r in pair_relations], -1).astype(bool),
+        clear=cat[LABEL_KEYS[Relation.CLEAR]].astype(bool),
+        num_objects=cat["num_objects"].astype(np.int64),
+    )

@@ -1,0 +1,59 @@
+"""``nesy-maniskill generate-data``: render the learned translator's dataset.
+
+Example (the paper's size; about 0.3 s a scene on one CPU core)::
+
+    nesy-maniskill generate-data --scenes 10047 --out runs/data/paper --seed 0
+
+Rerunning the same command resumes: finished shards are kept, the rest rendered.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Sequence
+
+from nesy_maniskill.perception.learned.dataset import GenerationConfig, generate
+
+_DEFAULTS = GenerationConfig()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="nesy-maniskill generate-data",
+        description="Render scenes of the stacking env with labels for the learned translator.",
+    )
+    p.add_argument("--out", required=True, help="dataset directory (created; resumed if it exists)")
+    p.add_argument("--scenes", type=int, default=_DEFAULTS.scenes,
+                   help=f"number of scenes (paper: {_DEFAULTS.scenes})")
+    p.add_argument("--seed", type=int, default=_DEFAULTS.seed)
+    p.add_argument("--shard-size", type=int, default=_DEFAULTS.shard_size,
+                   help="scenes per HDF5 shard (the unit of resumption)")
+    p.add_argument("--image-size", type=int, default=_DEFAULTS.image_size,
+                   help="scene-camera resolution (square)")
+    p.add_argument("--object-set", choices=("ycb", "primitive"), default=_DEFAULTS.object_set)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
+    try:
+        config = GenerationConfig(
+            scenes=args.scenes, seed=args.seed, shard_size=args.shard_size,
+            image_size=args.image_size, object_set=args.object_set,
+        )
+        report = generate(config, args.out, progress=not args.no_progress)
+    except ValueError as e:
+        raise SystemExit(f"generate-data: {e}") from None
+    print(
+        f"{args.out}: {config.scenes} scenes in {config.num_shards} shard(s); rendered "
+        f"{report.rendered} in {report.seconds:.1f} s ({report.scenes_per_second:.2f} scenes/s), "
+        f"kept {report.skipped_shards} finished shard(s)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
