@@ -65,6 +65,8 @@ def register_translator(
 
 
 def available_translators() -> list[str]:
+    """Registered names, after loading the plugin module that registers ``learned``."""
+    _load_plugin("learned")
     return sorted(_REGISTRY)
 
 
