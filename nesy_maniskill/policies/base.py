@@ -11,8 +11,21 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
-from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState
+
+
+def held_after(holding: str | None, last: ActionOutcome) -> str | None:
+    """What the gripper holds after ``last``: the skill's own report if it gave one,
+    otherwise what a successful pick or place implies (a failed pick holds nothing)."""
+    kind = last.action.kind
+    if "holding" in last.info:
+        return last.info["holding"]
+    if kind is ActionKind.PICK:
+        return last.action.args[0] if last.success else None
+    if kind is ActionKind.PLACE and last.success:
+        return None
+    return holding
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from nesy_maniskill.planning import PlanStatus, expected_effects, load_domain, plan
-from nesy_maniskill.policies.base import Decision, Policy
+from nesy_maniskill.policies.base import Decision, Policy, held_after
 from nesy_maniskill.policies.symbols import certain_stacking_state
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import (
@@ -93,12 +93,7 @@ class NesyPolicy(Policy):
         if last is None:
             return None
         kind = last.action.kind
-        if "holding" in last.info:
-            self.holding = last.info["holding"]
-        elif kind is ActionKind.PICK:
-            self.holding = last.action.args[0] if last.success else None
-        elif kind is ActionKind.PLACE and last.success:
-            self.holding = None
+        self.holding = held_after(self.holding, last)
         if kind.informative:
             self.retries += 1
         else:

@@ -28,12 +28,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from nesy_maniskill.planning import load_domain
-from nesy_maniskill.policies.base import Decision, Policy
+from nesy_maniskill.policies.base import Decision, Policy, held_after
 from nesy_maniskill.policies.pomdp.despot import DESPOT
 from nesy_maniskill.policies.pomdp.framework import Agent, ParticleBelief
 from nesy_maniskill.policies.pomdp.pomcp import POMCP
 from nesy_maniskill.policies.pomdp.stacking import StackingModelConfig, StackingWorld
-from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation
 from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
 
@@ -108,13 +108,7 @@ class _SearchPolicy(Policy):
     def _track(self, last: ActionOutcome | None) -> str | None:
         if last is None:
             return None
-        kind = last.action.kind
-        if "holding" in last.info:
-            self.holding = last.info["holding"]
-        elif kind is ActionKind.PICK:
-            self.holding = last.action.args[0] if last.success else None
-        elif kind is ActionKind.PLACE and last.success:
-            self.holding = None
+        self.holding = held_after(self.holding, last)
         return None if last.success else f"{last.action} failed ({last.failure})"
 
     def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
