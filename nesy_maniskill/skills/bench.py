@@ -84,15 +84,16 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
     lib = SkillLibrary(env, config=config)
     rec = EpisodeRecord(seed, success=False)
 
-    def nudge(obj: str) -> None:
-        """A grasp no plan reaches (a tall neighbour in the way of the hand, the edge of the
-        reach): push the object 6 cm, away from its nearest neighbour or sideways, never
-        farther from the robot, then let the next move try again. Objects on others stay."""
+    def nudge(obj: str, blockers: set[str]) -> None:
+        """A grasp no plan reaches (a neighbour in the way of the hand, the edge of the
+        reach): push the object 6 cm, away from what blocked the hand (else its nearest
+        neighbour) or sideways, never farther from the robot, then let the next move try
+        again. Objects standing on others stay."""
         est = true_estimates(env)
         if any(a.args[0] == obj for a in u.symbolic_state().of(Relation.ON)):
             return
         here = np.asarray(est[obj].position[:2])
-        others = [np.asarray(e.position[:2]) for n, e in est.items() if n != obj]
+        others = [np.asarray(e.position[:2]) for n, e in est.items() if n != obj and (n in blockers or not blockers)]
         away = here - min(others, key=lambda p: float(np.linalg.norm(p - here)))
         away /= max(1e-6, float(np.linalg.norm(away)))
         inward = np.asarray(TABLE_MIDDLE) - here
@@ -109,8 +110,11 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
         if out is not None:
             rec.calls.append(CallRecord("push", out.success, out.failure, out.steps, out.seconds))
 
+    last: dict = {}
+
     def call(action: SymbolicAction) -> bool:
         out = lib.execute(action, true_estimates(env))
+        last["info"] = out.info
         obj = action.args[0]
         if action.kind is ActionKind.PICK:
             truth = u.holding() == obj
@@ -138,7 +142,7 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
             if rec.calls[-1].failure not in PLANNING_FAILURES or obj in nudged:
                 break  # nothing more to try (planning failed again after the nudge, too wide, ...)
             nudged.add(obj)
-            nudge(obj)
+            nudge(obj, set(last["info"].get("blocked_by", ())))
             continue
         if not call(SymbolicAction(ActionKind.PLACE, (obj, dest))) and lib.held is not None:
             call(SymbolicAction(ActionKind.PLACE, (obj, TABLE)))  # recovery: put it down anywhere

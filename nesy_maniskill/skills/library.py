@@ -350,7 +350,9 @@ class SkillLibrary:
         """Top-down grasp across the estimate's shortest side, then lift clear of everything.
 
         ``obstacles`` are the other objects' estimates (collision boxes). The grasp closes
-        ``grasp_depth`` below the top of tall objects and at mid-height of flat ones.
+        ``grasp_depth`` below the top of tall objects and at mid-height of flat ones. When no
+        grasp can be planned because the hand would hit neighbours, ``info["blocked_by"]``
+        names them (a caller may push the object away from them and try again).
         """
         run = self._start(SymbolicAction(ActionKind.PICK, (obj,)))
         cfg, hand = self.config, self.robot.hand
@@ -392,7 +394,9 @@ class SkillLibrary:
                     down = self.planner.cartesian(segs[-1].final, grasp)
                     lift = None if down is None else self._lift(down.final, grasp)
                 if down is None or lift is None:
-                    attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, "descent or lift collides"))
+                    blockers = sorted(self.planner.last_blockers)
+                    run.info.setdefault("blocked_by", set()).update(blockers)
+                    attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, f"descent or lift collides with {blockers}"))
                     continue
                 plan = (segs, down, lift, unrolled, angle, tcp_z - box.bottom)
                 run.info["grasp"] = {"depth": depth, "tilt": tilt, "roll": roll, "closing_angle": angle, "tcp_z": tcp_z}
@@ -401,6 +405,7 @@ class SkillLibrary:
                 break
         if plan is None:
             return self._done(run, self._plan_failure(attempts), details=[r.detail for r in attempts if not r.ok])
+        run.info.pop("blocked_by", None)
         segs, down, lift, unrolled, angle, hang = plan
         run.info["methods"] = [s.method for s in segs]
         if not self._execute([*segs, down], run):

@@ -145,6 +145,7 @@ class ArmPlanner:
         self._held: tuple[fcl.Box, sapien.Pose] | None = None  # (box, pose in the TCP frame)
         self._fcl: dict[str, fcl.CollisionObject] = {}
         self._request = fcl.CollisionRequest()
+        self.last_blockers: set[str] = set()  # obstacles that stopped the last failed straight line
         # The planner's own model carries every joint. The fingers are kept open in it: the
         # open hand's envelope contains the closed one's, so plans are safe either way.
         limits = np.asarray(self.planner.joint_limits, dtype=np.float64).reshape(-1, 2)
@@ -298,7 +299,10 @@ class ArmPlanner:
             goal = base_inv * sapien.Pose((1 - a) * p0.p + a * pose.p, _wxyz(rots[k].as_quat()))
             q_new, ok, _ = model.compute_IK_CLIK_JL(ee, np.hstack([goal.p, goal.q]), q_full, lo, hi, eps=1e-5, max_iter=100, dt=1.0)
             arm = np.asarray(q_new[:dof])
-            if not ok or np.max(np.abs(arm - path[-1])) > self.max_joint_jump or self._collides(arm):
+            if not ok or np.max(np.abs(arm - path[-1])) > self.max_joint_jump:
+                return None
+            if self._collides(arm):
+                self.last_blockers = self.colliding_obstacles(arm) - {TABLE}
                 return None
             path.append(arm)
             q_full = np.asarray(q_new)
