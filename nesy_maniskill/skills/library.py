@@ -340,6 +340,23 @@ class SkillLibrary:
         res = self.planner.to_pose(q, pose)
         run.info["parked"] = bool(res.ok and self._execute([res.trajectory], run))
 
+    def _approach_checks(
+        self, run: _Run, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None
+    ) -> tuple[Box, dict[str, Box], ActionOutcome | None]:
+        """What pick and push check before touching ``obj``: an empty hand and reach.
+
+        Returns the object's box, the other objects' boxes (now the planning world's
+        obstacles, with ``obj`` itself) and, when the skill must not start, its outcome.
+        """
+        box = Box.from_estimate(estimate)
+        if self._check_held():
+            return box, {}, self._done(run, Failure.ALREADY_HOLDING, holding=self.held.name)
+        if self._beyond_reach(box.center):
+            return box, {}, self._done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"])
+        others = self._boxes({n: e for n, e in (obstacles or {}).items() if n != obj})
+        self.planner.set_obstacles({**others, obj: box})
+        return box, others, None
+
     # ================================================================== pick
     def pick(
         self,
@@ -356,13 +373,9 @@ class SkillLibrary:
         """
         run = self._start(SymbolicAction(ActionKind.PICK, (obj,)))
         cfg, hand = self.config, self.robot.hand
-        if self._check_held():
-            return self._done(run, Failure.ALREADY_HOLDING, holding=self.held.name)
-        box = Box.from_estimate(estimate)
-        if self._beyond_reach(box.center):
-            return self._done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"])
-        others = self._boxes({n: e for n, e in (obstacles or {}).items() if n != obj})
-        self.planner.set_obstacles({**others, obj: box})
+        box, others, refused = self._approach_checks(run, obj, estimate, obstacles)
+        if refused is not None:
+            return refused
         q0 = self.arm_qpos()
         angles = grasp_angles(box, closing_angle(self.tcp_pose()), hand.max_opening - cfg.width_margin)
         if not angles:
@@ -571,15 +584,11 @@ class SkillLibrary:
         """
         run = self._start(SymbolicAction(ActionKind.PUSH_OBSTACLE, (obj, hidden)))
         cfg, hand = self.config, self.robot.hand
-        if self._check_held():
-            return self._done(run, Failure.ALREADY_HOLDING, holding=self.held.name)
-        box = Box.from_estimate(estimate)
-        if self._beyond_reach(box.center):
-            return self._done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"])
+        box, others, refused = self._approach_checks(run, obj, estimate, obstacles)
+        if refused is not None:
+            return refused
         d = unit2(direction)
         path = push_path(box, d, distance, hand.finger_half_thickness, hand.tip_below_tcp, closing_angle(self.tcp_pose()))
-        others = self._boxes({n: e for n, e in (obstacles or {}).items() if n != obj})
-        self.planner.set_obstacles({**others, obj: box})
         approach_z = self._carry_z({**others, obj: box}, hand.tip_below_tcp)
         end_box = box.moved([box.center[0] + d[0] * distance, box.center[1] + d[1] * distance, box.center[2]])
         q0 = self.arm_qpos()
