@@ -149,6 +149,24 @@ def place_yaws(held_size: Sequence[float], held_yaw: float, target: Box | None) 
     return by_wrist_turn([wrap_angle(a) for a in options], held_yaw)
 
 
+def place_offsets(held_size: Sequence[float], target: Box, share: float = 0.8) -> list[np.ndarray]:
+    """Centres on ``target``'s top to put the held object at, best first.
+
+    The centre first; then, on a target longer than the held object, shifted both ways
+    along the target's long axis by ``share`` of the free length: a placement there keeps
+    the object inside the target's footprint (so On still holds) while moving the hand
+    away from a tall neighbour at one end.
+    """
+    xy = np.asarray(target.center[:2], dtype=np.float64)
+    long_axis = 0 if target.size[0] >= target.size[1] else 1
+    slack = share * (target.size[long_axis] - max(held_size[0], held_size[1])) / 2.0
+    if slack < 0.01:
+        return [xy]
+    angle = target.yaw + (0.0 if long_axis == 0 else np.pi / 2)
+    step = slack * np.array([np.cos(angle), np.sin(angle)])
+    return [xy, xy + step, xy - step]
+
+
 def free_table_spots(
     box: Box,
     others: Sequence[Box],
@@ -163,8 +181,10 @@ def free_table_spots(
     Candidates lie on a ``step`` grid over ``region`` (bounds for the centre). The widest
     clearance that leaves any candidate wins; within it, spots nearest ``prefer`` come
     first. Objects taller than ``box`` are kept ``tall_extra`` farther away: the hand,
-    wider than what it holds, must later come down beside them to grasp ``box`` again.
-    Empty when nothing fits even at the smallest clearance.
+    wider than what it holds, must later come down beside them to grasp ``box`` again;
+    on a crowded table that extra is dropped before giving up (a spot that may be hard
+    to grasp from beats keeping the object in the hand). Empty when nothing fits even at
+    the smallest clearance.
     """
     (x0, x1), (y0, y1) = region
     xs, ys = np.meshgrid(np.arange(x0, x1 + 1e-9, step), np.arange(y0, y1 + 1e-9, step), indexing="ij")
@@ -172,9 +192,10 @@ def free_table_spots(
     dist = np.hypot(cand[:, 0] - prefer[0], cand[:, 1] - prefer[1])
     tall = [o for o in others if o.top > box.size[2]]
     low = [o for o in others if o.top <= box.size[2]]
-    for clearance in clearances if others else (0.0,):
+    tries = [(c, tall_extra) for c in clearances] + [(clearances[-1], 0.0)] if others else [(0.0, 0.0)]
+    for clearance, extra in tries:
         free = ~footprints_overlap(cand, box.size[:2], box.yaw, low, clearance).any(axis=1)
-        free &= ~footprints_overlap(cand, box.size[:2], box.yaw, tall, clearance + tall_extra).any(axis=1)
+        free &= ~footprints_overlap(cand, box.size[:2], box.yaw, tall, clearance + extra).any(axis=1)
         if free.any():
             idx = np.flatnonzero(free)
             idx = idx[np.argsort(dist[idx], kind="stable")]

@@ -38,6 +38,7 @@ from nesy_maniskill.skills.geometry import (
     grasp_angles,
     grasp_tcp_height,
     look_at_pose,
+    place_offsets,
     place_yaws,
     push_aside,
     push_path,
@@ -482,16 +483,16 @@ class SkillLibrary:
         if on is not None:
             target = Box.from_estimate(on)
             others[target_name] = target
-            surface, xy, yaws = target.top, target.xy, place_yaws(held.size, held_yaw, target)
+            surface, spots, yaws = target.top, place_offsets(held.size, target), place_yaws(held.size, held_yaw, target)
         else:
             if len(at) not in (2, 3):
                 raise ValueError(f"at= takes (x, y) or (x, y, yaw), got {tuple(at)}")
-            surface, xy = 0.0, np.asarray(at[:2], dtype=np.float64)
+            surface, spots = 0.0, [np.asarray(at[:2], dtype=np.float64)]
             # Without a yaw asked for, a quarter turn either way is fine too: it lets the
             # hand's long side avoid a tall neighbour.
             turns = [held_yaw, wrap_angle(held_yaw + np.pi / 2), wrap_angle(held_yaw - np.pi / 2)]
             yaws = [float(at[2])] if len(at) == 3 else turns
-        if self._beyond_reach([xy[0], xy[1], surface]):
+        if self._beyond_reach([spots[0][0], spots[0][1], surface]):
             return self._done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"])
         self.planner.set_obstacles(others)
         carry_z = self._carry_z(others, held.hang)
@@ -499,10 +500,12 @@ class SkillLibrary:
         attempts: list[PlanResult] = []
         plan = None
         # Straight placements first; slightly tilted ones (about the closing axis, through the
-        # object's centre, released a little higher) only where those are out of reach.
+        # object's centre, released a little higher) only where those are out of reach; off
+        # centre (still on the target) only where the centre cannot be reached at all.
         closing_in_obj = held.in_tcp.to_transformation_matrix()[:3, :3].T @ np.array([0.0, 1.0, 0.0])
-        options = [(yaw, 0.0) for yaw in yaws] + [(yaw, t) for t in (cfg.place_tilt, -cfg.place_tilt) for yaw in yaws]
-        for yaw, tilt in options:
+        tilts = (0.0, cfg.place_tilt, -cfg.place_tilt)
+        options = [(xy, yaw, t) for xy in spots for t in tilts for yaw in yaws]
+        for xy, yaw, tilt in options:
             lift = np.sin(abs(tilt)) * max(held.size[:2]) / 2
             obj_pose = sapien.Pose(
                 [xy[0], xy[1], surface + held.size[2] / 2 + cfg.release_gap + lift],
@@ -520,10 +523,10 @@ class SkillLibrary:
             with self.planner.ignoring([target_name]), self.planner.tight(cfg.contact_margin):
                 down = self.planner.cartesian(segs[-1].final, release)
             if down is None:
-                attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, "descent collides"))
+                attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, f"descent: {self.planner.last_line_failure}"))
                 continue
             plan = (segs, down, release)
-            run.info["release"] = {"yaw": yaw, "tilt": tilt}
+            run.info["release"] = {"yaw": yaw, "tilt": tilt, "xy": [float(xy[0]), float(xy[1])]}
             break
         if plan is None:
             return self._done(run, self._plan_failure(attempts), details=[r.detail for r in attempts if not r.ok])

@@ -146,6 +146,7 @@ class ArmPlanner:
         self._fcl: dict[str, fcl.CollisionObject] = {}
         self._request = fcl.CollisionRequest()
         self.last_blockers: set[str] = set()  # obstacles that stopped the last failed straight line
+        self.last_line_failure = ""  # why the last failed straight line failed, for failure details
         # The planner's own model carries every joint. The fingers are kept open in it: the
         # open hand's envelope contains the closed one's, so plans are safe either way.
         limits = np.asarray(self.planner.joint_limits, dtype=np.float64).reshape(-1, 2)
@@ -300,9 +301,12 @@ class ArmPlanner:
             q_new, ok, _ = model.compute_IK_CLIK_JL(ee, np.hstack([goal.p, goal.q]), q_full, lo, hi, eps=1e-5, max_iter=100, dt=1.0)
             arm = np.asarray(q_new[:dof])
             if not ok or np.max(np.abs(arm - path[-1])) > self.max_joint_jump:
+                self.last_blockers = set()
+                self.last_line_failure = "no IK" if not ok else "the arm would flip"
                 return None
             if self._collides(arm):
                 self.last_blockers = self.colliding_obstacles(arm) - {TABLE}
+                self.last_line_failure = f"collides with {sorted(self.last_blockers) or 'the table or itself'}"
                 return None
             path.append(arm)
             q_full = np.asarray(q_new)

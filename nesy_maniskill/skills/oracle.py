@@ -78,10 +78,19 @@ def next_move(state: SymbolicState, goal: tuple[GroundAtom, ...]) -> tuple[str, 
         return x not in goal_on or on.get(x) == goal_on[x]
 
     def settled(x: str, depth: int = 0) -> bool:
-        """x and everything under it stay where they are: a safe foundation to build on."""
+        """x and everything under it stay where they are: a safe foundation to build on.
+
+        Not so where x stands on an object the goal wants clear or wants something else on:
+        x will have to come off it again.
+        """
         if not placed(x) or depth > limit:
             return False
-        return x not in on or settled(on[x], depth + 1)
+        if x not in on:
+            return True
+        below = on[x]
+        if below in goal_clear or any(b == below and a != x for a, b in goal_on.items()):
+            return False
+        return settled(below, depth + 1)
 
     def ready(a: str) -> bool:
         """a's goal support is settled and free, so a can go onto it now."""

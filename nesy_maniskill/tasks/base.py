@@ -23,6 +23,7 @@ from mani_skill.sensors.camera import Camera, CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.scene_builder.table import TableSceneBuilder
 from mani_skill.utils.structs.pose import Pose
+from mani_skill.utils.structs.types import SceneConfig, SimConfig
 from transforms3d.euler import euler2quat
 
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
@@ -102,6 +103,19 @@ class NeSyStackEnv(BaseEnv):
         self.robot_init_qpos_noise = robot_init_qpos_noise
         self.layout: SceneLayout | None = None
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
+
+    # ------------------------------------------------------------------ physics
+    @property
+    def _default_sim_config(self):
+        """ManiSkill's defaults with twice the solver iterations (30 position, 4 velocity).
+
+        With the default 15 / 1, a tower of YCB convex decompositions (a can on a cube on a
+        box) can keep rocking at centimetres per second for seconds after it is built, so
+        the goal is true but never static; the skills benchmark lost 2-4 % of Simple and
+        Deep Stack episodes that way, and none with these settings (PhysX's own advice:
+        >= 20 position iterations where contacts must be stable).
+        """
+        return SimConfig(scene_config=SceneConfig(solver_position_iterations=30, solver_velocity_iterations=4))
 
     # ------------------------------------------------------------------ sensors
     @property

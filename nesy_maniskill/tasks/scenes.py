@@ -26,7 +26,17 @@ MIN_OBJECTS, MAX_OBJECTS = 3, 10
 TABLE_REGION = ((-0.22, 0.15), (-0.30, 0.30))
 """x and y bounds (m, world frame; the robot base stands at x = -0.615) for object centres."""
 LAYOUT_MARGIN = 0.015
-"""Free space kept between the footprints of neighbouring towers (m)."""
+"""Free space kept around the footprint of every tower (m); two towers stand at least twice this apart."""
+GRASP_MARGIN = 0.035
+"""Free space kept around a tower that holds a graspable object (m): room for an open parallel
+gripper's fingers (about 2 cm thick, opening ~1 cm wider than the object) beside its short
+sides. With :data:`LAYOUT_MARGIN` alone the hand had no room in ~60 % of the failed Deep
+Stack grasps of the skills benchmark."""
+TALL_MARGIN = 0.03
+"""Free space kept around a tower at least :data:`TALL_HEIGHT` high (m). A gripper's palm is
+much wider than its opening (the Panda hand spans 20 cm) and hangs level with the top of
+what it grasps, so beside a taller neighbour it needs more room than the fingers do."""
+TALL_HEIGHT = 0.08
 
 
 @dataclass(frozen=True)
@@ -253,19 +263,57 @@ def sample_scene(
 def _lay_out(
     rng: np.random.Generator, specs: list[ObjectSpec], on: dict[int, int]
 ) -> dict[int, tuple[tuple[float, float, float], float]] | None:
-    """Place tower bases without overlap, then tops on their supports."""
+    """Place tower bases without overlap, then tops on their supports.
+
+    Towers get the extra room of :data:`GRASP_MARGIN` and :data:`TALL_MARGIN`; where the
+    table is too crowded for that (nine or ten objects), the extra room shrinks to half,
+    then to none, before the scene is given up.
+    """
+    for extra in (1.0, 0.5, 0.0):
+        bases = _lay_out_bases(rng, specs, on, extra)
+        if bases is not None:
+            break
+    else:
+        return None
+    placed = dict(bases)
+    for top, base in on.items():
+        (bx, by, bz), byaw = placed[base]
+        top_z = bz + specs[base].size[2] / 2.0
+        jitter = rng.uniform(-0.008, 0.008, size=2)
+        yaw = byaw + float(rng.uniform(-0.3, 0.3))
+        placed[top] = ((bx + float(jitter[0]), by + float(jitter[1]), top_z + specs[top].size[2] / 2.0 + 0.002), yaw)
+    return placed
+
+
+def _lay_out_bases(
+    rng: np.random.Generator, specs: list[ObjectSpec], on: dict[int, int], extra: float
+) -> dict[int, tuple[tuple[float, float, float], float]] | None:
+    """Random non-overlapping poses of the tower bases, ``extra`` scaling the added margins."""
     (x0, x1), (y0, y1) = TABLE_REGION
-    placed: dict[int, tuple[tuple[float, float, float], float]] = {}
-    rects: list[np.ndarray] = []
     bases = [i for i in range(len(specs)) if i not in on]
+
+    def root(i: int) -> int:
+        while i in on:
+            i = on[i]
+        return i
+
+    grasped_here = {root(i) for i in range(len(specs)) if specs[i].graspable}
+    height = {i: 0.0 for i in bases}
+    for i in range(len(specs)):
+        height[root(i)] += specs[i].size[2]
     # Big footprints first: they are the hardest to fit.
     bases.sort(key=lambda i: -specs[i].size[0] * specs[i].size[1])
+    placed: dict[int, tuple[tuple[float, float, float], float]] = {}
+    rects: list[np.ndarray] = []
     for i in bases:
         sx, sy, sz = specs[i].size
+        margin = LAYOUT_MARGIN
+        margin += extra * (GRASP_MARGIN - LAYOUT_MARGIN) if i in grasped_here else 0.0
+        margin += extra * TALL_MARGIN if height[i] >= TALL_HEIGHT else 0.0
         k = 256
         yaw = rng.uniform(-np.pi, np.pi, size=k)
         cx, cy = rng.uniform(x0, x1, size=k), rng.uniform(y0, y1, size=k)
-        cand = rect_corners(cx, cy, sx + 2 * LAYOUT_MARGIN, sy + 2 * LAYOUT_MARGIN, yaw)
+        cand = rect_corners(cx, cy, sx + 2 * margin, sy + 2 * margin, yaw)
         free = np.ones(k, dtype=bool)
         if rects:
             free = ~rects_overlap(cand, np.stack(rects)).any(axis=1)
@@ -274,10 +322,4 @@ def _lay_out(
         j = int(np.flatnonzero(free)[0])
         rects.append(cand[j])
         placed[i] = ((float(cx[j]), float(cy[j]), sz / 2.0), float(yaw[j]))
-    for top, base in on.items():
-        (bx, by, bz), byaw = placed[base]
-        top_z = bz + specs[base].size[2] / 2.0
-        jitter = rng.uniform(-0.008, 0.008, size=2)
-        yaw = byaw + float(rng.uniform(-0.3, 0.3))
-        placed[top] = ((bx + float(jitter[0]), by + float(jitter[1]), top_z + specs[top].size[2] / 2.0 + 0.002), yaw)
     return placed
