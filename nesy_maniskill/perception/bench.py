@@ -2,9 +2,9 @@
 
 Fresh scenes are rendered from the stacking tasks (one env per task, ``obs_mode="none"``,
 scene camera via ``capture``, sensor noise as in the wrapper's defaults), ``--scenes``
-per object-count band (3-4, 5-6, 7-10 objects; scenes are drawn by resetting with
-successive seeds from ``1e6 * (seed + 1)`` on, away from the seeds the tests and the
-translator's tuning used, and kept when their band still needs scenes). Each
+per object-count band (3-4, 5-6, 7-10 objects; each reset draws its object count in the
+band that lacks the most scenes, with successive seeds from ``1e6 * (seed + 1)`` on, away
+from the seeds the tests and the translator's tuning used). Each
 translator reads the same noisy frames. The scenes are split per band into a validation part
 (``--calibration-split``) and a test part; on validation a per-relation temperature
 calibrator is fitted to the raw translator output and F1-maximising thresholds to the
@@ -16,11 +16,10 @@ calibrated, MRF-refined beliefs; everything reported is measured on the test par
 * ms per translation (the translator alone; capture is timed apart), and the
   mean position error of the object estimates against the true box centres.
 
-Runtime on a shared 2-core CPU with software rendering, measured with
-``--scenes 30``: ~0.8 s per kept scene with all three translators (capture ~270 ms,
-~3.7 resets of ~100 ms per kept scene, translators 30-40 ms each), plus ~20 s of
-first-capture shader compilation per run; the default ``--scenes 1000`` (3000 scenes)
-is estimated at ~42 minutes. Every run prints its own estimate.
+Runtime on a shared 2-core CPU with software rendering, measured with ``--scenes 6``
+beside another job: ~0.2 s per scene with all three translators (capture ~115 ms, one
+reset of ~35 ms, translators 15 ms each), plus ~5 s of first-capture shader compilation
+per run; every run prints its own estimate for the default ``--scenes 1000``.
 
     nesy-maniskill bench perception --scenes 30 --json perception.json
 """
@@ -178,20 +177,27 @@ def collect(
     warmup: list[float] = []
     captures: list[float] = []
     names = list(envs)
+    fewest = {t: len(e.unwrapped.goal_template.variables) for t, e in envs.items()}
+    unfillable = [b for b, (_, hi) in BANDS.items() if hi < min(fewest.values())]
+    if unfillable:
+        raise ValueError(f"bands {unfillable} need fewer objects than the goals of {names} allow ({fewest})")
     while any(need.values()):
         task = names[counter % len(names)]
         counter += 1
         env = envs[task]
+        base = env.unwrapped
+        # Each reset asks for a count in the band that lacks the most scenes (among those
+        # the task's goal has enough objects for), so no render is wasted on a full band.
+        open_bands = [b for b in BANDS if need[b] and BANDS[b][1] >= fewest[task]]
+        if not open_bands:
+            continue
+        band = max(open_bands, key=lambda b: need[b])
         t0 = time.perf_counter()
-        env.reset(seed=1_000_000 * (args.seed + 1) + counter)
+        env.reset(seed=1_000_000 * (args.seed + 1) + counter, options={"num_objects": BANDS[band]})
         ms_reset += 1000 * (time.perf_counter() - t0)
         resets += 1
-        if resets > 200 * 3 * args.scenes:
-            raise RuntimeError(f"could not fill the bands {need} after {resets} resets")
-        base = env.unwrapped
-        band = _band_of(len(base.object_names))
-        if band is None or need[band] == 0:
-            continue
+        if _band_of(len(base.object_names)) != band:
+            raise RuntimeError(f"{task}: asked for {BANDS[band]} objects, got {len(base.object_names)}")
         need[band] -= 1
         first_capture = task not in warm
         warm.add(task)

@@ -175,7 +175,7 @@ class NeSyStackEnv(BaseEnv):
     # ------------------------------------------------------------------ episodes
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         rng = np.random.default_rng(int(self._episode_seed[0]))
-        self.layout = sample_scene(rng, self.num_objects_range, self.goal_template, self.prestack_prob)
+        self.layout = sample_scene(rng, self._episode_num_objects(options), self.goal_template, self.prestack_prob)
         self.objects = {o.name: self.pool[o.spec.model_id] for o in self.layout.objects}
         self.object_specs = {o.name: o.spec for o in self.layout.objects}
         used = {o.spec.model_id for o in self.layout.objects}
@@ -191,6 +191,21 @@ class NeSyStackEnv(BaseEnv):
             actor.set_angular_velocity(torch.zeros(1, 3))
         self._reset_robot(rng)
         self._settle()
+
+    def _episode_num_objects(self, options: dict) -> tuple[int, int]:
+        """The object-count range of this episode: ``reset(options={"num_objects": n})``
+        (an int or a (low, high) range) overrides the constructor's for one episode, so a
+        benchmark can fill object-count bands without building one env per band."""
+        if "num_objects" not in options:
+            return self.num_objects_range
+        lo, hi = check_num_objects(options["num_objects"])
+        need = len(self.goal_template.variables)
+        if hi < need:
+            raise ValueError(
+                f"reset option num_objects={options['num_objects']!r}: goal {self.goal_template.text!r} "
+                f"needs at least {need} objects"
+            )
+        return max(lo, need), hi
 
     def _reset_robot(self, rng: np.random.Generator) -> None:
         qpos = np.asarray(OBSERVE_QPOS[self.robot_uids], dtype=np.float64)

@@ -11,6 +11,7 @@ from nesy_maniskill.skills.geometry import (
     grasp_angles,
     grasp_tcp_height,
     look_at_pose,
+    place_offsets,
     place_yaws,
     push_aside,
     push_path,
@@ -109,6 +110,25 @@ def test_free_table_spots_avoid_others_and_prefer_the_given_point():
     assert np.linalg.norm(free_table_spots(flat, others, REGION, prefer=(0.0, 0.0))[0]) > np.linalg.norm(first) + 0.04
     crowded = [Box((x, y, 0.05), (0.1, 0.1, 0.1)) for x in np.arange(-0.25, 0.2, 0.09) for y in np.arange(-0.35, 0.35, 0.09)]
     assert free_table_spots(box, crowded, REGION, prefer=(0, 0)) == []
+
+
+def test_free_table_spots_drop_the_tall_extra_before_giving_up():
+    """A table where only spots beside tall objects are left still yields one."""
+    region = ((0.0, 0.0), (-0.2, 0.2))  # one column of centres
+    tall = [Box((0.0, -0.15, 0.1), (0.1, 0.1, 0.2)), Box((0.0, 0.15, 0.1), (0.1, 0.1, 0.2))]
+    flat = Box((0, 0, 0.01), (0.06, 0.06, 0.02))
+    spots = free_table_spots(flat, tall, region, prefer=(0.0, 0.0), tall_extra=0.2)
+    assert spots and abs(spots[0][1]) < 0.05
+
+
+def test_place_offsets_stay_on_a_long_target():
+    target = Box((0.1, 0.0, 0.02), (0.18, 0.09, 0.04), yaw=np.pi / 2)  # long side along world y
+    spots = place_offsets((0.06, 0.06, 0.06), target)
+    assert np.allclose(spots[0], [0.1, 0.0])
+    assert len(spots) == 3
+    for xy in spots[1:]:
+        assert abs(xy[0] - 0.1) < 1e-9 and 0.01 < abs(xy[1]) <= (0.18 - 0.06) / 2
+    assert len(place_offsets((0.17, 0.06, 0.06), target)) == 1  # no room to slide
 
 
 def test_push_path_starts_behind_the_object_and_moves_it_forward():

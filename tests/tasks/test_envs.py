@@ -197,3 +197,22 @@ def test_primitive_set_without_ycb_installed(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.strip().endswith("ok")
+
+
+def test_reset_option_sets_one_episodes_object_count():
+    """``reset(options={"num_objects": ...})`` overrides the count for that episode only."""
+    env = gym.make("NeSySimpleStack-v1", obs_mode="none", object_set="primitive", num_objects=(3, 4))
+    u = env.unwrapped
+    env.reset(seed=3, options={"num_objects": 9})
+    assert len(u.object_names) == 9
+    env.reset(seed=3, options={"num_objects": (6, 7)})
+    assert 6 <= len(u.object_names) <= 7
+    env.reset(seed=3)
+    assert 3 <= len(u.object_names) <= 4
+    with pytest.raises(ValueError, match="3 <= low <= high <= 10"):
+        env.reset(seed=3, options={"num_objects": 12})
+    env.close()
+    deep = gym.make("NeSyDeepStack-v1", obs_mode="none", object_set="primitive")
+    with pytest.raises(ValueError, match="needs at least 5 objects"):
+        deep.reset(seed=0, options={"num_objects": (3, 4)})
+    deep.close()

@@ -7,6 +7,10 @@ from nesy_maniskill.symbolic import Relation
 from nesy_maniskill.symbolic.predicates import ground_truth_state
 from nesy_maniskill.tasks.objects import SPECS
 from nesy_maniskill.tasks.scenes import (
+    GRASP_MARGIN,
+    LAYOUT_MARGIN,
+    TALL_HEIGHT,
+    TALL_MARGIN,
     GoalTemplate,
     check_num_objects,
     rect_corners,
@@ -100,3 +104,33 @@ def test_goal_template_errors():
         GoalTemplate.parse("LeftOf(A,B)")
     with pytest.raises(ValueError, match="no atoms"):
         GoalTemplate.parse(" ")
+
+
+def test_towers_with_a_graspable_object_keep_room_for_the_hand():
+    """On an uncrowded table a graspable tower's footprint grown by GRASP_MARGIN (a tall
+    one's by TALL_MARGIN more) stays clear of every neighbour's grown by LAYOUT_MARGIN."""
+    template = GoalTemplate.parse(TEMPLATES[0])
+    for seed in range(30):
+        layout = sample_scene(np.random.default_rng(seed), 5, template)
+        bases = [o for o in layout.objects if o.support is None]
+
+        def tower(base, layout=layout):
+            members, top = [base], base
+            while (top := next((o for o in layout.objects if o.support == top.name), None)) is not None:
+                members.append(top)
+            return members
+
+        for a in bases:
+            members = tower(a)
+            if not any(o.spec.graspable for o in members):
+                continue
+            grow = GRASP_MARGIN
+            if sum(o.spec.size[2] for o in members) >= TALL_HEIGHT:
+                grow += TALL_MARGIN
+            mine = rect_corners(a.position[0], a.position[1], a.spec.size[0] + 2 * grow, a.spec.size[1] + 2 * grow, a.yaw)
+            for b in bases:
+                if b is a:
+                    continue
+                w, d = b.spec.size[0] + 2 * LAYOUT_MARGIN, b.spec.size[1] + 2 * LAYOUT_MARGIN
+                theirs = rect_corners(b.position[0], b.position[1], w, d, b.yaw)
+                assert not rects_overlap(mine[None], theirs[None]).any(), (seed, a.name, b.name)
