@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("nesy_maniskill.tasks.demo", "render one scene to a PNG and print its goal and true state"),
     "eval": ("nesy_maniskill.eval.evaluate", "run an evaluation protocol and write its report"),
     "report": ("nesy_maniskill.eval.report", "rebuild a run folder's report from its stored results"),
+    "theory": ("nesy_maniskill.eval.theory", "measure the paper's theoretical claims on a run folder's episodes"),
     "generate-data": ("nesy_maniskill.perception.learned.generate", "render a scene dataset for the learned translator"),
     "train": ("nesy_maniskill.perception.learned.train", "train the learned translator on a generated dataset"),
 }

@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from nesy_maniskill.eval import theory
 from nesy_maniskill.eval.paper import PAPER_SOURCE, PAPER_SUCCESS
 from nesy_maniskill.eval.records import belief_pairs
 from nesy_maniskill.eval.stats import compare_success, mean_sd, percentile, wilson
@@ -428,7 +429,6 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     comparisons = compare(rows, protocol, reference)
     versions = _versions(rows)
     summary = summary_json(cells, comparisons, protocol, versions)
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
 
     name = (protocol or {}).get("name", run_dir.name)
     doc = _Doc()
@@ -486,6 +486,16 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     made = _figures(run_dir, rows, cells, protocol, reference, doc) if rows else []
     if not rows:
         doc.para("No episodes stored yet.")
+
+    doc.heading(2, "Theory experiments")
+    measured = theory.measure(rows, protocol)
+    for line in theory.findings(measured):
+        doc.para(line)
+    for name, caption in theory.figures(measured, run_dir / "figures"):
+        made.append(name)
+        doc.image(f"figures/{name}", caption)
+    summary["theory"] = {k: v for k, v in measured.items() if k != "reduction_pairs"}
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     (run_dir / "report.md").write_text(doc.markdown())
     (run_dir / "report.html").write_text(doc.html(f"Evaluation report: {name}"))
     return Report(cells, comparisons, summary, made)

@@ -69,6 +69,7 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
     obs, _ = perception.reset(seed=spec.seed)
     belief = obs["symbolic"]
     perception_ms = [_perception_ms(perception)]
+    mrf = _mrf_report(perception)
     policy.reset(base.object_names, base.goal)
 
     decisions: list[DecisionRecord] = []
@@ -78,7 +79,7 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
     scoring = {"belief": belief, "truth": base.symbolic_state()}  # stored, never shown to the policy
     for _ in range(spec.max_actions):
         decision = policy.act(belief, last)
-        info = to_jsonable({**decision.info, **scoring})
+        info = to_jsonable({**decision.info, **scoring, **mrf})
         scoring = {}
         if decision.action is None:
             decisions.append(DecisionRecord(None, decision.reason, decision.plan_ms, decision.uncertainty, None, info))
@@ -96,6 +97,7 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
         else:
             belief = perception.perceive()
         perception_ms.append(_perception_ms(perception))
+        mrf = _mrf_report(perception)
         decisions.append(DecisionRecord(
             str(action), decision.reason, decision.plan_ms, decision.uncertainty,
             "ok" if outcome.success else str(outcome.failure), info,
@@ -112,6 +114,15 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
         plan_ms=tuple(d.plan_ms for d in decisions), perception_ms=tuple(perception_ms),
         wall_s=time.perf_counter() - t_start, failure=failure, decisions=tuple(decisions),
     )
+
+
+def _mrf_report(perception) -> dict[str, float]:
+    """The MRF energies of the perception the next decision acts on (empty without MRF):
+    the theory experiments read them from the stored decisions."""
+    report = perception.last_perception.mrf
+    if report is None:
+        return {}
+    return {"mrf_energy_before": report.energy_before, "mrf_energy_after": report.energy_after}
 
 
 def _perception_ms(perception) -> float:

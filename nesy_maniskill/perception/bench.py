@@ -323,6 +323,14 @@ def evaluate(name: str, val: list[Scene], test: list[Scene], use_mrf: bool) -> t
         "mrf_violations_after": float(np.mean([r.violations_after for r in reports]))
         if reports
         else 0.0,
+        # what a POMDP observation model needs (its on_false_positive / on_false_negative)
+        "confusion_at_half": {
+            rel.value: {
+                "false_positive": float(np.mean(p[~y] > 0.5)) if (~y).any() else float("nan"),
+                "false_negative": float(np.mean(p[y] <= 0.5)) if y.any() else float("nan"),
+            }
+            for rel, (p, y) in data.items()
+        },
         "thresholds": thresholds.to_dict(),
         "calibrator": calibrator.to_dict(),
         "position_error_m": _error_summary(errors[:, 0]),

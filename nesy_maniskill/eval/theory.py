@@ -1,0 +1,366 @@
+"""The paper's theoretical claims, measured on stored episodes (``nesy-maniskill theory RUN``).
+
+Everything is read from a run folder's results store, so the measurements are of the
+real pipeline (rendered scenes, translator, MRF, skills), not of a model of it:
+
+* **Uncertainty reduction per information action.** The paper models the state
+  uncertainty after the k-th information action as ``U_{k+1} = U_k (1 - alpha)``. Every
+  decision record holds the ``U`` its policy saw, so each successful information action
+  gives one pair ``(U_k, U_{k+1})``; ``1 - alpha`` is the least-squares slope through the
+  origin and ``R^2`` says how much of the variance of ``U_{k+1}`` the model explains.
+* **Convergence bound.** With that alpha, ``U_0 (1 - alpha)^k <= eps`` needs
+  ``k* = ceil(log(eps / U_0) / log(1 - alpha))`` actions. Each run of consecutive
+  information actions (a gathering phase) starts at its ``U_0``; ``eps = 1 - tau_plan``,
+  the uncertainty at which the policy calls an atom certain. ``k*`` is set beside the
+  number of information actions the policy actually took there.
+* **tau_plan sweep.** For a protocol that lists one policy at several ``tau_plan``
+  values: success ``S(tau) = a (1 - exp(-b tau))`` and planning time per episode
+  ``T(tau) = c + d tau`` are fitted (scipy), and the tau maximising ``S/T`` on the swept
+  range is found numerically. The paper's closed form for the optimum does not follow
+  from its own fit, so only what the data give is reported.
+* **MRF energy decrease** of every perception the decisions acted on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nesy_maniskill.eval.store import EpisodeRow, load_rows
+
+INFO_ACTIONS = ("look_closer", "push_obstacle")
+
+
+def _kind(action: str | None) -> str | None:
+    return None if action is None else action.split("(", 1)[0]
+
+
+# ---------------------------------------------------------------------- reduction
+@dataclass(frozen=True)
+class ReductionFit:
+    alpha: float
+    r2: float
+    pairs: int
+    per_action: dict[str, dict[str, float]]  # kind -> {"alpha", "r2", "pairs"}
+
+
+def reduction_pairs(rows: Sequence[EpisodeRow]) -> list[tuple[float, float, str]]:
+    """``(U before, U after, action kind)`` for every successful information action that
+    is followed by another decision (which holds the U after it)."""
+    out = []
+    for r in rows:
+        for d, nxt in zip(r.decisions, r.decisions[1:], strict=False):
+            kind = _kind(d.get("action"))
+            if kind in INFO_ACTIONS and d.get("outcome") == "ok":
+                u0, u1 = d.get("uncertainty"), nxt.get("uncertainty")
+                if u0 is not None and u1 is not None and u0 > 0:
+                    out.append((float(u0), float(u1), kind))
+    return out
+
+
+def _fit_slope(u0: np.ndarray, u1: np.ndarray) -> tuple[float, float]:
+    """``(alpha, R^2)`` of ``u1 = (1 - alpha) u0`` by least squares through the origin."""
+    slope = float(np.dot(u0, u1) / np.dot(u0, u0))
+    resid = u1 - slope * u0
+    total = float(np.sum((u1 - u1.mean()) ** 2))
+    r2 = 1.0 - float(np.sum(resid**2)) / total if total > 0 else float("nan")
+    return 1.0 - slope, r2
+
+
+def fit_reduction(pairs: Sequence[tuple[float, float, str]]) -> ReductionFit | None:
+    if len(pairs) < 2:
+        return None
+    u0 = np.array([p[0] for p in pairs])
+    u1 = np.array([p[1] for p in pairs])
+    alpha, r2 = _fit_slope(u0, u1)
+    per_action = {}
+    for kind in INFO_ACTIONS:
+        sel = np.array([p[2] == kind for p in pairs])
+        if sel.sum() >= 2:
+            a, q = _fit_slope(u0[sel], u1[sel])
+            per_action[kind] = {"alpha": a, "r2": q, "pairs": int(sel.sum())}
+    return ReductionFit(alpha, r2, len(pairs), per_action)
+
+
+# ---------------------------------------------------------------------- convergence
+def k_star(u0: float, eps: float, alpha: float) -> int:
+    """Information actions the model needs to bring ``u0`` to ``eps`` (0 if already there)."""
+    if u0 <= eps:
+        return 0
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"the bound needs 0 < alpha < 1, got {alpha}")
+    return math.ceil(math.log(eps / u0) / math.log(1.0 - alpha))
+
+
+def gathering_phases(rows: Sequence[EpisodeRow], tau_of: Mapping[str, float]) -> list[dict[str, Any]]:
+    """Runs of consecutive information actions: start U, eps, and how many were taken."""
+    phases = []
+    for r in rows:
+        if r.policy not in tau_of:
+            continue
+        eps = 1.0 - tau_of[r.policy]
+        k, u_start = 0, None
+        for d in [*r.decisions, {"action": None}]:
+            if _kind(d.get("action")) in INFO_ACTIONS:
+                if k == 0:
+                    u_start = d.get("uncertainty")
+                k += 1
+            elif k:
+                if u_start is not None:
+                    phases.append({"policy": r.policy, "u0": float(u_start), "eps": eps, "observed": k,
+                                   "u_end": d.get("uncertainty")})
+                k = 0
+    return phases
+
+
+def convergence(phases: Sequence[dict[str, Any]], alpha: float) -> dict[str, Any] | None:
+    if not phases or not 0.0 < alpha < 1.0:
+        return None
+    ks = np.array([k_star(p["u0"], p["eps"], alpha) for p in phases])
+    obs = np.array([p["observed"] for p in phases])
+    return {
+        "phases": len(phases),
+        "mean_k_star": float(ks.mean()),
+        "mean_observed": float(obs.mean()),
+        "within_bound": float(np.mean(obs <= ks)),
+        "points": [[int(a), int(b)] for a, b in zip(ks, obs, strict=True)],
+    }
+
+
+# ---------------------------------------------------------------------- sweep
+def _tau_of(protocol: Mapping[str, Any] | None) -> dict[str, float]:
+    """Policy label -> tau_plan, for protocol entries that set it (nesy-family policies)."""
+    out = {}
+    for e in (protocol or {}).get("policies", []):
+        tau = e.get("settings", {}).get("tau_plan")
+        if isinstance(tau, int | float):
+            out[e["label"]] = float(tau)
+    return out
+
+
+def sweep_points(rows: Sequence[EpisodeRow], tau_of: Mapping[str, float]) -> list[dict[str, float]]:
+    """Per swept tau (policies of one registered name): success rate and mean planning s per episode."""
+    names = {r.policy_name for r in rows if r.policy in tau_of}
+    out = []
+    for name in sorted(names):
+        labels = {r.policy for r in rows if r.policy_name == name and r.policy in tau_of}
+        if len({tau_of[lbl] for lbl in labels}) < 3:
+            continue
+        for lbl in sorted(labels, key=tau_of.get):
+            cell = [r for r in rows if r.policy == lbl and r.error is None]
+            if cell:
+                out.append({
+                    "policy": name, "label": lbl, "tau": tau_of[lbl], "episodes": len(cell),
+                    "success": float(np.mean([r.success for r in cell])),
+                    "plan_s": float(np.mean([sum(r.plan_ms) / 1000.0 for r in cell])),
+                })
+    return out
+
+
+def fit_sweep(points: Sequence[dict[str, float]]) -> dict[str, Any] | None:
+    """S = a (1 - e^{-b tau}), T = c + d tau, and the tau maximising S/T on the swept range."""
+    from scipy.optimize import curve_fit, minimize_scalar
+    from scipy.stats import linregress
+
+    if len(points) < 3:
+        return None
+    tau = np.array([p["tau"] for p in points])
+    s = np.array([p["success"] for p in points])
+    t = np.array([p["plan_s"] for p in points])
+
+    def sat(x, a, b):
+        return a * (1.0 - np.exp(-b * x))
+
+    try:
+        (a, b), _ = curve_fit(sat, tau, s, p0=(max(s.max(), 1e-3), 5.0), bounds=([0, 0], [np.inf, 200]), maxfev=20000)
+    except RuntimeError as e:  # no convergence: say so rather than invent a fit
+        return {"error": f"S(tau) fit failed: {e}"}
+    s_hat = sat(tau, a, b)
+    s_tot = float(np.sum((s - s.mean()) ** 2))
+    r2_s = 1.0 - float(np.sum((s - s_hat) ** 2)) / s_tot if s_tot > 0 else float("nan")
+    lin = linregress(tau, t)
+    c, d = float(lin.intercept), float(lin.slope)
+    lo, hi = float(tau.min()), float(tau.max())
+
+    def neg_ratio(x: float) -> float:
+        time = c + d * x
+        return -sat(x, a, b) / time if time > 0 else np.inf
+
+    best = minimize_scalar(neg_ratio, bounds=(lo, hi), method="bounded")
+    observed = points[int(np.argmax(s / np.maximum(t, 1e-9)))]
+    return {
+        "a": float(a), "b": float(b), "r2_success": r2_s,
+        "c": c, "d": d, "r2_time": float(lin.rvalue**2),
+        "tau_opt": float(best.x), "ratio_opt": float(-best.fun),
+        "tau_best_observed": observed["tau"],
+    }
+
+
+# ---------------------------------------------------------------------- MRF
+def mrf_energy(rows: Sequence[EpisodeRow]) -> dict[str, float] | None:
+    before = [d["info"]["mrf_energy_before"] for r in rows for d in r.decisions
+              if isinstance(d.get("info"), dict) and "mrf_energy_before" in d["info"]]
+    after = [d["info"]["mrf_energy_after"] for r in rows for d in r.decisions
+             if isinstance(d.get("info"), dict) and "mrf_energy_after" in d["info"]]
+    if not before:
+        return None
+    dec = np.array(before) - np.array(after)
+    return {"perceptions": len(before), "mean_before": float(np.mean(before)), "mean_after": float(np.mean(after)),
+            "mean_decrease": float(dec.mean()), "share_decreased": float(np.mean(dec > 0)),
+            "share_increased": float(np.mean(dec < 0))}
+
+
+# ---------------------------------------------------------------------- all of it
+def measure(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Every theory measurement the rows allow; a missing one says what it needs."""
+    tau_of = _tau_of(protocol)
+    pairs = reduction_pairs(rows)
+    fit = fit_reduction(pairs)
+    phases = gathering_phases(rows, tau_of)
+    points = sweep_points(rows, tau_of)
+    return {
+        "reduction": asdict(fit) if fit else {"missing": "needs >= 2 successful information actions followed by a decision"},
+        "reduction_pairs": [[u0, u1, k] for u0, u1, k in pairs],
+        "convergence": (convergence(phases, fit.alpha) if fit else None)
+        or {"missing": "needs a fitted 0 < alpha < 1 and information actions of policies with tau_plan set"},
+        "sweep": {"points": points, "fit": fit_sweep(points)} if points
+        else {"missing": "needs one policy listed at >= 3 tau_plan values (distinct labels)"},
+        "mrf": mrf_energy(rows) or {"missing": "needs decisions recorded with the MRF's energies"},
+    }
+
+
+def figures(result: Mapping[str, Any], fig_dir: Path) -> list[tuple[str, str]]:
+    """Draw the theory figures the result allows; (file name, caption) each."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    made = []
+    red = result["reduction"]
+    if "alpha" in red:
+        pairs = result["reduction_pairs"]
+        fig, ax = plt.subplots(figsize=(4.5, 4))
+        for kind, marker in zip(INFO_ACTIONS, "os", strict=True):
+            pts = np.array([p[:2] for p in pairs if p[2] == kind]).reshape(-1, 2)
+            if len(pts):
+                ax.scatter(pts[:, 0], pts[:, 1], marker=marker, alpha=0.6, label=kind)
+        x = np.linspace(0, max(p[0] for p in pairs), 20)
+        ax.plot(x, (1 - red["alpha"]) * x, "k-", label=f"(1 - alpha) U, alpha={red['alpha']:.2f}, R2={red['r2']:.2f}")
+        ax.plot(x, x, ":", color="grey", label="no change")
+        ax.set_xlabel("U before the information action")
+        ax.set_ylabel("U after")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+        fig.savefig(fig_dir / "theory_reduction.png", dpi=120, bbox_inches="tight")
+        plt.close(fig)
+        made.append(("theory_reduction.png", "Uncertainty before and after each information action, with the fitted U_{k+1} = (1 - alpha) U_k."))
+    conv = result["convergence"]
+    if "points" in conv:
+        pts = np.array(conv["points"]).reshape(-1, 2)
+        fig, ax = plt.subplots(figsize=(4.5, 4))
+        jitter = np.random.default_rng(0).uniform(-0.12, 0.12, size=pts.shape)
+        ax.scatter(pts[:, 0] + jitter[:, 0], pts[:, 1] + jitter[:, 1], alpha=0.6)
+        top = max(1, int(pts.max()))
+        ax.plot([0, top], [0, top], "k:", label="observed = k*")
+        ax.set_xlabel("bound k*")
+        ax.set_ylabel("information actions taken")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        fig.savefig(fig_dir / "theory_convergence.png", dpi=120, bbox_inches="tight")
+        plt.close(fig)
+        made.append(("theory_convergence.png", "Information actions per gathering phase against the bound k* (jittered)."))
+    sweep = result["sweep"]
+    fit = sweep.get("fit") or {}
+    if sweep.get("points"):
+        pts = sweep["points"]
+        tau = np.array([p["tau"] for p in pts])
+        fig, (top, bottom) = plt.subplots(2, 1, figsize=(5, 5.5), sharex=True)
+        top.plot(tau, [p["success"] for p in pts], "o", label="measured")
+        bottom.plot(tau, [p["plan_s"] for p in pts], "o", label="measured")
+        if "a" in fit:
+            x = np.linspace(tau.min(), tau.max(), 50)
+            top.plot(x, fit["a"] * (1 - np.exp(-fit["b"] * x)), "-", label=f"a(1-e^(-b tau)), R2={fit['r2_success']:.2f}")
+            bottom.plot(x, fit["c"] + fit["d"] * x, "-", label=f"c + d tau, R2={fit['r2_time']:.2f}")
+            for ax in (top, bottom):
+                ax.axvline(fit["tau_opt"], color="grey", ls=":", label=f"argmax S/T = {fit['tau_opt']:.2f}")
+        top.set_ylabel("success rate")
+        bottom.set_ylabel("planning s / episode")
+        bottom.set_xlabel("tau_plan")
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+        fig.savefig(fig_dir / "theory_sweep.png", dpi=120, bbox_inches="tight")
+        plt.close(fig)
+        made.append(("theory_sweep.png", "tau_plan sweep: success and planning time with their fits; the dotted line is the S/T optimum."))
+    return made
+
+
+def findings(result: Mapping[str, Any]) -> list[str]:
+    """One sentence per measurement, saying what was found or what it needs."""
+    lines = []
+    red = result["reduction"]
+    if "alpha" in red:
+        lines.append(f"Uncertainty reduction: alpha = {red['alpha']:.3f} (R^2 {red['r2']:.3f}) over {red['pairs']} "
+                     "information actions" + "".join(
+                         f"; {k}: alpha {v['alpha']:.3f} (R^2 {v['r2']:.3f}, n={v['pairs']})" for k, v in red["per_action"].items()) + ".")
+    else:
+        lines.append(f"Uncertainty reduction: not measured ({red['missing']}).")
+    conv = result["convergence"]
+    if "phases" in conv:
+        lines.append(f"Convergence bound: {conv['phases']} gathering phases; mean k* {conv['mean_k_star']:.2f} against "
+                     f"{conv['mean_observed']:.2f} information actions taken; {100 * conv['within_bound']:.0f} % within the bound.")
+    else:
+        lines.append(f"Convergence bound: not measured ({conv['missing']}).")
+    sweep = result["sweep"]
+    fit = sweep.get("fit") or {}
+    if "a" in fit:
+        pts = ", ".join(f"{p['tau']:.2f}: {100 * p['success']:.0f} % / {p['plan_s']:.2f} s (n={p['episodes']})" for p in sweep["points"])
+        lines.append(f"tau_plan sweep (success / planning s per episode): {pts}. Fits: S = {fit['a']:.3f} (1 - e^(-{fit['b']:.2f} tau)) "
+                     f"(R^2 {fit['r2_success']:.2f}); T = {fit['c']:.3f} + {fit['d']:.3f} tau (R^2 {fit['r2_time']:.2f}); "
+                     f"S/T is largest at tau = {fit['tau_opt']:.3f} on the swept range (best measured: {fit['tau_best_observed']:.2f}).")
+    elif "missing" in sweep:
+        lines.append(f"tau_plan sweep: not measured ({sweep['missing']}).")
+    else:
+        lines.append(f"tau_plan sweep: {fit.get('error', 'too few points to fit')}.")
+    mrf = result["mrf"]
+    if "mean_decrease" in mrf:
+        lines.append(f"MRF energy: mean {mrf['mean_before']:.3f} before BP, {mrf['mean_after']:.3f} after (decrease "
+                     f"{mrf['mean_decrease']:.3f}) over {mrf['perceptions']} perceptions; lower in {100 * mrf['share_decreased']:.0f} %, "
+                     f"higher in {100 * mrf['share_increased']:.0f} %.")
+    else:
+        lines.append(f"MRF energy: not measured ({mrf['missing']}).")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="nesy-maniskill theory", description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path, help="run folder holding results.sqlite")
+    parser.add_argument("--json", metavar="PATH", type=Path, help="also write the measurements here")
+    args = parser.parse_args(argv)
+    try:
+        rows, protocol = load_rows(args.run_dir)
+    except FileNotFoundError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    result = measure(rows, protocol)
+    made = figures(result, args.run_dir / "figures")
+    text = "\n".join(["# Theory experiments", "", *(f"- {line}" for line in findings(result)), ""]
+                     + [f"![{caption}](figures/{name})\n\n*{caption}*\n" for name, caption in made])
+    (args.run_dir / "theory.md").write_text(text)
+    out = {k: v for k, v in result.items() if k != "reduction_pairs"}
+    (args.run_dir / "theory.json").write_text(json.dumps(out, indent=2))
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2))
+    print(text)
+    print(f"\nwritten: {args.run_dir / 'theory.md'}, {args.run_dir / 'theory.json'}")
+    return 0

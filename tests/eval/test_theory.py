@@ -1,0 +1,97 @@
+"""Theory measurements against hand-computed values and known synthetic data."""
+
+import math
+
+import numpy as np
+import pytest
+
+from nesy_maniskill.eval import theory
+from nesy_maniskill.eval.store import EpisodeRow
+
+
+def _row(policy, decisions, success=True, plan_ms=None, name="nesy"):
+    return EpisodeRow(
+        task="simple_stack", robot="panda", policy=policy, policy_name=name, trial=0, seed=0,
+        success=success, actions=len(decisions), info_actions=0,
+        plan_ms=plan_ms if plan_ms is not None else [d.get("plan_ms", 0.0) for d in decisions],
+        perception_ms=[], wall_s=0.0, failure=None, error=None, versions={}, config_hash="h",
+        decisions=decisions, spec={},
+    )
+
+
+def _dec(action, u, outcome="ok", info=None):
+    return {"action": action, "uncertainty": u, "outcome": outcome, "plan_ms": 1.0, "info": info or {}}
+
+
+def test_reduction_fit_recovers_a_known_alpha():
+    alpha = 0.4
+    rows = []
+    for u0 in (0.9, 0.6, 0.3):
+        u = [u0 * (1 - alpha) ** k for k in range(3)]
+        rows.append(_row("nesy", [_dec("look_closer(o1)", u[0]), _dec("look_closer(o1)", u[1]),
+                                  _dec("pick(o1)", u[2]), _dec(None, 0.0, outcome=None)]))
+    pairs = theory.reduction_pairs(rows)
+    assert len(pairs) == 6  # pick is not an information action
+    fit = theory.fit_reduction(pairs)
+    assert fit.alpha == pytest.approx(alpha)
+    assert fit.r2 == pytest.approx(1.0)
+    assert fit.per_action["look_closer"]["pairs"] == 6
+
+
+def test_failed_information_actions_are_not_pairs():
+    rows = [_row("nesy", [_dec("look_closer(o1)", 0.5, outcome="unreachable"), _dec("pick(o1)", 0.5)])]
+    assert theory.reduction_pairs(rows) == []
+    assert theory.fit_reduction([]) is None
+
+
+def test_k_star_by_hand():
+    # 0.8 * 0.5^k <= 0.3  ->  k >= log(0.375)/log(0.5) = 1.415  ->  2
+    assert theory.k_star(0.8, 0.3, 0.5) == 2
+    assert theory.k_star(0.2, 0.3, 0.5) == 0
+    assert theory.k_star(0.8, 0.1, 0.5) == math.ceil(math.log(0.125) / math.log(0.5))
+    with pytest.raises(ValueError, match="0 < alpha < 1"):
+        theory.k_star(0.8, 0.1, 1.0)
+
+
+def test_gathering_phases_count_runs_of_information_actions():
+    rows = [_row("nesy", [_dec("look_closer(o1)", 0.8), _dec("push_obstacle(o2, o1)", 0.5), _dec("pick(o1)", 0.2),
+                          _dec("look_closer(o3)", 0.4), _dec(None, 0.1, outcome=None)])]
+    phases = theory.gathering_phases(rows, {"nesy": 0.7})
+    assert [(p["u0"], p["observed"]) for p in phases] == [(0.8, 2), (0.4, 1)]
+    assert all(p["eps"] == pytest.approx(0.3) for p in phases)
+    conv = theory.convergence(phases, 0.5)
+    assert conv["points"] == [[2, 2], [1, 1]] and conv["within_bound"] == 1.0
+
+
+def test_sweep_fit_recovers_the_generating_curves_and_the_ratio_optimum():
+    a, b, c, d = 0.9, 6.0, 0.2, 1.5
+    taus = [0.5, 0.6, 0.7, 0.8, 0.9]
+    points = [{"tau": t, "success": a * (1 - math.exp(-b * t)), "plan_s": c + d * t, "episodes": 10} for t in taus]
+    fit = theory.fit_sweep(points)
+    assert fit["a"] == pytest.approx(a, rel=1e-3) and fit["b"] == pytest.approx(b, rel=1e-3)
+    assert fit["c"] == pytest.approx(c) and fit["d"] == pytest.approx(d)
+    grid = np.linspace(0.5, 0.9, 4001)
+    ratio = a * (1 - np.exp(-b * grid)) / (c + d * grid)
+    assert fit["tau_opt"] == pytest.approx(grid[np.argmax(ratio)], abs=1e-3)
+
+
+def test_sweep_points_come_from_protocol_labels():
+    protocol = {"policies": [{"name": "nesy", "label": f"t{k}", "settings": {"tau_plan": t}}
+                             for k, t in enumerate((0.5, 0.7, 0.9))]}
+    rows = [_row(f"t{k}", [_dec("pick(o1)", 0.1)], success=k > 0, plan_ms=[100.0 * (k + 1)]) for k in range(3)]
+    points = theory.sweep_points(rows, theory._tau_of(protocol))
+    assert [(p["tau"], p["success"], p["plan_s"]) for p in points] == [(0.5, 0.0, 0.1), (0.7, 1.0, 0.2), (0.9, 1.0, 0.3)]
+
+
+def test_mrf_energy_from_decision_records():
+    info = [{"mrf_energy_before": 3.0, "mrf_energy_after": 1.0}, {"mrf_energy_before": 2.0, "mrf_energy_after": 2.0}]
+    rows = [_row("nesy", [_dec("pick(o1)", 0.1, info=info[0]), _dec(None, 0.0, outcome=None, info=info[1])])]
+    got = theory.mrf_energy(rows)
+    assert got["mean_decrease"] == pytest.approx(1.0) and got["share_decreased"] == 0.5
+    assert theory.mrf_energy([_row("nesy", [_dec("pick(o1)", 0.1)])]) is None
+
+
+def test_measure_says_what_is_missing():
+    result = theory.measure([], None)
+    assert all("missing" in result[k] for k in ("reduction", "convergence", "sweep", "mrf"))
+    assert len(theory.findings(result)) == 4
