@@ -422,7 +422,7 @@ class Report:
 
 
 def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
-    """Write report.md, report.html, summary.json and figures/ into ``run_dir``."""
+    """Write report.md, report.html, summary.json, theory.json and figures/ into ``run_dir``."""
     run_dir = Path(run_dir)
     rows, protocol = load_rows(run_dir)
     cells = summarize(rows, protocol)
@@ -494,8 +494,8 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     for name, caption in theory.figures(measured, run_dir / "figures"):
         made.append(name)
         doc.image(f"figures/{name}", caption)
-    summary["theory"] = {k: v for k, v in measured.items() if k != "reduction_pairs"}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    (run_dir / "theory.json").write_text(json.dumps(theory.stored(measured), indent=2))
     (run_dir / "report.md").write_text(doc.markdown())
     (run_dir / "report.html").write_text(doc.html(f"Evaluation report: {name}"))
     return Report(cells, comparisons, summary, made)

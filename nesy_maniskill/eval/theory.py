@@ -237,6 +237,11 @@ def measure(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> d
     }
 
 
+def stored(result: Mapping[str, Any]) -> dict[str, Any]:
+    """What ``theory.json`` holds: the measurements without the raw pairs."""
+    return {k: v for k, v in result.items() if k != "reduction_pairs"}
+
+
 def figures(result: Mapping[str, Any], fig_dir: Path) -> list[tuple[str, str]]:
     """Draw the theory figures the result allows; (file name, caption) each."""
     import matplotlib
@@ -357,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join(["# Theory experiments", "", *(f"- {line}" for line in findings(result)), ""]
                      + [f"![{caption}](figures/{name})\n\n*{caption}*\n" for name, caption in made])
     (args.run_dir / "theory.md").write_text(text)
-    out = {k: v for k, v in result.items() if k != "reduction_pairs"}
+    out = stored(result)
     (args.run_dir / "theory.json").write_text(json.dumps(out, indent=2))
     if args.json:
         args.json.write_text(json.dumps(out, indent=2))
