@@ -31,10 +31,15 @@ class EpisodeSpec:
     translator_config: tuple[tuple[str, Any], ...] = ()
 
     def policy_settings(self) -> dict[str, Any]:
-        return dict(self.policy_config)
+        """The policy's settings as plain values (nested mappings as dicts again)."""
+        from nesy_maniskill.eval.protocol import thaw_settings
+
+        return thaw_settings(self.policy_config)
 
     def translator_settings(self) -> dict[str, Any]:
-        return dict(self.translator_config)
+        from nesy_maniskill.eval.protocol import thaw_settings
+
+        return thaw_settings(self.translator_config)
 
 
 @dataclass(frozen=True)

@@ -137,3 +137,15 @@ def test_videos_select_episodes():
 
 def test_registered_policies_come_from_the_registry():
     assert registered_policies() == sorted(POLICIES)
+
+
+def test_nested_policy_settings_reach_the_policy_as_mappings():
+    """POMDP configs nest their model settings; the episode must hand them back as a dict."""
+    from nesy_maniskill.policies import make_policy
+
+    protocol = Protocol.load(Path(__file__).parents[2] / "eval" / "pomdp_check.yaml")
+    spec = next(j.spec for j in protocol.jobs() if j.spec.policy == "pomcp")
+    settings = spec.policy_settings()
+    assert isinstance(settings["model"], dict)
+    policy = make_policy("pomcp", **settings)
+    assert policy.config.model.pick_fail == settings["model"]["pick_fail"]
