@@ -15,6 +15,7 @@ import time
 from typing import Any
 
 from nesy_maniskill.eval.episode import DecisionRecord, EpisodeResult, EpisodeSpec
+from nesy_maniskill.eval.pool import VIDEO_DIR_KEY
 from nesy_maniskill.eval.records import to_jsonable
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome
 from nesy_maniskill.tasks.base import WRIST_CAMERA
@@ -61,10 +62,22 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
 
     cache = {} if cache is None else cache
     t_start = time.perf_counter()
+    video_dir = cache.pop(VIDEO_DIR_KEY, None)  # asked for by the pool for this episode only
     policy = make_policy(spec.policy, **spec.policy_settings())
     translator = ORACLE_TRANSLATOR if policy.needs_oracle_perception else spec.translator
     env, perception, skills = _world(spec, translator, cache)
     base = env.unwrapped
+    recorder = None
+    if video_dir is not None:
+        # The recorder renders the human camera at every control step, so the skills step
+        # through it (they otherwise step the scene directly, unseen by wrappers).
+        from mani_skill.utils.wrappers.record import RecordEpisode
+
+        from nesy_maniskill.skills import SkillConfig, SkillLibrary
+
+        recorder = RecordEpisode(env, output_dir=video_dir, save_trajectory=False, save_video=True,
+                                 save_on_reset=False, video_fps=20)
+        skills = SkillLibrary(recorder, robot=spec.robot, config=SkillConfig(step_through_env=True))
 
     obs, _ = perception.reset(seed=spec.seed)
     belief = obs["symbolic"]
@@ -105,6 +118,8 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
         last = outcome
 
     success = bool(base.evaluate()["success"][0])
+    if recorder is not None:  # not closed: that would close the worker's cached env
+        recorder.flush_video(name=f"{spec.task}-{spec.robot}-{spec.policy}-seed{spec.seed}")
     if success:
         failure = None
     elif failure is None:

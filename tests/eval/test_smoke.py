@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from nesy_maniskill.eval.evaluate import evaluate, main
-from nesy_maniskill.eval.protocol import Protocol
+from nesy_maniskill.eval.protocol import Protocol, VideoEntry
 from nesy_maniskill.eval.store import DB_NAME, ResultStore
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -20,7 +20,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.mark.slow
 def test_smoke_protocol_end_to_end(tmp_path, capsys):
-    protocol = replace(Protocol.load(ROOT / "eval" / "smoke.yaml"), trials=1)
+    protocol = replace(Protocol.load(ROOT / "eval" / "smoke.yaml"), trials=1,
+                       videos=(VideoEntry(policy="symbolic-threshold", trial=0),))
     protocol.save(tmp_path / "smoke1.yaml")
     out = tmp_path / "run"
     assert main(["--protocol", str(tmp_path / "smoke1.yaml"), "--out", str(out), "--workers", "1",
@@ -40,6 +41,9 @@ def test_smoke_protocol_end_to_end(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["rows"]) == 4 and len(summary["comparisons"]) == 3
     assert {"success.png", "actions.png"} <= {p.name for p in (out / "figures").iterdir()}
+
+    videos = list((out / "videos").rglob("*.mp4"))  # ManiSkill's RecordEpisode saw the skills' steps
+    assert len(videos) == 1 and "symbolic-threshold" in videos[0].name and videos[0].stat().st_size > 10_000
 
     again = evaluate(protocol, out, workers=0, progress=False, report=False)
     assert again.ran == 0 and again.skipped == 4
