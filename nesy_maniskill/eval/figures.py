@@ -195,3 +195,58 @@ def episode_timeline(decisions: Sequence[Mapping[str, Any]], title: str, path: P
     bottom.set_xticks(steps, labels, rotation=40, ha="right", fontsize=7)
     bottom.grid(axis="y", alpha=0.3)
     return _save(fig, path)
+
+
+def uncertainty_reduction(pairs: Sequence[Sequence[Any]], alpha: float, r2: float, path: Path) -> Path:
+    """U before against U after each information action (``pairs``: (u0, u1, kind)),
+    with the fitted line u1 = (1 - alpha) u0 and the no-change diagonal."""
+    fig, ax = plt.subplots(figsize=(4.5, 4))
+    for kind, marker in zip(("look_closer", "push_obstacle"), "os", strict=True):
+        pts = np.array([p[:2] for p in pairs if p[2] == kind], dtype=float).reshape(-1, 2)
+        if len(pts):
+            ax.scatter(pts[:, 0], pts[:, 1], marker=marker, alpha=0.6, label=kind)
+    x = np.linspace(0, max(p[0] for p in pairs), 20)
+    ax.plot(x, (1 - alpha) * x, "k-", label=f"(1 - alpha) U, alpha={alpha:.2f}, R2={r2:.2f}")
+    ax.plot(x, x, ":", color="grey", label="no change")
+    ax.set_xlabel("U before the information action")
+    ax.set_ylabel("U after")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def convergence_bound(points: Sequence[Sequence[int]], path: Path) -> Path:
+    """Information actions taken per gathering phase against the bound k* (jittered)."""
+    pts = np.array(points, dtype=float).reshape(-1, 2)
+    fig, ax = plt.subplots(figsize=(4.5, 4))
+    jitter = np.random.default_rng(0).uniform(-0.12, 0.12, size=pts.shape)
+    ax.scatter(pts[:, 0] + jitter[:, 0], pts[:, 1] + jitter[:, 1], alpha=0.6)
+    top = max(1, int(pts.max()))
+    ax.plot([0, top], [0, top], "k:", label="observed = k*")
+    ax.set_xlabel("bound k*")
+    ax.set_ylabel("information actions taken")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def tau_sweep(points: Sequence[Mapping[str, float]], fit: Mapping[str, float], path: Path) -> Path:
+    """Success and planning time against tau_plan, with the fits S = a(1 - e^{-b tau}) and
+    T = c + d tau and the S/T optimum when ``fit`` has them."""
+    tau = np.array([p["tau"] for p in points])
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(5, 5.5), sharex=True)
+    top.plot(tau, [p["success"] for p in points], "o", label="measured")
+    bottom.plot(tau, [p["plan_s"] for p in points], "o", label="measured")
+    if "a" in fit:
+        x = np.linspace(tau.min(), tau.max(), 50)
+        top.plot(x, fit["a"] * (1 - np.exp(-fit["b"] * x)), "-", label=f"a(1-e^(-b tau)), R2={fit['r2_success']:.2f}")
+        bottom.plot(x, fit["c"] + fit["d"] * x, "-", label=f"c + d tau, R2={fit['r2_time']:.2f}")
+        for ax in (top, bottom):
+            ax.axvline(fit["tau_opt"], color="grey", ls=":", label=f"argmax S/T = {fit['tau_opt']:.2f}")
+    top.set_ylabel("success rate")
+    bottom.set_ylabel("planning s / episode")
+    bottom.set_xlabel("tau_plan")
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return _save(fig, path)

@@ -244,69 +244,23 @@ def stored(result: Mapping[str, Any]) -> dict[str, Any]:
 
 def figures(result: Mapping[str, Any], fig_dir: Path) -> list[tuple[str, str]]:
     """Draw the theory figures the result allows; (file name, caption) each."""
-    import matplotlib
+    from nesy_maniskill.eval import figures as fig
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig_dir.mkdir(parents=True, exist_ok=True)
     made = []
     red = result["reduction"]
     if "alpha" in red:
-        pairs = result["reduction_pairs"]
-        fig, ax = plt.subplots(figsize=(4.5, 4))
-        for kind, marker in zip(INFO_ACTIONS, "os", strict=True):
-            pts = np.array([p[:2] for p in pairs if p[2] == kind]).reshape(-1, 2)
-            if len(pts):
-                ax.scatter(pts[:, 0], pts[:, 1], marker=marker, alpha=0.6, label=kind)
-        x = np.linspace(0, max(p[0] for p in pairs), 20)
-        ax.plot(x, (1 - red["alpha"]) * x, "k-", label=f"(1 - alpha) U, alpha={red['alpha']:.2f}, R2={red['r2']:.2f}")
-        ax.plot(x, x, ":", color="grey", label="no change")
-        ax.set_xlabel("U before the information action")
-        ax.set_ylabel("U after")
-        ax.legend(fontsize=7)
-        ax.grid(alpha=0.3)
-        fig.savefig(fig_dir / "theory_reduction.png", dpi=120, bbox_inches="tight")
-        plt.close(fig)
-        made.append(("theory_reduction.png", "Uncertainty before and after each information action, with the fitted U_{k+1} = (1 - alpha) U_k."))
+        fig.uncertainty_reduction(result["reduction_pairs"], red["alpha"], red["r2"], fig_dir / "theory_reduction.png")
+        made.append(("theory_reduction.png", "Uncertainty before and after each information action, with the "
+                     "fitted U_{k+1} = (1 - alpha) U_k."))
     conv = result["convergence"]
     if "points" in conv:
-        pts = np.array(conv["points"]).reshape(-1, 2)
-        fig, ax = plt.subplots(figsize=(4.5, 4))
-        jitter = np.random.default_rng(0).uniform(-0.12, 0.12, size=pts.shape)
-        ax.scatter(pts[:, 0] + jitter[:, 0], pts[:, 1] + jitter[:, 1], alpha=0.6)
-        top = max(1, int(pts.max()))
-        ax.plot([0, top], [0, top], "k:", label="observed = k*")
-        ax.set_xlabel("bound k*")
-        ax.set_ylabel("information actions taken")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-        fig.savefig(fig_dir / "theory_convergence.png", dpi=120, bbox_inches="tight")
-        plt.close(fig)
+        fig.convergence_bound(conv["points"], fig_dir / "theory_convergence.png")
         made.append(("theory_convergence.png", "Information actions per gathering phase against the bound k* (jittered)."))
     sweep = result["sweep"]
-    fit = sweep.get("fit") or {}
     if sweep.get("points"):
-        pts = sweep["points"]
-        tau = np.array([p["tau"] for p in pts])
-        fig, (top, bottom) = plt.subplots(2, 1, figsize=(5, 5.5), sharex=True)
-        top.plot(tau, [p["success"] for p in pts], "o", label="measured")
-        bottom.plot(tau, [p["plan_s"] for p in pts], "o", label="measured")
-        if "a" in fit:
-            x = np.linspace(tau.min(), tau.max(), 50)
-            top.plot(x, fit["a"] * (1 - np.exp(-fit["b"] * x)), "-", label=f"a(1-e^(-b tau)), R2={fit['r2_success']:.2f}")
-            bottom.plot(x, fit["c"] + fit["d"] * x, "-", label=f"c + d tau, R2={fit['r2_time']:.2f}")
-            for ax in (top, bottom):
-                ax.axvline(fit["tau_opt"], color="grey", ls=":", label=f"argmax S/T = {fit['tau_opt']:.2f}")
-        top.set_ylabel("success rate")
-        bottom.set_ylabel("planning s / episode")
-        bottom.set_xlabel("tau_plan")
-        for ax in (top, bottom):
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
-        fig.savefig(fig_dir / "theory_sweep.png", dpi=120, bbox_inches="tight")
-        plt.close(fig)
-        made.append(("theory_sweep.png", "tau_plan sweep: success and planning time with their fits; the dotted line is the S/T optimum."))
+        fig.tau_sweep(sweep["points"], sweep.get("fit") or {}, fig_dir / "theory_sweep.png")
+        made.append(("theory_sweep.png", "tau_plan sweep: success and planning time with their fits; the dotted "
+                     "line is the S/T optimum."))
     return made
 
 

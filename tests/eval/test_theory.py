@@ -95,3 +95,19 @@ def test_measure_says_what_is_missing():
     result = theory.measure([], None)
     assert all("missing" in result[k] for k in ("reduction", "convergence", "sweep", "mrf"))
     assert len(theory.findings(result)) == 4
+
+
+def test_figures_drawn_for_every_measurement_the_rows_allow(tmp_path):
+    protocol = {"policies": [{"name": "nesy", "label": f"t{k}", "settings": {"tau_plan": t}}
+                             for k, t in enumerate((0.5, 0.6, 0.7, 0.8, 0.9))]}
+    rows = []
+    for k in range(5):
+        for seed in range(4):
+            decisions = [_dec("look_closer(o1)", 0.8), _dec("look_closer(o1)", 0.5), _dec("pick(o1)", 0.3),
+                         _dec(None, 0.1, outcome=None)]
+            rows.append(_row(f"t{k}", decisions, success=seed <= k, plan_ms=[50.0 * (k + 1)] * 4))
+    result = theory.measure(rows, protocol)
+    made = theory.figures(result, tmp_path)
+    assert [name for name, _ in made] == ["theory_reduction.png", "theory_convergence.png", "theory_sweep.png"]
+    assert all((tmp_path / name).stat().st_size > 1000 for name, _ in made)
+    assert "tau_opt" in result["sweep"]["fit"]
