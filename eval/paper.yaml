@@ -1,7 +1,6 @@
 # The paper's main comparison: three tasks x two robots x six policies x 50 paired seeds.
-#   nesy-maniskill eval --protocol eval/paper.yaml --workers 8
-# pomcp and despot must be registered in nesy_maniskill.policies before this runs
-# (the run refuses to start otherwise and names the missing policies).
+#   nesy-maniskill eval --protocol eval/paper.yaml --workers 2 --out runs/paper
+# About 1,800 episodes: hours on 2 CPU cores; a killed run resumes where it stopped.
 name: paper
 description: >
   Simple, Deep and Clear+Stack on the Panda and the UR5; NeSy, its no-information
@@ -14,8 +13,8 @@ policies:
   - {name: nesy-noinfo, config: policies/nesy.yaml}
   - {name: symbolic-threshold, config: policies/nesy.yaml}
   - {name: oracle, config: policies/nesy.yaml}
-  - pomcp
-  - despot
+  - {name: pomcp, config: policies/pomcp.yaml}
+  - {name: despot, config: policies/despot.yaml}
 translator: geometric
 object_set: ycb
 trials: 50

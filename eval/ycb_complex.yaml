@@ -12,8 +12,8 @@ policies:
   - {name: nesy-noinfo, config: policies/nesy.yaml}
   - {name: symbolic-threshold, config: policies/nesy.yaml}
   - {name: oracle, config: policies/nesy.yaml}
-  - pomcp
-  - despot
+  - {name: pomcp, config: policies/pomcp.yaml}
+  - {name: despot, config: policies/despot.yaml}
 translator: geometric
 object_set: ycb
 num_objects: 5
