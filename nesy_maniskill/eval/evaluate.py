@@ -54,7 +54,7 @@ def evaluate(
         done = {r.key for r in stored}
         all_jobs = protocol.jobs()
         jobs = [j for j in all_jobs if j.key not in done]
-        ctx = RunContext(protocol.config_hash, versions(), str(out / "videos"))
+        ctx = RunContext(protocol.config_hash, versions(), str(out / "videos"), str(out / "frames"))
         wins, seen, errors = sum(r.success for r in stored), len(stored), 0
         bar = tqdm(total=len(all_jobs), initial=len(done), desc=protocol.name, unit="ep",
                    disable=not progress, dynamic_ncols=True)

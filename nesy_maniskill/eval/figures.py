@@ -125,6 +125,24 @@ def reliability_diagram(
     return _save(fig, path)
 
 
+def _relation_heatmap(ax: Any, belief: ProbabilisticSymbolicState, rel: Any, truth_arr: Mapping | None) -> Any:
+    """One relation's probabilities as a heatmap (rows: first argument); true atoms outlined."""
+    names = list(belief.objects)
+    p = np.asarray(belief.probs[rel], dtype=float)
+    grid = p[None, :] if rel.arity == 1 else p.copy()
+    if rel.arity == 2:
+        np.fill_diagonal(grid, np.nan)
+    im = ax.imshow(grid, vmin=0, vmax=1, cmap="viridis")
+    if truth_arr is not None:
+        t = truth_arr[rel][None, :] if rel.arity == 1 else truth_arr[rel]
+        for r, c in zip(*np.nonzero(t), strict=True):
+            ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, ec="red", lw=1.5))
+    ax.set_xticks(range(len(names)), names, rotation=90, fontsize=7)
+    ax.set_yticks(range(grid.shape[0]), [""] if rel.arity == 1 else names, fontsize=7)
+    ax.set_title(rel.value)
+    return im
+
+
 def confidence_heatmaps(
     belief: ProbabilisticSymbolicState, truth: SymbolicState | None, path: Path, title: str
 ) -> Path:
@@ -133,18 +151,7 @@ def confidence_heatmaps(
     truth_arr = truth_arrays(truth) if truth is not None and tuple(truth.objects) == tuple(names) else None
     fig, axes = plt.subplots(1, len(RELATIONS), figsize=(3.2 * len(RELATIONS), 3.6), squeeze=False)
     for ax, rel in zip(axes[0], RELATIONS, strict=True):
-        p = np.asarray(belief.probs[rel], dtype=float)
-        grid = p[None, :] if rel.arity == 1 else p.copy()
-        if rel.arity == 2:
-            np.fill_diagonal(grid, np.nan)
-        im = ax.imshow(grid, vmin=0, vmax=1, cmap="viridis")
-        if truth_arr is not None:
-            t = truth_arr[rel][None, :] if rel.arity == 1 else truth_arr[rel]
-            for r, c in zip(*np.nonzero(t), strict=True):
-                ax.add_patch(plt.Rectangle((c - 0.5, r - 0.5), 1, 1, fill=False, ec="red", lw=1.5))
-        ax.set_xticks(range(len(names)), names, rotation=90, fontsize=7)
-        ax.set_yticks(range(grid.shape[0]), [""] if rel.arity == 1 else names, fontsize=7)
-        ax.set_title(rel.value)
+        im = _relation_heatmap(ax, belief, rel, truth_arr)
     fig.colorbar(im, ax=list(axes[0]), shrink=0.7, label="P(atom)")
     fig.suptitle(title + ("" if truth_arr is None else "  (red: true in the simulator)"), fontsize=9)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -250,3 +257,64 @@ def tau_sweep(points: Sequence[Mapping[str, float]], fit: Mapping[str, float], p
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     return _save(fig, path)
+
+
+def pipeline(
+    frame: Mapping[str, Any], belief: ProbabilisticSymbolicState, truth: SymbolicState | None,
+    decisions: Sequence[Mapping[str, Any]], title: str, path: Path,
+) -> Path:
+    """One episode through the pipeline: the scene camera's RGB, depth and segmentation
+    with each object's box and name, the first belief's On / Clear confidences, and the
+    plan the policy made followed by the actions it took (information actions marked)."""
+    from nesy_maniskill.symbolic.atoms import Relation
+
+    truth_arr = truth_arrays(truth) if truth is not None and tuple(truth.objects) == tuple(belief.objects) else None
+    fig = plt.figure(figsize=(17, 7.5))
+    grid = fig.add_gridspec(2, 4, height_ratios=[1, 0.8])
+    rgb, depth, inst, names = frame["rgb"], frame["depth"], frame["instance"], frame["names"]
+    ax = fig.add_subplot(grid[0, 0])
+    ax.imshow(rgb)
+    ax.set_title("RGB (scene camera)")
+    ax = fig.add_subplot(grid[0, 1])
+    shown = np.where(depth > 0, depth, np.nan)
+    near = shown[shown < 2.5]  # the table and what stands on it, not the far background
+    lo, hi = np.percentile(near, [1, 99]) if near.size else (0.0, 1.0)
+    fig.colorbar(ax.imshow(shown, cmap="magma", vmin=lo, vmax=hi), ax=ax, shrink=0.8, label="depth (m)")
+    ax.set_title("depth")
+    ax = fig.add_subplot(grid[0, 2])
+    ax.imshow(np.ma.masked_equal(inst, 0), cmap="tab10", interpolation="nearest")
+    for k, name in enumerate(names):
+        ys, xs = np.nonzero(inst == k + 1)
+        if len(xs):
+            ax.add_patch(plt.Rectangle((xs.min() - 0.5, ys.min() - 0.5), xs.max() - xs.min() + 1,
+                                       ys.max() - ys.min() + 1, fill=False, ec="black", lw=1))
+            ax.text(xs.min(), ys.min() - 2, name, color="white", fontsize=7, va="bottom",
+                    bbox={"facecolor": "black", "alpha": 0.5, "pad": 1, "lw": 0})
+    ax.set_title("segmentation: detected objects")
+    for a in fig.axes:
+        a.set_xticks([])
+        a.set_yticks([])
+    ax = fig.add_subplot(grid[0, 3])
+    im = _relation_heatmap(ax, belief, Relation.ON, truth_arr)
+    fig.colorbar(im, ax=ax, shrink=0.8, label="P(On)")
+    ax.set_title("belief: On(row, column)")
+    ax = fig.add_subplot(grid[1, 0])
+    _relation_heatmap(ax, belief, Relation.CLEAR, truth_arr)
+    ax.set_title("belief: Clear")
+    ax = fig.add_subplot(grid[1, 1:])
+    ax.axis("off")
+    first = decisions[0].get("info") if decisions else None
+    plan = (first or {}).get("plan") or []
+    lines = ["plan at the first decision: " + (", ".join(plan) if plan else "(none recorded)"), "", "actions taken:"]
+    for k, d in enumerate(decisions):
+        action = d.get("action") or "stop"
+        info_action = action.split("(")[0] in ("look_closer", "push_obstacle")
+        u = d.get("uncertainty")
+        lines.append(f"{k:2d}. {'[info] ' if info_action else ''}{action}  ->  {d.get('outcome') or d.get('reason', '')}"
+                     + ("" if u is None else f"   (U = {u:.2f})"))
+    ax.text(0, 1, "\n".join(lines[:30]), va="top", family="monospace", fontsize=8)
+    fig.suptitle(title + ("" if truth_arr is None else "  (red outlines: true in the simulator)"), fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path

@@ -42,6 +42,8 @@ EpisodeFn = Callable[[EpisodeSpec, dict], EpisodeResult]
 DEFAULT_EPISODE_FN = "nesy_maniskill.eval.runner:run_episode"
 VIDEO_DIR_KEY = "record_video_dir"
 """Cache key under which the episode function finds the folder to record the episode to."""
+FRAME_PATH_KEY = "first_frame_path"
+"""Cache key under which the episode function finds where to keep its first camera frame."""
 
 
 def resolve_episode_fn(fn: str | EpisodeFn) -> EpisodeFn:
@@ -66,12 +68,27 @@ class RunContext:
     config_hash: str
     versions: Mapping[str, str]
     video_root: str | None = None  # where recorded episodes go (one folder each)
+    frame_root: str | None = None  # where the first frames of trial-0 episodes go
 
     def video_dir(self, job: Job) -> str | None:
         if not job.record_video or self.video_root is None:
             return None
-        s = job.spec
-        return str(Path(self.video_root) / f"{s.task}-{s.robot}-{job.label}-seed{s.seed}")
+        return str(Path(self.video_root) / episode_name(job))
+
+    def frame_path(self, job: Job) -> str | None:
+        """Trial 0 of every cell and policy keeps its first frame (for the pipeline figure)."""
+        if job.trial != 0 or self.frame_root is None:
+            return None
+        return str(Path(self.frame_root) / f"{episode_name(job)}.npz")
+
+
+def episode_name(job: Job) -> str:
+    return episode_stem(job.spec.task, job.spec.robot, job.label, job.spec.seed)
+
+
+def episode_stem(task: str, robot: str, label: str, seed: int) -> str:
+    """The file name (without suffix) of an episode's video folder and first frame."""
+    return f"{task}-{robot}-{label}-seed{seed}"
 
 
 def close_cache(cache: dict) -> None:
@@ -93,9 +110,11 @@ def close_cache(cache: dict) -> None:
 def run_one(job: Job, fn: EpisodeFn, cache: dict, ctx: RunContext) -> EpisodeRow:
     """Run one episode; an exception becomes an error row (see module doc)."""
     t0 = time.perf_counter()
-    video_dir = ctx.video_dir(job)
+    video_dir, frame_path = ctx.video_dir(job), ctx.frame_path(job)
     if video_dir is not None:
         cache[VIDEO_DIR_KEY] = video_dir
+    if frame_path is not None:
+        cache[FRAME_PATH_KEY] = frame_path
     try:
         result = fn(job.spec, cache)
         if not isinstance(result, EpisodeResult):
@@ -109,6 +128,7 @@ def run_one(job: Job, fn: EpisodeFn, cache: dict, ctx: RunContext) -> EpisodeRow
         )
     finally:
         cache.pop(VIDEO_DIR_KEY, None)
+        cache.pop(FRAME_PATH_KEY, None)
 
 
 # ---------------------------------------------------------------------- scheduling

@@ -14,7 +14,9 @@ simulator's :class:`SymbolicState` when the belief was perceived) into a
     {"belief": {"objects": [...], "probs": {"On": [[...]], "Clear": [...], ...}},
      "truth": {"objects": [...], "atoms": ["On(a,b)", ...]}}
 
-and :func:`belief_pairs` reads them back. A ``calibration.json`` in a run folder holds a
+and :func:`belief_pairs` reads them back. The first camera frame of chosen episodes is
+kept beside the store as a compressed ``.npz`` (:func:`save_frame` / :func:`load_frame`)
+for the report's pipeline figure. A ``calibration.json`` in a run folder holds a
 list of such ``{"belief", "truth"}`` records for the same figures when the decisions
 carry none (e.g. from a perception benchmark run on the same scenes).
 """
@@ -25,6 +27,7 @@ import dataclasses
 import enum
 import math
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -103,3 +106,25 @@ def belief_pairs(
         if tuple(belief.objects) == tuple(truth.objects):
             out.append((belief, truth))
     return out
+
+
+def save_frame(frame: Any, path: str | Path) -> Path:
+    """Write a :class:`~nesy_maniskill.perception.base.PerceptionFrame`'s images, compactly:
+    RGB, depth in float16 metres, and an instance map (0: none, k + 1: ``names[k]``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    instance = np.zeros(frame.segmentation.shape, dtype=np.uint8)
+    for k, seg_id in enumerate(frame.seg_ids):
+        instance[frame.segmentation == seg_id] = k + 1
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, rgb=frame.rgb, depth=frame.depth.astype(np.float16), instance=instance,
+                        names=np.array(frame.object_names))
+    tmp.replace(path)
+    return path
+
+
+def load_frame(path: str | Path) -> dict[str, Any]:
+    """``{"rgb", "depth", "instance", "names"}`` as written by :func:`save_frame`."""
+    with np.load(path) as data:
+        return {"rgb": data["rgb"], "depth": data["depth"].astype(np.float32), "instance": data["instance"],
+                "names": tuple(str(n) for n in data["names"])}

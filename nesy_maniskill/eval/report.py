@@ -30,7 +30,8 @@ from typing import Any
 
 from nesy_maniskill.eval import theory
 from nesy_maniskill.eval.paper import PAPER_SOURCE, PAPER_SUCCESS
-from nesy_maniskill.eval.records import belief_pairs
+from nesy_maniskill.eval.pool import episode_stem
+from nesy_maniskill.eval.records import belief_pairs, load_frame
 from nesy_maniskill.eval.stats import compare_success, mean_sd, percentile, wilson
 from nesy_maniskill.eval.store import EpisodeRow, load_rows
 
@@ -343,6 +344,11 @@ def _calibration_records(run_dir: Path) -> list[dict[str, Any]]:
     return [{"info": rec} for rec in data]
 
 
+def frame_file(run_dir: Path, row: EpisodeRow) -> Path:
+    """Where a run keeps an episode's first camera frame (see ``RunContext.frame_path``)."""
+    return run_dir / "frames" / f"{episode_stem(row.task, row.robot, row.policy, row.seed)}.npz"
+
+
 def _figures(run_dir: Path, rows: Sequence[EpisodeRow], cells: Sequence[CellSummary],
              protocol: Mapping[str, Any] | None, reference: str, doc: _Doc) -> list[str]:
     """Draw every figure the data allow into ``run_dir/figures``; say what the others need."""
@@ -401,14 +407,25 @@ def _figures(run_dir: Path, rows: Sequence[EpisodeRow], cells: Sequence[CellSumm
             "Threshold sweep: not drawn. It needs a protocol that lists one policy several times "
             "(distinct labels) with different values of one numeric setting, e.g. tau_plan."
         )
+    with_frame = [(r, f) for r in ordered if (f := frame_file(run_dir, r)).is_file() and belief_pairs(r.decisions)]
+    if with_frame:
+        # prefer an episode of the reference policy that gathered information
+        r, f = min(with_frame, key=lambda rf: (rf[0].policy != reference, rf[0].info_actions == 0, not rf[0].success))
+        belief, truth = belief_pairs(r.decisions)[0]
+        title = f"{r.task} / {r.robot} / {r.policy} / seed {r.seed}: " + ("success" if r.success else str(r.failure))
+        figures.pipeline(load_frame(f), belief, truth, r.decisions, title, fig_dir / "pipeline.png")
+        add("pipeline.png", "One episode through the pipeline: camera images, detected objects, the first "
+            "belief's On and Clear confidences, the plan and the actions taken ([info]: information actions).")
+    else:
+        doc.para("Pipeline figure: not drawn. It needs the first camera frame of an episode, which runs "
+                 "keep for trial 0 of every cell and policy under frames/.")
     shown = next((r for r in ordered if r.decisions), None)
     if shown is not None:
         title = f"{shown.task} / {shown.robot} / {shown.policy} / seed {shown.seed}: " + (
             "success" if shown.success else str(shown.failure))
         figures.episode_timeline(shown.decisions, title, fig_dir / "timeline.png")
         add("timeline.png", "One episode's decisions: belief uncertainty U and planning time per step "
-            "(green: action succeeded, red: failed, grey: stop). Camera frames are not stored, so "
-            "the pipeline's image stage is not shown.")
+            "(green: action succeeded, red: failed, grey: stop).")
     return made
 
 

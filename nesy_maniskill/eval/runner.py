@@ -15,8 +15,8 @@ import time
 from typing import Any
 
 from nesy_maniskill.eval.episode import DecisionRecord, EpisodeResult, EpisodeSpec
-from nesy_maniskill.eval.pool import VIDEO_DIR_KEY
-from nesy_maniskill.eval.records import to_jsonable
+from nesy_maniskill.eval.pool import FRAME_PATH_KEY, VIDEO_DIR_KEY
+from nesy_maniskill.eval.records import save_frame, to_jsonable
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome
 from nesy_maniskill.tasks.base import WRIST_CAMERA
 
@@ -63,6 +63,7 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
     cache = {} if cache is None else cache
     t_start = time.perf_counter()
     video_dir = cache.pop(VIDEO_DIR_KEY, None)  # asked for by the pool for this episode only
+    frame_path = cache.pop(FRAME_PATH_KEY, None)
     policy = make_policy(spec.policy, **spec.policy_settings())
     translator = ORACLE_TRANSLATOR if policy.needs_oracle_perception else spec.translator
     env, perception, skills = _world(spec, translator, cache)
@@ -81,6 +82,8 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
 
     obs, _ = perception.reset(seed=spec.seed)
     belief = obs["symbolic"]
+    if frame_path is not None:
+        save_frame(perception.last_frame, frame_path)
     perception_ms = [_perception_ms(perception)]
     mrf = _mrf_report(perception)
     policy.reset(base.object_names, base.goal)

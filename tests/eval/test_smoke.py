@@ -40,7 +40,8 @@ def test_smoke_protocol_end_to_end(tmp_path, capsys):
         assert r.success or r.failure
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["rows"]) == 4 and len(summary["comparisons"]) == 3
-    assert {"success.png", "actions.png"} <= {p.name for p in (out / "figures").iterdir()}
+    assert {"success.png", "actions.png", "pipeline.png"} <= {p.name for p in (out / "figures").iterdir()}
+    assert len(list((out / "frames").glob("*.npz"))) == 4  # trial 0 of each policy keeps its first frame
 
     videos = list((out / "videos").rglob("*.mp4"))  # ManiSkill's RecordEpisode saw the skills' steps
     assert len(videos) == 1 and "symbolic-threshold" in videos[0].name and videos[0].stat().st_size > 10_000
