@@ -1,6 +1,7 @@
 """The ``pomcp`` and ``despot`` policies on hand-written beliefs (no simulator)."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -48,7 +49,11 @@ def test_shipped_configs_load_with_literature_defaults():
     assert pomcp.config.time_budget_s == despot.config.time_budget_s == 1.0
     assert despot.config.scenarios == 500 and despot.config.xi == 0.95
     assert isinstance(pomcp.config.model, StackingModelConfig)
-    assert pomcp.config == POMCPConfig() and despot.config == DESPOTConfig()
+    # the solvers' settings are the literature defaults; the model carries measured rates
+    assert replace(pomcp.config, model=StackingModelConfig()) == POMCPConfig()
+    assert replace(despot.config, model=StackingModelConfig()) == DESPOTConfig()
+    assert pomcp.config.model == despot.config.model
+    assert pomcp.config.model.pick_fail < StackingModelConfig().pick_fail
 
 
 def test_bad_settings_raise_clear_errors():

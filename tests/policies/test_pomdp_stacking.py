@@ -263,3 +263,14 @@ def test_both_solvers_take_an_optimal_first_action_on_a_certain_belief(objs, ato
     despot = DESPOT(lambda s, k: world.upper_bound(s, k, 0.95), scenarios=30, trials=30, seed=1)
     chosen = world.actions[despot.plan(Agent(model, belief))]
     assert _is_optimal_first(state, goal, chosen), chosen
+
+
+def test_goal_needs_an_empty_hand():
+    """Clear(a) holds once the block covering it is picked, but the task is done only
+    after it is put down (the env scores success with the hand empty)."""
+    world = StackingWorld(("a", "b", "c", "d"), (Clear("a"), On("b", "c")))
+    assert world.goal_holds((TABLE_ID, 2, TABLE_ID, TABLE_ID))
+    holding_d = (TABLE_ID, 2, TABLE_ID, HELD)
+    assert not world.goal_holds(holding_d)
+    assert world.actions_needed(holding_d) == 1  # put d down
+    assert world.actions[world.greedy(holding_d)].kind is ActionKind.PLACE

@@ -209,9 +209,11 @@ class StackingWorld:
         return tuple(below)
 
     def goal_holds(self, s: Config) -> bool:
+        """The goal atoms hold and the hand is empty, as the env's success asks: picking
+        the block that covers a Clear goal's object makes the atoms true, not the task."""
         g = self._goal.get(s)
         if g is None:
-            g = self._goal[s] = all(s[x] == y for x, y in self._on_goals) and all(
+            g = self._goal[s] = HELD not in s and all(s[x] == y for x, y in self._on_goals) and all(
                 x not in s and s[x] != HELD for x in self.goal_clear)
         return g
 
