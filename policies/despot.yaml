@@ -15,7 +15,7 @@ model:                   # the stacking POMDP (StackingModelConfig), as in pomcp
   pick_fail: 0.006       # skills bench, 100 seeds x 3 tasks x 2 robots: 6 of 1066 picks failed
   place_fail: 0.004      # ... and 4 of 1060 places
   push_fail: 0.05        # too few pushes measured (1) to estimate; a prior
-  on_false_positive: 0.01  # geometric translator: On precision 1.000, recall 0.997 (perception bench);
+  on_false_positive: 0.01  # geometric translator, 1000 scenes per band: On FP 0.0001, FN 0.0;
   on_false_negative: 0.01  # floored at 0.01 so one surprising look cannot empty the particle set
   closer_factor: 0.3
   occluded_below: 0.5
