@@ -344,6 +344,24 @@ def _calibration_records(run_dir: Path) -> list[dict[str, Any]]:
     return [{"info": rec} for rec in data]
 
 
+def failure_kind(failure: str | None) -> str:
+    """The reason's kind (``budget``, ``policy_stopped``, ``error``, ...), with the env's
+    verdict of the final state when the runner recorded it: ``budget (not static)``."""
+    text = failure or ""
+    kind = text.split(":")[0].split(" [")[0]
+    if "[" in text:
+        verdict = text[text.rindex("[") + 1:].rstrip("]")
+        parts = dict(p.strip().split(" ", 1) for p in verdict.split(",") if " " in p.strip())
+        atoms = parts.get("goal", "").replace("atoms ", "")
+        if "/" in atoms and atoms.split("/")[0] != atoms.split("/")[1]:
+            kind += " (goal false)"
+        elif parts.get("static") == "False":
+            kind += " (not static)"
+        elif parts.get("holding") == "True":
+            kind += " (holding)"
+    return kind
+
+
 def frame_file(run_dir: Path, row: EpisodeRow) -> Path:
     """Where a run keeps an episode's first camera frame (see ``RunContext.frame_path``)."""
     return run_dir / "frames" / f"{episode_stem(row.task, row.robot, row.policy, row.seed)}.npz"
@@ -487,7 +505,7 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     doc.para(f"Paper numbers: {PAPER_SOURCE}.")
 
     doc.heading(2, "Failure reasons")
-    reasons = Counter((r.task, r.robot, r.policy, (r.failure or "").split(":")[0]) for r in rows if not r.success)
+    reasons = Counter((r.task, r.robot, r.policy, failure_kind(r.failure)) for r in rows if not r.success)
     if reasons:
         doc.table(["task", "robot", "policy", "reason", "episodes"],
                   [[*k, str(n)] for k, n in sorted(reasons.items())])

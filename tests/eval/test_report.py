@@ -129,3 +129,14 @@ def test_paper_table_lists_only_published_numbers():
     assert header == ["task", "policy", "paper"]
     assert {(r[0], r[1]) for r in body} == {(t, p) for p, per in PAPER_SUCCESS.items() for t in per}
     assert ["simple_stack", "nesy", "94 %"] in body and ["clear_stack", "pomcp", "74 %"] in body
+
+
+def test_failure_kinds_group_reasons_with_the_envs_verdict():
+    from nesy_maniskill.eval.report import failure_kind
+
+    assert failure_kind("budget [goal atoms 1/2, static True, holding False]") == "budget (goal false)"
+    assert failure_kind("policy_stopped: goal holds [goal atoms 2/2, static False, holding False]") == \
+        "policy_stopped (not static)"
+    assert failure_kind("budget [goal atoms 2/2, static True, holding True]") == "budget (holding)"
+    assert failure_kind("error: ValueError: bad") == "error"
+    assert failure_kind(None) == ""
