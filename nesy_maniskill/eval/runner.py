@@ -120,7 +120,7 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
         ))
         last = outcome
 
-    scored = _score(base, skills)
+    scored = skills.settle_and_evaluate()  # as the skills benchmark scores
     success = bool(scored["success"][0])
     if recorder is not None:  # not closed: that would close the worker's cached env
         recorder.flush_video(name=f"{spec.task}-{spec.robot}-{spec.policy}-seed{spec.seed}")
@@ -136,19 +136,6 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
         plan_ms=tuple(d.plan_ms for d in decisions), perception_ms=tuple(perception_ms),
         wall_s=time.perf_counter() - t_start, failure=failure, decisions=tuple(decisions),
     )
-
-
-def _score(base, skills, settle_steps: int = 60, every: int = 10) -> dict:
-    """The env's verdict, as the skills benchmark takes it: a tower built by the last
-    action gets up to ``settle_steps`` control steps (3 s) to come to rest before
-    "static" counts against it; the arm holds still meanwhile."""
-    scored = base.evaluate()
-    for _ in range(settle_steps // every):
-        if bool(scored["success"][0]):
-            break
-        skills.wait(every)
-        scored = base.evaluate()
-    return scored
 
 
 def _mrf_report(perception) -> dict[str, float]:

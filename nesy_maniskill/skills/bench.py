@@ -152,11 +152,7 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
     else:
         if next_move(u.symbolic_state(), u.goal) is not None:
             rec.failure = rec.failure or "move_budget"
-    for _ in range(6):  # let the last placement settle (the env wants the goal objects static)
-        lib.wait(10)
-        result = u.evaluate()
-        if bool(result["success"][0]):
-            break
+    result = lib.settle_and_evaluate()  # the env wants the goal objects static
     rec.success = bool(result["success"][0])
     if rec.success:
         rec.failure = None

@@ -247,6 +247,17 @@ class SkillLibrary:
         for _ in range(steps):
             self._step(q)
 
+    def settle_and_evaluate(self, max_steps: int = 60, every: int = 10) -> dict:
+        """The env's ``evaluate()``, giving a tower just built up to ``max_steps`` control
+        steps (3 s) to come to rest, the arm holding still, before "static" counts against it."""
+        scored = self.env.evaluate()
+        for _ in range(max_steps // every):
+            if bool(scored["success"][0]):
+                break
+            self.wait(every)
+            scored = self.env.evaluate()
+        return scored
+
     def _hold_q(self) -> np.ndarray:
         return self.arm_qpos() if self._last_target is None else self._last_target
 
