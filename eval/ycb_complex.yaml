@@ -1,11 +1,12 @@
 # The paper's YCB table, Complex Stack: two pairs On(A,B), On(C,D) over five YCB objects,
-# set up on the Simple Stack env through its goal template.
+# the `complex_stack` variant of the task suite (Simple Stack with a goal template).
 #   nesy-maniskill eval --protocol eval/ycb_complex.yaml
 name: ycb_complex
 description: >
   Complex Stack: goal On(A,B), On(C,D) over exactly five YCB objects, Panda and UR5,
   the NeSy policy family and the POMDP baselines, 50 paired seeds.
-tasks: [simple_stack]
+suite: tasks/stacking.yaml
+tasks: [complex_stack]
 robots: [panda, ur5]
 policies:
   - {name: nesy, config: policies/nesy.yaml}
@@ -16,8 +17,6 @@ policies:
   - {name: despot, config: policies/despot.yaml}
 translator: geometric
 object_set: ycb
-num_objects: 5
-goal_template: "On(A,B), On(C,D)"
 trials: 50
 seed_base: 2000
 max_actions: 20

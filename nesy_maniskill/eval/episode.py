@@ -29,6 +29,13 @@ class EpisodeSpec:
     max_actions: int = 20
     policy_config: tuple[tuple[str, Any], ...] = ()
     translator_config: tuple[tuple[str, Any], ...] = ()
+    env_task: str | None = None
+    """The registered task the env is made from when ``task`` names a variant of it
+    (:mod:`nesy_maniskill.tasks.suite`); ``None``: ``task`` itself."""
+
+    @property
+    def registered_task(self) -> str:
+        return self.env_task or self.task
 
     def policy_settings(self) -> dict[str, Any]:
         """The policy's settings as plain values (nested mappings as dicts again)."""

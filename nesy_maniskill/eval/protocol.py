@@ -10,7 +10,8 @@ YAML layout (every key except ``name``, ``tasks``, ``robots``, ``policies`` and
 
     name: smoke
     description: free text
-    tasks: [simple_stack]                 # nesy_maniskill.tasks.TASKS
+    suite: tasks/stacking.yaml            # task variants, see nesy_maniskill.tasks.suite
+    tasks: [simple_stack, complex_stack]  # registered tasks (nesy_maniskill.tasks.TASKS) or the suite's
     robots: [panda]                       # NeSyStackEnv.SUPPORTED_ROBOTS
     policies:
       - nesy                              # a registered name: default settings
@@ -20,23 +21,26 @@ YAML layout (every key except ``name``, ``tasks``, ``robots``, ``policies`` and
     object_set: auto                      # auto | ycb | primitive
     num_objects: 4                        # an int or [low, high]; default: the task's
     goal_template: "On(A,B), On(C,D)"     # default: the task's
+    task_variants: {tiny_stack: {env: simple_stack, num_objects: 3}}   # inline variants
     trials: 50
     seed_base: 0
     max_actions: 20
     workers: 2                            # default for --workers
     videos: [{task: simple_stack, robot: panda, policy: nesy, trial: 0}]
 
+A task variant's own ``num_objects`` / ``goal_template`` take precedence over the
+protocol-wide ones, which apply to every task that does not fix its own.
+
 A policy entry's ``label`` (default: its name) names it in results, so one policy can
 appear twice with different settings; settings from ``config`` are overridden by inline
 ``settings``. Relative ``config`` paths are looked up next to the protocol file, then in
 its parent folder (so ``eval/x.yaml`` can name ``policies/nesy.yaml``), then in the
-current directory. A run folder keeps the protocol with the settings resolved, so it
-does not depend on the files it was read from.
+current directory; ``suite`` paths the same way. A run folder keeps the protocol with
+the settings resolved (policy files and the variants it runs inlined as ``task_variants``),
+so it does not depend on the files it was read from.
 
-Names are checked against the code's registries when the protocol is loaded; whether a
-policy is actually *registered* is checked only by :meth:`Protocol.check_runnable`,
-just before running, so protocols that name baselines still being written (``pomcp``,
-``despot``) still load and can be inspected.
+Names are checked against the code's registries when the protocol is loaded; the
+translator's settings are checked by :meth:`Protocol.check_runnable` just before running.
 """
 
 from __future__ import annotations
@@ -46,19 +50,19 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
 from nesy_maniskill.eval.episode import EpisodeSpec
 
-PLANNED_POLICIES: tuple[str, ...] = ("pomcp", "despot")
-"""Policies a protocol may name before they are registered in ``nesy_maniskill.policies``."""
+if TYPE_CHECKING:
+    from nesy_maniskill.tasks.suite import TaskVariant
 
 REQUIRED_KEYS = ("name", "tasks", "robots", "policies", "trials")
 OPTIONAL_KEYS = (
     "description", "translator", "object_set", "num_objects", "goal_template",
-    "seed_base", "max_actions", "workers", "videos",
+    "seed_base", "max_actions", "workers", "videos", "suite", "task_variants",
 )
 EXECUTION_KEYS = ("description", "workers", "videos")
 """Keys that change how a run is executed or described, not its results: not hashed."""
@@ -100,11 +104,6 @@ def registered_policies() -> list[str]:
     from nesy_maniskill.policies import POLICIES
 
     return sorted(POLICIES)
-
-
-def known_policies() -> list[str]:
-    """Registered policies plus the planned ones a protocol may already name."""
-    return sorted(set(registered_policies()) | set(PLANNED_POLICIES))
 
 
 # ---------------------------------------------------------------------- parts
@@ -215,6 +214,8 @@ class Protocol:
     workers: int = 1
     videos: tuple[VideoEntry, ...] = ()
     description: str = ""
+    variants: tuple[TaskVariant, ...] = ()
+    """Definitions of the tasks that are variants, not registered tasks as they are."""
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -248,16 +249,23 @@ class Protocol:
         pairs of policies on its first seeds.
         """
         out = []
+        variants = {v.name: v for v in self.variants}
         for task in self.tasks:
+            variant = variants.get(task)
+            num_objects, goal_template, env_task = self.num_objects, self.goal_template, None
+            if variant is not None:
+                env_task = variant.env
+                num_objects = variant.num_objects if variant.num_objects is not None else num_objects
+                goal_template = variant.goal_template or goal_template
             for robot in self.robots:
                 for trial, seed in enumerate(self.seeds()):
                     for entry in self.policies:
                         spec = EpisodeSpec(
                             task=task, robot=robot, policy=entry.name, seed=seed,
                             translator=self.translator.name, object_set=self.object_set,
-                            num_objects=self.num_objects, goal_template=self.goal_template,
+                            num_objects=num_objects, goal_template=goal_template,
                             max_actions=self.max_actions, policy_config=entry.settings,
-                            translator_config=self.translator.settings,
+                            translator_config=self.translator.settings, env_task=env_task,
                         )
                         video = any(v.matches(task, robot, entry.label, trial) for v in self.videos)
                         out.append(Job(spec, entry.label, trial, video))
@@ -271,8 +279,12 @@ class Protocol:
 
     # ------------------------------------------------------------------ identity
     def to_dict(self) -> dict[str, Any]:
-        """The protocol as YAML-safe data, with policy settings resolved (files inlined)."""
-        return {
+        """The protocol as YAML-safe data, with policy settings resolved (files inlined).
+
+        ``task_variants`` is left out when there are none, so that protocols running only
+        registered tasks keep the config hash they had before variants existed.
+        """
+        out = {
             "name": self.name,
             "description": self.description,
             "tasks": list(self.tasks),
@@ -288,6 +300,9 @@ class Protocol:
             "workers": self.workers,
             "videos": [v.to_dict() for v in self.videos],
         }
+        if self.variants:
+            out["task_variants"] = {v.name: v.to_dict() for v in self.variants}
+        return out
 
     def hashed_dict(self) -> dict[str, Any]:
         """What determines the results (everything but :data:`EXECUTION_KEYS`)."""
@@ -301,8 +316,9 @@ class Protocol:
     def differences(self, other: Protocol) -> list[str]:
         """Human-readable list of the result-determining fields in which two protocols differ."""
         mine, theirs = self.hashed_dict(), other.hashed_dict()
+        keys = [*mine, *(k for k in theirs if k not in mine)]
         return [
-            f"{k}: {mine[k]!r} -> {theirs[k]!r}" for k in mine if mine[k] != theirs[k]
+            f"{k}: {mine.get(k)!r} -> {theirs.get(k)!r}" for k in keys if mine.get(k) != theirs.get(k)
         ]
 
     def save(self, path: str | Path) -> None:
@@ -310,15 +326,8 @@ class Protocol:
 
     # ------------------------------------------------------------------ run-time checks
     def check_runnable(self) -> None:
-        """Fail before any episode runs if a named policy is not registered or the
-        translator's settings are invalid (these would otherwise fail every episode)."""
-        registered = registered_policies()
-        missing = [p.name for p in self.policies if p.name not in registered]
-        if missing:
-            raise ProtocolError(
-                f"protocol {self.name!r} names policies that are not registered: {missing}; "
-                f"registered: {registered}"
-            )
+        """Fail before any episode runs if the translator's settings are invalid (they would
+        otherwise fail every episode; building a translator is too slow for loading)."""
         from nesy_maniskill.perception.registry import make_translator
 
         make_translator(self.translator.name, **thaw_settings(self.translator.settings))
@@ -345,7 +354,8 @@ class _Parser:
         name = data["name"]
         if not isinstance(name, str) or not name.strip() or "/" in name:
             raise self.error(f"name must be a non-empty string without '/', got {name!r}")
-        tasks = self.names("tasks", data["tasks"], valid_tasks())
+        defined = self.task_variants(data.get("suite"), data.get("task_variants"))
+        tasks = self.names("tasks", data["tasks"], [*valid_tasks(), *[n for n in defined if n not in valid_tasks()]])
         robots = self.names("robots", data["robots"], valid_robots())
         policies = self.policies(data["policies"])
         object_set = self.choice("object_set", data.get("object_set", "auto"), valid_object_sets())
@@ -364,6 +374,7 @@ class _Parser:
             max_actions=self.integer("max_actions", data.get("max_actions", 20), minimum=1),
             workers=self.integer("workers", data.get("workers", 1), minimum=0),
             videos=(),
+            variants=tuple(defined[t] for t in tasks if t in defined and not defined[t].is_builtin),
         )
         labels = protocol.labels()
         videos = self.videos(data.get("videos") or [], tasks, robots, labels)
@@ -404,7 +415,7 @@ class _Parser:
     def policies(self, value: Any) -> tuple[PolicyEntry, ...]:
         if not isinstance(value, list) or not value:
             raise self.error(f"policies must be a non-empty list, got {value!r}")
-        known = known_policies()
+        known = registered_policies()
         entries = []
         for item in value:
             item = {"name": item} if isinstance(item, str) else item
@@ -428,12 +439,7 @@ class _Parser:
     def policy_file(self, value: Any) -> dict[str, Any]:
         if not isinstance(value, str):
             raise self.error(f"policy config must be a path to a YAML file, got {value!r}")
-        path = Path(value)
-        bases = [] if path.is_absolute() else [b for b in (self.base_dir, self.base_dir and self.base_dir.parent) if b]
-        tried = [b / path for b in bases] + [path]
-        found = next((p for p in tried if p.is_file()), None)
-        if found is None:
-            raise self.error(f"policy config file not found: {value} (tried {[str(p) for p in tried]})")
+        found = self.find_file("policy config", value)
         from nesy_maniskill.policies import load_policy_config
 
         try:
@@ -442,6 +448,37 @@ class _Parser:
             raise self.error(f"malformed YAML in policy config {found}: {e}") from None
         except ValueError as e:
             raise self.error(str(e)) from None
+
+    def task_variants(self, suite: Any, inline: Any) -> dict[str, TaskVariant]:
+        """The variants a protocol may run: its suite file's, then its inline ones."""
+        from nesy_maniskill.tasks.suite import TaskSuite, TaskSuiteError, variant_from_dict
+
+        out: dict[str, TaskVariant] = {}
+        if suite is not None:
+            if not isinstance(suite, str):
+                raise self.error(f"suite must be a path to a task suite YAML file, got {suite!r}")
+            try:
+                out.update((v.name, v) for v in TaskSuite.load(self.find_file("task suite", suite)).variants)
+            except TaskSuiteError as e:
+                raise self.error(str(e)) from None
+        if inline is not None:
+            if not isinstance(inline, Mapping):
+                raise self.error(f"task_variants must be a mapping of task names to settings, got {inline!r}")
+            for name, entry in inline.items():
+                if name in out:
+                    raise self.error(f"task {name!r} is defined both in the suite and in task_variants")
+                out[str(name)] = variant_from_dict(str(name), entry, self.error)
+        return out
+
+    def find_file(self, what: str, value: str) -> Path:
+        """A relative path next to the protocol, in its parent folder, or in the current directory."""
+        path = Path(value)
+        bases = [] if path.is_absolute() else [b for b in (self.base_dir, self.base_dir and self.base_dir.parent) if b]
+        tried = [b / path for b in bases] + [path]
+        found = next((p for p in tried if p.is_file()), None)
+        if found is None:
+            raise self.error(f"{what} file not found: {value} (tried {[str(p) for p in tried]})")
+        return found
 
     def translator(self, value: Any) -> TranslatorEntry:
         if isinstance(value, str):

@@ -477,6 +477,11 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
             f"num_objects {protocol['num_objects'] or 'task default'}; goal "
             f"{protocol['goal_template'] or 'task default'}; at most {protocol['max_actions']} actions."
         )
+        for name, variant in (protocol.get("task_variants") or {}).items():
+            doc.para(
+                f"Task {name} is {variant['env']} with num_objects {variant['num_objects'] or 'its default'} "
+                f"and goal {variant['goal_template'] or 'its default'}."
+            )
     expected = (len(protocol["tasks"]) * len(protocol["robots"]) * len(protocol["policies"]) * protocol["trials"]
                 if protocol else len(rows))
     errors = sum(r.error is not None for r in rows)

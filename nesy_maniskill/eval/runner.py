@@ -24,7 +24,7 @@ ORACLE_TRANSLATOR = "oracle"
 
 
 def _env_key(spec: EpisodeSpec) -> tuple:
-    return (spec.task, spec.robot, spec.object_set, spec.num_objects, spec.goal_template)
+    return (spec.registered_task, spec.robot, spec.object_set, spec.num_objects, spec.goal_template)
 
 
 def _world(spec: EpisodeSpec, translator: str, cache: dict) -> tuple[Any, Any, Any]:
@@ -42,7 +42,7 @@ def _world(spec: EpisodeSpec, translator: str, cache: dict) -> tuple[Any, Any, A
             cache["env"].close()
         num = spec.num_objects if not isinstance(spec.num_objects, list) else tuple(spec.num_objects)
         env = gym.make(
-            env_id(spec.task), robot_uids=spec.robot, obs_mode="none", render_mode="rgb_array",
+            env_id(spec.registered_task), robot_uids=spec.robot, obs_mode="none", render_mode="rgb_array",
             control_mode=SkillLibrary.CONTROL_MODE,
             object_set=spec.object_set, num_objects=num, goal_template=spec.goal_template,
         )

@@ -22,20 +22,63 @@ def test_shipped_protocols_load():
     assert set(paper.labels()) == {"nesy", "nesy-noinfo", "symbolic-threshold", "oracle", "pomcp", "despot"}
     assert len(paper.episodes()) == 3 * 2 * 6 * 50
 
+    paper.check_runnable()
+
     complex_stack = Protocol.load(ROOT / "eval" / "ycb_complex.yaml")
     spec = complex_stack.episodes()[0]
+    assert (spec.task, spec.registered_task) == ("complex_stack", "simple_stack")
     assert (spec.object_set, spec.num_objects, spec.goal_template) == ("ycb", 5, "On(A,B), On(C,D)")
 
 
-def test_unregistered_policies_fail_only_at_run_time():
-    paper = Protocol.load(ROOT / "eval" / "paper.yaml")
-    missing = [p for p in ("pomcp", "despot") if p not in registered_policies()]
-    if missing:
-        with pytest.raises(ProtocolError, match="not registered") as e:
-            paper.check_runnable()
-        assert all(p in str(e.value) for p in missing)
-    else:
-        paper.check_runnable()
+def test_task_variants_from_a_suite_and_inline(tmp_path):
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "tasks").mkdir()
+    (tmp_path / "tasks" / "s.yaml").write_text(yaml.safe_dump({"name": "s", "tasks": {
+        "pairs": {"env": "simple_stack", "num_objects": 6, "goal_template": "On(A,B), On(C,D)"},
+        "unused": {"env": "deep_stack"},
+    }}))
+    path = tmp_path / "eval" / "x.yaml"
+    path.write_text(yaml.safe_dump({
+        "name": "x", "suite": "tasks/s.yaml", "tasks": ["simple_stack", "pairs", "wide"],
+        "task_variants": {"wide": {"env": "clear_stack"}},
+        "robots": ["panda"], "policies": ["nesy"], "trials": 1, "num_objects": [4, 7],
+    }))
+    p = Protocol.load(path)
+    specs = {s.task: s for s in p.episodes()}
+    # A variant's own settings win; the protocol-wide ones fill in the rest.
+    assert (specs["pairs"].registered_task, specs["pairs"].num_objects, specs["pairs"].goal_template) == (
+        "simple_stack", 6, "On(A,B), On(C,D)")
+    assert (specs["wide"].registered_task, specs["wide"].num_objects, specs["wide"].goal_template) == (
+        "clear_stack", (4, 7), None)
+    assert (specs["simple_stack"].env_task, specs["simple_stack"].num_objects) == (None, (4, 7))
+    # The run folder's copy inlines only the variants it runs and loads without the suite file.
+    assert sorted(p.to_dict()["task_variants"]) == ["pairs", "wide"]
+    p.save(tmp_path / "saved.yaml")
+    again = Protocol.load(tmp_path / "saved.yaml")
+    assert again == p and again.config_hash == p.config_hash
+    # Protocols without variants keep the hash they had before variants existed.
+    assert "task_variants" not in make_protocol().to_dict()
+
+
+@pytest.mark.parametrize(
+    "override,message",
+    [
+        ({"suite": "tasks/none.yaml"}, "task suite file not found"),
+        ({"tasks": ["pairs"]}, r"unknown task 'pairs'; valid choices: \['simple_stack'"),
+        ({"task_variants": {"p": {"env": "tall_stack"}}, "tasks": ["p"]},
+         r"task 'p': unknown env 'tall_stack'; valid choices: \['simple_stack'"),
+        ({"task_variants": {"p": {"env": "simple_stack", "colour": 1}}, "tasks": ["p"]},
+         r"task 'p' has unknown key\(s\) \['colour'\]"),
+        ({"task_variants": {"p": {"env": "simple_stack", "num_objects": 3, "goal_template": "On(A,B), On(C,D)"}},
+          "tasks": ["p"]}, "needs 4 objects, num_objects allows 3"),
+        ({"task_variants": {"deep_stack": {"env": "simple_stack"}}, "tasks": ["deep_stack"]},
+         "is a registered task's name"),
+        ({"task_variants": {"p": "simple_stack"}, "tasks": ["p"]}, "must be a mapping with 'env'"),
+    ],
+)
+def test_bad_task_variants_name_the_problem(override, message):
+    with pytest.raises(ProtocolError, match=message):
+        make_protocol(**override)
 
 
 def test_seeds_are_common_to_all_policies(protocol):
@@ -66,6 +109,7 @@ def test_seeds_are_common_to_all_policies(protocol):
         ({"policies": [{"name": "nesy", "colour": "red"}]}, r"unknown key\(s\) \['colour'\]"),
         ({"policies": [{"name": "nesy", "config": "policies/none.yaml"}]}, "policy config file not found"),
         ({"videos": [{"policy": "despot"}]}, "unknown video policy 'despot'"),
+        ({"policies": ["pomcpp"]}, r"unknown policy 'pomcpp'; valid choices: .*'pomcp'"),
         ({"tasks": []}, "tasks must be a non-empty list"),
     ],
 )
