@@ -22,7 +22,7 @@ YAML layout::
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +46,8 @@ class TaskVariant:
     env: str
     num_objects: int | tuple[int, int] | None = None
     goal_template: str | None = None
-    description: str = ""
+    description: str = field(default="", compare=False)
+    """Free text for readers; not part of what determines results (not compared or hashed)."""
 
     @classmethod
     def builtin(cls, name: str) -> TaskVariant:
@@ -60,9 +61,9 @@ class TaskVariant:
         return self.env == self.name and self.num_objects is None and self.goal_template is None
 
     def to_dict(self) -> dict[str, Any]:
+        """The result-determining settings, as a run folder's protocol stores them."""
         num = list(self.num_objects) if isinstance(self.num_objects, tuple) else self.num_objects
-        return {"env": self.env, "num_objects": num, "goal_template": self.goal_template,
-                "description": self.description}
+        return {"env": self.env, "num_objects": num, "goal_template": self.goal_template}
 
 
 @dataclass(frozen=True)

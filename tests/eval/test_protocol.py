@@ -40,7 +40,7 @@ def test_task_variants_from_a_suite_and_inline(tmp_path):
     path = tmp_path / "eval" / "x.yaml"
     path.write_text(yaml.safe_dump({
         "name": "x", "suite": "tasks/s.yaml", "tasks": ["simple_stack", "pairs", "wide"],
-        "task_variants": {"wide": {"env": "clear_stack"}},
+        "task_variants": {"wide": {"env": "clear_stack", "description": "free text"}},
         "robots": ["panda"], "policies": ["nesy"], "trials": 1, "num_objects": [4, 7],
     }))
     p = Protocol.load(path)
@@ -56,7 +56,9 @@ def test_task_variants_from_a_suite_and_inline(tmp_path):
     p.save(tmp_path / "saved.yaml")
     again = Protocol.load(tmp_path / "saved.yaml")
     assert again == p and again.config_hash == p.config_hash
-    # Protocols without variants keep the hash they had before variants existed.
+    # A variant's description is for readers only; protocols without variants keep the hash
+    # they had before variants existed.
+    assert "description" not in p.to_dict()["task_variants"]["wide"]
     assert "task_variants" not in make_protocol().to_dict()
 
 
