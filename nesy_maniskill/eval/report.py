@@ -506,8 +506,14 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
         doc.para(f"No comparisons: the run holds no episodes of {reference!r} paired with another policy.")
 
     doc.heading(2, "Against the paper")
-    doc.table(*paper_table(cells))
-    doc.para(f"Paper numbers: {PAPER_SOURCE}.")
+    header, body = paper_table(cells)
+    ran = {c.task for c in cells}
+    body = [row for row in body if row[0] in ran]
+    if body:
+        doc.table(header, body)
+        doc.para(f"Paper numbers: {PAPER_SOURCE}.")
+    else:
+        doc.para(f"Nothing to compare: {PAPER_SOURCE} has none of this run's tasks ({', '.join(sorted(ran))}).")
 
     doc.heading(2, "Failure reasons")
     reasons = Counter((r.task, r.robot, r.policy, failure_kind(r.failure)) for r in rows if not r.success)

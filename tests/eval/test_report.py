@@ -70,6 +70,7 @@ def test_report_files_and_figures(run_dir):
     assert "Threshold sweep: not drawn" in md  # this protocol sweeps nothing
     assert "scripted crash" in md and "4 crashed" in md
     assert "| simple_stack | nesy | 94 % |" in md  # the paper's number beside ours
+    assert "| deep_stack |" not in md  # ... only for the tasks this run ran
     assert html.startswith("<!DOCTYPE html>") and "<table>" in html and "http" not in html
 
 
@@ -85,6 +86,15 @@ def test_report_rebuilds_from_the_store_alone(run_dir, tmp_path, capsys):
     assert (run_dir / "figures" / "success.png").is_file() and (run_dir / "report.html").is_file()
     out = capsys.readouterr().out
     assert "symbolic-threshold" in out and "report.md" in out
+
+
+def test_a_variant_only_run_names_its_variant_and_has_no_paper_rows(tmp_path):
+    p = make_protocol(tasks=["pairs"], robots=["panda"], trials=2,
+                      task_variants={"pairs": {"env": "simple_stack", "goal_template": "On(A,B), On(C,D)"}})
+    evaluate(p, tmp_path, workers=0, episode_fn=episode_fns.scripted, progress=False)
+    md = (tmp_path / "report.md").read_text()
+    assert "Task pairs is simple_stack with num_objects its default and goal On(A,B), On(C,D)." in md
+    assert "Nothing to compare:" in md and "(pairs)" in md and "| simple_stack |" not in md
 
 
 def test_missing_store_is_a_clear_error(tmp_path, capsys):
