@@ -30,6 +30,13 @@ def test_shipped_protocols_load():
     assert (spec.object_set, spec.num_objects, spec.goal_template) == ("ycb", 5, "On(A,B), On(C,D)")
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "eval").glob("*.yaml")), ids=lambda p: p.name)
+def test_every_shipped_protocol_loads_and_can_run(path):
+    protocol = Protocol.load(path)
+    protocol.check_runnable()
+    assert protocol.name == path.stem and protocol.episodes()
+
+
 def test_task_variants_from_a_suite_and_inline(tmp_path):
     (tmp_path / "eval").mkdir()
     (tmp_path / "tasks").mkdir()
