@@ -172,6 +172,12 @@ class Translator(ABC):
     def translate(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:
         """The belief about the scene in ``frame``."""
 
+    def reseed(self, seed: int) -> None:
+        """Restart any randomness from ``seed``: the wrapper calls this on every seeded
+        reset, so an episode's perceptions depend on its seed alone, not on the episodes
+        the same translator saw before. Deterministic translators have nothing to restart."""
+        del seed
+
     def __repr__(self) -> str:
         config = getattr(self, "config", None)
         return f"{type(self).__name__}({config!r})" if config is not None else type(self).__name__

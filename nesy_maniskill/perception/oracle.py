@@ -156,6 +156,9 @@ class NoisyTranslator(Translator):
         self.config = config
         self.rng = np.random.default_rng(config.seed)
 
+    def reseed(self, seed: int) -> None:
+        self.rng = np.random.default_rng([s for s in (self.config.seed, seed) if s is not None])
+
     def translate(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:
         cfg = self.config
         env, truth = _true_state(self, frame)

@@ -216,6 +216,7 @@ class SymbolicPerceptionWrapper(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         if seed is not None:
             self._rng = np.random.default_rng([s for s in (self.seed, seed) if s is not None])
+            self.translator.reseed(seed)
         self.perceive()
         return self._observation(obs), self._info(info)
 

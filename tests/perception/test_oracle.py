@@ -168,3 +168,22 @@ def test_noise_with_matched_spread_is_calibrated_on_a_balanced_relation(scene):
         [atom_entries(overconfident.translate(frame).probs[Relation.LEFT_OF]) for _ in range(60)]
     )
     assert ece(q, y) > 0.1 > 2 * ece(p, y)
+
+
+def test_noisy_perceptions_depend_on_the_episode_seed_alone(primitive_env):
+    """The wrapper reseeds the translator on every seeded reset, so an episode perceives the
+    same noise whichever episodes the worker ran before it."""
+    from nesy_maniskill.perception import SymbolicPerceptionWrapper
+
+    wrapper = SymbolicPerceptionWrapper(primitive_env, translator="noisy")
+
+    def first_two(seed):
+        obs, _ = wrapper.reset(seed=seed)
+        return [np.asarray(b.probs[Relation.ON]) for b in (obs["symbolic"], wrapper.perceive())]
+
+    a = first_two(5)
+    first_two(6)
+    b = first_two(5)
+    # equal up to PhysX's history effects on the settled poses (~1e-6 here); the noise is ~0.1
+    assert all(np.allclose(x, y, atol=1e-4) for x, y in zip(a, b, strict=True))
+    assert np.abs(a[0] - a[1]).max() > 1e-2  # fresh noise per perception within the episode  # fresh noise per perception within the episode
