@@ -9,3 +9,6 @@ look_cost: 1.0
 push_cost: 2.0
 occluded_below: 0.5    # an object less visible than this may be uncovered by a push
 planner_timeout_s: 1.0
+# Not set here (NesyConfig's defaults apply, so protocols reading this file keep their hash):
+# belief_memory: 0.0     # > 0 carries the belief across decisions (see eval/noisy_memory.yaml)
+# effect_confidence: 0.9 # with belief_memory: p given to a succeeded action's expected effects

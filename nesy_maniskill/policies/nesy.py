@@ -12,6 +12,13 @@ Each decision (the paper's closed loop, with execution monitoring added):
 5. otherwise execute the plan's first action; the next decision checks that action's
    expected effects against the new belief and replans (every decision replans).
 
+By default each decision plans on the newest perception alone, as the paper's loop does.
+With ``belief_memory > 0`` the policy keeps its own belief across decisions (a discrete
+Bayes filter): the last belief's log-odds, shrunk by ``belief_memory`` towards 0.5 and
+with the executed action's expected effects set to ``effect_confidence``, is fused with the
+new perception. Under perception whose noise is drawn afresh every time, this stops a
+finished step from being undone because one noisy look failed to confirm it.
+
 Value of information is approximated by the entropy (bits) of the critical atoms an
 action observes, weighted by how much the action is expected to reveal: a closer look
 reveals most about visible objects, a push most about hidden ones. This is cheap (no
@@ -36,6 +43,7 @@ from nesy_maniskill.symbolic.atoms import (
     Relation,
     SymbolicState,
 )
+from nesy_maniskill.symbolic.fusion import fuse
 from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
 
 
@@ -52,6 +60,8 @@ class NesyConfig:
     push_cost: float = 2.0
     occluded_below: float = 0.5  # visibility under which push_obstacle is considered
     planner_timeout_s: float = 1.0
+    belief_memory: float = 0.0  # 0: plan on each perception alone; (0, 1): carry the belief over
+    effect_confidence: float = 0.9  # p given to a succeeded action's expected effects
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.tau_plan < 1.0:
@@ -60,6 +70,10 @@ class NesyConfig:
             raise ValueError(f"max_retries must be >= 0, got {self.max_retries}")
         if self.look_cost <= 0 or self.push_cost <= 0:
             raise ValueError("information action costs must be positive")
+        if not 0.0 <= self.belief_memory < 1.0:
+            raise ValueError(f"belief_memory must lie in [0, 1), got {self.belief_memory}")
+        if not 0.5 < self.effect_confidence < 1.0:
+            raise ValueError(f"effect_confidence must lie in (0.5, 1), got {self.effect_confidence}")
 
 
 def _entropy(p: float) -> float:
@@ -87,6 +101,31 @@ class NesyPolicy(Policy):
         self.expected: tuple[frozenset[GroundAtom], frozenset[GroundAtom]] | None = None
         self.u_before_info: float | None = None
         self.last_plan: tuple[SymbolicAction, ...] = ()
+        self.carried: ProbabilisticSymbolicState | None = None
+
+    def _carry_over(self, observation: ProbabilisticSymbolicState, last: ActionOutcome | None) -> ProbabilisticSymbolicState:
+        """The carried belief predicted through ``last`` and fused with ``observation``.
+
+        Perceptions are treated as independent evidence (:func:`fuse`); the shrinkage by
+        ``belief_memory`` bounds how much any past perception can outweigh a new one.
+        """
+        previous, self.carried = self.carried, observation
+        if previous is None or previous.objects != observation.objects:
+            return observation
+        cfg = self.config
+        probs = {}
+        for rel, p in previous.probs.items():
+            z = np.log(np.clip(p, 1e-6, 1 - 1e-6)) - np.log1p(-np.clip(p, 1e-6, 1 - 1e-6))
+            probs[rel] = 1.0 / (1.0 + np.exp(-cfg.belief_memory * z))
+        if last is not None and last.success and not last.action.kind.informative and self.expected is not None:
+            add, delete = self.expected
+            for atoms, p in ((add, cfg.effect_confidence), (delete, 1.0 - cfg.effect_confidence)):
+                for atom in atoms:
+                    if atom.relation in probs and all(x in observation.objects for x in atom.args):
+                        probs[atom.relation][tuple(observation.index(x) for x in atom.args)] = p
+        fused = fuse(ProbabilisticSymbolicState(previous.objects, probs, observation.estimates), observation)
+        self.carried = ProbabilisticSymbolicState(observation.objects, fused.probs, observation.estimates)
+        return self.carried
 
     def _track(self, last: ActionOutcome | None) -> str | None:
         """Update what the gripper holds from the last outcome; say what went wrong, if anything."""
@@ -114,6 +153,8 @@ class NesyPolicy(Policy):
     def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
         t0 = time.perf_counter()
         cfg = self.config
+        if cfg.belief_memory > 0:
+            belief = self._carry_over(belief, last)
         notes = [n for n in (self._track(last), self._monitor(belief) if cfg.monitor else None) if n]
         u_on = state_uncertainty(belief, AtomSubset.of_relations(Relation.ON))
         info: dict = {"U_on": u_on}

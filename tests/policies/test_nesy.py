@@ -151,3 +151,35 @@ def test_goal_reached_with_object_in_hand_puts_it_down():
     assert d2.action == SymbolicAction(ActionKind.PLACE, ("d", "table")) and "emptying the hand" in d2.reason
     d3 = p.act(lifted, ActionOutcome(d2.action, True))
     assert d3.action is None
+
+
+def _stack_b_on_c(policy):
+    """Run pick(b), place(b, c) on certain beliefs, then return the decision after a
+    perception that does not confirm On(b, c) (p 0.6, below tau_plan 0.7)."""
+    policy.reset(OBJS, GOAL)
+    last = None
+    for expected in (SymbolicAction(ActionKind.PICK, ("b",)), SymbolicAction(ActionKind.PLACE, ("b", "c"))):
+        d = policy.act(belief({}), last)
+        assert d.action == expected
+        last = ActionOutcome(d.action, True)
+    return policy.act(belief({("b", "c"): 0.6}), last)
+
+
+def test_belief_memory_keeps_a_finished_step_that_one_noisy_look_does_not_confirm():
+    memoryless = _stack_b_on_c(make_policy("nesy-noinfo"))
+    assert memoryless.action == SymbolicAction(ActionKind.PICK, ("b",))  # undoes the place
+    carried = _stack_b_on_c(make_policy("nesy-noinfo", belief_memory=0.5))
+    assert carried.action == SymbolicAction(ActionKind.PICK, ("a",))  # goes on with the plan
+    # Contrary evidence still wins: a confident "not on" overrides the carried effect.
+    p = make_policy("nesy-noinfo", belief_memory=0.5)
+    _stack_b_on_c(p)
+    assert p.carried.prob(On("b", "c")) > 0.9
+    d = p.act(belief({("b", "c"): 0.001}), ActionOutcome(SymbolicAction(ActionKind.PICK, ("a",)), False, failure="grasp_missed"))
+    assert d.action == SymbolicAction(ActionKind.PICK, ("b",))
+
+
+def test_belief_memory_settings_are_checked():
+    with pytest.raises(ValueError, match=r"belief_memory must lie in \[0, 1\)"):
+        make_policy("nesy", belief_memory=1.0)
+    with pytest.raises(ValueError, match=r"effect_confidence must lie in \(0.5, 1\)"):
+        make_policy("nesy", effect_confidence=0.4)
