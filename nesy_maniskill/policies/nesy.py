@@ -43,7 +43,7 @@ from nesy_maniskill.symbolic.atoms import (
     Relation,
     SymbolicState,
 )
-from nesy_maniskill.symbolic.fusion import fuse
+from nesy_maniskill.symbolic.fusion import discount, fuse
 from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
 
 
@@ -106,25 +106,22 @@ class NesyPolicy(Policy):
     def _carry_over(self, observation: ProbabilisticSymbolicState, last: ActionOutcome | None) -> ProbabilisticSymbolicState:
         """The carried belief predicted through ``last`` and fused with ``observation``.
 
-        Perceptions are treated as independent evidence (:func:`fuse`); the shrinkage by
-        ``belief_memory`` bounds how much any past perception can outweigh a new one.
+        Perceptions are treated as independent evidence (:func:`fuse`); discounting the
+        carried belief by ``belief_memory`` bounds how much past perceptions can outweigh a
+        new one. Object estimates are always the newest perception's: objects move.
         """
         previous, self.carried = self.carried, observation
         if previous is None or previous.objects != observation.objects:
             return observation
         cfg = self.config
-        probs = {}
-        for rel, p in previous.probs.items():
-            z = np.log(np.clip(p, 1e-6, 1 - 1e-6)) - np.log1p(-np.clip(p, 1e-6, 1 - 1e-6))
-            probs[rel] = 1.0 / (1.0 + np.exp(-cfg.belief_memory * z))
+        probs = {rel: np.array(p) for rel, p in discount(previous, cfg.belief_memory).probs.items()}
         if last is not None and last.success and not last.action.kind.informative and self.expected is not None:
             add, delete = self.expected
             for atoms, p in ((add, cfg.effect_confidence), (delete, 1.0 - cfg.effect_confidence)):
                 for atom in atoms:
                     if atom.relation in probs and all(x in observation.objects for x in atom.args):
                         probs[atom.relation][tuple(observation.index(x) for x in atom.args)] = p
-        fused = fuse(ProbabilisticSymbolicState(previous.objects, probs, observation.estimates), observation)
-        self.carried = ProbabilisticSymbolicState(observation.objects, fused.probs, observation.estimates)
+        self.carried = observation.with_probs(fuse(observation.with_probs(probs), observation).probs)
         return self.carried
 
     def _track(self, last: ActionOutcome | None) -> str | None:

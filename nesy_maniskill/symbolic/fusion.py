@@ -139,6 +139,24 @@ def fuse(
     return ProbabilisticSymbolicState(prior.objects, probs, estimates)
 
 
+def discount(
+    belief: ProbabilisticSymbolicState, factor: float, config: FusionConfig = FusionConfig()
+) -> ProbabilisticSymbolicState:
+    """The belief with every log-odds (relative to the base rate) scaled by ``factor``.
+
+    This is how an older belief is carried forward before new evidence is fused into it:
+    ``factor`` < 1 moves every probability towards the base rate, so evidence gathered
+    long ago cannot outweigh a new perception indefinitely.
+    """
+    if not 0.0 <= factor <= 1.0:
+        raise ValueError(f"discount factor must lie in [0, 1], got {factor}")
+    base = math.log(config.base_rate) - math.log1p(-config.base_rate)
+    return belief.with_probs({
+        rel: 1.0 / (1.0 + np.exp(-(factor * (_logit(np.asarray(p, dtype=np.float64), config.eps) - base) + base)))
+        for rel, p in belief.probs.items()
+    })
+
+
 def fuse_all(
     looks: Sequence[ProbabilisticSymbolicState], config: FusionConfig = FusionConfig()
 ) -> ProbabilisticSymbolicState:

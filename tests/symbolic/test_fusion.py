@@ -131,3 +131,20 @@ def test_bad_looks_raise(make_belief):
         fuse(make_belief(("a", "b")), make_belief(("a", "z")))
     with pytest.raises(ValueError, match="at least one"):
         fuse_all([])
+
+
+def test_discount_scales_log_odds_towards_the_base_rate(make_belief):
+    from nesy_maniskill.symbolic.fusion import discount
+
+    b = make_belief(OBJ, {On("a", "b"): 0.9, Clear("c"): 0.3}, default=0.2)
+    half = discount(b, 0.5)
+    for rel in (Relation.ON, Relation.CLEAR):
+        p = atom_entries(np.asarray(b.probs[rel]))
+        expected = 1.0 / (1.0 + np.exp(-0.5 * np.log(p / (1 - p))))
+        assert np.allclose(atom_entries(np.asarray(half.probs[rel])), expected)
+        assert np.allclose(atom_entries(np.asarray(discount(b, 1.0).probs[rel])), p)
+        assert np.allclose(atom_entries(np.asarray(discount(b, 0.0).probs[rel])), 0.5)
+    assert half.prob(On("a", "b")) == pytest.approx(0.75)  # odds 9 -> 3
+    assert half.estimates == b.estimates
+    with pytest.raises(ValueError, match=r"discount factor must lie in \[0, 1\]"):
+        discount(b, 1.5)
