@@ -57,7 +57,7 @@ import yaml
 from nesy_maniskill.eval.episode import EpisodeSpec
 
 if TYPE_CHECKING:
-    from nesy_maniskill.tasks.suite import TaskVariant
+    from nesy_maniskill.tasks.suite import TaskSuite, TaskVariant
 
 REQUIRED_KEYS = ("name", "tasks", "robots", "policies", "trials")
 OPTIONAL_KEYS = (
@@ -76,12 +76,6 @@ class ProtocolError(ValueError):
 
 
 # ---------------------------------------------------------------------- registries
-def valid_tasks() -> list[str]:
-    from nesy_maniskill.tasks import TASKS
-
-    return list(TASKS)
-
-
 def valid_robots() -> list[str]:
     from nesy_maniskill.tasks.base import NeSyStackEnv
 
@@ -354,8 +348,8 @@ class _Parser:
         name = data["name"]
         if not isinstance(name, str) or not name.strip() or "/" in name:
             raise self.error(f"name must be a non-empty string without '/', got {name!r}")
-        defined = self.task_variants(data.get("suite"), data.get("task_variants"))
-        tasks = self.names("tasks", data["tasks"], [*valid_tasks(), *[n for n in defined if n not in valid_tasks()]])
+        suite = self.task_suite(data.get("suite"), data.get("task_variants"))
+        tasks = self.names("tasks", data["tasks"], suite.names())
         robots = self.names("robots", data["robots"], valid_robots())
         policies = self.policies(data["policies"])
         object_set = self.choice("object_set", data.get("object_set", "auto"), valid_object_sets())
@@ -374,7 +368,7 @@ class _Parser:
             max_actions=self.integer("max_actions", data.get("max_actions", 20), minimum=1),
             workers=self.integer("workers", data.get("workers", 1), minimum=0),
             videos=(),
-            variants=tuple(defined[t] for t in tasks if t in defined and not defined[t].is_builtin),
+            variants=tuple(v for v in map(suite.get, tasks) if not v.is_builtin),
         )
         labels = protocol.labels()
         videos = self.videos(data.get("videos") or [], tasks, robots, labels)
@@ -449,8 +443,9 @@ class _Parser:
         except ValueError as e:
             raise self.error(str(e)) from None
 
-    def task_variants(self, suite: Any, inline: Any) -> dict[str, TaskVariant]:
-        """The variants a protocol may run: its suite file's, then its inline ones."""
+    def task_suite(self, suite: Any, inline: Any) -> TaskSuite:
+        """The tasks a protocol may run: the registered ones, its suite file's variants and
+        its inline ones, as one suite named after the protocol's source."""
         from nesy_maniskill.tasks.suite import TaskSuite, TaskSuiteError, variant_from_dict
 
         out: dict[str, TaskVariant] = {}
@@ -468,7 +463,7 @@ class _Parser:
                 if name in out:
                     raise self.error(f"task {name!r} is defined both in the suite and in task_variants")
                 out[str(name)] = variant_from_dict(str(name), entry, self.error)
-        return out
+        return TaskSuite(name=self.source, variants=tuple(out.values()))
 
     def find_file(self, what: str, value: str) -> Path:
         """A relative path next to the protocol, in its parent folder, or in the current directory."""
