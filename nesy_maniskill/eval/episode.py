@@ -9,6 +9,7 @@ success. Everything a report needs is returned as plain data in an
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -72,3 +73,29 @@ class EpisodeResult:
     wall_s: float
     failure: str | None = None  # why it did not succeed ("budget", "policy_stopped", "error: ...")
     decisions: tuple[DecisionRecord, ...] = ()
+
+
+_VERDICT = re.compile(r" \[goal atoms (\d+)/(\d+), static (True|False), holding (True|False)\]$")
+
+
+def with_verdict(failure: str, goal_satisfied: int, goal_total: int, static: bool, holding: bool) -> str:
+    """A failure reason with the env's verdict on the final state appended, so a report can
+    tell a knocked-over tower from one still rocking (:func:`failure_kind` reads it back)."""
+    return f"{failure} [goal atoms {goal_satisfied}/{goal_total}, static {static}, holding {holding}]"
+
+
+def failure_kind(failure: str | None) -> str:
+    """The reason's kind (``budget``, ``policy_stopped``, ``error``, ...), with the verdict
+    :func:`with_verdict` appended, if any, as its first failed condition: ``budget (not static)``."""
+    text = failure or ""
+    verdict = _VERDICT.search(text)
+    kind = text[: verdict.start()] if verdict else text
+    kind = kind.split(":")[0]
+    if verdict is None:
+        return kind
+    satisfied, total, static, holding = verdict.groups()
+    if satisfied != total:
+        return f"{kind} (goal false)"
+    if static == "False":
+        return f"{kind} (not static)"
+    return f"{kind} (holding)" if holding == "True" else kind

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from nesy_maniskill.eval import theory
+from nesy_maniskill.eval.episode import failure_kind
 from nesy_maniskill.eval.paper import PAPER_SOURCE, PAPER_SUCCESS
 from nesy_maniskill.eval.pool import episode_stem
 from nesy_maniskill.eval.records import belief_pairs, load_frame
@@ -342,24 +343,6 @@ def _calibration_records(run_dir: Path) -> list[dict[str, Any]]:
     if not isinstance(data, list):
         raise ValueError(f"{path} must hold a list of {{'belief', 'truth'}} records, got {type(data).__name__}")
     return [{"info": rec} for rec in data]
-
-
-def failure_kind(failure: str | None) -> str:
-    """The reason's kind (``budget``, ``policy_stopped``, ``error``, ...), with the env's
-    verdict of the final state when the runner recorded it: ``budget (not static)``."""
-    text = failure or ""
-    kind = text.split(":")[0].split(" [")[0]
-    if "[" in text:
-        verdict = text[text.rindex("[") + 1:].rstrip("]")
-        parts = dict(p.strip().split(" ", 1) for p in verdict.split(",") if " " in p.strip())
-        atoms = parts.get("goal", "").replace("atoms ", "")
-        if "/" in atoms and atoms.split("/")[0] != atoms.split("/")[1]:
-            kind += " (goal false)"
-        elif parts.get("static") == "False":
-            kind += " (not static)"
-        elif parts.get("holding") == "True":
-            kind += " (holding)"
-    return kind
 
 
 def frame_file(run_dir: Path, row: EpisodeRow) -> Path:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from nesy_maniskill.eval.episode import DecisionRecord, EpisodeResult, EpisodeSpec
+from nesy_maniskill.eval.episode import DecisionRecord, EpisodeResult, EpisodeSpec, with_verdict
 from nesy_maniskill.eval.pool import FRAME_PATH_KEY, VIDEO_DIR_KEY
 from nesy_maniskill.eval.records import save_frame, to_jsonable
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome
@@ -129,8 +129,8 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
     else:
         if failure is None:
             failure = f"policy_stopped: {decisions[-1].reason}" if decisions else "policy_stopped"
-        failure += (f" [goal atoms {int(scored['goal_atoms_satisfied'][0])}/{len(base.goal)}, "
-                    f"static {bool(scored['objects_static'][0])}, holding {bool(scored['is_grasping'][0])}]")
+        failure = with_verdict(failure, int(scored["goal_atoms_satisfied"][0]), len(base.goal),
+                               bool(scored["objects_static"][0]), bool(scored["is_grasping"][0]))
     return EpisodeResult(
         spec=spec, success=success, actions=actions, info_actions=info_actions,
         plan_ms=tuple(d.plan_ms for d in decisions), perception_ms=tuple(perception_ms),

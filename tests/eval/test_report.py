@@ -142,8 +142,9 @@ def test_paper_table_lists_only_published_numbers():
 
 
 def test_failure_kinds_group_reasons_with_the_envs_verdict():
-    from nesy_maniskill.eval.report import failure_kind
+    from nesy_maniskill.eval.episode import failure_kind, with_verdict
 
+    assert with_verdict("budget", 1, 2, True, False) == "budget [goal atoms 1/2, static True, holding False]"
     assert failure_kind("budget [goal atoms 1/2, static True, holding False]") == "budget (goal false)"
     assert failure_kind("policy_stopped: goal holds [goal atoms 2/2, static False, holding False]") == \
         "policy_stopped (not static)"
