@@ -1,0 +1,54 @@
+"""What one camera delivered at one moment: :class:`CameraCapture`.
+
+The env renders on demand (:meth:`NeSyStackEnv.capture`) and skills render at their own
+viewpoints (``look_closer``), so a rendered view travels from the simulator through the
+skills and the runner to perception. It travels as this one typed, unbatched value in SI
+units, not as ManiSkill's batched tensors in a dict, so every hop can check what it got.
+``segmentation`` is the simulator's instance map: it is kept for labels and for the
+privileged translators; sensor-only perception must not read it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class CameraCapture:
+    """One camera view, unbatched: ``depth`` is z-depth in metres (0 where the sensor gave
+    nothing), ``cam2world`` maps OpenCV camera coordinates to the world frame."""
+
+    camera: str
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32 metres
+    segmentation: np.ndarray  # (H, W) int32 simulator ids (labels and privileged use only)
+    intrinsics: np.ndarray  # (3, 3)
+    cam2world: np.ndarray  # (4, 4)
+
+    @classmethod
+    def from_sensor_data(cls, camera: str, data: Mapping[str, Any]) -> CameraCapture:
+        """From ManiSkill's batched ``get_obs`` + ``get_params`` of one camera (batch size 1):
+        ``rgb`` uint8, ``depth`` int16 mm, ``segmentation`` int16, ``intrinsic_cv`` and
+        ``extrinsic_cv`` (world -> OpenCV camera, 3x4)."""
+        missing = [k for k in ("rgb", "depth", "segmentation", "intrinsic_cv", "extrinsic_cv") if k not in data]
+        if missing:
+            raise ValueError(f"capture of {camera!r} lacks {missing}; got {sorted(data)}")
+
+        def first(key: str) -> np.ndarray:
+            value = data[key]
+            value = value.cpu().numpy() if hasattr(value, "cpu") else np.asarray(value)
+            return value[0]
+
+        extrinsic = np.vstack([first("extrinsic_cv").astype(np.float64), [0.0, 0.0, 0.0, 1.0]])
+        return cls(
+            camera=camera,
+            rgb=first("rgb").astype(np.uint8, copy=False),
+            depth=first("depth")[..., 0].astype(np.float32) / 1000.0,
+            segmentation=first("segmentation")[..., 0].astype(np.int32),
+            intrinsics=first("intrinsic_cv").astype(np.float64),
+            cam2world=np.linalg.inv(extrinsic),
+        )
