@@ -18,7 +18,8 @@ from collections.abc import Callable
 import numpy as np
 
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState
-from nesy_maniskill.symbolic.mrf import BPConfig, build_mrf, conditional_entropies, loopy_bp
+from nesy_maniskill.symbolic.mrf import BPConfig, build_mrf, loopy_bp
+from nesy_maniskill.symbolic.mrf_measures import conditional_entropies
 from nesy_maniskill.symbolic.predicates import relation_matrices
 
 BLOCK = 0.04

@@ -35,10 +35,10 @@ from nesy_maniskill.symbolic.mrf import (
     MRFWeights,
     PairwiseMRF,
     build_mrf,
-    conditional_entropies,
     loopy_bp,
     symmetric_fact_probs,
 )
+from nesy_maniskill.symbolic.mrf_measures import conditional_entropies
 
 
 def atom_uncertainty(p: np.ndarray) -> np.ndarray:

@@ -18,11 +18,10 @@ from nesy_maniskill.symbolic.mrf import (
     MRFWeights,
     PairwiseMRF,
     build_mrf,
-    conditional_entropies,
-    exact_inference,
     loopy_bp,
     refine,
 )
+from nesy_maniskill.symbolic.mrf_measures import conditional_entropies, exact_inference
 
 TIGHT = BPConfig(damping=0.0, tol=1e-12, max_iters=500)
 
