@@ -4,10 +4,7 @@ Importing the package registers the tasks (``NeSySimpleStack-v1``, ``NeSyDeepSta
 ``NeSyClearStack-v1``) and the ``ur5`` agent with ManiSkill's registries.
 """
 
-import importlib.util
-
-if importlib.util.find_spec("nesy_maniskill.tasks.robots") is not None:
-    import nesy_maniskill.tasks.robots  # noqa: F401  (registers the ur5 agent)
-import nesy_maniskill.tasks  # noqa: F401,E402  (registers the envs)
+import nesy_maniskill.tasks  # noqa: F401  (registers the envs)
+import nesy_maniskill.tasks.robots  # noqa: F401  (registers the ur5 agent)
 
 __version__ = "0.1.0"

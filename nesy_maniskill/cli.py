@@ -17,7 +17,7 @@ BENCHMARKS: dict[str, str] = {
     "perception": "nesy_maniskill.perception.bench",
     "skills": "nesy_maniskill.skills.bench",
     "pomdp": "nesy_maniskill.policies.pomdp.bench",
-    "mrf": "nesy_maniskill.symbolic.bench_mrf",
+    "mrf": "nesy_maniskill.symbolic.bench",
 }
 """``nesy-maniskill bench NAME`` -> module with ``main(argv) -> int``."""
 

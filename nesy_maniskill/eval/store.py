@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import platform
 import sqlite3
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from datetime import UTC, datetime
 from importlib import metadata
@@ -239,7 +239,3 @@ def load_rows(run_dir: str | Path) -> tuple[list[EpisodeRow], dict[str, Any] | N
     with ResultStore(path) as store:
         config_hash = store.meta("config_hash")
         return store.rows(config_hash), store.meta("protocol")
-
-
-def rows_by_key(rows: Iterable[EpisodeRow]) -> dict[tuple[str, str, str, int], EpisodeRow]:
-    return {r.key: r for r in rows}

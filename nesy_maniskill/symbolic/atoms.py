@@ -245,10 +245,6 @@ class ProbabilisticSymbolicState:
         _check_tau(tau)
         return [a for a, p in self.items() if p > tau]
 
-    def certain_false(self, tau: float = 0.7) -> list[GroundAtom]:
-        _check_tau(tau)
-        return [a for a, p in self.items() if p < 1.0 - tau]
-
     def threshold(self, thresholds: float | Mapping[Relation, float] = 0.5) -> SymbolicState:
         """The deterministic state of atoms above their (per-relation) threshold."""
         if isinstance(thresholds, Mapping):
@@ -257,9 +253,6 @@ class ProbabilisticSymbolicState:
             th = {rel: float(thresholds) for rel in RELATIONS}
         atoms = [a for a, p in self.items() if p > th[a.relation]]
         return SymbolicState.from_atoms(self.objects, atoms)
-
-    def most_likely(self) -> SymbolicState:
-        return self.threshold(0.5)
 
     def __str__(self) -> str:
         lines = [f"{a}: {p:.2f}" for a, p in self.items() if p >= 0.05]

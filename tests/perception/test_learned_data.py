@@ -28,7 +28,7 @@ from nesy_maniskill.perception.learned.dataset import (
 from nesy_maniskill.perception.learned.generate import main as generate_main
 from nesy_maniskill.perception.learned.model import ModelConfig, RelationNet
 from nesy_maniskill.perception.learned.train import main as train_main
-from nesy_maniskill.perception.translator import (
+from nesy_maniskill.perception.learned.translator import (
     DEFAULT_CHECKPOINT,
     LearnedConfig,
     LearnedTranslator,

@@ -10,6 +10,6 @@
 * :mod:`.checkpoint` saving and loading.
 
 The translator itself, registered as ``learned``, is
-:class:`nesy_maniskill.perception.translator.LearnedTranslator`. See
+:class:`nesy_maniskill.perception.learned.translator.LearnedTranslator`. See
 ``docs/learned_translator.md``.
 """

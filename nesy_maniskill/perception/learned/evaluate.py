@@ -2,7 +2,7 @@
 
 Scenes are translated exactly as on the robot: the dataset's frame, with the sensor
 noise :class:`~nesy_maniskill.perception.wrapper.SymbolicPerceptionWrapper` adds by
-default (seeded), through :class:`~nesy_maniskill.perception.translator.LearnedTranslator`.
+default (seeded), through :class:`~nesy_maniskill.perception.learned.translator.LearnedTranslator`.
 The order of the fits follows the translator's pipeline: the temperature is fitted on
 the network's raw probabilities; the thresholds on what the translator finally outputs
 (calibrated, then On-checked against the estimates), because that is what they will
@@ -24,8 +24,8 @@ from tqdm import tqdm
 from nesy_maniskill.perception.learned.dataset import SceneDataset, TrainArrays
 from nesy_maniskill.perception.learned.features import box_iou
 from nesy_maniskill.perception.learned.model import RelationNet, forward_matched
+from nesy_maniskill.perception.learned.translator import LearnedTranslator, postprocess
 from nesy_maniskill.perception.noise import SensorNoise
-from nesy_maniskill.perception.translator import LearnedTranslator, postprocess
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, SymbolicState
 from nesy_maniskill.symbolic.calibration import Calibrator, ece, fit_calibrator
 from nesy_maniskill.symbolic.labels import paired_arrays

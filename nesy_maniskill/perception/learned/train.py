@@ -287,7 +287,7 @@ def fit_and_score(checkpoint: Checkpoint, ds: SceneDataset, progress: bool = Tru
         score,
         translate_scenes,
     )
-    from nesy_maniskill.perception.translator import LearnedTranslator, postprocess
+    from nesy_maniskill.perception.learned.translator import LearnedTranslator, postprocess
 
     t0 = time.perf_counter()
     translator = LearnedTranslator.from_checkpoint(checkpoint)

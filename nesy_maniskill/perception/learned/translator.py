@@ -43,7 +43,7 @@ from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds, validate_on
 
 DEFAULT_CHECKPOINT = (
-    Path(__file__).resolve().parents[1] / "assets" / "checkpoints" / "learned_translator.pt"
+    Path(__file__).resolve().parents[2] / "assets" / "checkpoints" / "learned_translator.pt"
 )
 """The shipped checkpoint (see ``docs/learned_translator.md`` for how it was trained)."""
 
