@@ -95,9 +95,9 @@ def valid_translators() -> list[str]:
 
 
 def registered_policies() -> list[str]:
-    from nesy_maniskill.policies import POLICIES
+    from nesy_maniskill.policies import available_policies
 
-    return sorted(POLICIES)
+    return available_policies()
 
 
 # ---------------------------------------------------------------------- parts

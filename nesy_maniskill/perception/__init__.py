@@ -1,10 +1,13 @@
 """Perception: camera views in, probabilistic symbolic states out.
 
 ``make_translator(name)`` builds a translator (``geometric`` by default; ``oracle`` and
-``noisy`` read the simulator), and :class:`SymbolicPerceptionWrapper` puts its belief
-into every observation of a NeSy stacking env.
+``noisy`` read the simulator; ``learned`` in :mod:`.learned`), and
+:class:`SymbolicPerceptionWrapper` puts its belief into every observation of a NeSy
+stacking env. Importing the package imports the built-in translators' modules, which
+register them; see :mod:`.registry` for adding one.
 """
 
+import nesy_maniskill.perception.learned.translator  # noqa: F401  (registers ``learned``)
 from nesy_maniskill.perception.base import (
     SCENE_CAMERA,
     WRIST_CAMERA,

@@ -164,6 +164,7 @@ class Translator(ABC):
     order; objects it could not see get uninformative probabilities and no estimate.
     """
 
+    #: The registered name, set by :func:`~nesy_maniskill.perception.registry.register_translator`.
     name: ClassVar[str]
     #: True only for translators that read the simulator's truth (``oracle``, ``noisy``).
     reads_simulator: ClassVar[bool] = False

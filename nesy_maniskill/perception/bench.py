@@ -41,6 +41,7 @@ from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.registry import (
     available_translators,
     make_translator,
+    translator_description,
     translator_settings,
 )
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, SymbolicState
@@ -70,6 +71,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="nesy-maniskill bench perception",
         description=__doc__,
+        epilog="translators:\n"
+        + "\n".join(f"  {n:<12} {translator_description(n)}" for n in available_translators()),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(

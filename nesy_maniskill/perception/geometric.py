@@ -40,6 +40,7 @@ from nesy_maniskill.perception.geometry import (
     pixel_heights,
     project,
 )
+from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.soft_relations import BoxEstimates, soft_relations
 from nesy_maniskill.symbolic.atoms import RELATIONS, ObjectEstimate, ProbabilisticSymbolicState
 
@@ -121,10 +122,12 @@ class ObjectObservation:
     sigma_bottom: float
 
 
+@register_translator(
+    "geometric", config=GeometricConfig, description="depth + segmentation geometry (default)"
+)
 class GeometricTranslator(Translator):
     """Depth + segmentation -> boxes with stds -> soft geometric relation tests."""
 
-    name = "geometric"
     reads_simulator = False
 
     def __init__(self, config: GeometricConfig = GeometricConfig()) -> None:

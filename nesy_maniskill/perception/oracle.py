@@ -32,6 +32,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from nesy_maniskill.perception.base import PerceptionFrame, Translator, require_env
+from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.truth import true_estimates
 from nesy_maniskill.symbolic.atoms import (
     RELATIONS,
@@ -53,10 +54,10 @@ def _true_state(translator: Translator, frame: PerceptionFrame) -> tuple[object,
     return env, truth
 
 
+@register_translator("oracle", description="true state as certainties (reads the simulator)")
 class OracleTranslator(Translator):
     """The true state as certainties. READS THE SIMULATOR (an upper bound, not perception)."""
 
-    name = "oracle"
     reads_simulator = True
 
     def translate(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:
@@ -146,10 +147,12 @@ def _symmetric(a: np.ndarray) -> np.ndarray:
     return upper + upper.T
 
 
+@register_translator(
+    "noisy", config=NoiseConfig, description="true state through a noise model (reads the simulator)"
+)
 class NoisyTranslator(Translator):
     """The true state through :class:`NoiseConfig`. READS THE SIMULATOR (a baseline)."""
 
-    name = "noisy"
     reads_simulator = True
 
     def __init__(self, config: NoiseConfig = NoiseConfig()) -> None:

@@ -1,100 +1,86 @@
 """Translators by name: ``make_translator("geometric")``, ``make_translator("noisy", logit_std=2)``.
 
-Each entry pairs a translator class with the frozen dataclass of its settings (or
-none), so settings are checked in one place: unknown names and malformed values raise
-``ValueError`` naming the valid choices. Other modules add translators with
-:func:`register_translator`; a module ``nesy_maniskill.perception.translator`` (or
-``translator_<name>``), where the learned translator is meant to live, is imported on
-the first request for a name that is not registered yet, so it can register itself
-without the caller importing it.
+A translator registers where it is defined, with the frozen dataclass of its settings
+(or none) and a one-line description::
+
+    @register_translator("noisy", config=NoiseConfig, description="true state through a noise model")
+    class NoisyTranslator(Translator): ...
+
+so settings are checked in one place: unknown names and malformed values raise
+``ValueError`` naming the valid choices. The built-in translators register when
+:mod:`nesy_maniskill.perception` is imported; another installed package adds one through
+the ``nesy_maniskill.translators`` entry-point group (see :mod:`nesy_maniskill.plugins`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
-import importlib.util
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from nesy_maniskill.perception.base import Translator
-from nesy_maniskill.perception.geometric import GeometricConfig, GeometricTranslator
-from nesy_maniskill.perception.oracle import NoiseConfig, NoisyTranslator, OracleTranslator
+from nesy_maniskill.plugins import Registry, check_name
 
-PLUGIN_PACKAGE = "nesy_maniskill.perception"
+ENTRY_POINT_GROUP = "nesy_maniskill.translators"
 
 
 @dataclass(frozen=True)
 class TranslatorEntry:
-    """How to build one named translator: ``factory(config)`` or ``factory()``."""
+    """How to build one named translator: ``factory(config)``, or ``factory()`` without config."""
 
     factory: Callable[..., Translator]
     config: type | None = None
     description: str = ""
 
 
-_REGISTRY: dict[str, TranslatorEntry] = {
-    "geometric": TranslatorEntry(
-        GeometricTranslator, GeometricConfig, "depth + segmentation geometry (default)"
-    ),
-    "oracle": TranslatorEntry(
-        OracleTranslator, None, "true state as certainties (reads the simulator)"
-    ),
-    "noisy": TranslatorEntry(
-        NoisyTranslator, NoiseConfig, "true state through a noise model (reads the simulator)"
-    ),
-}
+_REGISTRY: Registry[TranslatorEntry] = Registry("translator", ENTRY_POINT_GROUP, "register_translator")
+
+F = TypeVar("F", bound=Callable[..., Translator])
 
 
 def register_translator(
-    name: str,
-    factory: Callable[..., Translator],
-    config: type | None = None,
-    description: str = "",
-    replace: bool = False,
-) -> None:
-    """Make ``make_translator(name, **settings)`` build ``factory(config(**settings))``."""
-    if not name or not name.isidentifier():
-        raise ValueError(f"translator names must be identifiers, got {name!r}")
-    if name in _REGISTRY and not replace:
-        raise ValueError(f"translator {name!r} is already registered (pass replace=True)")
-    if config is not None and not dataclasses.is_dataclass(config):
+    name: str, config: type | None = None, description: str = "", replace: bool = False
+) -> Callable[[F], F]:
+    """Decorator of a translator class (or factory): ``make_translator(name, **settings)``
+    builds ``factory(config(**settings))``, or ``factory()`` when ``config`` is ``None``.
+
+    A decorated :class:`Translator` subclass gets the registered name as its ``name``.
+    """
+    check_name("translator", name)
+    if config is not None and not (isinstance(config, type) and dataclasses.is_dataclass(config)):
         raise TypeError(f"config of translator {name!r} must be a dataclass type, got {config!r}")
-    _REGISTRY[name] = TranslatorEntry(factory, config, description)
+
+    def register(factory: F) -> F:
+        if not callable(factory):
+            raise TypeError(f"translator {name!r} must be a class or factory, got {factory!r}")
+        _REGISTRY.add(name, TranslatorEntry(factory, config, description), replace=replace)
+        if isinstance(factory, type) and issubclass(factory, Translator):
+            factory.name = name
+        return factory
+
+    return register
 
 
 def available_translators() -> list[str]:
-    """Registered names, after loading the plugin module that registers ``learned``."""
-    _load_plugin("learned")
-    return sorted(_REGISTRY)
+    """Every registered translator name (installed plug-ins included)."""
+    return _REGISTRY.names()
+
+
+def translator_description(name: str) -> str:
+    """The one-line description ``name`` was registered with."""
+    return _REGISTRY.get(name).description
 
 
 def translator_settings(name: str) -> list[str]:
     """The setting names ``make_translator(name, ...)`` accepts."""
-    if name not in _REGISTRY and isinstance(name, str) and name.isidentifier():
-        _load_plugin(name)
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown translator {name!r}; valid choices: {available_translators()}")
-    config = _REGISTRY[name].config
+    config = _REGISTRY.get(name).config
     return [] if config is None else [f.name for f in dataclasses.fields(config) if f.init]
-
-
-def _load_plugin(name: str) -> None:
-    for module in (f"{PLUGIN_PACKAGE}.translator_{name}", f"{PLUGIN_PACKAGE}.translator"):
-        if name in _REGISTRY:
-            return
-        if importlib.util.find_spec(module) is not None:
-            importlib.import_module(module)
 
 
 def make_translator(name: str, **settings: Any) -> Translator:
     """The translator registered as ``name``, built with ``settings``."""
-    if name not in _REGISTRY and isinstance(name, str) and name.isidentifier():
-        _load_plugin(name)
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown translator {name!r}; valid choices: {available_translators()}")
-    entry = _REGISTRY[name]
+    entry = _REGISTRY.get(name)
     if entry.config is None:
         if settings:
             raise ValueError(f"translator {name!r} takes no settings, got {sorted(settings)}")

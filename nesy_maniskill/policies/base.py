@@ -42,6 +42,7 @@ class Decision:
 class Policy(ABC):
     """Base class of every named policy (``nesy``, ``pomcp``, ...)."""
 
+    #: The registered name, set by :func:`~nesy_maniskill.policies.registry.register_policy`.
     name: str = "policy"
     #: True only for upper-bound policies that are handed the oracle translator.
     needs_oracle_perception: bool = False

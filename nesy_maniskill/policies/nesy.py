@@ -35,6 +35,7 @@ import numpy as np
 
 from nesy_maniskill.planning import PlanStatus, expected_effects, load_domain, plan
 from nesy_maniskill.policies.base import Decision, Policy, held_after
+from nesy_maniskill.policies.registry import register_policy
 from nesy_maniskill.policies.symbols import certain_stacking_state
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import (
@@ -81,10 +82,9 @@ def _entropy(p: float) -> float:
     return float(-(p * np.log2(p) + (1 - p) * np.log2(1 - p)))
 
 
+@register_policy("nesy")
 class NesyPolicy(Policy):
     """``nesy``: uncertainty-aware planning with information gathering."""
-
-    name = "nesy"
 
     def __init__(self, config: NesyConfig | None = None, **settings) -> None:
         self.config = replace(config or NesyConfig(), **settings)
@@ -260,23 +260,21 @@ class NesyPolicy(Policy):
         return best
 
 
+@register_policy("nesy-noinfo")
 class NoInfoPolicy(NesyPolicy):
     """``nesy-noinfo``: the same loop without information gathering (the ablation)."""
-
-    name = "nesy-noinfo"
 
     def __init__(self, config: NesyConfig | None = None, **settings) -> None:
         super().__init__(config, **{**settings, "info_gathering": False})
 
 
+@register_policy("symbolic-threshold")
 class ThresholdPolicy(NesyPolicy):
     """``symbolic-threshold``: symbols thresholded at 0.5, no uncertainty handling.
 
     Like NS-CL-style pipelines it trusts one perception: it plans once, executes the plan
     open loop, and replans only when the plan runs out or an action reports failure.
     """
-
-    name = "symbolic-threshold"
 
     def __init__(self, config: NesyConfig | None = None, **settings) -> None:
         super().__init__(config, **{**settings, "tau_plan": 0.5, "info_gathering": False, "monitor": False})
@@ -298,8 +296,8 @@ class ThresholdPolicy(NesyPolicy):
         return decision
 
 
+@register_policy("oracle")
 class OraclePolicy(NesyPolicy):
     """``oracle``: the NeSy loop on perfect perception (the upper bound)."""
 
-    name = "oracle"
     needs_oracle_perception = True

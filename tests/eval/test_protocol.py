@@ -5,7 +5,7 @@ import yaml
 from episode_fns import make_protocol
 
 from nesy_maniskill.eval.protocol import Protocol, ProtocolError, registered_policies
-from nesy_maniskill.policies import POLICIES
+from nesy_maniskill.policies import available_policies
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -189,7 +189,8 @@ def test_videos_select_episodes():
 
 
 def test_registered_policies_come_from_the_registry():
-    assert registered_policies() == sorted(POLICIES)
+    assert registered_policies() == available_policies()
+    assert {"nesy", "nesy-noinfo", "symbolic-threshold", "oracle", "pomcp", "despot"} <= set(registered_policies())
 
 
 def test_nested_policy_settings_reach_the_policy_as_mappings():

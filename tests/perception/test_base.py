@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pytest
 import torch
@@ -26,7 +28,7 @@ from nesy_maniskill.perception.geometry import (
     project,
     rect_separation,
 )
-from nesy_maniskill.perception.registry import translator_settings
+from nesy_maniskill.perception.registry import translator_description, translator_settings
 from nesy_maniskill.perception.soft_relations import BoxEstimates, soft_relations
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, Relation
 
@@ -153,13 +155,33 @@ class _ConstantTranslator(Translator):
 
 
 def test_other_translators_can_register():
-    register_translator("constant_test", lambda: _ConstantTranslator(0.3), replace=True)
-    tr = make_translator("constant_test")
+    register_translator("constant-test", replace=True)(lambda: _ConstantTranslator(0.3))
+    tr = make_translator("constant-test")
     assert tr.translate(_frame()).prob(next(iter(tr.translate(_frame()).items()))[0]) == 0.3
     with pytest.raises(ValueError, match="already registered"):
-        register_translator("constant_test", _ConstantTranslator)
-    with pytest.raises(ValueError, match="identifiers"):
-        register_translator("not a name", _ConstantTranslator)
+        register_translator("constant-test")(_ConstantTranslator)
+    for bad in ("not a name", "Geometric", "-x", ""):
+        with pytest.raises(ValueError, match=r"translator names must match"):
+            register_translator(bad)
+    with pytest.raises(TypeError, match="dataclass"):
+        register_translator("constant-cfg", config=dict)
+
+
+def test_a_decorated_translator_class_gets_its_name_and_settings_checks():
+    @dataclass(frozen=True)
+    class ConstantConfig:
+        p: float = 0.5
+
+    @register_translator("constant-class", config=ConstantConfig, description="fixed p", replace=True)
+    class Constant(_ConstantTranslator):
+        def __init__(self, config: ConstantConfig) -> None:
+            super().__init__(config.p)
+
+    assert Constant.name == "constant-class" and "constant-class" in available_translators()
+    assert translator_description("constant-class") == "fixed p"
+    assert make_translator("constant-class", p=0.2).p == 0.2
+    with pytest.raises(ValueError, match=r"unknown setting\(s\) \['q'\].*valid: \['p'\]"):
+        make_translator("constant-class", q=0.2)
 
 
 # ---------------------------------------------------------------------- sensor noise

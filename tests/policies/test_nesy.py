@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from nesy_maniskill.policies import POLICIES, load_policy_config, make_policy
+from nesy_maniskill.policies import available_policies, load_policy_config, make_policy
 from nesy_maniskill.policies.symbols import certain_stacking_state
 from nesy_maniskill.symbolic import (
     ActionKind,
@@ -34,7 +34,7 @@ def belief(on_probs, visibility=None, objs=OBJS, close=()) -> ProbabilisticSymbo
 
 
 def test_registry_and_errors():
-    assert {"nesy", "nesy-noinfo", "symbolic-threshold", "oracle"} <= set(POLICIES)
+    assert {"nesy", "nesy-noinfo", "symbolic-threshold", "oracle"} <= set(available_policies())
     with pytest.raises(ValueError, match="valid choices"):
         make_policy("dqn")
     with pytest.raises(ValueError, match="tau_plan"):

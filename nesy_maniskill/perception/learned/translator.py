@@ -14,8 +14,8 @@ each object's segment, measured by the geometric translator's
 :meth:`~nesy_maniskill.perception.geometric.GeometricTranslator.observe`: the network
 decides relations, not metric geometry. Objects with fewer than ``min_pixels``
 segmented pixels (or no valid depth) are unseen: 0.5 for every atom about them, no
-estimate. This module registers itself as ``learned`` when imported (which the
-registry does on the first request for that name).
+estimate. The class registers itself as ``learned`` (``nesy_maniskill.perception``
+imports this module).
 """
 
 from __future__ import annotations
@@ -92,10 +92,14 @@ def postprocess(
     return belief if on_geometry is None else validate_on(belief, on_geometry)
 
 
+@register_translator(
+    "learned",
+    config=LearnedConfig,
+    description="ResNet-18 + object queries + relation GNN, trained on rendered scenes",
+)
 class LearnedTranslator(Translator):
     """RGB -> matched object slots -> relation GNN -> belief (see module docstring)."""
 
-    name = "learned"
     reads_simulator = False
 
     def __init__(self, config: LearnedConfig = LearnedConfig()) -> None:
@@ -177,9 +181,3 @@ class LearnedTranslator(Translator):
         pair = torch.sigmoid(out.pair_logits[0]).double().cpu().numpy()
         clear = torch.sigmoid(out.clear_logits[0]).double().cpu().numpy()
         return pair, clear
-
-
-register_translator(
-    "learned", LearnedTranslator, LearnedConfig,
-    "ResNet-18 + object queries + relation GNN, trained on rendered scenes",
-)

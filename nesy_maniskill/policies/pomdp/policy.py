@@ -33,6 +33,7 @@ from nesy_maniskill.policies.pomdp.despot import DESPOT
 from nesy_maniskill.policies.pomdp.framework import Agent, ParticleBelief
 from nesy_maniskill.policies.pomdp.pomcp import POMCP
 from nesy_maniskill.policies.pomdp.stacking import StackingModelConfig, StackingWorld
+from nesy_maniskill.policies.registry import register_policy
 from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation
 from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
@@ -141,10 +142,10 @@ class _SearchPolicy(Policy):
         return Decision(action, "; ".join(notes), (time.perf_counter() - t0) * 1e3, u, info)
 
 
+@register_policy("pomcp")
 class POMCPPolicy(_SearchPolicy):
     """``pomcp``: POMCP over the stacking POMDP, greedy stacking rollouts."""
 
-    name = "pomcp"
     config_type = POMCPConfig
 
     def _planner(self) -> POMCP:
@@ -162,10 +163,10 @@ class POMCPPolicy(_SearchPolicy):
                 f"{info['sims']} simulations); P(goal) = {info['p_goal']:.2f}")
 
 
+@register_policy("despot")
 class DESPOTPolicy(_SearchPolicy):
     """``despot``: AR-DESPOT over the stacking POMDP, greedy mode-state default policy."""
 
-    name = "despot"
     config_type = DESPOTConfig
 
     def _planner(self) -> DESPOT:

@@ -1,0 +1,102 @@
+"""Named plug-ins: one registry per kind (policies, translators), one way to fill it.
+
+Like ManiSkill's ``@register_env``, a class registers itself under a name where it is
+defined (``@register_policy("nesy")``); the package ``__init__`` imports the built-in
+modules, so their names exist as soon as the package does. A distribution installed
+beside this project adds its own by declaring an entry point in the kind's group::
+
+    # the plug-in's pyproject.toml
+    [project.entry-points."nesy_maniskill.policies"]
+    my-policy = "mypkg.policy:MyPolicy"   # MyPolicy is decorated with @register_policy("my-policy")
+
+The entry point's name is the plug-in's name. It is loaded (its module imported, which
+runs the decorator) the first time that name is asked for and is not registered, or
+when all names are listed (as a protocol's validation does, so a broken plug-in fails
+the run before its first episode, not in every worker). So a protocol can name a policy
+from the user's own package without this project knowing about it; a plug-in that cannot
+be loaded raises :class:`PluginError` naming the entry point and the package it came from.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from importlib.metadata import EntryPoint, entry_points
+from typing import Generic, TypeVar
+
+NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
+"""Plug-in names: lower case, digits, ``-`` and ``_`` (``nesy-noinfo``, ``ns-vqa``)."""
+
+T = TypeVar("T")
+
+
+class PluginError(RuntimeError):
+    """An installed entry point that cannot be loaded or does not register what it names."""
+
+
+def check_name(kind: str, name: object) -> str:
+    """``name`` if it is a valid plug-in name, else a ``ValueError`` saying what is valid."""
+    if not isinstance(name, str) or NAME_PATTERN.fullmatch(name) is None:
+        raise ValueError(
+            f"{kind} names must match {NAME_PATTERN.pattern} (lower case, digits, '-', '_'), "
+            f"got {name!r}"
+        )
+    return name
+
+
+class Registry(Generic[T]):
+    """Names -> entries of one kind, filled by a decorator and by the entry-point ``group``.
+
+    ``decorator`` is the name of the kind's registration decorator, for error messages.
+    """
+
+    def __init__(self, kind: str, group: str, decorator: str) -> None:
+        self.kind, self.group, self.decorator = kind, group, decorator
+        self._entries: dict[str, T] = {}
+        self._loaded: set[tuple[str, str]] = set()  # (name, value) of entry points loaded
+
+    def add(self, name: str, entry: T, replace: bool = False) -> None:
+        """Register ``entry`` as ``name``; a second registration needs ``replace=True``."""
+        check_name(self.kind, name)
+        if name in self._entries and not replace:
+            raise ValueError(f"{self.kind} {name!r} is already registered (pass replace=True)")
+        self._entries[name] = entry
+
+    def get(self, name: str) -> T:
+        """The entry of ``name``, loading its entry point if it is not registered yet."""
+        if name not in self._entries and isinstance(name, str):
+            for ep in self._entry_points(name):
+                self._load(ep)
+        if name not in self._entries:
+            # The choices are named without loading the other entry points, so a typo is
+            # reported as a typo even beside a broken plug-in.
+            known = set(self._entries) | {ep.name for ep in self._entry_points()}
+            raise ValueError(f"unknown {self.kind} {name!r}; valid choices: {sorted(known)}")
+        return self._entries[name]
+
+    def names(self) -> list[str]:
+        """Every registered name, after loading every entry point of the group."""
+        for ep in self._entry_points():
+            self._load(ep)
+        return sorted(self._entries)
+
+    def _entry_points(self, name: str | None = None) -> Iterator[EntryPoint]:
+        for ep in entry_points(group=self.group):
+            if name is None or ep.name == name:
+                yield ep
+
+    def _load(self, ep: EntryPoint) -> None:
+        if (ep.name, ep.value) in self._loaded:
+            return
+        package = repr(ep.dist.name) if ep.dist is not None else "unknown"
+        where = f"entry point {ep.name} = {ep.value!r} (group {self.group}) of package {package}"
+        try:
+            ep.load()
+        except Exception as e:
+            raise PluginError(f"{where} failed to load: {type(e).__name__}: {e}") from e
+        if ep.name not in self._entries:
+            raise PluginError(
+                f"{where} registered no {self.kind} named {ep.name!r}; "
+                f"decorate its class with @{self.decorator}({ep.name!r})"
+            )
+        self._loaded.add((ep.name, ep.value))
