@@ -1,13 +1,14 @@
 """nesy-maniskill: stacking under perceptual uncertainty on ManiSkill3.
 
-Importing the package registers the tasks (``NeSySimpleStack-v1``, ``NeSyDeepStack-v1``,
-``NeSyClearStack-v1``) and the ``ur5`` agent with ManiSkill's registries.
+Importing the package registers the tasks' gymnasium ids (``NeSySimpleStack-v1``,
+``NeSyDeepStack-v1``, ``NeSyClearStack-v1``) without importing ManiSkill, so the command
+line starts fast; the first ``gym.make`` of one of them imports :mod:`nesy_maniskill.tasks.stacking`,
+which registers the tasks and the ``ur5`` agent with ManiSkill's registries
+(see :mod:`nesy_maniskill.registration`).
 """
 
-import importlib.util
+from nesy_maniskill.registration import register_lazily
 
-if importlib.util.find_spec("nesy_maniskill.tasks.robots") is not None:
-    import nesy_maniskill.tasks.robots  # noqa: F401  (registers the ur5 agent)
-import nesy_maniskill.tasks  # noqa: F401,E402  (registers the envs)
+register_lazily()
 
 __version__ = "0.1.0"

@@ -1,7 +1,10 @@
-"""The ``nesy-maniskill`` command line: one entry point, one sub-command per job.
+"""The nesy-maniskill command line: one entry point, one sub-command per job.
 
 Sub-commands live next to the code they drive and are imported lazily, so
 ``nesy-maniskill --help`` stays fast and a sub-command pulls in only what it needs.
+Every sub-command reports a mistake the user can fix by raising a
+:class:`~nesy_maniskill.errors.UserError`; :func:`main` turns it into one line on stderr
+and its exit status (2, as argparse does for bad arguments).
 """
 
 from __future__ import annotations
@@ -10,6 +13,8 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+
+from nesy_maniskill.errors import UserError
 
 BENCHMARKS: dict[str, str] = {
     "tasks": "nesy_maniskill.tasks.bench",
@@ -32,25 +37,49 @@ COMMANDS: dict[str, tuple[str, str]] = {
 """Top-level sub-commands -> (module with ``main(argv) -> int``, help line)."""
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+def _parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     parser = argparse.ArgumentParser(prog="nesy-maniskill", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, help_line) in COMMANDS.items():
         sub.add_parser(name, help=help_line, add_help=False)
-    bench = sub.add_parser("bench", help=f"run a benchmark: {', '.join(BENCHMARKS)}", add_help=False)
-    bench.add_argument("name", nargs="?")
+    bench = sub.add_parser(
+        "bench", help=f"run a benchmark: {', '.join(BENCHMARKS)}", add_help=False,
+        description="Run one benchmark; 'nesy-maniskill bench NAME --help' shows its options.",
+    )
+    bench.add_argument("name", nargs="?", metavar="NAME", help=f"one of: {', '.join(BENCHMARKS)}")
+    return parser, bench
+
+
+def _module(argv: list[str]) -> tuple[str, list[str]] | int:
+    """The sub-command's module and its arguments, or an exit status after printing help."""
+    parser, bench = _parser()
     args, rest = parser.parse_known_args(argv)
     if args.command is None:
         parser.print_help()
         return 2
-    if args.command == "bench":
-        if args.name not in BENCHMARKS:
-            parser.error(f"unknown benchmark {args.name!r}; valid choices: {list(BENCHMARKS)}")
-        module = BENCHMARKS[args.name]
-    else:
-        module = COMMANDS[args.command][0]
-    return int(importlib.import_module(module).main(rest) or 0)
+    if args.command != "bench":
+        return COMMANDS[args.command][0], rest
+    if args.name is None and {"-h", "--help"} & set(rest):
+        bench.print_help()
+        return 0
+    if args.name is None:
+        bench.error(f"name a benchmark; valid choices: {list(BENCHMARKS)}")
+    if args.name not in BENCHMARKS:
+        bench.error(f"unknown benchmark {args.name!r}; valid choices: {list(BENCHMARKS)}")
+    return BENCHMARKS[args.name], rest
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    chosen = _module(argv)
+    if isinstance(chosen, int):
+        return chosen
+    module, rest = chosen
+    try:
+        return int(importlib.import_module(module).main(rest) or 0)
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return e.exit_status
 
 
 if __name__ == "__main__":

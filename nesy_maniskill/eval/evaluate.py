@@ -3,7 +3,9 @@
 Runs every episode of a protocol that its run folder does not hold yet, writing each
 row the moment it ends, then rebuilds the report there and prints the summary table.
 Re-running the same command resumes a killed run; a changed protocol needs a new
-``--out`` (see :func:`nesy_maniskill.eval.store.open_run`).
+``--out`` (see :func:`nesy_maniskill.eval.store.open_run`). One ``eval`` at a time holds a
+run folder (:mod:`nesy_maniskill.eval.lock`). Mistakes (a bad protocol or option, a
+busy folder) and Ctrl-C end with one line on stderr (:mod:`nesy_maniskill.errors`).
 """
 
 from __future__ import annotations
@@ -13,13 +15,18 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from tqdm import tqdm
 
+from nesy_maniskill.errors import RunInterrupted, UserError
+from nesy_maniskill.eval.lock import run_lock
 from nesy_maniskill.eval.pool import DEFAULT_EPISODE_FN, EpisodeFn, RunContext, run_jobs
-from nesy_maniskill.eval.protocol import Protocol, ProtocolError
-from nesy_maniskill.eval.report import Report, build_report, cell_table, text_table
-from nesy_maniskill.eval.store import EpisodeRow, open_run, versions
+from nesy_maniskill.eval.protocol import Protocol
+from nesy_maniskill.eval.store import DB_NAME, EpisodeRow, ResultStore, open_run, versions
+
+if TYPE_CHECKING:
+    from nesy_maniskill.eval.report import Report
 
 
 @dataclass(frozen=True)
@@ -42,12 +49,22 @@ def evaluate(
     progress: bool = True,
     report: bool = True,
 ) -> RunOutcome:
-    """Run the protocol's missing episodes into ``out`` and (re)build the report there."""
+    """Run the protocol's missing episodes into ``out`` and (re)build the report there.
+
+    Everything the user gave is checked before anything is written, so a refused run
+    leaves no run folder behind.
+    """
+    from nesy_maniskill.eval.report import build_report  # scipy: seconds, not for --help
+
     t0 = time.perf_counter()
-    protocol.check_runnable()
     out = Path(out)
     workers = protocol.workers if workers is None else workers
-    with open_run(out, protocol) as store:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise UserError(f"--workers must be an integer >= 0 (0: run in this process), got {workers!r}")
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} is a file; it must name a run folder (new or from an earlier run)")
+    protocol.check_runnable()
+    with run_lock(out), open_run(out, protocol) as store:
         if retry_errors:
             store.delete_errors(protocol.config_hash)
         stored = store.rows(protocol.config_hash)
@@ -87,14 +104,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--retry-errors", action="store_true", help="run crashed episodes again")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    from nesy_maniskill.eval.report import cell_table, text_table
+
+    protocol = Protocol.load(args.protocol)
+    out = args.out or Path("runs") / protocol.name
     try:
-        protocol = Protocol.load(args.protocol)
-        out = args.out or Path("runs") / protocol.name
         result = evaluate(protocol, out, args.workers, retry_errors=args.retry_errors,
                           progress=not args.no_progress)
-    except ProtocolError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        raise RunInterrupted(_interrupted(protocol, out)) from None
     assert result.report is not None
     print(text_table(*cell_table(result.report.cells)))
     print(f"\n{result.ran} episodes run, {result.skipped} already stored, {result.errors} crashed; "
@@ -104,3 +122,13 @@ def main(argv: list[str] | None = None) -> int:
               "function ignores cache['record_video_dir'])", file=sys.stderr)
     print(f"report: {out / 'report.md'}  {out / 'report.html'}  {out / 'summary.json'}")
     return 0
+
+
+def _interrupted(protocol: Protocol, out: Path) -> str:
+    """What Ctrl-C leaves: the episodes stored so far, and how to go on."""
+    stored = 0
+    if (out / DB_NAME).is_file():
+        with ResultStore(out / DB_NAME) as store:
+            stored = len(store.finished(protocol.config_hash))
+    return (f"interrupted: {stored} of {len(protocol.jobs())} episodes are stored in {out}; "
+            "run the same command again to resume")

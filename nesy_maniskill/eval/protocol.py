@@ -39,8 +39,11 @@ current directory; ``suite`` paths the same way. A run folder keeps the protocol
 the settings resolved (policy files and the variants it runs inlined as ``task_variants``),
 so it does not depend on the files it was read from.
 
-Names are checked against the code's registries when the protocol is loaded; the
-translator's settings are checked by :meth:`Protocol.check_runnable` just before running.
+Names and setting names are checked against the code's registries when the protocol is
+loaded (:func:`validate_settings`); policy settings are stored as the policy runs them
+(``nesy-noinfo`` always runs with ``info_gathering: false``, whatever its config file
+says); the translator's setting values are checked by :meth:`Protocol.check_runnable`
+just before running, since building a translator can be slow.
 """
 
 from __future__ import annotations
@@ -54,7 +57,9 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
+from nesy_maniskill.errors import UserError
 from nesy_maniskill.eval.episode import EpisodeSpec
+from nesy_maniskill.eval.settings import validate_settings
 
 if TYPE_CHECKING:
     from nesy_maniskill.tasks.suite import TaskSuite, TaskVariant
@@ -71,7 +76,7 @@ POLICY_KEYS = ("name", "label", "config", "settings")
 VIDEO_KEYS = ("task", "robot", "policy", "trial")
 
 
-class ProtocolError(ValueError):
+class ProtocolError(UserError, ValueError):
     """A protocol file or mapping that cannot be run; the message says what and where."""
 
 
@@ -324,7 +329,10 @@ class Protocol:
         otherwise fail every episode; building a translator is too slow for loading)."""
         from nesy_maniskill.perception.registry import make_translator
 
-        make_translator(self.translator.name, **thaw_settings(self.translator.settings))
+        try:
+            make_translator(self.translator.name, **thaw_settings(self.translator.settings))
+        except (ValueError, TypeError, OSError) as e:
+            raise ProtocolError(f"protocol {self.name!r}: translator {self.translator.name!r}: {e}") from None
 
 
 class _Parser:
@@ -424,6 +432,10 @@ class _Parser:
                 raise self.error(f"policy label must be a non-empty string, got {label!r}")
             settings = self.policy_file(item["config"]) if item.get("config") is not None else {}
             settings.update(self.settings(f"policy {label!r}", item.get("settings")))
+            try:
+                settings = validate_settings("policy", name, settings)
+            except ValueError as e:
+                raise self.error(f"policy {label!r}: {e}") from None
             entries.append(PolicyEntry(name, label, freeze_settings(settings)))
         labels = [e.label for e in entries]
         if len(set(labels)) != len(labels):
@@ -484,7 +496,11 @@ class _Parser:
         if unknown:
             raise self.error(f"translator has unknown key(s) {unknown}; valid: ['name', 'settings']")
         name = self.choice("translator", value["name"], valid_translators())
-        return TranslatorEntry(name, freeze_settings(self.settings("translator", value.get("settings"))))
+        try:
+            settings = validate_settings("translator", name, self.settings("translator", value.get("settings")))
+        except ValueError as e:
+            raise self.error(str(e)) from None
+        return TranslatorEntry(name, freeze_settings(settings))
 
     def num_objects(self, value: Any) -> int | tuple[int, int] | None:
         if value is None:

@@ -24,13 +24,20 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats as sps
+
+
+def _sps():
+    """``scipy.stats``, imported on first use: it takes seconds, and ``nesy-maniskill
+    report --help`` (which imports this module) should not."""
+    from scipy import stats
+
+    return stats
 
 
 def _z(confidence: float) -> float:
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
-    return float(sps.norm.ppf(0.5 + confidence / 2))
+    return float(_sps().norm.ppf(0.5 + confidence / 2))
 
 
 def wilson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -85,7 +92,7 @@ def mcnemar_exact(a: Sequence[bool], b: Sequence[bool]) -> float:
     only_a, only_b = discordant(a, b)
     if only_a + only_b == 0:
         return 1.0
-    return float(sps.binomtest(only_a, only_a + only_b, 0.5).pvalue)
+    return float(_sps().binomtest(only_a, only_a + only_b, 0.5).pvalue)
 
 
 def paired_ttest(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
@@ -98,7 +105,7 @@ def paired_ttest(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
         return (0.0, 1.0)
     if np.all(d == d[0]):  # constant non-zero difference: t is infinite, undefined here
         return (math.nan, math.nan)
-    res = sps.ttest_rel(x, y)
+    res = _sps().ttest_rel(x, y)
     return (float(res.statistic), float(res.pvalue))
 
 

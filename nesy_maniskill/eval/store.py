@@ -23,6 +23,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from nesy_maniskill.errors import UserError
 from nesy_maniskill.eval.episode import EpisodeResult, EpisodeSpec
 from nesy_maniskill.eval.protocol import Job, Protocol, ProtocolError, thaw_settings
 from nesy_maniskill.eval.records import to_jsonable
@@ -131,6 +132,10 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
 
 
+class StoreError(UserError, ValueError):
+    """A results store SQLite cannot read (not a database, or damaged)."""
+
+
 class ResultStore:
     """``results.sqlite`` of one run folder (use as a context manager, or call :meth:`close`)."""
 
@@ -138,8 +143,12 @@ class ResultStore:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(self.path)
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.executescript(_SCHEMA)
+        try:
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.executescript(_SCHEMA)
+        except sqlite3.DatabaseError as e:
+            self._db.close()
+            raise StoreError(f"{self.path} is not a readable results store (corrupted?): {e}") from None
 
     def __enter__(self) -> ResultStore:
         return self

@@ -8,6 +8,10 @@ reconfiguration) while object identity, count and layout still change per episod
 
 Sensors are rendered only when asked: ``capture()`` renders chosen cameras on demand,
 so skills can step the physics without paying for images (rendering dominates on CPU).
+The scene and wrist cameras share one size (``camera_size``, 224 px) unless
+``wrist_camera_size`` says otherwise, as ManiSkill's own tasks do: wrappers such as
+ManiSkill's ``FlattenRGBDObservationWrapper`` stack every camera's image into one array.
+Perception reads each view through its own intrinsics, so it is right at any size.
 """
 
 from __future__ import annotations
@@ -58,6 +62,12 @@ def _panda_wrist_mount_pose() -> sapien.Pose:
     return base * sapien.Pose(p=[0, 0.02, 0.0115])
 
 
+def _pixels(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{name} must be a positive number of pixels, got {value!r}")
+    return int(value)
+
+
 class NeSyStackEnv(BaseEnv):
     """Base class; see the registered tasks in :mod:`nesy_maniskill.tasks.stacking`."""
 
@@ -76,6 +86,7 @@ class NeSyStackEnv(BaseEnv):
         goal_template: str | None = None,
         prestack_prob: float = 0.5,
         camera_size: int = 224,
+        wrist_camera_size: int | None = None,
         robot_init_qpos_noise: float = 0.02,
         **kwargs: Any,
     ) -> None:
@@ -99,7 +110,9 @@ class NeSyStackEnv(BaseEnv):
                 f"num_objects allows at most {self.num_objects_range[1]}"
             )
         self.prestack_prob = prestack_prob
-        self.camera_size = int(camera_size)
+        self.camera_size = _pixels("camera_size", camera_size)
+        self.wrist_camera_size = _pixels("wrist_camera_size", camera_size if wrist_camera_size is None else wrist_camera_size)
+        kwargs["sensor_configs"] = self._sized_wrist(kwargs.get("sensor_configs"))
         self.robot_init_qpos_noise = robot_init_qpos_noise
         self.layout: SceneLayout | None = None
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
@@ -118,6 +131,19 @@ class NeSyStackEnv(BaseEnv):
         return SimConfig(scene_config=SceneConfig(solver_position_iterations=30, solver_velocity_iterations=4))
 
     # ------------------------------------------------------------------ sensors
+    def _sized_wrist(self, sensor_configs: dict | None) -> dict:
+        """``sensor_configs`` with the wrist camera at ``wrist_camera_size``, unless the caller
+        sized it (or every camera) there: the robots' own hand cameras (``panda_wristcam``,
+        ``ur5``) are 128 px in their agent classes."""
+        out = dict(sensor_configs or {})
+        if "width" in out or "height" in out:
+            return out
+        wrist = dict(out.get(WRIST_CAMERA) or {})
+        wrist.setdefault("width", self.wrist_camera_size)
+        wrist.setdefault("height", self.wrist_camera_size)
+        out[WRIST_CAMERA] = wrist
+        return out
+
     @property
     def _default_sensor_configs(self):
         pose = sapien_utils.look_at(eye=[0.40, 0.0, 0.55], target=[-0.06, 0.0, 0.0])
@@ -125,7 +151,8 @@ class NeSyStackEnv(BaseEnv):
         if self.robot_uids == "panda":  # panda_v2 has no camera of its own
             cams.append(
                 CameraConfig(
-                    WRIST_CAMERA, _panda_wrist_mount_pose(), 128, 128, np.pi / 2, 0.01, 10,
+                    WRIST_CAMERA, _panda_wrist_mount_pose(), self.wrist_camera_size, self.wrist_camera_size,
+                    np.pi / 2, 0.01, 10,
                     mount=self.agent.robot.links_map["panda_hand"],
                 )
             )

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from mani_skill.utils.registration import register_env
 
+import nesy_maniskill.tasks.robots  # noqa: F401  (registers the ur5 agent)
+from nesy_maniskill.registration import MAX_EPISODE_STEPS, TASKS, env_id, unregister_lazy
 from nesy_maniskill.tasks.base import NeSyStackEnv
 
-MAX_EPISODE_STEPS = 5000
-"""Skills take a few hundred control steps each; episodes hold a dozen actions or more."""
+unregister_lazy()  # ManiSkill's register_env below writes the real gymnasium specs
 
 
-@register_env("NeSySimpleStack-v1", max_episode_steps=MAX_EPISODE_STEPS)
+@register_env(TASKS["simple_stack"], max_episode_steps=MAX_EPISODE_STEPS)
 class SimpleStackEnv(NeSyStackEnv):
     """
     **Task Description:**
@@ -37,7 +38,7 @@ class SimpleStackEnv(NeSyStackEnv):
     DEFAULT_NUM_OBJECTS = (3, 6)
 
 
-@register_env("NeSyDeepStack-v1", max_episode_steps=MAX_EPISODE_STEPS)
+@register_env(TASKS["deep_stack"], max_episode_steps=MAX_EPISODE_STEPS)
 class DeepStackEnv(NeSyStackEnv):
     """
     **Task Description:**
@@ -62,7 +63,7 @@ class DeepStackEnv(NeSyStackEnv):
     DEFAULT_NUM_OBJECTS = (5, 8)
 
 
-@register_env("NeSyClearStack-v1", max_episode_steps=MAX_EPISODE_STEPS)
+@register_env(TASKS["clear_stack"], max_episode_steps=MAX_EPISODE_STEPS)
 class ClearStackEnv(NeSyStackEnv):
     """
     **Task Description:**
@@ -86,17 +87,4 @@ class ClearStackEnv(NeSyStackEnv):
     DEFAULT_NUM_OBJECTS = (4, 7)
 
 
-TASKS: dict[str, str] = {
-    SimpleStackEnv.TASK_NAME: "NeSySimpleStack-v1",
-    DeepStackEnv.TASK_NAME: "NeSyDeepStack-v1",
-    ClearStackEnv.TASK_NAME: "NeSyClearStack-v1",
-}
-"""Short task names (used by the CLI, benchmarks and protocols) -> registered env ids."""
-
-
-def env_id(task: str) -> str:
-    """The registered env id of a short task name, with a clear error for unknown names."""
-    try:
-        return TASKS[task]
-    except KeyError:
-        raise ValueError(f"unknown task {task!r}; valid choices: {list(TASKS)}") from None
+__all__ = ["MAX_EPISODE_STEPS", "TASKS", "ClearStackEnv", "DeepStackEnv", "SimpleStackEnv", "env_id"]

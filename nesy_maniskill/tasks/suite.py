@@ -28,8 +28,8 @@ from typing import Any
 
 import yaml
 
+from nesy_maniskill.registration import TASKS
 from nesy_maniskill.tasks.scenes import GoalTemplate, check_num_objects
-from nesy_maniskill.tasks.stacking import TASKS
 
 VARIANT_KEYS = ("env", "num_objects", "goal_template", "description")
 

@@ -1,0 +1,74 @@
+"""Which settings a protocol may give a policy or a translator, and which it stores.
+
+A misspelt setting (``tau_plann``) must fail when the protocol loads, naming the key and
+the valid ones, not crash every episode of a run that then reports 0 %. And the run
+folder's ``protocol.yaml`` must show what the policy ran with, not what its config file
+said where the policy class overrides it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, fields, is_dataclass, replace
+from typing import Any
+
+
+def validate_settings(kind: str, name: str, settings: Mapping[str, Any]) -> dict[str, Any]:
+    """The settings to store for the ``kind`` (``"policy"`` or ``"translator"``) ``name``.
+
+    Unknown setting names raise ``ValueError`` naming the key and the valid ones. A
+    policy is also built, so that malformed values fail here rather than in every
+    episode, and the given settings come back with the values the policy runs with,
+    plus the settings its class fixes (``symbolic-threshold``: ``tau_plan: 0.5``, ...).
+    This is the one place that asks the registries what a name accepts (a policy class's
+    ``config`` dataclass, :func:`~nesy_maniskill.perception.registry.translator_settings`).
+    """
+    if kind == "translator":
+        from nesy_maniskill.perception.registry import translator_settings
+
+        _check_names(f"translator {name!r}", settings, translator_settings(name))
+        return dict(settings)
+    from nesy_maniskill.policies import POLICIES
+
+    cls = POLICIES[name]
+    default = cls().config
+    _check_names(f"policy {name!r}", settings, _setting_names(default))
+    try:
+        runs = asdict(cls(**settings).config)
+        plain = asdict(replace(type(default)(), **settings))
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"bad settings for policy {name!r}: {e}") from None
+    fixed = [k for k in runs if k not in settings and runs[k] != plain[k]]
+    return {k: _restrict(runs[k], settings.get(k)) for k in [*settings, *fixed]}
+
+
+def _setting_names(config: Any, prefix: str = "") -> list[str]:
+    """``config``'s field names, nested dataclass fields as ``model.pick_fail``."""
+    out = []
+    for f in fields(config):
+        if not f.init:
+            continue
+        value = getattr(config, f.name)
+        out += _setting_names(value, f"{prefix}{f.name}.") if is_dataclass(value) else [prefix + f.name]
+    return out
+
+
+def _check_names(where: str, settings: Mapping[str, Any], valid: Sequence[str], prefix: str = "") -> None:
+    unknown = []
+    for key, value in settings.items():
+        path = prefix + str(key)
+        if isinstance(value, Mapping) and any(v.startswith(path + ".") for v in valid):
+            _check_names(where, value, valid, path + ".")
+        elif path not in valid:
+            unknown.append(path)
+    if unknown:
+        what = f"setting {unknown[0]!r}" if len(unknown) == 1 else f"settings {sorted(unknown)}"
+        shown = [v for v in valid if v.startswith(prefix)] if prefix else list(valid)
+        raise ValueError(f"unknown {what} for {where}; valid: {', '.join(shown) or '(none)'}")
+
+
+def _restrict(value: Any, given: Any) -> Any:
+    """``value`` cut down to the keys ``given`` names, where both are mappings."""
+    if isinstance(value, Mapping) and isinstance(given, Mapping):
+        return {k: _restrict(value[k], given[k]) for k in given if k in value}
+    return value
