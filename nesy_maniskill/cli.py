@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from collections.abc import Sequence
 
@@ -37,8 +38,21 @@ COMMANDS: dict[str, tuple[str, str]] = {
 """Top-level sub-commands -> (module with ``main(argv) -> int``, help line)."""
 
 
+_ROLE = re.compile(r":[a-z]+:`(~?)([^`]+)`")
+
+
+def plain(text: str) -> str:
+    """Docstring text as ``--help`` shows it: the reST markup of docstrings (double
+    backticks, ``:mod:`x``` roles, ``~`` showing a name's last part as Sphinx does)
+    stripped, since argparse prints text as it is."""
+    def role(m: re.Match) -> str:
+        return m.group(2).rsplit(".", 1)[-1] if m.group(1) else m.group(2)
+
+    return _ROLE.sub(role, text).replace("``", "")
+
+
 def _parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
-    parser = argparse.ArgumentParser(prog="nesy-maniskill", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="nesy-maniskill", description=plain(__doc__.splitlines()[0]))
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, help_line) in COMMANDS.items():
         sub.add_parser(name, help=help_line, add_help=False)

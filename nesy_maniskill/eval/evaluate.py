@@ -64,6 +64,10 @@ def evaluate(
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} is a file; it must name a run folder (new or from an earlier run)")
     protocol.check_runnable()
+    if protocol.object_set == "auto" and episode_fn == DEFAULT_EPISODE_FN:
+        from nesy_maniskill.tasks.objects import resolve_object_set
+
+        resolve_object_set("auto")  # a missing-YCB warning here, once; the workers inherit its silence
     with run_lock(out), open_run(out, protocol) as store:
         if retry_errors:
             store.delete_errors(protocol.config_hash)

@@ -101,10 +101,21 @@ def planning_times(samples: Mapping[tuple[str, str], Sequence[float]], path: Pat
     return _save(fig, path)
 
 
+MIN_RELIABILITY_BELIEFS = 20
+"""Fewer (belief, truth) pairs than this give a few atoms per probability bin: the curves
+would zig-zag between 0 and 1, so the figure says "too few beliefs" instead."""
+
+
 def reliability_diagram(
     pairs: Sequence[tuple[ProbabilisticSymbolicState, SymbolicState]], path: Path, n_bins: int = 10
 ) -> Path:
     """Reliability curve per relation over all (belief, truth) pairs, ECE in the legend."""
+    if len(pairs) < MIN_RELIABILITY_BELIEFS:
+        fig, ax = plt.subplots(figsize=(5, 2))
+        ax.axis("off")
+        ax.text(0.5, 0.5, f"too few beliefs for a reliability diagram:\n{len(pairs)} "
+                f"(at least {MIN_RELIABILITY_BELIEFS} needed)", ha="center", va="center")
+        return _save(fig, path)
     arrays = paired_arrays([b for b, _ in pairs], [t for _, t in pairs])
     fig, ax = plt.subplots(figsize=(5, 5))
     ax.plot([0, 1], [0, 1], "k--", lw=1, label="perfect calibration")

@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from nesy_maniskill.cli import plain
 from nesy_maniskill.eval.store import EpisodeRow, load_rows
 
 INFO_ACTIONS = ("look_closer", "push_obstacle")
@@ -302,7 +303,7 @@ def findings(result: Mapping[str, Any]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="nesy-maniskill theory", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="nesy-maniskill theory", description=plain(__doc__.splitlines()[0]))
     parser.add_argument("run_dir", type=Path, help="run folder holding results.sqlite")
     parser.add_argument("--json", metavar="PATH", type=Path, help="also write the measurements here")
     args = parser.parse_args(argv)

@@ -36,6 +36,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from nesy_maniskill.cli import plain
 from nesy_maniskill.perception.base import PerceptionFrame, Translator, capture_frame
 from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.registry import (
@@ -65,18 +66,18 @@ class Scene:
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    from nesy_maniskill.tasks.stacking import TASKS
+    from nesy_maniskill.registration import TASKS
 
     p = argparse.ArgumentParser(
         prog="nesy-maniskill bench perception",
-        description=__doc__,
+        description=plain(__doc__),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "--scenes",
         type=int,
         default=1000,
-        help="scenes per object-count band (default 1000: ~40 min on 2 CPU cores)",
+        help="scenes per object-count band (default 1000: ~11 min on 2 CPU cores, ~0.2 s a scene)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(

@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 import nesy_maniskill  # noqa: F401  (registers the envs and the ur5 agent)
+from nesy_maniskill.cli import plain
 from nesy_maniskill.skills.library import SkillConfig, SkillLibrary
 from nesy_maniskill.skills.oracle import next_move, true_estimates
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction
@@ -230,7 +231,7 @@ def _csv(text: str, valid: Sequence[str], what: str) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="nesy-maniskill bench skills", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="nesy-maniskill bench skills", description=plain(__doc__.split("\n\n")[0]))
     parser.add_argument("--seeds", type=int, default=50, help="episodes per task and robot (default 50)")
     parser.add_argument("--seed-offset", type=int, default=0, help="first episode seed")
     parser.add_argument("--robots", default="panda,ur5", type=lambda s: _csv(s, ROBOT_NAMES, "robot"))

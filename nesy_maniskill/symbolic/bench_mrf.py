@@ -17,6 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from nesy_maniskill.cli import plain
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState
 from nesy_maniskill.symbolic.mrf import BPConfig, build_mrf, conditional_entropies, loopy_bp
 from nesy_maniskill.symbolic.predicates import relation_matrices
@@ -96,7 +97,7 @@ def run(sizes: list[int], repeats: int, seed: int, config: BPConfig) -> list[dic
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="nesy-maniskill bench mrf", description=__doc__.split("\n")[0]
+        prog="nesy-maniskill bench mrf", description=plain(__doc__.split("\n")[0])
     )
     parser.add_argument("--objects", type=int, nargs="+", default=[4, 6, 8, 10])
     parser.add_argument("--repeats", type=int, default=20)

@@ -14,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
+from nesy_maniskill.cli import plain
+from nesy_maniskill.registration import TASKS
+
 
 def _time_task(task: str, robot: str, obs_mode: str, resets: int, steps: int, object_set: str) -> dict:
     import gymnasium as gym
-
-    from nesy_maniskill.tasks.stacking import TASKS
 
     t0 = time.perf_counter()
     env = gym.make(TASKS[task], robot_uids=robot, obs_mode=obs_mode, object_set=object_set)
@@ -41,9 +42,7 @@ def _time_task(task: str, robot: str, obs_mode: str, resets: int, steps: int, ob
 
 
 def main(argv: list[str] | None = None) -> int:
-    from nesy_maniskill.tasks.stacking import TASKS
-
-    parser = argparse.ArgumentParser(prog="nesy-maniskill bench tasks", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="nesy-maniskill bench tasks", description=plain(__doc__.splitlines()[0]))
     parser.add_argument("--tasks", default=",".join(TASKS))
     parser.add_argument("--robots", default="panda,ur5")
     parser.add_argument("--obs-modes", default="none,rgb+depth+segmentation")

@@ -3,13 +3,48 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nesy_maniskill.cli import plain
+from nesy_maniskill.errors import UserError
+from nesy_maniskill.registration import TASKS
+
+
+def figure(human: np.ndarray, rgb: np.ndarray, seg: np.ndarray, labels: Mapping[str, int],
+           title: str, camera: str) -> Any:
+    """The demo's figure: the render camera, ``camera``'s RGB and its labelled segmentation.
+
+    Constrained layout places the (two-line) suptitle above the panel titles instead of
+    over them, whatever the goal's length.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 5.6), layout="constrained")
+    axes[0].imshow(human)
+    axes[0].set_title("render camera")
+    axes[1].imshow(rgb)
+    axes[1].set_title(f"{camera} (RGB)")
+    axes[2].imshow(seg, cmap="tab20", interpolation="nearest")
+    for name, sid in labels.items():
+        ys, xs = (seg == sid).nonzero()
+        if len(xs):
+            axes[2].text(xs.mean(), ys.mean(), name, color="white", ha="center", fontsize=9, weight="bold")
+    axes[2].set_title("segmentation")
+    for ax in axes:
+        ax.axis("off")
+    fig.suptitle(title)
+    return fig
 
 
 def main(argv: list[str] | None = None) -> int:
-    from nesy_maniskill.tasks.stacking import TASKS
-
-    parser = argparse.ArgumentParser(prog="nesy-maniskill demo", description=__doc__)
+    parser = argparse.ArgumentParser(prog="nesy-maniskill demo", description=plain(__doc__))
     parser.add_argument("--task", default="simple_stack", choices=list(TASKS))
     parser.add_argument("--robot", default="panda", choices=["panda", "panda_wristcam", "ur5"])
     parser.add_argument("--seed", type=int, default=0)
@@ -19,40 +54,35 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     import gymnasium as gym
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    import nesy_maniskill  # noqa: F401  (registers the envs)
     from nesy_maniskill.tasks.base import SCENE_CAMERA
+    from nesy_maniskill.tasks.scenes import check_num_objects
 
-    env = gym.make(
-        TASKS[args.task], robot_uids=args.robot, obs_mode="none", render_mode="rgb_array",
-        object_set=args.object_set, num_objects=args.num_objects,
-    )
+    if args.num_objects is not None:
+        try:
+            check_num_objects(args.num_objects)
+        except ValueError as e:
+            raise UserError(f"--num-objects: {e}") from None
+    try:
+        env = gym.make(
+            TASKS[args.task], robot_uids=args.robot, obs_mode="none", render_mode="rgb_array",
+            object_set=args.object_set, num_objects=args.num_objects,
+        )
+    except (ValueError, FileNotFoundError) as e:  # the env's checks of its options
+        raise UserError(str(e)) from None
     env.reset(seed=args.seed)
     base = env.unwrapped
     scene = base.capture([SCENE_CAMERA])[SCENE_CAMERA]
     human = env.render()[0].cpu().numpy()
     out = args.out or Path(f"demo_{args.task}_{args.robot}_{args.seed}.png")
-    fig, axes = plt.subplots(1, 3, figsize=(15, 5.2))
-    axes[0].imshow(human)
-    axes[0].set_title("render camera")
-    axes[1].imshow(scene["rgb"][0].cpu().numpy())
-    axes[1].set_title(f"{SCENE_CAMERA} (RGB)")
-    seg = scene["segmentation"][0, ..., 0].cpu().numpy()
-    axes[2].imshow(seg, cmap="tab20", interpolation="nearest")
-    for name, sid in base.object_segmentation_ids().items():
-        ys, xs = (seg == sid).nonzero()
-        if len(xs):
-            axes[2].text(xs.mean(), ys.mean(), name, color="white", ha="center", fontsize=9, weight="bold")
-    axes[2].set_title("segmentation")
-    for ax in axes:
-        ax.axis("off")
     goal = ", ".join(map(str, base.goal))
-    fig.suptitle(f"{args.task} / {args.robot} / seed {args.seed} / {base.object_set} - goal: {goal}")
-    fig.tight_layout()
+    fig = figure(
+        human, scene["rgb"][0].cpu().numpy(), scene["segmentation"][0, ..., 0].cpu().numpy(),
+        base.object_segmentation_ids(),
+        f"{args.task} / {args.robot} / seed {args.seed} / {base.object_set} objects\ngoal: {goal}",
+        SCENE_CAMERA,
+    )
     fig.savefig(out, dpi=80)
     plt.close(fig)
 

@@ -15,6 +15,7 @@ horizontal side against :data:`MAX_GRASP_WIDTH`, so scenes do not depend on the 
 from __future__ import annotations
 
 import json
+import os
 import warnings
 from dataclasses import dataclass
 from functools import cache
@@ -127,8 +128,16 @@ def resolve_object_set(object_set: str) -> Literal["ycb", "primitive"]:
     return "primitive"
 
 
+FALLBACK_WARNED = "NESY_MANISKILL_YCB_FALLBACK_WARNED"
+"""Set in the environment once the fallback was reported, so that processes started from
+this one (an evaluation's workers) do not report it again: once per run, not per worker."""
+
+
 @cache
 def _warn_fallback() -> None:
+    if os.environ.get(FALLBACK_WARNED):
+        return
+    os.environ[FALLBACK_WARNED] = "1"
     warnings.warn(
         f"YCB models not found under {ycb_dir()}; using primitive stand-ins with YCB "
         "dimensions (object_set='auto'). Install them with "

@@ -167,12 +167,12 @@ def test_policy_config_files_and_inline_settings(tmp_path):
 def test_config_hash_and_round_trip(tmp_path, protocol):
     assert make_protocol(workers=4, description="other").config_hash == protocol.config_hash
     assert make_protocol(trials=4).config_hash != protocol.config_hash
-    nested = make_protocol(policies=[{"name": "nesy", "settings": {"weights": {"On": 2.0}, "xs": [1, 2]}}])
+    nested = make_protocol(policies=[{"name": "pomcp", "settings": {"model": {"pick_fail": 0.02}, "sims": 7}}])
     for p in (protocol, nested):
         p.save(tmp_path / "saved.yaml")
         again = Protocol.load(tmp_path / "saved.yaml")
         assert again == p and again.config_hash == p.config_hash
-    assert nested.to_dict()["policies"][0]["settings"] == {"weights": {"On": 2.0}, "xs": [1, 2]}
+    assert nested.to_dict()["policies"][0]["settings"] == {"model": {"pick_fail": 0.02}, "sims": 7}
     assert hash(nested.episodes()[0])  # specs stay hashable with nested settings
     diffs = protocol.differences(make_protocol(trials=5, max_actions=9))
     assert diffs == ["trials: 3 -> 5", "max_actions: 6 -> 9"]

@@ -106,8 +106,8 @@ def test_changed_protocol_is_refused(tmp_path, protocol):
     run(protocol, tmp_path)
     with pytest.raises(ProtocolError, match=r"different protocol.*trials: 3 -> 4.*new --out"):
         run(make_protocol(trials=4), tmp_path)
-    with pytest.raises(ProtocolError, match=r"policies: .*tau_plan"):
-        run(make_protocol(policies=["nesy", {"name": "symbolic-threshold", "settings": {"tau_plan": 0.6}}]),
+    with pytest.raises(ProtocolError, match=r"policies: .*max_retries"):  # (its tau_plan is fixed at 0.5)
+        run(make_protocol(policies=["nesy", {"name": "symbolic-threshold", "settings": {"max_retries": 1}}]),
             tmp_path)
     # execution-only fields may change
     assert run(make_protocol(workers=3, description="resumed"), tmp_path).ran == 0

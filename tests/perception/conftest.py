@@ -8,21 +8,16 @@ primitive-object env with ``obs_mode="none"`` and a YCB env with
 
 from __future__ import annotations
 
-import os
+from dataclasses import dataclass
 
-os.environ.setdefault("MS_ASSET_DIR", "/work/shared/maniskill_assets")
-os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from mani_skill.utils.structs.pose import Pose
 
-from dataclasses import dataclass  # noqa: E402
-
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
-from mani_skill.utils.structs.pose import Pose  # noqa: E402
-
-import nesy_maniskill  # noqa: E402,F401  (registers the envs)
-from nesy_maniskill.tasks.base import FLOOR_Z  # noqa: E402
+import nesy_maniskill  # noqa: F401  (registers the envs)
+from nesy_maniskill.tasks.base import FLOOR_Z
 
 
 @pytest.fixture(scope="session")
@@ -37,6 +32,7 @@ def primitive_env():
 
 @pytest.fixture(scope="session")
 def ycb_rgbd_env():
+    """Only for tests marked ``@pytest.mark.ycb`` (skipped without the models)."""
     env = gym.make(
         "NeSySimpleStack-v1", obs_mode="rgb+depth+segmentation", object_set="ycb", num_objects=3
     )

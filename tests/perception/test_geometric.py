@@ -113,6 +113,7 @@ def test_occluded_object_gets_a_larger_std(stack, primitive_env, stack_scene_bui
     assert hidden.sigma_xy > 1.5 * in_the_open.sigma_xy
 
 
+@pytest.mark.ycb
 def test_recovers_a_ycb_stack(ycb_rgbd_env, stack_scene_builder):
     scene = stack_scene_builder(ycb_rgbd_env, seed=5)
     frame = capture_frame(ycb_rgbd_env)

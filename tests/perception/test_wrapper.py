@@ -56,6 +56,7 @@ def test_wrapper_noise_is_seeded_per_reset(primitive_env):
     )
 
 
+@pytest.mark.ycb
 def test_wrapper_in_obs_mode_rgb_depth_segmentation(ycb_rgbd_env):
     env = SymbolicPerceptionWrapper(ycb_rgbd_env, translator="oracle", seed=0)
     assert {"sensor_data", "symbolic"} <= set(env.observation_space.spaces)

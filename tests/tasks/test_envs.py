@@ -13,6 +13,7 @@ import nesy_maniskill  # noqa: F401
 from nesy_maniskill.symbolic import Clear, On, Touching
 from nesy_maniskill.tasks import TASKS
 from nesy_maniskill.tasks.base import SCENE_CAMERA, WRIST_CAMERA
+from nesy_maniskill.tasks.objects import FALLBACK_WARNED
 
 OBS_MODES = ["none", "state", "state_dict", "sensor_data", "rgb", "depth", "segmentation", "rgb+depth+segmentation"]
 
@@ -39,6 +40,7 @@ def test_every_obs_mode_resets_and_steps(obs_mode):
     env.close()
 
 
+@pytest.mark.ycb
 @pytest.mark.parametrize("task", list(TASKS))
 def test_each_task_with_ycb_resets_steps_and_scores(task):
     env = gym.make(TASKS[task], obs_mode="rgb+depth+segmentation", object_set="ycb")
@@ -166,6 +168,8 @@ def test_maniskill_wrappers_work(tmp_path):
         ({"num_objects": 11}, "3 <= low <= high <= 10"),
         ({"object_set": "lego"}, r"unknown object_set 'lego'.*valid choices.*ycb.*primitive.*auto"),
         ({"goal_template": "On(A,B), On(C,D), On(D,E)", "num_objects": 4}, "needs 5 objects"),
+        ({"camera_size": 0}, r"camera_size must be a positive number of pixels, got 0"),
+        ({"wrist_camera_size": -8}, r"wrist_camera_size must be a positive number of pixels, got -8"),
     ],
 )
 def test_bad_arguments_name_the_valid_choices(kwargs, match):
@@ -194,6 +198,7 @@ def test_primitive_set_without_ycb_installed(tmp_path):
         "print('ok')\n"
     )
     env = dict(os.environ, MS_ASSET_DIR=str(tmp_path), MS_SKIP_ASSET_DOWNLOAD_PROMPT="1")
+    env.pop(FALLBACK_WARNED, None)  # as if no process above this one had warned
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.strip().endswith("ok")
@@ -216,3 +221,44 @@ def test_reset_option_sets_one_episodes_object_count():
     with pytest.raises(ValueError, match="needs at least 5 objects"):
         deep.reset(seed=0, options={"num_objects": (3, 4)})
     deep.close()
+
+
+@pytest.mark.parametrize("robot", ["panda", "ur5"])
+def test_flatten_rgbd_wrapper_works_with_the_default_cameras(robot):
+    """ManiSkill's FlattenRGBDObservationWrapper stacks every camera's image: the wrist
+    camera must default to the scene camera's size (the robots' own hand cameras are 128 px)."""
+    from mani_skill.utils.wrappers.flatten import FlattenRGBDObservationWrapper
+
+    env = FlattenRGBDObservationWrapper(
+        gym.make("NeSySimpleStack-v1", obs_mode="rgbd", robot_uids=robot, object_set="primitive"))
+    obs, _ = env.reset(seed=0)
+    assert obs["rgb"].shape == (1, 224, 224, 6) and obs["depth"].shape == (1, 224, 224, 2)
+    assert obs["state"].ndim == 2
+    sizes = {uid: (s.config.width, s.config.height) for uid, s in env.unwrapped.scene.sensors.items()}
+    assert sizes == {SCENE_CAMERA: (224, 224), WRIST_CAMERA: (224, 224)}
+    env.close()
+    small = gym.make("NeSySimpleStack-v1", obs_mode="none", robot_uids=robot, object_set="primitive",
+                     wrist_camera_size=128, sensor_configs={WRIST_CAMERA: {"fov": 1.2}})
+    wrist = small.unwrapped.scene.sensors[WRIST_CAMERA].config
+    assert (wrist.width, wrist.height, wrist.fov) == (128, 128, 1.2)  # the caller's settings merged with ours
+    assert small.unwrapped.scene.sensors[SCENE_CAMERA].config.width == 224
+    small.close()
+
+
+def test_missing_ycb_is_reported_once_per_run(tmp_path):
+    """A process that inherits the 'already warned' mark (an eval worker) stays silent."""
+    code = (
+        "import os, warnings, gymnasium as gym, nesy_maniskill\n"
+        "from nesy_maniskill.tasks.objects import FALLBACK_WARNED, resolve_object_set\n"
+        "with warnings.catch_warnings(record=True) as w:\n"
+        "    warnings.simplefilter('always')\n"
+        "    assert resolve_object_set('auto') == 'primitive'\n"
+        "print(sum('YCB models not found' in str(x.message) for x in w), os.environ.get(FALLBACK_WARNED))\n"
+    )
+    env = dict(os.environ, MS_ASSET_DIR=str(tmp_path), MS_SKIP_ASSET_DOWNLOAD_PROMPT="1")
+    env.pop(FALLBACK_WARNED, None)
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert first.stdout.split() == ["1", "1"], first.stderr[-2000:]
+    env[FALLBACK_WARNED] = "1"  # what a worker started by the warned process inherits
+    worker = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert worker.stdout.split() == ["0", "1"], worker.stderr[-2000:]

@@ -13,14 +13,13 @@ what is wrong.
 from __future__ import annotations
 
 import json
-import pickle
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from nesy_maniskill.errors import UserError
 from nesy_maniskill.perception.learned.model import ModelConfig, RelationNet
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds
@@ -31,7 +30,7 @@ _KEYS = ("format", "version", "model_config", "image_size", "state_dict", "thres
          "calibrator", "on_geometry", "metadata")
 
 
-class CheckpointError(ValueError):
+class CheckpointError(UserError, ValueError):
     """A checkpoint that cannot be used: unreadable, of another format, or mismatched."""
 
 
@@ -82,9 +81,10 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Che
         raise FileNotFoundError(f"no checkpoint at {path}")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, pickle.UnpicklingError, EOFError, zipfile.BadZipFile, OSError) as e:
+    except Exception as e:  # noqa: BLE001  (the unpickler fails on garbage in many ways, e.g. KeyError)
         raise CheckpointError(
-            f"{path} is not a readable torch checkpoint (corrupted or truncated?): {e}"
+            f"{path} is not a readable torch checkpoint (corrupted, truncated or another kind "
+            f"of file?): {type(e).__name__}: {e}"
         ) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nesy_maniskill.cli import plain
 from nesy_maniskill.planning.random_problems import random_problem
 from nesy_maniskill.policies.pomdp.policy import DESPOTPolicy, POMCPPolicy
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, Relation, SymbolicState
@@ -79,7 +80,7 @@ def run(
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="nesy-maniskill bench pomdp", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="nesy-maniskill bench pomdp", description=plain(__doc__.split("\n\n")[0]))
     ap.add_argument("--solvers", nargs="+", choices=SOLVERS, default=list(SOLVERS))
     ap.add_argument("--objects", nargs="+", type=int, default=[3, 5, 7, 10])
     ap.add_argument("--problems", type=int, default=3, help="random beliefs per size")
