@@ -151,3 +151,19 @@ def test_failure_kinds_group_reasons_with_the_envs_verdict():
     assert failure_kind("budget [goal atoms 2/2, static True, holding True]") == "budget (holding)"
     assert failure_kind("error: ValueError: bad") == "error"
     assert failure_kind(None) == ""
+
+
+def test_reliability_figure_of_a_small_run_says_too_few_beliefs(tmp_path, monkeypatch):
+    """Below MIN_RELIABILITY_BELIEFS pairs the figure is a note, not zig-zag curves."""
+    from nesy_maniskill.eval import figures
+    from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, SymbolicState
+
+    truth = SymbolicState.from_atoms(("a", "b", "c"), [])
+    pair = (ProbabilisticSymbolicState.from_state(truth, p_true=0.8, p_false=0.3), truth)
+    drawn: list[str] = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path: drawn.append(
+        " ".join(t.get_text() for ax in fig.axes for t in ax.texts) + "|" + fig.axes[0].get_title()) or path)
+    figures.reliability_diagram([pair] * (figures.MIN_RELIABILITY_BELIEFS - 1), tmp_path / "r.png")
+    figures.reliability_diagram([pair] * figures.MIN_RELIABILITY_BELIEFS, tmp_path / "r.png")
+    assert drawn[0].startswith(f"too few beliefs for a reliability diagram:\n{figures.MIN_RELIABILITY_BELIEFS - 1}")
+    assert drawn[1] == f"|reliability over {figures.MIN_RELIABILITY_BELIEFS} beliefs"

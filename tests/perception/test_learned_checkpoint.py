@@ -58,6 +58,14 @@ def test_the_file_is_plain_data(saved):
     assert all(v.dtype == torch.float16 for v in data["state_dict"].values() if v.is_floating_point())
 
 
+def test_text_file_gives_a_checkpoint_error_naming_it(tmp_path):
+    """torch's unpickler fails on text with a bare KeyError (e.g. ``KeyError: 101``)."""
+    bad = tmp_path / "notes.txt"
+    bad.write_text("hello world, not a checkpoint\n")
+    with pytest.raises(CheckpointError, match=f"{bad} is not a readable torch checkpoint"):
+        load_checkpoint(bad)
+
+
 def test_truncated_file_gives_a_clear_error(saved, tmp_path):
     bad = tmp_path / "truncated.pt"
     bad.write_bytes(saved[1].read_bytes()[:5000])

@@ -83,7 +83,7 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Che
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001  (the unpickler fails on garbage in many ways, e.g. KeyError)
         raise CheckpointError(
-            f"{path} is not a readable torch checkpoint (corrupted, truncated or another kind "
+            f"{path} is not a readable torch checkpoint (corrupted or truncated? another kind "
             f"of file?): {type(e).__name__}: {e}"
         ) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
