@@ -24,14 +24,17 @@ from collections.abc import Iterator
 from importlib.metadata import EntryPoint, entry_points
 from typing import Generic, TypeVar
 
+from nesy_maniskill.errors import UserError
+
 NAME_PATTERN = re.compile(r"[a-z0-9][a-z0-9_-]*")
 """Plug-in names: lower case, digits, ``-`` and ``_`` (``nesy-noinfo``, ``ns-vqa``)."""
 
 T = TypeVar("T")
 
 
-class PluginError(RuntimeError):
-    """An installed entry point that cannot be loaded or does not register what it names."""
+class PluginError(UserError, RuntimeError):
+    """An installed entry point that cannot be loaded or does not register what it names
+    (a :class:`UserError`: the command line reports it as one line naming the package)."""
 
 
 def check_name(kind: str, name: object) -> str:

@@ -12,6 +12,7 @@ from nesy_maniskill.policies.registry import (
     available_policies,
     load_policy_config,
     make_policy,
+    policy_class,
     register_policy,
 )
 
@@ -22,5 +23,6 @@ __all__ = [
     "available_policies",
     "load_policy_config",
     "make_policy",
+    "policy_class",
     "register_policy",
 ]

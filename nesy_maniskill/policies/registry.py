@@ -45,10 +45,16 @@ def available_policies() -> list[str]:
     return _REGISTRY.names()
 
 
+def policy_class(name: str) -> type[Policy]:
+    """The class registered as ``name`` (its ``config`` dataclass says which settings it takes);
+    unknown names raise ``ValueError`` with the valid choices."""
+    return _REGISTRY.get(name)
+
+
 def make_policy(name: str, **settings: Any) -> Policy:
     """Build a registered policy; ``settings`` override its config's defaults. Unknown names
     raise ``ValueError`` with the valid choices."""
-    cls = _REGISTRY.get(name)
+    cls = policy_class(name)
     try:
         return cls(**settings)
     except TypeError as e:
