@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from nesy_maniskill.planning.domain import BLOCK_TYPE, Fact, check_name
 from nesy_maniskill.symbolic.actions import TABLE
 from nesy_maniskill.symbolic.atoms import GroundAtom, Relation, SymbolicState
+from nesy_maniskill.symbolic.stacks import Stacks
 
 # PDDL predicate of each relation; the scene relations are copied into the facts as they are.
 _PDDL_NAME = {rel: rel.value.lower() for rel in Relation}
@@ -75,8 +76,8 @@ def make_problem(
     if holding is not None and holding not in objects:
         raise ValueError(f"held object {holding!r} is not one of {objects}")
 
-    below: dict[str, str] = {}  # x -> what x stands on
-    above: dict[str, str] = {}  # y -> what stands on y
+    stacks: Stacks[str] = Stacks()
+    below, above = stacks.below, stacks.above
     clear: list[str] = []
     scene: list[Fact] = []
     for atom in state.atoms:  # one pass, no sorting: this runs on every planning call
@@ -91,18 +92,14 @@ def make_problem(
             if y in above:
                 first, second = sorted((above[y], x))
                 raise ValueError(f"state puts both {first!r} and {second!r} on {y!r}")
-            below[x], above[y] = y, x
+            stacks.put(x, y)
         elif rel is Relation.CLEAR:
             clear.append(atom.args[0])
         else:
             scene.append((_PDDL_NAME[rel], *atom.args))
-    for x in sorted(below):
-        chain, y = [x], below[x]
-        while y in below:
-            if y in chain:
-                raise ValueError(f"state's On atoms form a cycle through {chain}")
-            chain.append(y)
-            y = below[y]
+    chain = stacks.cycle()
+    if chain is not None:
+        raise ValueError(f"state's On atoms form a cycle through {chain}")
     for c in sorted(clear):
         if c in above:
             raise ValueError(f"state has Clear({c}) but also On({above[c]}, {c})")
@@ -142,30 +139,22 @@ def goal_conflict(problem: Problem) -> str | None:
     invariants are unsolvable, and saying so up front spares an exhaustive search.
     Goals that respect them are always solvable (unstack everything, build the chains).
     """
-    below: dict[str, str] = {}
-    above: dict[str, str] = {}
+    stacks: Stacks[str] = Stacks()
+    below, above = stacks.below, stacks.above
     for f in sorted(problem.goal):
         if f[0] != "on":
             continue
         x, y = f[1], f[2]
         if x in below:
             return f"goal puts {x} on both {below[x]} and {y}"
-        if y != TABLE and y in above:
+        if y in above:  # the table is never in it: it carries any number
             return f"goal puts both {above[y]} and {x} on {y}"
-        below[x] = y
-        if y != TABLE:
-            above[y] = x
+        stacks.put(x, y)
     for f in problem.goal:
         if f[0] == "clear" and f[1] in above:
             return f"goal wants {f[1]} clear and {above[f[1]]} on it"
-    for x in below:
-        chain, y = [x], below[x]
-        while y in below:
-            if y in chain:
-                return f"goal's On atoms form a cycle through {chain}"
-            chain.append(y)
-            y = below[y]
-    return None
+    chain = stacks.cycle()
+    return None if chain is None else f"goal's On atoms form a cycle through {chain}"
 
 
 def atoms_of(objects: tuple[str, ...], facts: Iterable[Fact]) -> frozenset[GroundAtom]:

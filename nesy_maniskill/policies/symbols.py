@@ -16,6 +16,7 @@ from nesy_maniskill.symbolic.atoms import (
     Relation,
     SymbolicState,
 )
+from nesy_maniskill.symbolic.stacks import Stacks
 
 
 def certain_stacking_state(
@@ -30,24 +31,11 @@ def certain_stacking_state(
     p = np.asarray(belief.probs[Relation.ON])
     cand = [(p[i, j], i, j) for i, j in zip(*np.nonzero(p > threshold), strict=True) if i != j]
     cand.sort(reverse=True)
-    below: dict[int, int] = {}
-    above: dict[int, int] = {}
+    stacks: Stacks[int] = Stacks()
     held = objs.index(holding) if holding is not None else -1
     for _, i, j in cand:
-        if held in (i, j) or i in below or j in above or _reaches(below, j, i):
+        if held in (i, j) or i in stacks.below or j in stacks.above or stacks.reaches(j, i):
             continue
-        below[i], above[j] = j, i
-    atoms = [GroundAtom(Relation.ON, (objs[i], objs[j])) for i, j in below.items()]
+        stacks.put(i, j)
+    atoms = [GroundAtom(Relation.ON, (objs[i], objs[j])) for i, j in stacks.below.items()]
     return SymbolicState.from_atoms(objs, atoms)
-
-
-def _reaches(below: dict[int, int], start: int, target: int) -> bool:
-    """Whether following supports down from ``start`` reaches ``target`` (a cycle would form)."""
-    seen = set()
-    x = start
-    while x in below and x not in seen:
-        seen.add(x)
-        x = below[x]
-        if x == target:
-            return True
-    return start == target

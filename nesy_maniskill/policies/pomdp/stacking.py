@@ -65,6 +65,7 @@ from nesy_maniskill.symbolic.atoms import (
     SymbolicState,
 )
 from nesy_maniskill.symbolic.labels import paired_arrays
+from nesy_maniskill.symbolic.stacks import Stacks
 
 TABLE_ID = -1
 HELD = -2
@@ -201,8 +202,7 @@ class StackingWorld:
         """The configuration of a consistent certain state (objects without On on the table)."""
         idx = {o: i for i, o in enumerate(self.objects)}
         below = [TABLE_ID] * self.n
-        for atom in state.of(Relation.ON):
-            x, y = atom.args
+        for x, y in Stacks.of(state).below.items():
             below[idx[x]] = TABLE_ID if y == TABLE else idx[y]
         if holding is not None:
             below[idx[holding]] = HELD
