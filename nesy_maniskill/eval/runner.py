@@ -17,8 +17,8 @@ from typing import Any
 from nesy_maniskill.eval.episode import DecisionRecord, EpisodeResult, EpisodeSpec, with_verdict
 from nesy_maniskill.eval.pool import FRAME_PATH_KEY, VIDEO_DIR_KEY
 from nesy_maniskill.eval.records import save_frame, to_jsonable
-from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome
-from nesy_maniskill.tasks.base import WRIST_CAMERA
+from nesy_maniskill.skills.result import SkillResult
+from nesy_maniskill.symbolic.actions import ActionOutcome
 
 ORACLE_TRANSLATOR = "oracle"
 
@@ -103,13 +103,14 @@ def run_episode(spec: EpisodeSpec, cache: dict | None = None) -> EpisodeResult:
             break
         action = decision.action
         try:
-            outcome = skills.execute(action, belief.estimates)
+            result = skills.execute(action, belief.estimates)
         except ValueError as e:  # an action the skills cannot even attempt (e.g. unknown object)
-            outcome = ActionOutcome(action, False, failure=f"invalid_action: {e}")
+            result = SkillResult(ActionOutcome(action, False, failure=f"invalid_action: {e}"))
+        outcome = result.outcome
         actions += 1
         info_actions += action.kind.informative
-        if action.kind is ActionKind.LOOK_CLOSER and outcome.success and "capture" in outcome.info:
-            belief = perception.look_closer(capture=outcome.info["capture"][WRIST_CAMERA])
+        if result.capture is not None:  # look_closer's wrist view
+            belief = perception.look_closer(capture=result.capture)
         else:
             belief = perception.perceive()
         perception_ms.append(_perception_ms(perception))

@@ -18,9 +18,10 @@ from typing import Any, ClassVar
 import numpy as np
 
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState
+from nesy_maniskill.tasks.base import SCENE_CAMERA, WRIST_CAMERA
+from nesy_maniskill.tasks.capture import CameraCapture
 
-SCENE_CAMERA = "base_camera"
-WRIST_CAMERA = "hand_camera"
+__all__ = ["SCENE_CAMERA", "WRIST_CAMERA", "PerceptionFrame", "Translator", "capture_frame", "require_env"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -99,41 +100,26 @@ class PerceptionFrame:
     @classmethod
     def from_capture(
         cls,
-        data: Mapping[str, Any],
+        capture: CameraCapture | Mapping[str, Any],
         object_names: Sequence[str],
         seg_ids: Mapping[str, int],
         camera: str = SCENE_CAMERA,
         env: Any = None,
     ) -> PerceptionFrame:
-        """Build a frame from one camera's entry of ``NeSyStackEnv.capture()``.
-
-        ``data`` holds ManiSkill's batched tensors (batch size 1): ``rgb`` uint8,
-        ``depth`` int16 millimetres, ``segmentation`` int16, ``intrinsic_cv``,
-        ``extrinsic_cv`` (world -> OpenCV camera, 3x4).
-        """
-        missing = [
-            k
-            for k in ("rgb", "depth", "segmentation", "intrinsic_cv", "extrinsic_cv")
-            if k not in data
-        ]
-        if missing:
-            raise ValueError(f"capture of {camera!r} lacks {missing}; got {sorted(data)}")
-
-        def first(key: str) -> np.ndarray:
-            value = data[key]
-            value = value.cpu().numpy() if hasattr(value, "cpu") else np.asarray(value)
-            return value[0]
-
-        extrinsic = np.vstack([first("extrinsic_cv").astype(np.float64), [0.0, 0.0, 0.0, 1.0]])
+        """Build a frame from a :class:`CameraCapture` (what ``NeSyStackEnv.capture()``
+        returns per camera), or from ManiSkill's raw sensor data of ``camera``
+        (:meth:`CameraCapture.from_sensor_data` says what that holds)."""
+        if not isinstance(capture, CameraCapture):
+            capture = CameraCapture.from_sensor_data(camera, capture)
         unknown = [n for n in object_names if n not in seg_ids]
         if unknown:
             raise ValueError(f"no segmentation id for objects {unknown}")
         return cls(
-            rgb=first("rgb"),
-            depth=first("depth")[..., 0].astype(np.float32) / 1000.0,
-            segmentation=first("segmentation")[..., 0],
-            intrinsics=first("intrinsic_cv"),
-            cam2world=np.linalg.inv(extrinsic),
+            rgb=capture.rgb,
+            depth=capture.depth,
+            segmentation=capture.segmentation,
+            intrinsics=capture.intrinsics,
+            cam2world=capture.cam2world,
             object_names=tuple(object_names),
             seg_ids=tuple(int(seg_ids[n]) for n in object_names),
             camera=camera,

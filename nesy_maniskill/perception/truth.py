@@ -34,9 +34,10 @@ def _local_outline(shape: str, half: np.ndarray) -> np.ndarray:
 def true_visibility(env: Any, frame: PerceptionFrame) -> dict[str, float]:
     """Visible share of each object's silhouette in ``frame`` (0 when not in view)."""
     base = env.unwrapped if hasattr(env, "unwrapped") else env
+    poses = base.object_poses()
     out: dict[str, float] = {}
     for name, sid in zip(frame.object_names, frame.seg_ids, strict=True):
-        pose = base.objects[name].pose.to_transformation_matrix()[0].cpu().numpy()
+        pose = poses[name]
         spec = base.object_specs[name]
         local = _local_outline(spec.shape, spec.half_size)
         world = local @ pose[:3, :3].T + pose[:3, 3]
@@ -54,9 +55,10 @@ def true_estimates(env: Any, frame: PerceptionFrame) -> dict[str, ObjectEstimate
     """True centre, size and yaw of every frame object, with measured visibility."""
     base = env.unwrapped if hasattr(env, "unwrapped") else env
     vis = true_visibility(base, frame)
+    poses = base.object_poses()
     out: dict[str, ObjectEstimate] = {}
     for name in frame.object_names:
-        pose = base.objects[name].pose.to_transformation_matrix()[0].cpu().numpy()
+        pose = poses[name]
         size = tuple(float(s) for s in base.object_specs[name].size)
         yaw = float(np.arctan2(pose[1, 0], pose[0, 0]))
         out[name] = ObjectEstimate(name, tuple(float(v) for v in pose[:3, 3]), size, yaw, vis[name])

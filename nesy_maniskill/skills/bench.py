@@ -28,7 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 import nesy_maniskill  # noqa: F401  (registers the envs and the ur5 agent)
-from nesy_maniskill.skills.library import SkillConfig, SkillLibrary
+from nesy_maniskill.skills import SkillConfig, SkillLibrary
 from nesy_maniskill.skills.oracle import next_move, true_estimates
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction
 from nesy_maniskill.symbolic.atoms import On, Relation
@@ -113,7 +113,7 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
     last: dict = {}
 
     def call(action: SymbolicAction) -> bool:
-        out = lib.execute(action, true_estimates(env))
+        out = lib.execute(action, true_estimates(env)).outcome
         last["info"] = out.info
         obj = action.args[0]
         if action.kind is ActionKind.PICK:

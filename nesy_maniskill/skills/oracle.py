@@ -15,6 +15,7 @@ import numpy as np
 
 from nesy_maniskill.symbolic.actions import TABLE
 from nesy_maniskill.symbolic.atoms import GroundAtom, ObjectEstimate, Relation, SymbolicState
+from nesy_maniskill.symbolic.stacks import Stacks
 
 UPRIGHT_TILT = np.deg2rad(10.0)
 
@@ -29,10 +30,8 @@ def true_estimates(env) -> dict[str, ObjectEstimate]:
     """
     u = env.unwrapped
     out = {}
-    for name in u.object_names:
-        pose = u.objects[name].pose
-        rot = pose.to_transformation_matrix()[0, :3, :3].cpu().numpy().astype(np.float64)
-        p = pose.p[0].cpu().numpy()
+    for name, pose in u.object_poses().items():
+        rot, p = pose[:3, :3].astype(np.float64), pose[:3, 3]
         size = np.asarray(u.object_specs[name].size, dtype=np.float64)
         if rot[2, 2] > np.cos(UPRIGHT_TILT):
             yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
@@ -45,19 +44,6 @@ def true_estimates(env) -> dict[str, ObjectEstimate]:
     return out
 
 
-def _top_of(name: str, on: dict[str, str]) -> str | None:
-    """The topmost object of the pile standing on ``name`` (None if nothing is on it)."""
-    above = {b: a for a, b in on.items()}
-    top = None
-    cur = name
-    seen = {name}
-    while cur in above and above[cur] not in seen:
-        cur = above[cur]
-        seen.add(cur)
-        top = cur
-    return top
-
-
 def next_move(state: SymbolicState, goal: tuple[GroundAtom, ...]) -> tuple[str, str] | None:
     """The next (object, destination) move towards ``goal``; destination may be ``TABLE``.
 
@@ -68,7 +54,8 @@ def next_move(state: SymbolicState, goal: tuple[GroundAtom, ...]) -> tuple[str, 
     out of the way goes straight to its own goal position when that is ready, else to the
     table.
     """
-    on = {a.args[0]: a.args[1] for a in state.of(Relation.ON)}
+    stacks = Stacks.of(state)
+    on = stacks.below
     goal_on = {a.args[0]: a.args[1] for a in goal if a.relation is Relation.ON}
     goal_clear = [a.args[0] for a in goal if a.relation is Relation.CLEAR]
     limit = len(state.objects)
@@ -95,13 +82,13 @@ def next_move(state: SymbolicState, goal: tuple[GroundAtom, ...]) -> tuple[str, 
     def ready(a: str) -> bool:
         """a's goal support is settled and free, so a can go onto it now."""
         b = goal_on.get(a)
-        return b is not None and settled(b) and _top_of(b, on) is None and b not in goal_clear
+        return b is not None and settled(b) and stacks.top_of(b) is None and b not in goal_clear
 
     def away(top: str) -> tuple[str, str]:
         return (top, goal_on[top]) if ready(top) and not placed(top) else (top, TABLE)
 
     for x in goal_clear:
-        top = _top_of(x, on)
+        top = stacks.top_of(x)
         if top is not None:
             return away(top)
 
@@ -116,7 +103,7 @@ def next_move(state: SymbolicState, goal: tuple[GroundAtom, ...]) -> tuple[str, 
         if not settled(b):
             continue  # b, or something under it, has yet to move
         for x in (a, b):
-            top = _top_of(x, on)
+            top = stacks.top_of(x)
             if top is not None:
                 return away(top)
         return a, b
@@ -126,6 +113,6 @@ def next_move(state: SymbolicState, goal: tuple[GroundAtom, ...]) -> tuple[str, 
         while placed(x) and x in on and hops <= limit:
             x, hops = on[x], hops + 1
         if not placed(x):
-            top = _top_of(x, on)
+            top = stacks.top_of(x)
             return away(x if top is None else top)
     return None

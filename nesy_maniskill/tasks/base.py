@@ -28,6 +28,7 @@ from transforms3d.euler import euler2quat
 
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
 from nesy_maniskill.symbolic.predicates import TOUCH_GAP, ground_truth_state, relation_matrices
+from nesy_maniskill.tasks.capture import CameraCapture
 from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
 from nesy_maniskill.tasks.scenes import (
     MAX_OBJECTS,
@@ -136,24 +137,24 @@ class NeSyStackEnv(BaseEnv):
         pose = sapien_utils.look_at([0.55, 0.65, 0.55], [-0.05, 0.0, 0.05])
         return CameraConfig(HUMAN_CAMERA, pose, 512, 512, 1.0, 0.01, 100)
 
-    def capture(self, cameras: Sequence[str] = (SCENE_CAMERA,)) -> dict[str, dict[str, torch.Tensor]]:
-        """Render the named cameras now: ``{uid: {rgb, depth, segmentation, intrinsic_cv, extrinsic_cv, cam2world_gl}}``.
+    def capture(self, cameras: Sequence[str] = (SCENE_CAMERA,)) -> dict[str, CameraCapture]:
+        """Render the named cameras now, one :class:`CameraCapture` per camera uid.
 
-        Shapes follow ManiSkill's ``sensor_data``/``sensor_param`` (batched, rgb uint8,
-        depth int16 mm, segmentation int16 per-scene ids); works in every obs mode.
+        Works in every obs mode: the sensors are rendered here, from ManiSkill's own
+        ``get_obs`` and ``get_params`` of each camera (segmentation: per-scene ids).
         """
         unknown = [c for c in cameras if c not in self.scene.sensors]
         if unknown:
             raise ValueError(f"unknown camera(s) {unknown}; valid choices: {list(self.scene.sensors)}")
         self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
-        out: dict[str, dict[str, torch.Tensor]] = {}
+        out: dict[str, CameraCapture] = {}
         for uid in cameras:
             sensor = self.scene.sensors[uid]
             assert isinstance(sensor, Camera)
             sensor.capture()
             data = sensor.get_obs(rgb=True, depth=True, position=False, segmentation=True)
             data.update(sensor.get_params())
-            out[uid] = data
+            out[uid] = CameraCapture.from_sensor_data(uid, data)
         return out
 
     # ------------------------------------------------------------------ loading
@@ -241,16 +242,19 @@ class NeSyStackEnv(BaseEnv):
         """Per-scene segmentation id of each episode object (what the segmentation image holds)."""
         return {n: int(a.per_scene_id[0]) for n, a in self.objects.items()}
 
+    def object_poses(self) -> dict[str, np.ndarray]:
+        """The simulator's true pose of each episode object, in name order: a (4, 4) world
+        transform (float32, as PhysX holds it). The one reader of the true poses: scoring,
+        labels, the oracle's estimates and the privileged translators all start here."""
+        return {n: self.objects[n].pose.to_transformation_matrix()[0].cpu().numpy() for n in self.object_names}
+
     def object_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         """True world AABBs (lo, hi), each (N, 3), of the episode's objects in name order."""
         lo, hi = [], []
-        for name in self.object_names:
-            pose = self.objects[name].pose
-            rot = pose.to_transformation_matrix()[0, :3, :3].cpu().numpy()
-            half = np.abs(rot) @ self.object_specs[name].half_size
-            p = pose.p[0].cpu().numpy()
-            lo.append(p - half)
-            hi.append(p + half)
+        for name, pose in self.object_poses().items():
+            half = np.abs(pose[:3, :3]) @ self.object_specs[name].half_size
+            lo.append(pose[:3, 3] - half)
+            hi.append(pose[:3, 3] + half)
         return np.asarray(lo), np.asarray(hi)
 
     def object_contacts(self) -> np.ndarray:

@@ -21,9 +21,11 @@ import nesy_maniskill  # noqa: E402,F401
 from nesy_maniskill.skills import Failure, SkillConfig, SkillLibrary  # noqa: E402
 from nesy_maniskill.skills.bench import main as bench_main  # noqa: E402
 from nesy_maniskill.skills.oracle import true_estimates  # noqa: E402
+from nesy_maniskill.skills.push import scene_camera_xy  # noqa: E402
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction  # noqa: E402
 from nesy_maniskill.symbolic.atoms import On, Relation  # noqa: E402
 from nesy_maniskill.tasks.base import SCENE_CAMERA, WRIST_CAMERA  # noqa: E402
+from nesy_maniskill.tasks.capture import CameraCapture  # noqa: E402
 
 ROBOTS = ["panda", "ur5"]
 
@@ -73,7 +75,7 @@ def test_pick_lifts_the_object_into_the_grasp(scene):
     assert out.action == SymbolicAction(ActionKind.PICK, (a,)) and out.steps > 0 and out.seconds > 0
     assert int(scene.env.unwrapped.elapsed_steps[0]) - t0 == out.steps
     assert scene.pos(a)[2] - z0 > 0.05
-    assert lib.grasping(a) and scene.env.unwrapped.holding() == a
+    assert lib.driver.grasping(a) and scene.env.unwrapped.holding() == a
     again = lib.pick(a, est[a], est)
     assert not again.success and again.failure == Failure.ALREADY_HOLDING and again.steps == 0
 
@@ -86,7 +88,7 @@ def test_place_leaves_it_on_the_target(scene):
     assert not far.success and far.failure == Failure.UNREACHABLE and far.steps == 0
     out = lib.place(a, on=est[b], obstacles=est)
     assert out.success, out
-    lib.wait(10)
+    lib.driver.wait(10)
     assert On(a, b) in scene.env.unwrapped.symbolic_state()
     assert lib.held is None and scene.env.unwrapped.holding() is None
 
@@ -94,11 +96,13 @@ def test_place_leaves_it_on_the_target(scene):
 def test_place_on_the_table_finds_a_free_spot(scene):
     lib, a, b = scene.reset()
     est = true_estimates(scene.env)
-    assert lib.execute(SymbolicAction(ActionKind.PICK, (a,)), est).success
+    assert lib.execute(SymbolicAction(ActionKind.PICK, (a,)), est).outcome.success
     before = scene.pos(a)
-    out = lib.execute(SymbolicAction(ActionKind.PLACE, (a, TABLE)), true_estimates(scene.env))
+    result = lib.execute(SymbolicAction(ActionKind.PLACE, (a, TABLE)), true_estimates(scene.env))
+    out = result.outcome
     assert out.success, out
-    lib.wait(10)
+    assert result.capture is None  # only look_closer renders
+    lib.driver.wait(10)
     u = scene.env.unwrapped
     assert not any(atom.args[0] == a for atom in u.symbolic_state().of(Relation.ON))
     lo, _ = u.object_boxes()
@@ -115,7 +119,7 @@ def test_push_moves_the_object_along_the_direction(scene):
     out = lib.push(b, est[b], direction, 0.06, est)
     assert out.success, out
     assert out.action == SymbolicAction(ActionKind.PUSH_OBSTACLE, (b, TABLE))
-    lib.wait(5)
+    lib.driver.wait(5)
     moved = scene.pos(b)[:2] - start[:2]
     assert moved @ direction > 0.02
     assert abs(scene.pos(b)[2] - start[2]) < 0.01  # slid, not tipped or lifted
@@ -125,10 +129,10 @@ def test_push_obstacle_moves_it_sideways_off_the_cameras_line(scene):
     lib, a, b = scene.reset()
     est = true_estimates(scene.env)
     start = scene.pos(b)
-    out = lib.execute(SymbolicAction(ActionKind.PUSH_OBSTACLE, (b, a)), est)
+    out = lib.execute(SymbolicAction(ActionKind.PUSH_OBSTACLE, (b, a)), est).outcome
     assert out.success, out
-    lib.wait(5)
-    ray = scene.pos(a)[:2] - lib.scene_camera_xy()
+    lib.driver.wait(5)
+    ray = scene.pos(a)[:2] - scene_camera_xy(lib.arm)
     normal = np.array([-ray[1], ray[0]]) / np.linalg.norm(ray)
     moved = scene.pos(b)[:2] - start[:2]
     assert abs(moved @ normal) > 0.02
@@ -139,18 +143,19 @@ def test_look_closer_sees_the_object_bigger_than_the_scene_camera(scene):
     lib, a, _ = scene.reset()
     u = scene.env.unwrapped
     seg_id = u.object_segmentation_ids()[a]
-    before = u.capture((SCENE_CAMERA,))[SCENE_CAMERA]["segmentation"]
+    before = u.capture((SCENE_CAMERA,))[SCENE_CAMERA].segmentation
     est = true_estimates(scene.env)
-    out = lib.execute(SymbolicAction(ActionKind.LOOK_CLOSER, (a,)), est)
-    assert out.success, out
-    cap = out.info["capture"]
-    assert set(cap) == {WRIST_CAMERA, SCENE_CAMERA}
-    wrist = int((cap[WRIST_CAMERA]["segmentation"] == seg_id).sum())
+    result = lib.execute(SymbolicAction(ActionKind.LOOK_CLOSER, (a,)), est)
+    assert result.outcome.success, result.outcome
+    cap = result.capture
+    assert isinstance(cap, CameraCapture) and cap.camera == WRIST_CAMERA
+    assert not any(isinstance(v, np.ndarray | CameraCapture) for v in result.outcome.info.values())
+    wrist = int((cap.segmentation == seg_id).sum())
     far = int((before == seg_id).sum())
     assert wrist > far > 0
     # the camera really was above the object, looking down at it
-    cam = out.info["camera_pose"]
-    assert np.linalg.norm(cam.p[:2] - scene.pos(a)[:2]) < 0.1 and cam.p[2] > scene.pos(a)[2] + 0.1
+    cam = cap.cam2world[:3, 3]
+    assert np.linalg.norm(cam[:2] - scene.pos(a)[:2]) < 0.1 and cam[2] > scene.pos(a)[2] + 0.1
 
 
 def test_unreachable_and_misuse_are_results_or_clear_errors(scene):
@@ -166,7 +171,7 @@ def test_unreachable_and_misuse_are_results_or_clear_errors(scene):
     wide = dataclasses.replace(est[a], size=(0.12, 0.12, est[a].size[2]))
     assert lib.pick(a, wide, est).failure == Failure.TOO_WIDE
     assert lib.place(a, on=est[b], obstacles=est).failure == Failure.NOT_HOLDING
-    assert lib.execute(SymbolicAction(ActionKind.PLACE, (a, TABLE)), est).failure == Failure.NOT_HOLDING
+    assert lib.execute(SymbolicAction(ActionKind.PLACE, (a, TABLE)), est).outcome.failure == Failure.NOT_HOLDING
     with pytest.raises(ValueError, match="no estimate"):
         lib.execute(SymbolicAction(ActionKind.PICK, ("nope",)), est)
     with pytest.raises(ValueError, match="exactly one"):

@@ -1,0 +1,53 @@
+"""The skills' vocabulary of failures (:class:`Failure`) and their tunable numbers (:class:`SkillConfig`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+from nesy_maniskill.tasks.scenes import TABLE_REGION
+
+
+class Failure(StrEnum):
+    """Why a skill failed: the fixed vocabulary of :attr:`ActionOutcome.failure`."""
+
+    UNREACHABLE = "unreachable"  # no collision-free arm configuration reaches the pose
+    PLANNING_TIMEOUT = "planning_timeout"  # reachable, but no collision-free path was found in time
+    COLLISION = "collision"  # the arm was blocked while moving (tracking error)
+    GRASP_MISSED = "grasp_missed"  # the fingers closed on nothing
+    GRASP_SLIPPED = "grasp_slipped"  # the object was lost after it had been grasped
+    NOT_HOLDING = "not_holding"  # place asked for an object the hand does not hold
+    ALREADY_HOLDING = "already_holding"  # pick/push asked for while the hand is full
+    TOO_WIDE = "too_wide"  # no side of the object fits between the open fingers
+    NO_FREE_SPOT = "no_free_spot"  # place on the table found no free space
+    MISSED_TARGET = "missed_target"  # reported success, but the object is not where asked (benchmarks)
+
+
+@dataclass(frozen=True)
+class SkillConfig:
+    """Tunable numbers of the skills (m, rad, control steps)."""
+
+    grasp_depth: float = 0.025  # how far below the top of a tall object the TCP closes
+    width_margin: float = 0.008  # an object side must be this much narrower than the opening
+    clearance: float = 0.05  # vertical clearance over every estimated object while carrying
+    release_gap: float = 0.008  # gap between the held object's bottom and the surface at release
+    retreat: float = 0.08  # how far the hand rises after releasing
+    approach: float = 0.06  # the hand comes down onto a grasp / release / push from this high above
+    lift: float = 0.12  # how far a grasped object is lifted straight up
+    contact_margin: float = 0.004  # obstacle margin for those last straight centimetres
+    reach_tilt: float = 0.4  # grasps at the edge of the workspace may tilt this much (rad)
+    reach_roll: float = 0.25  # the last resort there: a grasp rolled about the TCP x axis (rad)
+    place_tilt: float = 0.15  # and placements this much (the object tilts with the hand)
+    max_tcp_z: float = 0.62  # carrying heights are capped here (reach)
+    view_height: float = 0.16  # wrist camera height above the object's top for look_closer
+    view_tilt: float = 0.5  # the tilted fallback viewpoint's angle from vertical
+    close_steps: int = 10
+    open_steps: int = 6
+    settle_steps: int = 3  # control steps held at the end of every motion before checking it
+    tracking_tol: float = 0.06  # max joint error (rad) after settling; more means blocked
+    planning_margin: float = 0.01  # obstacle boxes are grown by this for planning
+    rrt_time: float = 1.0  # seconds per RRTConnect query
+    park: bool = True  # end each skill out of the scene camera's view
+    park_position: tuple[float, float, float] = (-0.30, 0.0, 0.45)
+    table_region: tuple[tuple[float, float], tuple[float, float]] = TABLE_REGION
+    step_through_env: bool = False

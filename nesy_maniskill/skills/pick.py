@@ -1,0 +1,116 @@
+"""The pick skill: a top-down grasp across the estimate's shortest side, then a lift."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import sapien
+
+from nesy_maniskill.skills.arm import Arm, Held
+from nesy_maniskill.skills.config import Failure
+from nesy_maniskill.skills.geometry import (
+    Box,
+    closing_angle,
+    grasp_angles,
+    grasp_tcp_height,
+    tilted_quat,
+    wrap_angle,
+)
+from nesy_maniskill.skills.motion import PlanResult, Trajectory
+from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.atoms import ObjectEstimate
+
+
+def pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None = None) -> ActionOutcome:
+    """Top-down grasp across the estimate's shortest side, then lift clear of everything.
+
+    ``obstacles`` are the other objects' estimates (collision boxes). The grasp closes
+    ``grasp_depth`` below the top of tall objects and at mid-height of flat ones. When no
+    grasp can be planned because the hand would hit neighbours, ``info["blocked_by"]``
+    names them (a caller may push the object away from them and try again).
+    """
+    run = arm.start(SymbolicAction(ActionKind.PICK, (obj,)))
+    cfg, robot, driver = arm.config, arm.robot, arm.driver
+    box, others, refused = arm.approach_checks(run, obj, estimate, obstacles)
+    if refused is not None:
+        return refused
+    angles = grasp_angles(box, closing_angle(driver.tcp_pose()), robot.hand.max_opening - cfg.width_margin)
+    if not angles:
+        return arm.done(run, Failure.TOO_WIDE, size=box.size)
+    attempts: list[PlanResult] = []
+    plan = _plan_grasp(arm, run, obj, box, others, angles, attempts)
+    if plan is None:
+        return arm.plan_failed(run, attempts)
+    run.info.pop("blocked_by", None)
+    segs, down, lift, unrolled, angle, hang = plan
+    run.info["methods"] = [s.method for s in segs]
+    if not arm.execute([*segs, down], run):
+        return arm.done(run, Failure.COLLISION)
+    driver.set_gripper(robot.gripper_closed, cfg.close_steps)
+    if not driver.grasping(obj):
+        driver.set_gripper(robot.gripper_open, cfg.open_steps)
+        arm.execute([Trajectory(down.positions[::-1], "cartesian")], run)
+        return arm.done(run, Failure.GRASP_MISSED)
+    # Squeezed between the pads the object lies flat against them: it keeps the pose it
+    # has relative to the hand without its roll.
+    in_tcp = unrolled.inv() * sapien.Pose(list(box.center), [np.cos(box.yaw / 2), 0, 0, np.sin(box.yaw / 2)])
+    held = Held(obj, box.size, in_tcp, wrap_angle(box.yaw - angle), hang, (box.center[0], box.center[1]))
+    arm.grasp(held, np.asarray(box.size) - 0.004)
+    arm.execute([lift], run)  # lifting may lag under load; what matters is the grasp
+    if not driver.grasping(obj):
+        arm.let_go()
+        driver.set_gripper(robot.gripper_open, cfg.open_steps)
+        return arm.done(run, Failure.GRASP_SLIPPED)
+    arm.park(run)
+    if not arm.check_held():
+        return arm.done(run, Failure.GRASP_SLIPPED)
+    return arm.done(run)
+
+
+def _plan_grasp(arm, run, obj: str, box: Box, others: dict[str, Box], angles, attempts: list[PlanResult]):
+    """The first grasp option that plans: approach, descent and lift; ``None`` if none does.
+
+    Shallower grasps come second (they keep the palm above a taller neighbour), tilted
+    ones next (they reach farther than straight-down ones), rolled grasps (about the TCP
+    x axis) are the last resort at the very edge of reach: the pads meet the faces at an
+    angle and the object turns in the hand to lie flat against them, which the held pose
+    accounts for. Every attempt is appended to ``attempts``.
+    """
+    cfg, hand, planner = arm.config, arm.robot.hand, arm.planner
+    q0 = arm.driver.arm_qpos()
+    approach_z = arm.carry_z({**others, obj: box}, hand.tip_below_tcp)
+    options = [(d, 0.0, 0.0) for d in (cfg.grasp_depth, cfg.grasp_depth / 2)]
+    options += [(cfg.grasp_depth, t, 0.0) for t in (cfg.reach_tilt, -cfg.reach_tilt)]
+    options += [(cfg.grasp_depth, 0.0, r) for r in (cfg.reach_roll, -cfg.reach_roll)]
+    for depth, tilt, roll in options:
+        # a rolled hand lowers one finger tip: raise the grasp to keep it off the support
+        tcp_z = grasp_tcp_height(box, hand.tip_below_tcp, depth) + np.sin(abs(roll)) * hand.max_opening / 2
+        for angle in angles:
+            unrolled = sapien.Pose([box.center[0], box.center[1], tcp_z], tilted_quat(angle, tilt))
+            grasp = unrolled * sapien.Pose(q=[np.cos(roll / 2), np.sin(roll / 2), 0.0, 0.0])
+            pre = sapien.Pose([box.center[0], box.center[1], max(box.top + hand.tip_below_tcp + cfg.approach, tcp_z)], grasp.q)
+            segs, res = arm.transit(q0, pre, approach_z)
+            attempts.append(res)
+            if not res.ok:
+                continue
+            with planner.ignoring([obj]), planner.tight(cfg.contact_margin):
+                down = planner.cartesian(segs[-1].final, grasp)
+                lift = None if down is None else _lift(arm, down.final, grasp)
+            if down is None or lift is None:
+                blockers = sorted(planner.last_blockers)
+                run.info.setdefault("blocked_by", set()).update(blockers)
+                attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, f"descent or lift collides with {blockers}"))
+                continue
+            run.info["grasp"] = {"depth": depth, "tilt": tilt, "roll": roll, "closing_angle": angle, "tcp_z": tcp_z}
+            return segs, down, lift, unrolled, angle, tcp_z - box.bottom
+    return None
+
+
+def _lift(arm: Arm, start_q: np.ndarray, pose: sapien.Pose) -> Trajectory | None:
+    """Straight up by ``lift``, or by half of it where the full height is out of reach."""
+    for height in (arm.config.lift, arm.config.lift / 2):
+        up = arm.planner.cartesian(start_q, sapien.Pose([pose.p[0], pose.p[1], pose.p[2] + height], pose.q))
+        if up is not None:
+            return up
+    return None

@@ -1,0 +1,103 @@
+"""The push skill: slide an object along the table with the closed fingers.
+
+``push_obstacle(o, x)`` uses it to move ``o`` sideways off the scene camera's line of
+sight to ``x`` (:func:`push_obstacle`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import sapien
+
+from nesy_maniskill.skills.arm import Arm
+from nesy_maniskill.skills.config import Failure
+from nesy_maniskill.skills.geometry import (
+    Box,
+    closing_angle,
+    push_aside,
+    push_path,
+    top_down_quat,
+    unit2,
+)
+from nesy_maniskill.skills.motion import PlanResult
+from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.atoms import ObjectEstimate
+from nesy_maniskill.tasks.base import SCENE_CAMERA
+
+
+def push(
+    arm: Arm,
+    obj: str,
+    estimate: ObjectEstimate,
+    direction: Sequence[float],
+    distance: float,
+    obstacles: Mapping[str, ObjectEstimate] | None = None,
+    hidden: str = TABLE,
+) -> ActionOutcome:
+    """Push the object ``distance`` along a horizontal ``direction`` with the closed fingers.
+
+    The outcome's action is ``push_obstacle(obj, hidden)``: the object the push is meant
+    to uncover (the table when the push is for its own sake).
+    """
+    run = arm.start(SymbolicAction(ActionKind.PUSH_OBSTACLE, (obj, hidden)))
+    cfg, hand, planner, driver = arm.config, arm.robot.hand, arm.planner, arm.driver
+    box, others, refused = arm.approach_checks(run, obj, estimate, obstacles)
+    if refused is not None:
+        return refused
+    d = unit2(direction)
+    path = push_path(box, d, distance, hand.finger_half_thickness, hand.tip_below_tcp, closing_angle(driver.tcp_pose()))
+    approach_z = arm.carry_z({**others, obj: box}, hand.tip_below_tcp)
+    end_box = box.moved([box.center[0] + d[0] * distance, box.center[1] + d[1] * distance, box.center[2]])
+    q0 = driver.arm_qpos()
+    attempts: list[PlanResult] = []
+    plan = None
+    for angle in path.closing_angles:
+        quat = top_down_quat(angle)
+        start = sapien.Pose([path.start[0], path.start[1], path.tcp_z], quat)
+        end = sapien.Pose([path.end[0], path.end[1], path.tcp_z], quat)
+        pre_z = max(box.top + hand.tip_below_tcp + cfg.approach / 2, path.tcp_z + cfg.approach)
+        segs, res = arm.transit(q0, sapien.Pose([path.start[0], path.start[1], pre_z], quat), approach_z)
+        attempts.append(res)
+        if not res.ok:
+            continue
+        with planner.tight(cfg.contact_margin):
+            down = planner.cartesian(segs[-1].final, start)
+            with planner.ignoring([obj]):
+                stroke = None if down is None else planner.cartesian(down.final, end)
+        if stroke is None:
+            attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, "descent or push stroke collides"))
+            continue
+        plan = ([*segs, down], stroke, end)
+        break
+    if plan is None:
+        return arm.plan_failed(run, attempts)
+    segs, stroke, end = plan
+    run.info["methods"] = [s.method for s in segs]
+    driver.set_gripper(arm.robot.gripper_closed, cfg.close_steps)
+    if not arm.execute(segs, run):
+        driver.set_gripper(arm.robot.gripper_open, cfg.open_steps)
+        return arm.done(run, Failure.COLLISION)
+    pushed = arm.execute([stroke], run)
+    planner.set_obstacles({**others, obj: end_box})
+    with planner.ignoring([obj]):
+        arm.retreat(end, run)
+    driver.set_gripper(arm.robot.gripper_open, cfg.open_steps)
+    arm.park(run)
+    return arm.done(run, None if pushed else Failure.COLLISION)
+
+
+def push_obstacle(arm: Arm, obstacle: str, hidden: str, estimates: Mapping[str, ObjectEstimate]) -> ActionOutcome:
+    """``push_obstacle(obstacle, hidden)``: push ``obstacle`` sideways off the scene
+    camera's line of sight to ``hidden``, as far as :func:`push_aside` says."""
+    direction, distance = push_aside(
+        scene_camera_xy(arm), Box.from_estimate(estimates[hidden]),
+        Box.from_estimate(estimates[obstacle]), arm.config.table_region,
+    )
+    return push(arm, obstacle, estimates[obstacle], direction, distance, estimates, hidden=hidden)
+
+
+def scene_camera_xy(arm: Arm) -> np.ndarray:
+    """Where the scene camera stands over the table (x, y): the line of sight starts there."""
+    return np.asarray(arm.driver.camera_pose(SCENE_CAMERA).p[:2], dtype=np.float64)
