@@ -33,7 +33,6 @@ from nesy_maniskill.skills.oracle import next_move, true_estimates
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction
 from nesy_maniskill.symbolic.atoms import On, Relation
 from nesy_maniskill.tasks import env_id
-from nesy_maniskill.tasks.base import ROBOT_BASE
 
 TASK_NAMES = ("simple_stack", "deep_stack", "clear_stack")
 ROBOT_NAMES = ("panda", "ur5")
@@ -98,7 +97,7 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
         away /= max(1e-6, float(np.linalg.norm(away)))
         inward = np.asarray(TABLE_MIDDLE) - here
         inward /= max(1e-6, float(np.linalg.norm(inward)))
-        base = np.asarray(ROBOT_BASE[:2])
+        base = np.asarray(u.agent.robot.pose.sp.p[:2], dtype=np.float64)
         out = None
         for d in (away + inward, inward, np.array([-away[1], away[0]]), np.array([away[1], -away[0]]), away):
             d = d / max(1e-6, float(np.linalg.norm(d)))

@@ -1,17 +1,20 @@
 """Per-robot facts the skills need: planning model, TCP link, gripper, speed limits, hand size.
 
-Everything robot-specific lives here so that the skills themselves are written once.
-A robot is added by one :class:`RobotConfig` entry; its URDF/SRDF must load in mplib and
-its TCP frame must follow ManiSkill's Panda convention (z along the approach, y along the
-finger opening), which the UR5 of :mod:`nesy_maniskill.tasks.robots` does by design.
+The facts themselves live in the agent classes of :mod:`nesy_maniskill.tasks.robots`
+(URDF and SRDF, TCP link, arm joints, the planning speed limits); :class:`RobotConfig`
+gathers them with the hand's geometry so that the skills are written once. A robot is
+added by an agent class with those attributes and one entry in ``_AGENTS``; its URDF/SRDF
+must load in mplib and its TCP frame must follow ManiSkill's Panda convention (z along
+the approach, y along the finger opening), which the UR5 does by design.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mani_skill.agents.robots.panda.panda import Panda
-from mani_skill.agents.robots.panda.panda_wristcam import PandaWristCam
+from mani_skill.agents.base_agent import BaseAgent
+
+from nesy_maniskill.tasks.robots import UR5, Panda, PandaWristCam
 
 
 @dataclass(frozen=True)
@@ -49,47 +52,25 @@ class RobotConfig:
             raise ValueError(f"robot {self.uid!r}: arm_dof and joint limits must be positive")
 
 
-def _ur5_config() -> RobotConfig:
-    # Imported lazily: the UR5 agent module registers itself with ManiSkill on import.
-    from nesy_maniskill.tasks.robots.ur5 import SRDF_PATH, UR5, URDF_PATH
-
+def _config(agent: type[BaseAgent]) -> RobotConfig:
+    """The planning facts of a NeSy agent class (:mod:`nesy_maniskill.tasks.robots`)."""
     return RobotConfig(
-        uid="ur5",
-        urdf_path=str(URDF_PATH),
-        srdf_path=str(SRDF_PATH),
-        move_group=UR5.ee_link_name,
-        arm_dof=len(UR5.arm_joint_names),
-        # The UR5's own limit is 3.15 rad/s; its stiff PD tracks 1.5 rad/s closely.
-        joint_vel_limit=1.5,
-        joint_acc_limit=2.0,
+        uid=agent.uid,
+        urdf_path=str(agent.urdf_path),
+        srdf_path=str(agent.srdf_path),
+        move_group=agent.ee_link_name,
+        arm_dof=len(agent.arm_joint_names),
+        joint_vel_limit=agent.planning_joint_vel_limit,
+        joint_acc_limit=agent.planning_joint_acc_limit,
     )
 
 
-def _panda_config(cls: type[Panda]) -> RobotConfig:
-    urdf = str(cls.urdf_path)
-    return RobotConfig(
-        uid=cls.uid,
-        urdf_path=urdf,
-        srdf_path=urdf.replace(".urdf", ".srdf"),
-        move_group=cls.ee_link_name,
-        arm_dof=len(cls.arm_joint_names),
-        # ManiSkill's own solutions use 0.9; Panda's soft PD (stiffness 1e3) lags beyond ~1.2.
-        joint_vel_limit=1.2,
-        joint_acc_limit=1.5,
-    )
-
-
-_BUILDERS = {
-    "panda": lambda: _panda_config(Panda),
-    "panda_wristcam": lambda: _panda_config(PandaWristCam),
-    "ur5": _ur5_config,
-}
-ROBOTS: tuple[str, ...] = tuple(_BUILDERS)
+_AGENTS: dict[str, type[BaseAgent]] = {cls.uid: cls for cls in (Panda, PandaWristCam, UR5)}
+ROBOTS: tuple[str, ...] = tuple(_AGENTS)
 
 
 def robot_config(uid: str) -> RobotConfig:
     """The skills' configuration for a robot uid, with a clear error for unknown robots."""
-    try:
-        return _BUILDERS[uid]()
-    except KeyError:
-        raise ValueError(f"no skill configuration for robot {uid!r}; valid choices: {list(ROBOTS)}") from None
+    if uid not in _AGENTS:
+        raise ValueError(f"no skill configuration for robot {uid!r}; valid choices: {list(ROBOTS)}")
+    return _config(_AGENTS[uid])

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import sapien
 import torch
+from mani_skill.agents.registration import REGISTERED_AGENTS
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import Camera, CameraConfig
 from mani_skill.utils import sapien_utils
@@ -30,6 +31,7 @@ from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
 from nesy_maniskill.symbolic.predicates import TOUCH_GAP, ground_truth_state, relation_matrices
 from nesy_maniskill.tasks.capture import CameraCapture
 from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
+from nesy_maniskill.tasks.robots import OBSERVE_KEYFRAME
 from nesy_maniskill.tasks.scenes import (
     MAX_OBJECTS,
     GoalTemplate,
@@ -38,18 +40,11 @@ from nesy_maniskill.tasks.scenes import (
     sample_scene,
 )
 
-ROBOT_BASE = (-0.615, 0.0, 0.0)
 SCENE_CAMERA = "base_camera"
 WRIST_CAMERA = "hand_camera"
 HUMAN_CAMERA = "render_camera"
+"""The cameras' uids, defined here once: the env builds them, everyone else names them."""
 FLOOR_Z = -0.9196429
-OBSERVE_QPOS: dict[str, tuple[float, ...]] = {
-    "panda": (0.0, -0.6, 0.0, -2.6, 0.0, 2.0, 0.785, 0.04, 0.04),
-    "panda_wristcam": (0.0, -0.6, 0.0, -2.6, 0.0, 2.0, 0.785, 0.04, 0.04),
-    "ur5": (0.0, -2.0, 2.3, -1.87, -1.5708, 0.0, 0.04, 0.04),
-}
-"""Arm tucked back towards its base, gripper down and open, so the scene camera sees the
-whole workspace. Episodes start here and skills return here before perception looks."""
 _PARK_X = 4.0  # behind every camera, on the floor
 
 
@@ -159,7 +154,9 @@ class NeSyStackEnv(BaseEnv):
 
     # ------------------------------------------------------------------ loading
     def _load_agent(self, options: dict):
-        super()._load_agent(options, sapien.Pose(p=list(ROBOT_BASE)))
+        """The robot where its ``observe`` keyframe stands it (the agent class says where)."""
+        observe = REGISTERED_AGENTS[self.robot_uids].agent_cls.keyframes[OBSERVE_KEYFRAME]
+        super()._load_agent(options, observe.pose)
 
     def _load_scene(self, options: dict):
         self.table_scene = TableSceneBuilder(env=self, robot_init_qpos_noise=self.robot_init_qpos_noise)
@@ -209,11 +206,13 @@ class NeSyStackEnv(BaseEnv):
         return max(lo, need), hi
 
     def _reset_robot(self, rng: np.random.Generator) -> None:
-        qpos = np.asarray(OBSERVE_QPOS[self.robot_uids], dtype=np.float64)
+        """To the agent's ``observe`` keyframe, the arm joints jittered by ``robot_init_qpos_noise``."""
+        observe = self.agent.keyframes[OBSERVE_KEYFRAME]
+        qpos = np.asarray(observe.qpos, dtype=np.float64)
         noise = rng.normal(0.0, self.robot_init_qpos_noise, size=len(qpos))
         noise[-self._num_gripper_joints():] = 0.0
         self.agent.reset(torch.tensor(qpos + noise, dtype=torch.float32)[None])
-        self.agent.robot.set_pose(sapien.Pose(p=list(ROBOT_BASE)))
+        self.agent.robot.set_pose(observe.pose)
         self._rest_qpos = self.agent.robot.get_qpos().clone()
         # Hold the arm where it is while the objects settle, whatever the last episode commanded.
         self.agent.robot.set_joint_drive_targets(self._rest_qpos, joints=self.agent.robot.get_active_joints())

@@ -30,13 +30,13 @@ from mani_skill.utils import common
 from mani_skill.utils.structs.actor import Actor
 from mani_skill.utils.structs.pose import Pose
 
+from nesy_maniskill.tasks.robots.stand import OBSERVE_KEYFRAME, ROBOT_BASE_POSE
+
 ASSET_DIR = Path(__file__).resolve().parents[2] / "assets" / "robots" / "ur5"
 """Folder with the URDF, the SRDF and the hand meshes (package data of nesy_maniskill)."""
 URDF_PATH = ASSET_DIR / "ur5_panda_gripper.urdf"
 SRDF_PATH = ASSET_DIR / "ur5_panda_gripper.srdf"
 
-ROBOT_BASE_POSE = sapien.Pose(p=[-0.615, 0.0, 0.0])
-"""Where the stacking scenes put the base: the same place as Panda on TableSceneBuilder."""
 
 REST_QPOS = np.array([-0.1784, -1.2886, 1.2928, -1.575, -1.5708, -1.7492, 0.04, 0.04])
 """Arm above the middle of the table with the gripper open and pointing down.
@@ -47,6 +47,10 @@ Higher than Panda's 0.17 m so that the wrist camera (90 degree field of view) se
 object area, x and y within about +-0.3 m. Found by IK on the URDF and rounded to 1e-4 rad
 (TCP within 0.1 mm).
 """
+
+OBSERVE_QPOS = np.array([0.0, -2.0, 2.3, -1.87, -1.5708, 0.0, 0.04, 0.04])
+"""The ``observe`` keyframe: arm tucked back towards the base, gripper down and open, so
+the scene camera sees the whole workspace (the stacking episodes start here)."""
 
 
 @register_agent()
@@ -66,7 +70,10 @@ class UR5(BaseAgent):
         ),
     )
 
-    keyframes = dict(rest=Keyframe(qpos=REST_QPOS, pose=ROBOT_BASE_POSE))
+    keyframes = {
+        "rest": Keyframe(qpos=REST_QPOS, pose=ROBOT_BASE_POSE),
+        OBSERVE_KEYFRAME: Keyframe(qpos=OBSERVE_QPOS, pose=ROBOT_BASE_POSE),
+    }
 
     arm_joint_names = [
         "shoulder_pan_joint",
@@ -86,6 +93,11 @@ class UR5(BaseAgent):
     """rad/s, as in the URDF (the real UR5's limit); mplib's time parameterisation needs them."""
     arm_joint_acc_limits = np.full(6, 3.15)
     """rad/s^2; the URDF has no acceleration limits, this is a conservative choice."""
+    planning_joint_vel_limit = 1.5
+    """rad/s for the skills' plans: the UR5's own limit is 3.15 rad/s; its stiff PD tracks
+    1.5 rad/s closely."""
+    planning_joint_acc_limit = 2.0
+    """rad/s^2 for the skills' plans."""
 
     arm_stiffness = 1e4
     arm_damping = 3e2
