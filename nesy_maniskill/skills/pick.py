@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import sapien
 
-from nesy_maniskill.skills.arm import Arm, Held
+from nesy_maniskill.skills.arm import Arm, Held, Run
 from nesy_maniskill.skills.config import Failure
 from nesy_maniskill.skills.geometry import (
     Box,
@@ -68,14 +68,19 @@ def pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, O
     return arm.done(run)
 
 
-def _plan_grasp(arm, run, obj: str, box: Box, others: dict[str, Box], angles, attempts: list[PlanResult]):
+def _plan_grasp(
+    arm: Arm, run: Run, obj: str, box: Box, others: Mapping[str, Box], angles: Sequence[float],
+    attempts: list[PlanResult],
+) -> tuple[list[Trajectory], Trajectory, Trajectory, sapien.Pose, float, float] | None:
     """The first grasp option that plans: approach, descent and lift; ``None`` if none does.
 
     Shallower grasps come second (they keep the palm above a taller neighbour), tilted
     ones next (they reach farther than straight-down ones), rolled grasps (about the TCP
     x axis) are the last resort at the very edge of reach: the pads meet the faces at an
     angle and the object turns in the hand to lie flat against them, which the held pose
-    accounts for. Every attempt is appended to ``attempts``.
+    accounts for. Returns the approach, the descent, the lift, the grasp pose without its
+    roll, the closing angle and how far the object hangs below the TCP; every attempt is
+    appended to ``attempts``.
     """
     cfg, hand, planner = arm.config, arm.robot.hand, arm.planner
     q0 = arm.driver.arm_qpos()

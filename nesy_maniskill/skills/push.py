@@ -21,7 +21,7 @@ from nesy_maniskill.skills.geometry import (
     top_down_quat,
     unit2,
 )
-from nesy_maniskill.skills.motion import PlanResult
+from nesy_maniskill.skills.motion import PlanResult, Trajectory
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate
 from nesy_maniskill.tasks.base import SCENE_CAMERA
@@ -42,17 +42,41 @@ def push(
     to uncover (the table when the push is for its own sake).
     """
     run = arm.start(SymbolicAction(ActionKind.PUSH_OBSTACLE, (obj, hidden)))
-    cfg, hand, planner, driver = arm.config, arm.robot.hand, arm.planner, arm.driver
+    cfg, planner, driver = arm.config, arm.planner, arm.driver
     box, others, refused = arm.approach_checks(run, obj, estimate, obstacles)
     if refused is not None:
         return refused
     d = unit2(direction)
-    path = push_path(box, d, distance, hand.finger_half_thickness, hand.tip_below_tcp, closing_angle(driver.tcp_pose()))
-    approach_z = arm.carry_z({**others, obj: box}, hand.tip_below_tcp)
     end_box = box.moved([box.center[0] + d[0] * distance, box.center[1] + d[1] * distance, box.center[2]])
-    q0 = driver.arm_qpos()
     attempts: list[PlanResult] = []
-    plan = None
+    plan = _plan_stroke(arm, obj, box, others, d, distance, attempts)
+    if plan is None:
+        return arm.plan_failed(run, attempts)
+    segs, stroke, end = plan
+    run.info["methods"] = [s.method for s in segs]
+    driver.set_gripper(arm.robot.gripper_closed, cfg.close_steps)
+    if not arm.execute(segs, run):
+        driver.set_gripper(arm.robot.gripper_open, cfg.open_steps)
+        return arm.done(run, Failure.COLLISION)
+    pushed = arm.execute([stroke], run)
+    planner.set_obstacles({**others, obj: end_box})
+    with planner.ignoring([obj]):
+        arm.retreat(end, run)
+    driver.set_gripper(arm.robot.gripper_open, cfg.open_steps)
+    arm.park(run)
+    return arm.done(run, None if pushed else Failure.COLLISION)
+
+
+def _plan_stroke(
+    arm: Arm, obj: str, box: Box, others: Mapping[str, Box], d: np.ndarray, distance: float,
+    attempts: list[PlanResult],
+) -> tuple[list[Trajectory], Trajectory, sapien.Pose] | None:
+    """The first closing angle whose approach, descent behind the object and push stroke
+    all plan: the motions up to the stroke's start, the stroke, and its end pose."""
+    cfg, hand, planner = arm.config, arm.robot.hand, arm.planner
+    path = push_path(box, d, distance, hand.finger_half_thickness, hand.tip_below_tcp, closing_angle(arm.driver.tcp_pose()))
+    approach_z = arm.carry_z({**others, obj: box}, hand.tip_below_tcp)
+    q0 = arm.driver.arm_qpos()
     for angle in path.closing_angles:
         quat = top_down_quat(angle)
         start = sapien.Pose([path.start[0], path.start[1], path.tcp_z], quat)
@@ -69,23 +93,8 @@ def push(
         if stroke is None:
             attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, "descent or push stroke collides"))
             continue
-        plan = ([*segs, down], stroke, end)
-        break
-    if plan is None:
-        return arm.plan_failed(run, attempts)
-    segs, stroke, end = plan
-    run.info["methods"] = [s.method for s in segs]
-    driver.set_gripper(arm.robot.gripper_closed, cfg.close_steps)
-    if not arm.execute(segs, run):
-        driver.set_gripper(arm.robot.gripper_open, cfg.open_steps)
-        return arm.done(run, Failure.COLLISION)
-    pushed = arm.execute([stroke], run)
-    planner.set_obstacles({**others, obj: end_box})
-    with planner.ignoring([obj]):
-        arm.retreat(end, run)
-    driver.set_gripper(arm.robot.gripper_open, cfg.open_steps)
-    arm.park(run)
-    return arm.done(run, None if pushed else Failure.COLLISION)
+        return [*segs, down], stroke, end
+    return None
 
 
 def push_obstacle(arm: Arm, obstacle: str, hidden: str, estimates: Mapping[str, ObjectEstimate]) -> ActionOutcome:
