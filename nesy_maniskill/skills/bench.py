@@ -22,7 +22,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import gymnasium as gym
 import numpy as np
@@ -30,8 +30,9 @@ import numpy as np
 import nesy_maniskill  # noqa: F401  (registers the envs and the ur5 agent)
 from nesy_maniskill.skills import SkillConfig, SkillLibrary
 from nesy_maniskill.skills.oracle import next_move, true_estimates
-from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction
-from nesy_maniskill.symbolic.atoms import On, Relation
+from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.atoms import On
+from nesy_maniskill.symbolic.stacks import Stacks
 from nesy_maniskill.tasks import env_id
 
 TASK_NAMES = ("simple_stack", "deep_stack", "clear_stack")
@@ -65,13 +66,63 @@ class EpisodeRecord:
 _LIBC = ctypes.CDLL(None)
 
 
+def _stands_on_something(env, name: str) -> bool:
+    return name in Stacks.of(env.unwrapped.symbolic_state()).below
+
+
 def _table_rest(env, name: str) -> bool:
     """Ground truth: ``name`` stands on the table (its bottom near z = 0) and on no object."""
     u = env.unwrapped
     lo, _ = u.object_boxes()
     bottom = float(lo[u.object_names.index(name), 2])
-    on_something = any(a.args[0] == name for a in u.symbolic_state().of(Relation.ON))
-    return bottom < 0.01 and not on_something
+    return bottom < 0.01 and not _stands_on_something(env, name)
+
+
+def _nudge(env, lib: SkillLibrary, obj: str, blockers: set[str]) -> CallRecord | None:
+    """A grasp no plan reaches (a neighbour in the way of the hand, the edge of the
+    reach): push the object 6 cm, away from what blocked the hand (else its nearest
+    neighbour) or sideways, never farther from the robot, then let the next move try
+    again. Objects standing on others stay."""
+    est = true_estimates(env)
+    if _stands_on_something(env, obj):
+        return None
+    here = np.asarray(est[obj].position[:2])
+    others = [np.asarray(e.position[:2]) for n, e in est.items() if n != obj and (n in blockers or not blockers)]
+    away = here - min(others, key=lambda p: float(np.linalg.norm(p - here)))
+    away /= max(1e-6, float(np.linalg.norm(away)))
+    inward = np.asarray(TABLE_MIDDLE) - here
+    inward /= max(1e-6, float(np.linalg.norm(inward)))
+    base = np.asarray(env.unwrapped.agent.robot.pose.sp.p[:2], dtype=np.float64)
+    out = None
+    for d in (away + inward, inward, np.array([-away[1], away[0]]), np.array([away[1], -away[0]]), away):
+        d = d / max(1e-6, float(np.linalg.norm(d)))
+        if np.linalg.norm(here + 0.06 * d - base) > np.linalg.norm(here - base) + 0.01:
+            continue
+        out = lib.push(obj, est[obj], d, 0.06, est)
+        if out.steps > 0 or out.failure not in PLANNING_FAILURES:
+            break
+    return None if out is None else CallRecord("push", out.success, out.failure, out.steps, out.seconds)
+
+
+def _call(env, lib: SkillLibrary, action: SymbolicAction, rec: EpisodeRecord) -> ActionOutcome:
+    """Run one pick or place on the true estimates and record it, checked against the truth:
+    the outcome, its failure replaced where the ground truth contradicts a reported success."""
+    u = env.unwrapped
+    out = lib.execute(action, true_estimates(env)).outcome
+    obj = action.args[0]
+    if action.kind is ActionKind.PICK:
+        truth = u.holding() == obj
+    elif action.args[1] == TABLE:
+        truth = _table_rest(env, obj)
+    else:
+        truth = On(obj, action.args[1]) in u.symbolic_state()
+    failure = out.failure
+    if out.success and not truth:
+        failure = GROUND_TRUTH_MISMATCH[action.kind.value]
+    rec.calls.append(CallRecord(action.kind.value, out.success and truth, failure, out.steps, out.seconds))
+    if failure is not None:
+        rec.failure = failure
+    return replace(out, success=out.success and truth, failure=failure)
 
 
 def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = None) -> EpisodeRecord:
@@ -82,69 +133,25 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
     u = env.unwrapped
     lib = SkillLibrary(env, config=config)
     rec = EpisodeRecord(seed, success=False)
-
-    def nudge(obj: str, blockers: set[str]) -> None:
-        """A grasp no plan reaches (a neighbour in the way of the hand, the edge of the
-        reach): push the object 6 cm, away from what blocked the hand (else its nearest
-        neighbour) or sideways, never farther from the robot, then let the next move try
-        again. Objects standing on others stay."""
-        est = true_estimates(env)
-        if any(a.args[0] == obj for a in u.symbolic_state().of(Relation.ON)):
-            return
-        here = np.asarray(est[obj].position[:2])
-        others = [np.asarray(e.position[:2]) for n, e in est.items() if n != obj and (n in blockers or not blockers)]
-        away = here - min(others, key=lambda p: float(np.linalg.norm(p - here)))
-        away /= max(1e-6, float(np.linalg.norm(away)))
-        inward = np.asarray(TABLE_MIDDLE) - here
-        inward /= max(1e-6, float(np.linalg.norm(inward)))
-        base = np.asarray(u.agent.robot.pose.sp.p[:2], dtype=np.float64)
-        out = None
-        for d in (away + inward, inward, np.array([-away[1], away[0]]), np.array([away[1], -away[0]]), away):
-            d = d / max(1e-6, float(np.linalg.norm(d)))
-            if np.linalg.norm(here + 0.06 * d - base) > np.linalg.norm(here - base) + 0.01:
-                continue
-            out = lib.push(obj, est[obj], d, 0.06, est)
-            if out.steps > 0 or out.failure not in PLANNING_FAILURES:
-                break
-        if out is not None:
-            rec.calls.append(CallRecord("push", out.success, out.failure, out.steps, out.seconds))
-
-    last: dict = {}
-
-    def call(action: SymbolicAction) -> bool:
-        out = lib.execute(action, true_estimates(env)).outcome
-        last["info"] = out.info
-        obj = action.args[0]
-        if action.kind is ActionKind.PICK:
-            truth = u.holding() == obj
-        elif action.args[1] == TABLE:
-            truth = _table_rest(env, obj)
-        else:
-            truth = On(obj, action.args[1]) in u.symbolic_state()
-        failure = out.failure
-        if out.success and not truth:
-            failure = GROUND_TRUTH_MISMATCH[action.kind.value]
-        rec.calls.append(CallRecord(action.kind.value, out.success and truth, failure, out.steps, out.seconds))
-        if failure is not None:
-            rec.failure = failure
-        return out.success and truth
-
     nudged: set[str] = set()
     for _ in range(max_moves):
         move = next_move(u.symbolic_state(), u.goal)
         if move is None:
             break
         obj, dest = move
-        if not call(SymbolicAction(ActionKind.PICK, (obj,))):
-            if rec.calls[-1].failure in PHYSICAL_MISSES:
+        picked = _call(env, lib, SymbolicAction(ActionKind.PICK, (obj,)), rec)
+        if not picked.success:
+            if picked.failure in PHYSICAL_MISSES:
                 continue  # try again
-            if rec.calls[-1].failure not in PLANNING_FAILURES or obj in nudged:
+            if picked.failure not in PLANNING_FAILURES or obj in nudged:
                 break  # nothing more to try (planning failed again after the nudge, too wide, ...)
             nudged.add(obj)
-            nudge(obj, set(last["info"].get("blocked_by", ())))
+            pushed = _nudge(env, lib, obj, set(picked.info.get("blocked_by", ())))
+            if pushed is not None:
+                rec.calls.append(pushed)
             continue
-        if not call(SymbolicAction(ActionKind.PLACE, (obj, dest))) and lib.held is not None:
-            call(SymbolicAction(ActionKind.PLACE, (obj, TABLE)))  # recovery: put it down anywhere
+        if not _call(env, lib, SymbolicAction(ActionKind.PLACE, (obj, dest)), rec).success and lib.held is not None:
+            _call(env, lib, SymbolicAction(ActionKind.PLACE, (obj, TABLE)), rec)  # recovery: put it down anywhere
             if lib.held is not None:
                 rec.failure = "stuck_holding"
                 break
