@@ -13,6 +13,7 @@ import nesy_maniskill  # noqa: F401
 from nesy_maniskill.symbolic import Clear, On, Touching
 from nesy_maniskill.tasks import TASKS
 from nesy_maniskill.tasks.base import SCENE_CAMERA, WRIST_CAMERA
+from nesy_maniskill.tasks.robots import OBSERVE_KEYFRAME
 
 OBS_MODES = ["none", "state", "state_dict", "sensor_data", "rgb", "depth", "segmentation", "rgb+depth+segmentation"]
 
@@ -140,6 +141,19 @@ def test_wrist_camera_exists_for_each_robot():
         env.reset(seed=0)
         cams = env.unwrapped.capture([SCENE_CAMERA, WRIST_CAMERA])
         assert cams[WRIST_CAMERA].camera == WRIST_CAMERA and cams[WRIST_CAMERA].rgb.shape[-1] == 3
+        env.close()
+
+
+def test_episodes_start_at_the_agents_observe_keyframe():
+    for robot in ("panda", "ur5"):
+        env = gym.make("NeSySimpleStack-v1", robot_uids=robot, obs_mode="none", object_set="primitive",
+                       robot_init_qpos_noise=0.0)
+        env.reset(seed=0)
+        agent = env.unwrapped.agent
+        observe = agent.keyframes[OBSERVE_KEYFRAME]
+        np.testing.assert_allclose(agent.robot.get_qpos()[0].numpy(), observe.qpos, atol=1e-6)
+        np.testing.assert_allclose(agent.robot.pose.sp.p, observe.pose.p, atol=1e-6)
+        assert "rest" in agent.keyframes  # ManiSkill's own keyframe is kept
         env.close()
 
 
