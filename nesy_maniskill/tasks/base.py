@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import sapien
 import torch
+from mani_skill.agents.registration import REGISTERED_AGENTS
 from mani_skill.envs.sapien_env import BaseEnv
 from mani_skill.sensors.camera import Camera, CameraConfig
 from mani_skill.utils import sapien_utils
@@ -32,7 +33,9 @@ from transforms3d.euler import euler2quat
 
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
 from nesy_maniskill.symbolic.predicates import TOUCH_GAP, ground_truth_state, relation_matrices
+from nesy_maniskill.tasks.capture import CameraCapture
 from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
+from nesy_maniskill.tasks.robots import OBSERVE_KEYFRAME
 from nesy_maniskill.tasks.scenes import (
     MAX_OBJECTS,
     GoalTemplate,
@@ -41,18 +44,11 @@ from nesy_maniskill.tasks.scenes import (
     sample_scene,
 )
 
-ROBOT_BASE = (-0.615, 0.0, 0.0)
 SCENE_CAMERA = "base_camera"
 WRIST_CAMERA = "hand_camera"
 HUMAN_CAMERA = "render_camera"
+"""The cameras' uids, defined here once: the env builds them, everyone else names them."""
 FLOOR_Z = -0.9196429
-OBSERVE_QPOS: dict[str, tuple[float, ...]] = {
-    "panda": (0.0, -0.6, 0.0, -2.6, 0.0, 2.0, 0.785, 0.04, 0.04),
-    "panda_wristcam": (0.0, -0.6, 0.0, -2.6, 0.0, 2.0, 0.785, 0.04, 0.04),
-    "ur5": (0.0, -2.0, 2.3, -1.87, -1.5708, 0.0, 0.04, 0.04),
-}
-"""Arm tucked back towards its base, gripper down and open, so the scene camera sees the
-whole workspace. Episodes start here and skills return here before perception looks."""
 _PARK_X = 4.0  # behind every camera, on the floor
 
 
@@ -163,29 +159,31 @@ class NeSyStackEnv(BaseEnv):
         pose = sapien_utils.look_at([0.55, 0.65, 0.55], [-0.05, 0.0, 0.05])
         return CameraConfig(HUMAN_CAMERA, pose, 512, 512, 1.0, 0.01, 100)
 
-    def capture(self, cameras: Sequence[str] = (SCENE_CAMERA,)) -> dict[str, dict[str, torch.Tensor]]:
-        """Render the named cameras now: ``{uid: {rgb, depth, segmentation, intrinsic_cv, extrinsic_cv, cam2world_gl}}``.
+    def capture(self, cameras: Sequence[str] = (SCENE_CAMERA,)) -> dict[str, CameraCapture]:
+        """Render the named cameras now, one :class:`CameraCapture` per camera uid.
 
-        Shapes follow ManiSkill's ``sensor_data``/``sensor_param`` (batched, rgb uint8,
-        depth int16 mm, segmentation int16 per-scene ids); works in every obs mode.
+        Works in every obs mode: the sensors are rendered here, from ManiSkill's own
+        ``get_obs`` and ``get_params`` of each camera (segmentation: per-scene ids).
         """
         unknown = [c for c in cameras if c not in self.scene.sensors]
         if unknown:
             raise ValueError(f"unknown camera(s) {unknown}; valid choices: {list(self.scene.sensors)}")
         self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
-        out: dict[str, dict[str, torch.Tensor]] = {}
+        out: dict[str, CameraCapture] = {}
         for uid in cameras:
             sensor = self.scene.sensors[uid]
             assert isinstance(sensor, Camera)
             sensor.capture()
             data = sensor.get_obs(rgb=True, depth=True, position=False, segmentation=True)
             data.update(sensor.get_params())
-            out[uid] = data
+            out[uid] = CameraCapture.from_sensor_data(uid, data)
         return out
 
     # ------------------------------------------------------------------ loading
     def _load_agent(self, options: dict):
-        super()._load_agent(options, sapien.Pose(p=list(ROBOT_BASE)))
+        """The robot where its ``observe`` keyframe stands it (the agent class says where)."""
+        observe = REGISTERED_AGENTS[self.robot_uids].agent_cls.keyframes[OBSERVE_KEYFRAME]
+        super()._load_agent(options, observe.pose)
 
     def _load_scene(self, options: dict):
         self.table_scene = TableSceneBuilder(env=self, robot_init_qpos_noise=self.robot_init_qpos_noise)
@@ -235,11 +233,13 @@ class NeSyStackEnv(BaseEnv):
         return max(lo, need), hi
 
     def _reset_robot(self, rng: np.random.Generator) -> None:
-        qpos = np.asarray(OBSERVE_QPOS[self.robot_uids], dtype=np.float64)
+        """To the agent's ``observe`` keyframe, the arm joints jittered by ``robot_init_qpos_noise``."""
+        observe = self.agent.keyframes[OBSERVE_KEYFRAME]
+        qpos = np.asarray(observe.qpos, dtype=np.float64)
         noise = rng.normal(0.0, self.robot_init_qpos_noise, size=len(qpos))
         noise[-self._num_gripper_joints():] = 0.0
         self.agent.reset(torch.tensor(qpos + noise, dtype=torch.float32)[None])
-        self.agent.robot.set_pose(sapien.Pose(p=list(ROBOT_BASE)))
+        self.agent.robot.set_pose(observe.pose)
         self._rest_qpos = self.agent.robot.get_qpos().clone()
         # Hold the arm where it is while the objects settle, whatever the last episode commanded.
         self.agent.robot.set_joint_drive_targets(self._rest_qpos, joints=self.agent.robot.get_active_joints())
@@ -268,16 +268,19 @@ class NeSyStackEnv(BaseEnv):
         """Per-scene segmentation id of each episode object (what the segmentation image holds)."""
         return {n: int(a.per_scene_id[0]) for n, a in self.objects.items()}
 
+    def object_poses(self) -> dict[str, np.ndarray]:
+        """The simulator's true pose of each episode object, in name order: a (4, 4) world
+        transform (float32, as PhysX holds it). The one reader of the true poses: scoring,
+        labels, the oracle's estimates and the privileged translators all start here."""
+        return {n: self.objects[n].pose.to_transformation_matrix()[0].cpu().numpy() for n in self.object_names}
+
     def object_boxes(self) -> tuple[np.ndarray, np.ndarray]:
         """True world AABBs (lo, hi), each (N, 3), of the episode's objects in name order."""
         lo, hi = [], []
-        for name in self.object_names:
-            pose = self.objects[name].pose
-            rot = pose.to_transformation_matrix()[0, :3, :3].cpu().numpy()
-            half = np.abs(rot) @ self.object_specs[name].half_size
-            p = pose.p[0].cpu().numpy()
-            lo.append(p - half)
-            hi.append(p + half)
+        for name, pose in self.object_poses().items():
+            half = np.abs(pose[:3, :3]) @ self.object_specs[name].half_size
+            lo.append(pose[:3, 3] - half)
+            hi.append(pose[:3, 3] + half)
         return np.asarray(lo), np.asarray(hi)
 
     def object_contacts(self) -> np.ndarray:

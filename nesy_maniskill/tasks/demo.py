@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path(f"demo_{args.task}_{args.robot}_{args.seed}.png")
     goal = ", ".join(map(str, base.goal))
     fig = figure(
-        human, scene["rgb"][0].cpu().numpy(), scene["segmentation"][0, ..., 0].cpu().numpy(),
+        human, scene.rgb, scene.segmentation,
         base.object_segmentation_ids(),
         f"{args.task} / {args.robot} / seed {args.seed} / {base.object_set} objects\ngoal: {goal}",
         SCENE_CAMERA,
