@@ -1,7 +1,7 @@
 """One evaluation episode: the closed loop of perception, policy and skills.
 
 The runner owns the loop so that policies stay pure deciders: it perceives through
-the perception wrapper, asks the policy for an action, executes it through the skills,
+the perceiver, asks the policy for an action, executes it through the skills,
 and repeats until the policy stops, the action budget runs out, or the env reports
 success. Everything a report needs is returned as plain data in an
 :class:`EpisodeResult`; failures are recorded with a reason, never raised.
@@ -9,10 +9,12 @@ success. Everything a report needs is returned as plain data in an
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
+
+from nesy_maniskill.eval.settings import thaw_settings
 
 
 @dataclass(frozen=True)
@@ -40,14 +42,23 @@ class EpisodeSpec:
 
     def policy_settings(self) -> dict[str, Any]:
         """The policy's settings as plain values (nested mappings as dicts again)."""
-        from nesy_maniskill.eval.protocol import thaw_settings
-
         return thaw_settings(self.policy_config)
 
     def translator_settings(self) -> dict[str, Any]:
-        from nesy_maniskill.eval.protocol import thaw_settings
-
         return thaw_settings(self.translator_config)
+
+
+@dataclass(frozen=True)
+class EpisodeRequest:
+    """What an episode function is asked to do: run ``spec``, recording a video into the
+    folder ``video_dir`` and keeping the first camera frame at ``frame_path`` where given.
+
+    Where an episode's outputs go is part of the request, not of the spec: it changes no
+    result, so it must not change the spec's hash or the store's key."""
+
+    spec: EpisodeSpec
+    video_dir: Path | None = None
+    frame_path: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -63,6 +74,38 @@ class DecisionRecord:
 
 
 @dataclass(frozen=True)
+class Verdict:
+    """The env's verdict on an episode, from the simulator, for scoring only.
+
+    ``goal_atoms`` of the ``goal_total`` goal atoms hold at the end, the goal's objects
+    are ``static`` and the hand is empty (``hand_empty``) after the tower had time to
+    settle; ``success_at_end`` is the env's success then (all three). ``success_once``:
+    the env's success held at some decision of the episode, read after every executed
+    action (or at the end), so a report can tell a tower that stood and was knocked over
+    later from one that never stood. ``success_once`` is ``None`` in rows of runs from
+    before it was measured (see :mod:`nesy_maniskill.eval.store`)."""
+
+    goal_atoms: int
+    goal_total: int
+    static: bool
+    hand_empty: bool
+    success_once: bool | None
+    success_at_end: bool
+
+    @property
+    def goal_holds(self) -> bool:
+        return self.goal_atoms == self.goal_total
+
+    def first_failed(self) -> str | None:
+        """The first condition of success that failed at the end, or ``None``."""
+        if not self.goal_holds:
+            return "goal false"
+        if not self.static:
+            return "not static"
+        return None if self.hand_empty else "holding"
+
+
+@dataclass(frozen=True)
 class EpisodeResult:
     spec: EpisodeSpec
     success: bool
@@ -73,29 +116,4 @@ class EpisodeResult:
     wall_s: float
     failure: str | None = None  # why it did not succeed ("budget", "policy_stopped", "error: ...")
     decisions: tuple[DecisionRecord, ...] = ()
-
-
-_VERDICT = re.compile(r" \[goal atoms (\d+)/(\d+), static (True|False), holding (True|False)\]$")
-
-
-def with_verdict(failure: str, goal_satisfied: int, goal_total: int, static: bool, holding: bool) -> str:
-    """A failure reason with the env's verdict on the final state appended, so a report can
-    tell a knocked-over tower from one still rocking (:func:`failure_kind` reads it back)."""
-    return f"{failure} [goal atoms {goal_satisfied}/{goal_total}, static {static}, holding {holding}]"
-
-
-def failure_kind(failure: str | None) -> str:
-    """The reason's kind (``budget``, ``policy_stopped``, ``error``, ...), with the verdict
-    :func:`with_verdict` appended, if any, as its first failed condition: ``budget (not static)``."""
-    text = failure or ""
-    verdict = _VERDICT.search(text)
-    kind = text[: verdict.start()] if verdict else text
-    kind = kind.split(":")[0]
-    if verdict is None:
-        return kind
-    satisfied, total, static, holding = verdict.groups()
-    if satisfied != total:
-        return f"{kind} (goal false)"
-    if static == "False":
-        return f"{kind} (not static)"
-    return f"{kind} (holding)" if holding == "True" else kind
+    verdict: Verdict | None = None  # None: the episode function did not score it

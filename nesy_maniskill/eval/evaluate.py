@@ -70,7 +70,7 @@ def evaluate(
             run_jobs(jobs, on_row, ctx, workers=workers, episode_fn=episode_fn)
         finally:
             bar.close()
-    missing = [d for j in jobs if (d := ctx.video_dir(j)) is not None and not Path(d).exists()]
+    missing = [str(d) for j in jobs if (d := ctx.video_dir(j)) is not None and not d.exists()]
     rep = build_report(out) if report else None
     return RunOutcome(out, len(jobs), len(done), errors, time.perf_counter() - t0, missing, rep)
 
@@ -101,6 +101,6 @@ def main(argv: list[str] | None = None) -> int:
           f"wall time {result.wall_s:.1f} s")
     if result.missing_videos:
         print(f"warning: {len(result.missing_videos)} requested videos were not recorded (the episode "
-              "function ignores cache['record_video_dir'])", file=sys.stderr)
+              "function ignores its request's video_dir)", file=sys.stderr)
     print(f"report: {out / 'report.md'}  {out / 'report.html'}  {out / 'summary.json'}")
     return 0

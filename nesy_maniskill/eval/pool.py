@@ -2,8 +2,10 @@
 
 Building a ManiSkill env costs seconds and resetting it milliseconds, so each worker keeps
 one ``cache`` dict for its whole life and the episode function (by default
-:func:`nesy_maniskill.eval.runner.run_episode`) reuses the envs, perception wrappers and
-policies it puts there. To make that reuse count, jobs are grouped by (task, robot): a
+:func:`nesy_maniskill.eval.runner.run_episode`) reuses the worlds it builds there (envs
+and perceivers). Everything else an episode needs travels in its
+:class:`~nesy_maniskill.eval.episode.EpisodeRequest`: the spec, and where its video and
+first frame go. To make that reuse count, jobs are grouped by (task, robot): a
 worker takes the next job of the group it already works on, and only moves to another
 group (the one fewest workers hold, then the largest) when its own is done.
 
@@ -34,16 +36,13 @@ from multiprocessing.connection import Connection, wait
 from pathlib import Path
 from typing import Any
 
-from nesy_maniskill.eval.episode import EpisodeResult, EpisodeSpec
+from nesy_maniskill.eval.episode import EpisodeRequest, EpisodeResult
 from nesy_maniskill.eval.protocol import Job
 from nesy_maniskill.eval.store import EpisodeRow
 
-EpisodeFn = Callable[[EpisodeSpec, dict], EpisodeResult]
+EpisodeFn = Callable[[EpisodeRequest, dict], EpisodeResult]
+"""An episode function: a request and the worker's cache of built worlds in, a result out."""
 DEFAULT_EPISODE_FN = "nesy_maniskill.eval.runner:run_episode"
-VIDEO_DIR_KEY = "record_video_dir"
-"""Cache key under which the episode function finds the folder to record the episode to."""
-FRAME_PATH_KEY = "first_frame_path"
-"""Cache key under which the episode function finds where to keep its first camera frame."""
 
 
 def resolve_episode_fn(fn: str | EpisodeFn) -> EpisodeFn:
@@ -70,16 +69,20 @@ class RunContext:
     video_root: str | None = None  # where recorded episodes go (one folder each)
     frame_root: str | None = None  # where the first frames of trial-0 episodes go
 
-    def video_dir(self, job: Job) -> str | None:
+    def video_dir(self, job: Job) -> Path | None:
         if not job.record_video or self.video_root is None:
             return None
-        return str(Path(self.video_root) / episode_name(job))
+        return Path(self.video_root) / episode_name(job)
 
-    def frame_path(self, job: Job) -> str | None:
+    def frame_path(self, job: Job) -> Path | None:
         """Trial 0 of every cell and policy keeps its first frame (for the pipeline figure)."""
         if job.trial != 0 or self.frame_root is None:
             return None
-        return str(Path(self.frame_root) / f"{episode_name(job)}.npz")
+        return Path(self.frame_root) / f"{episode_name(job)}.npz"
+
+    def request(self, job: Job) -> EpisodeRequest:
+        """What the episode function is asked to do for ``job``."""
+        return EpisodeRequest(job.spec, video_dir=self.video_dir(job), frame_path=self.frame_path(job))
 
 
 def episode_name(job: Job) -> str:
@@ -110,13 +113,8 @@ def close_cache(cache: dict) -> None:
 def run_one(job: Job, fn: EpisodeFn, cache: dict, ctx: RunContext) -> EpisodeRow:
     """Run one episode; an exception becomes an error row (see module doc)."""
     t0 = time.perf_counter()
-    video_dir, frame_path = ctx.video_dir(job), ctx.frame_path(job)
-    if video_dir is not None:
-        cache[VIDEO_DIR_KEY] = video_dir
-    if frame_path is not None:
-        cache[FRAME_PATH_KEY] = frame_path
     try:
-        result = fn(job.spec, cache)
+        result = fn(ctx.request(job), cache)
         if not isinstance(result, EpisodeResult):
             raise TypeError(f"episode function returned {type(result).__name__}, not EpisodeResult")
         return EpisodeRow.from_result(job, result, ctx.config_hash, ctx.versions)
@@ -126,9 +124,6 @@ def run_one(job: Job, fn: EpisodeFn, cache: dict, ctx: RunContext) -> EpisodeRow
             job, f"{type(e).__name__}: {e}", traceback.format_exc(), time.perf_counter() - t0,
             ctx.config_hash, ctx.versions,
         )
-    finally:
-        cache.pop(VIDEO_DIR_KEY, None)
-        cache.pop(FRAME_PATH_KEY, None)
 
 
 # ---------------------------------------------------------------------- scheduling

@@ -55,6 +55,7 @@ from typing import TYPE_CHECKING, Any
 import yaml
 
 from nesy_maniskill.eval.episode import EpisodeSpec
+from nesy_maniskill.eval.settings import freeze_settings, thaw_settings
 
 if TYPE_CHECKING:
     from nesy_maniskill.tasks.suite import TaskSuite, TaskVariant
@@ -101,39 +102,6 @@ def registered_policies() -> list[str]:
 
 
 # ---------------------------------------------------------------------- parts
-class FrozenMapping(tuple):
-    """A nested settings mapping as sorted ``(key, value)`` pairs: hashable, and told apart
-    from a list of pairs when a run folder's protocol is written back to YAML."""
-
-
-def _freeze(value: Any) -> Any:
-    """YAML values as hashable ones (lists -> tuples, mappings -> :class:`FrozenMapping`),
-    because :class:`EpisodeSpec` must stay hashable to key the results store."""
-    if isinstance(value, Mapping):
-        return FrozenMapping(sorted((str(k), _freeze(v)) for k, v in value.items()))
-    if isinstance(value, list | tuple):
-        return tuple(_freeze(v) for v in value)
-    return value
-
-
-def _thaw(value: Any) -> Any:
-    """The YAML-safe form of a frozen value (the inverse of :func:`_freeze`)."""
-    if isinstance(value, FrozenMapping):
-        return {k: _thaw(v) for k, v in value}
-    if isinstance(value, tuple):
-        return [_thaw(v) for v in value]
-    return value
-
-
-def freeze_settings(settings: Mapping[str, Any]) -> tuple[tuple[str, Any], ...]:
-    """Settings as :class:`EpisodeSpec` holds them: sorted ``(name, frozen value)`` pairs."""
-    return tuple(sorted((k, _freeze(v)) for k, v in settings.items()))
-
-
-def thaw_settings(settings: tuple[tuple[str, Any], ...]) -> dict[str, Any]:
-    return {k: _thaw(v) for k, v in settings}
-
-
 @dataclass(frozen=True)
 class PolicyEntry:
     """One compared policy: its registered ``name``, results ``label`` and settings."""

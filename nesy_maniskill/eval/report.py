@@ -29,7 +29,6 @@ from pathlib import Path
 from typing import Any
 
 from nesy_maniskill.eval import theory
-from nesy_maniskill.eval.episode import failure_kind
 from nesy_maniskill.eval.paper import PAPER_SOURCE, PAPER_SUCCESS
 from nesy_maniskill.eval.pool import episode_stem
 from nesy_maniskill.eval.records import belief_pairs, load_frame
@@ -187,6 +186,34 @@ def _ci(ci: Sequence[float], pct: bool = True) -> str:
 
 def _num(x: float, fmt: str = ".2f") -> str:
     return "-" if x is None or not math.isfinite(x) else format(x, fmt)
+
+
+def failure_kind(row: EpisodeRow) -> str:
+    """The reason's kind (``budget``, ``policy_stopped``, ``error``, ...) with the first
+    condition of success the episode's verdict failed, if any: ``budget (not static)``."""
+    kind = (row.failure or "").split(":")[0]
+    failed = row.verdict.first_failed() if row.verdict is not None else None
+    return f"{kind} ({failed})" if failed else kind
+
+
+def verdict_table(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> tuple[list[str], list[list[str]]]:
+    """Per cell, over the episodes with a verdict: how often the goal held at some decision
+    (episodes of runs before that was measured are left out of it) and at the end, and
+    the share of goal atoms that held at the end."""
+    header = ["task", "robot", "policy", "scored", "success once", "success at end", "goal atoms at end"]
+    body = []
+    for task, robot, label, cell in _cells(rows, protocol):
+        scored = [r.verdict for r in cell if r.verdict is not None]
+        if not scored:
+            continue
+        once = [v.success_once for v in scored if v.success_once is not None]
+        atoms = sum(v.goal_atoms for v in scored) / max(1, sum(v.goal_total for v in scored))
+        body.append([
+            task, robot, label, str(len(scored)),
+            _pct(sum(once) / len(once)) if once else "-",
+            _pct(sum(v.success_at_end for v in scored) / len(scored)), _pct(atoms),
+        ])
+    return header, body
 
 
 def cell_table(cells: Sequence[CellSummary]) -> tuple[list[str], list[list[str]]]:
@@ -499,12 +526,22 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
         doc.para(f"Nothing to compare: {PAPER_SOURCE} has none of this run's tasks ({', '.join(sorted(ran))}).")
 
     doc.heading(2, "Failure reasons")
-    reasons = Counter((r.task, r.robot, r.policy, failure_kind(r.failure)) for r in rows if not r.success)
+    reasons = Counter((r.task, r.robot, r.policy, failure_kind(r)) for r in rows if not r.success)
     if reasons:
         doc.table(["task", "robot", "policy", "reason", "episodes"],
                   [[*k, str(n)] for k, n in sorted(reasons.items())])
     else:
         doc.para("Every stored episode succeeded.")
+    header, body = verdict_table(rows, protocol)
+    if body:
+        doc.para("The env's verdicts (from the simulator, never shown to the policies): success once: "
+                 "the goal held, objects at rest and the hand empty, at some decision; at end: after "
+                 "the final settling.")
+        doc.table(header, body)
+        unscored = sum(r.verdict is None and r.error is None for r in rows)
+        if unscored:
+            doc.para(f"{unscored} episodes that ran have no verdict: the successful episodes of a run "
+                     "stored before verdicts had their own columns (its failures kept theirs).")
     crashed = [r for r in rows if r.error is not None]
     if crashed:
         doc.para("Crashed episodes (full tracebacks are in results.sqlite, column 'error'):")

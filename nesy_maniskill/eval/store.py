@@ -9,23 +9,30 @@ read the store while a run is still writing it (WAL mode).
 
 The store also keeps the protocol (resolved) and its hash in a ``meta`` table, so a
 report can be rebuilt from ``results.sqlite`` alone.
+
+Each episode's :class:`~nesy_maniskill.eval.episode.Verdict` has its own columns. Stores
+written before it did carried the verdict appended to the failure string; opening such
+a store migrates it once (:func:`migrate_verdicts`), so old run folders still resume
+and still report.
 """
 
 from __future__ import annotations
 
 import json
 import platform
+import re
 import sqlite3
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from nesy_maniskill.eval.episode import EpisodeResult, EpisodeSpec
-from nesy_maniskill.eval.protocol import Job, Protocol, ProtocolError, thaw_settings
+from nesy_maniskill.eval.episode import EpisodeResult, EpisodeSpec, Verdict
+from nesy_maniskill.eval.protocol import Job, Protocol, ProtocolError
 from nesy_maniskill.eval.records import to_jsonable
+from nesy_maniskill.eval.settings import thaw_settings
 
 DB_NAME = "results.sqlite"
 PROTOCOL_NAME = "protocol.yaml"
@@ -68,6 +75,7 @@ class EpisodeRow:
     decisions: list[dict[str, Any]]
     spec: dict[str, Any]
     finished_at: str = ""
+    verdict: Verdict | None = None  # None for crashed episodes and old rows without one
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -86,7 +94,7 @@ class EpisodeRow:
             wall_s=float(result.wall_s), failure=result.failure, error=None,
             versions=dict(versions), config_hash=config_hash,
             decisions=to_jsonable(list(result.decisions)), spec=spec_to_json(job.spec),
-            finished_at=_now(),
+            finished_at=_now(), verdict=result.verdict,
         )
 
     @classmethod
@@ -115,7 +123,14 @@ def _now() -> str:
 
 
 _JSON_COLUMNS = ("plan_ms", "perception_ms", "versions", "decisions", "spec")
-_COLUMNS = tuple(f.name for f in fields(EpisodeRow))
+_COLUMNS = tuple(f.name for f in fields(EpisodeRow) if f.name != "verdict")
+_VERDICT_COLUMNS = {
+    "goal_atoms": "INTEGER", "goal_total": "INTEGER", "static": "INTEGER", "hand_empty": "INTEGER",
+    "success_once": "INTEGER", "success_at_end": "INTEGER",
+}
+"""One nullable column per :class:`Verdict` field (all NULL: no verdict)."""
+assert tuple(_VERDICT_COLUMNS) == tuple(f.name for f in fields(Verdict))
+_ALL_COLUMNS = (*_COLUMNS, *_VERDICT_COLUMNS)
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS episodes (
     id INTEGER PRIMARY KEY,
@@ -130,6 +145,40 @@ CREATE TABLE IF NOT EXISTS episodes (
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
 
+_OLD_VERDICT = re.compile(r" \[goal atoms (\d+)/(\d+), static (True|False), holding (True|False)\]$")
+"""How stores before the verdict columns appended the verdict to a failed episode's reason."""
+
+
+def migrate_verdicts(db: sqlite3.Connection) -> int:
+    """Give a store the verdict columns, if it lacks them, and fill them for its old rows.
+
+    Old rows kept the verdict only for failed episodes, appended to ``failure``: it is
+    parsed once here into the columns and cut from the reason. Whether the goal held at
+    some decision was not measured then, so ``success_once`` stays NULL; successful and
+    crashed old rows get no verdict. Returns how many rows got one."""
+    present = {r[1] for r in db.execute("PRAGMA table_info(episodes)")}
+    if set(_VERDICT_COLUMNS) <= present:
+        return 0
+    migrated = 0
+    db.execute("BEGIN")  # one transaction, DDL included: a store is migrated completely or not at all
+    with db:  # commits, or rolls back on an exception
+        for name, kind in _VERDICT_COLUMNS.items():
+            if name not in present:
+                db.execute(f"ALTER TABLE episodes ADD COLUMN {name} {kind}")
+        rows = db.execute("SELECT id, failure FROM episodes WHERE failure IS NOT NULL").fetchall()
+        for rid, failure in rows:
+            m = _OLD_VERDICT.search(failure)
+            if m is None:
+                continue
+            satisfied, total, static, holding = m.groups()
+            db.execute(
+                "UPDATE episodes SET failure = ?, goal_atoms = ?, goal_total = ?, static = ?, "
+                "hand_empty = ?, success_at_end = 0 WHERE id = ?",
+                (failure[: m.start()], int(satisfied), int(total), static == "True", holding == "False", rid),
+            )
+            migrated += 1
+    return migrated
+
 
 class ResultStore:
     """``results.sqlite`` of one run folder (use as a context manager, or call :meth:`close`)."""
@@ -140,6 +189,7 @@ class ResultStore:
         self._db = sqlite3.connect(self.path)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.executescript(_SCHEMA)
+        migrate_verdicts(self._db)
 
     def __enter__(self) -> ResultStore:
         return self
@@ -157,24 +207,28 @@ class ResultStore:
             json.dumps(getattr(row, c)) if c in _JSON_COLUMNS else getattr(row, c)
             for c in _COLUMNS
         ]
+        verdict = asdict(row.verdict) if row.verdict is not None else {}
+        values += [verdict.get(c) for c in _VERDICT_COLUMNS]
         self._db.execute(
-            f"INSERT OR REPLACE INTO episodes ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' * len(_COLUMNS))})",
+            f"INSERT OR REPLACE INTO episodes ({', '.join(_ALL_COLUMNS)}) "
+            f"VALUES ({', '.join('?' * len(_ALL_COLUMNS))})",
             values,
         )
         self._db.commit()
 
     def rows(self, config_hash: str | None = None) -> list[EpisodeRow]:
         """All rows (of one config hash if given), in the order they were written."""
-        query = f"SELECT {', '.join(_COLUMNS)} FROM episodes"
+        query = f"SELECT {', '.join(_ALL_COLUMNS)} FROM episodes"
         args: tuple = ()
         if config_hash is not None:
             query, args = query + " WHERE config_hash = ?", (config_hash,)
         out = []
         for values in self._db.execute(query + " ORDER BY id", args):
-            data = dict(zip(_COLUMNS, values, strict=True))
+            data = dict(zip(_ALL_COLUMNS, values, strict=True))
             for c in _JSON_COLUMNS:
                 data[c] = json.loads(data[c])
             data["success"] = bool(data["success"])
+            data["verdict"] = _verdict({c: data.pop(c) for c in _VERDICT_COLUMNS})
             out.append(EpisodeRow(**data))
         return out
 
@@ -201,6 +255,17 @@ class ResultStore:
     def meta(self, key: str) -> Any:
         row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return None if row is None else json.loads(row[0])
+
+
+def _verdict(columns: Mapping[str, Any]) -> Verdict | None:
+    if columns["goal_atoms"] is None:
+        return None
+    once = columns["success_once"]
+    return Verdict(
+        goal_atoms=int(columns["goal_atoms"]), goal_total=int(columns["goal_total"]),
+        static=bool(columns["static"]), hand_empty=bool(columns["hand_empty"]),
+        success_once=None if once is None else bool(once), success_at_end=bool(columns["success_at_end"]),
+    )
 
 
 def open_run(out: str | Path, protocol: Protocol) -> ResultStore:

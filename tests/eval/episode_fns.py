@@ -9,11 +9,16 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 
-from nesy_maniskill.eval.episode import DecisionRecord, EpisodeResult, EpisodeSpec
+from nesy_maniskill.eval.episode import (
+    DecisionRecord,
+    EpisodeRequest,
+    EpisodeResult,
+    EpisodeSpec,
+    Verdict,
+)
 from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.symbolic.atoms import On, ProbabilisticSymbolicState, SymbolicState
 
@@ -46,9 +51,20 @@ def expected_actions(spec: EpisodeSpec) -> int:
     return 2 + spec.seed % 3 + (spec.policy == "nesy")
 
 
-def scripted(spec: EpisodeSpec, cache: dict) -> EpisodeResult:
+def expected_verdict(spec: EpisodeSpec) -> Verdict:
+    """Success at the end, or a failure: nesy's with its tower not at rest after the goal
+    had held once, the others' with a goal atom false that never held."""
+    if expected_success(spec):
+        return Verdict(2, 2, True, True, success_once=True, success_at_end=True)
+    if spec.policy == "nesy":
+        return Verdict(2, 2, False, True, success_once=True, success_at_end=False)
+    return Verdict(1, 2, True, True, success_once=False, success_at_end=False)
+
+
+def scripted(request: EpisodeRequest, cache: dict) -> EpisodeResult:
     """A result fixed by the spec; the cache counts env builds per (task, robot), as the
     runner's cache would reuse one env per cell."""
+    spec = request.spec
     if cache.get("cell") != (spec.task, spec.robot):
         cache["cell"] = (spec.task, spec.robot)
         cache["builds"] = cache.get("builds", 0) + 1
@@ -66,33 +82,36 @@ def scripted(spec: EpisodeSpec, cache: dict) -> EpisodeResult:
         spec=spec, success=expected_success(spec), actions=n, info_actions=int(spec.policy == "nesy"),
         plan_ms=tuple(d.plan_ms for d in decisions), perception_ms=(5.0,) * (n + 1), wall_s=0.01,
         failure=None if expected_success(spec) else "budget", decisions=decisions,
+        verdict=expected_verdict(spec),
     )
 
 
-def crash_on_seed_1(spec: EpisodeSpec, cache: dict) -> EpisodeResult:
+def crash_on_seed_1(request: EpisodeRequest, cache: dict) -> EpisodeResult:
+    spec = request.spec
     if spec.seed == 1 and spec.policy == "nesy":
         raise RuntimeError(f"scripted crash in {spec.task}/{spec.robot}")
-    return scripted(spec, cache)
+    return scripted(request, cache)
 
 
-def crash_or_die(spec: EpisodeSpec, cache: dict) -> EpisodeResult:
+def crash_or_die(request: EpisodeRequest, cache: dict) -> EpisodeResult:
     """Raises on one job and kills its worker process on another."""
+    spec = request.spec
     if spec.seed == 1 and spec.policy == "nesy" and spec.robot == "panda":
         raise RuntimeError("scripted crash")
     if spec.seed == 2 and spec.policy == "nesy" and spec.robot == "ur5":
         os._exit(3)
     time.sleep(0.05)
-    return scripted(spec, cache)
+    return scripted(request, cache)
 
 
 def exit_on_call(k: int):
     """An episode function that kills the whole process (like ``kill -9``) on its k-th call."""
 
-    def fn(spec: EpisodeSpec, cache: dict) -> EpisodeResult:
+    def fn(request: EpisodeRequest, cache: dict) -> EpisodeResult:
         cache["calls"] = cache.get("calls", 0) + 1
         if cache["calls"] == k:
             os._exit(9)
-        return scripted(spec, cache)
+        return scripted(request, cache)
 
     return fn
 
@@ -100,21 +119,21 @@ def exit_on_call(k: int):
 def interrupt_on_call(k: int):
     """An episode function that raises KeyboardInterrupt (Ctrl-C) on its k-th call."""
 
-    def fn(spec: EpisodeSpec, cache: dict) -> EpisodeResult:
+    def fn(request: EpisodeRequest, cache: dict) -> EpisodeResult:
         cache["calls"] = cache.get("calls", 0) + 1
         if cache["calls"] == k:
             raise KeyboardInterrupt
-        return scripted(spec, cache)
+        return scripted(request, cache)
 
     return fn
 
 
-def wrong_type(spec: EpisodeSpec, cache: dict) -> dict:
+def wrong_type(request: EpisodeRequest, cache: dict) -> dict:
     return {"success": True}
 
 
-def note_video_dir(spec: EpisodeSpec, cache: dict) -> EpisodeResult:
+def note_video_dir(request: EpisodeRequest, cache: dict) -> EpisodeResult:
     """Creates the folder it is asked to record into, as a recording runner would."""
-    if "record_video_dir" in cache:
-        Path(cache["record_video_dir"]).mkdir(parents=True)
-    return scripted(spec, cache)
+    if request.video_dir is not None:
+        request.video_dir.mkdir(parents=True)
+    return scripted(request, cache)

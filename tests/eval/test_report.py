@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import shutil
 import statistics
@@ -141,13 +142,30 @@ def test_paper_table_lists_only_published_numbers():
     assert ["simple_stack", "nesy", "94 %"] in body and ["clear_stack", "pomcp", "74 %"] in body
 
 
-def test_failure_kinds_group_reasons_with_the_envs_verdict():
-    from nesy_maniskill.eval.episode import failure_kind, with_verdict
+def test_failure_kinds_group_reasons_with_the_envs_verdict(run_dir):
+    from nesy_maniskill.eval.episode import Verdict
+    from nesy_maniskill.eval.report import failure_kind
 
-    assert with_verdict("budget", 1, 2, True, False) == "budget [goal atoms 1/2, static True, holding False]"
-    assert failure_kind("budget [goal atoms 1/2, static True, holding False]") == "budget (goal false)"
-    assert failure_kind("policy_stopped: goal holds [goal atoms 2/2, static False, holding False]") == \
-        "policy_stopped (not static)"
-    assert failure_kind("budget [goal atoms 2/2, static True, holding True]") == "budget (holding)"
-    assert failure_kind("error: ValueError: bad") == "error"
-    assert failure_kind(None) == ""
+    with ResultStore(run_dir / DB_NAME) as store:
+        row = store.rows()[0]
+
+    def kind(failure, verdict):
+        return failure_kind(dataclasses.replace(row, failure=failure, verdict=verdict))
+
+    assert kind("budget", Verdict(1, 2, True, True, False, False)) == "budget (goal false)"
+    assert kind("policy_stopped: goal holds", Verdict(2, 2, False, True, True, False)) == "policy_stopped (not static)"
+    assert kind("budget", Verdict(2, 2, True, False, None, False)) == "budget (holding)"
+    assert kind("error: ValueError: bad", None) == "error"
+    assert kind(None, None) == ""
+
+
+def test_report_reads_the_verdict_columns(run_dir):
+    md = (run_dir / "report.md").read_text()
+    # expected_verdict: nesy fails with the tower not at rest, the threshold policy with the goal false
+    assert "| simple_stack | panda | nesy | budget (not static) | 1 |" in md
+    assert "| simple_stack | panda | symbolic-threshold | budget (goal false) | 1 |" in md
+    assert "| task | robot | policy | scored | success once | success at end | goal atoms at end |" in md
+    # nesy: seed 0 succeeds, seed 1 crashed (no verdict), seed 2 fails after the goal held once
+    assert "| simple_stack | panda | nesy | 2 | 100 % | 50 % | 100 % |" in md
+    # threshold: seed 0 fails (1 of 2 goal atoms), seeds 1 and 2 succeed
+    assert "| simple_stack | panda | symbolic-threshold | 3 | 67 % | 67 % | 83 % |" in md

@@ -1,14 +1,18 @@
+import dataclasses
+import json
 import os
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
 
 import episode_fns
 import pytest
-from episode_fns import expected_actions, expected_success, make_protocol
+from episode_fns import expected_actions, expected_success, expected_verdict, make_protocol
 
 from nesy_maniskill.eval.evaluate import evaluate
 from nesy_maniskill.eval.protocol import ProtocolError
+from nesy_maniskill.eval.report import build_report
 from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -35,6 +39,7 @@ def test_rows_hold_every_field(tmp_path, protocol):
         assert r.info_actions == (r.policy == "nesy") and r.policy_name == r.policy
         assert len(r.plan_ms) == r.actions and r.perception_ms == [5.0] * (r.actions + 1)
         assert r.failure == (None if r.success else "budget") and r.error is None
+        assert r.verdict == expected_verdict(spec)
         assert r.config_hash == protocol.config_hash and r.trial == r.seed
         assert set(r.versions) == {"nesy_maniskill", "mani_skill", "sapien", "torch", "python"}
         assert r.spec["task"] == r.task and r.spec["object_set"] == "primitive"
@@ -120,3 +125,78 @@ def test_chosen_episodes_get_a_video_folder(tmp_path):
     assert [d.name for d in (tmp_path / "a" / "videos").iterdir()] == ["clear_stack-ur5-nesy-seed1"]
     ignored = run(p, tmp_path / "b")  # an episode function that records nothing is reported
     assert ignored.missing_videos == [str(tmp_path / "b" / "videos" / "clear_stack-ur5-nesy-seed1")]
+
+
+OLD_SCHEMA = """
+CREATE TABLE episodes (
+    id INTEGER PRIMARY KEY,
+    task TEXT NOT NULL, robot TEXT NOT NULL, policy TEXT NOT NULL, policy_name TEXT NOT NULL,
+    trial INTEGER NOT NULL, seed INTEGER NOT NULL, success INTEGER NOT NULL,
+    actions INTEGER NOT NULL, info_actions INTEGER NOT NULL,
+    plan_ms TEXT NOT NULL, perception_ms TEXT NOT NULL, wall_s REAL NOT NULL,
+    failure TEXT, error TEXT, versions TEXT NOT NULL, config_hash TEXT NOT NULL,
+    decisions TEXT NOT NULL, spec TEXT NOT NULL, finished_at TEXT NOT NULL,
+    UNIQUE (task, robot, policy, seed, config_hash)
+);
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+"""
+"""The store's schema before the verdict columns (commit 518ca7d and earlier)."""
+
+
+def _old_failure(row) -> str | None:
+    """A failed row's reason as old runs wrote it: the verdict appended in brackets."""
+    v = row.verdict
+    if row.success or v is None:
+        return row.failure
+    return f"{row.failure} [goal atoms {v.goal_atoms}/{v.goal_total}, static {v.static}, holding {not v.hand_empty}]"
+
+
+def _write_old_store(path: Path, rows, meta: dict) -> None:
+    db = sqlite3.connect(path)
+    db.executescript(OLD_SCHEMA)
+    cols = ("task", "robot", "policy", "policy_name", "trial", "seed", "success", "actions", "info_actions",
+            "plan_ms", "perception_ms", "wall_s", "failure", "error", "versions", "config_hash", "decisions",
+            "spec", "finished_at")
+    for r in rows:
+        values = {c: getattr(r, c) for c in cols}
+        for c in ("plan_ms", "perception_ms", "versions", "decisions", "spec"):
+            values[c] = json.dumps(values[c])
+        values["failure"] = _old_failure(r)
+        db.execute(f"INSERT INTO episodes ({', '.join(cols)}) VALUES ({', '.join('?' * len(cols))})",
+                   [values[c] for c in cols])
+    for key, value in meta.items():
+        db.execute("INSERT INTO meta VALUES (?, ?)", (key, json.dumps(value)))
+    db.commit()
+    db.close()
+
+
+def test_an_old_format_run_folder_is_migrated_resumes_and_reports(tmp_path, protocol):
+    run(protocol, tmp_path / "new", episode_fns.crash_on_seed_1)
+    new = stored(tmp_path / "new")
+    old_dir = tmp_path / "old"
+    old_dir.mkdir()
+    (old_dir / PROTOCOL_NAME).write_text((tmp_path / "new" / PROTOCOL_NAME).read_text())
+    with ResultStore(tmp_path / "new" / DB_NAME) as store:
+        meta = {"protocol": store.meta("protocol"), "config_hash": store.meta("config_hash")}
+    _write_old_store(old_dir / DB_NAME, new, meta)
+    assert any("[goal atoms" in str(_old_failure(r)) for r in new)
+
+    migrated = stored(old_dir)
+    assert [r.key for r in migrated] == [r.key for r in new]
+    for old, ref in zip(migrated, new, strict=True):
+        assert old.failure == ref.failure  # the verdict is cut from the reason ...
+        if ref.success or ref.error is not None:
+            assert old.verdict is None  # ... which old rows carried only for failures
+        else:  # ... and parsed into the columns; whether the goal held once was not measured
+            assert old.verdict == dataclasses.replace(ref.verdict, success_once=None)
+    assert stored(old_dir) == migrated  # migrated once: opening again changes nothing
+
+    assert run(protocol, old_dir).ran == 0  # resumes: every stored episode counts as finished
+    report = build_report(old_dir)
+    assert [c.success_rate for c in report.cells] == [c.success_rate for c in build_report(tmp_path / "new").cells]
+    md = (old_dir / "report.md").read_text()
+    assert "| simple_stack | panda | nesy | budget (not static) | 1 |" in md
+    assert "| simple_stack | panda | symbolic-threshold | budget (goal false) | 1 |" in md
+    assert "| simple_stack | panda | nesy | 1 | - | 0 % | 100 % |" in md  # success once: not measured
+    unscored = sum(r.success for r in new)
+    assert f"{unscored} episodes that ran have no verdict" in md
