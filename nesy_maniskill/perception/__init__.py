@@ -1,8 +1,10 @@
 """Perception: camera views in, probabilistic symbolic states out.
 
 ``make_translator(name)`` builds a translator (``geometric`` by default; ``oracle`` and
-``noisy`` read the simulator), and :class:`SymbolicPerceptionWrapper` puts its belief
-into every observation of a NeSy stacking env.
+``noisy`` read the simulator); a :class:`Perceiver` runs the pipeline (sensor noise,
+translator, calibration, MRF, wrist-view fusion) on one env and returns each result as a
+:class:`Percept`; :class:`SymbolicPerceptionWrapper` puts its belief into every
+observation of a NeSy stacking env.
 """
 
 from nesy_maniskill.perception.base import (
@@ -15,17 +17,13 @@ from nesy_maniskill.perception.base import (
 from nesy_maniskill.perception.geometric import GeometricConfig, GeometricTranslator
 from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.oracle import NoiseConfig, NoisyTranslator, OracleTranslator
+from nesy_maniskill.perception.perceiver import Perceiver, Percept, fuse_view, restrict
 from nesy_maniskill.perception.registry import (
     available_translators,
     make_translator,
     register_translator,
 )
-from nesy_maniskill.perception.wrapper import (
-    BeliefSpace,
-    SymbolicPerceptionWrapper,
-    fuse_view,
-    restrict,
-)
+from nesy_maniskill.perception.wrapper import BeliefSpace, SymbolicPerceptionWrapper
 
 __all__ = [
     "SCENE_CAMERA",
@@ -36,7 +34,9 @@ __all__ = [
     "NoiseConfig",
     "NoisyTranslator",
     "OracleTranslator",
+    "Percept",
     "PerceptionFrame",
+    "Perceiver",
     "SensorNoise",
     "SymbolicPerceptionWrapper",
     "Translator",

@@ -13,11 +13,14 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState
+
+if TYPE_CHECKING:  # not at run time: importing nesy_maniskill.tasks loads the simulator
+    from nesy_maniskill.tasks.capture import CameraCapture
 
 SCENE_CAMERA = "base_camera"
 WRIST_CAMERA = "hand_camera"
@@ -99,44 +102,25 @@ class PerceptionFrame:
     @classmethod
     def from_capture(
         cls,
-        data: Mapping[str, Any],
+        capture: CameraCapture,
         object_names: Sequence[str],
         seg_ids: Mapping[str, int],
-        camera: str = SCENE_CAMERA,
         env: Any = None,
     ) -> PerceptionFrame:
-        """Build a frame from one camera's entry of ``NeSyStackEnv.capture()``.
-
-        ``data`` holds ManiSkill's batched tensors (batch size 1): ``rgb`` uint8,
-        ``depth`` int16 millimetres, ``segmentation`` int16, ``intrinsic_cv``,
-        ``extrinsic_cv`` (world -> OpenCV camera, 3x4).
-        """
-        missing = [
-            k
-            for k in ("rgb", "depth", "segmentation", "intrinsic_cv", "extrinsic_cv")
-            if k not in data
-        ]
-        if missing:
-            raise ValueError(f"capture of {camera!r} lacks {missing}; got {sorted(data)}")
-
-        def first(key: str) -> np.ndarray:
-            value = data[key]
-            value = value.cpu().numpy() if hasattr(value, "cpu") else np.asarray(value)
-            return value[0]
-
-        extrinsic = np.vstack([first("extrinsic_cv").astype(np.float64), [0.0, 0.0, 0.0, 1.0]])
+        """The frame of one camera view (``NeSyStackEnv.capture()``'s, or a skill's), with
+        the segmentation ids tracked to ``object_names``."""
         unknown = [n for n in object_names if n not in seg_ids]
         if unknown:
             raise ValueError(f"no segmentation id for objects {unknown}")
         return cls(
-            rgb=first("rgb"),
-            depth=first("depth")[..., 0].astype(np.float32) / 1000.0,
-            segmentation=first("segmentation")[..., 0],
-            intrinsics=first("intrinsic_cv"),
-            cam2world=np.linalg.inv(extrinsic),
+            rgb=capture.rgb,
+            depth=capture.depth,
+            segmentation=capture.segmentation,
+            intrinsics=capture.intrinsics,
+            cam2world=capture.cam2world,
             object_names=tuple(object_names),
             seg_ids=tuple(int(seg_ids[n]) for n in object_names),
-            camera=camera,
+            camera=capture.camera,
             env=env,
         )
 
@@ -147,13 +131,9 @@ def capture_frame(env: Any, camera: str = SCENE_CAMERA, with_env: bool = False) 
     ``with_env`` attaches the env for simulator-reading translators only.
     """
     base = env.unwrapped
-    data = base.capture((camera,))[camera]
+    capture = base.capture((camera,))[camera]
     return PerceptionFrame.from_capture(
-        data,
-        base.object_names,
-        base.object_segmentation_ids(),
-        camera=camera,
-        env=base if with_env else None,
+        capture, base.object_names, base.object_segmentation_ids(), env=base if with_env else None
     )
 
 

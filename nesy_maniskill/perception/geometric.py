@@ -129,8 +129,6 @@ class GeometricTranslator(Translator):
 
     def __init__(self, config: GeometricConfig = GeometricConfig()) -> None:
         self.config = config
-        self.last_observations: dict[str, ObjectObservation] = {}
-        self.last_depth_noise: float = 0.0
 
     def translate(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:
         observations = self.observe(frame)
@@ -173,7 +171,6 @@ class GeometricTranslator(Translator):
         valid = depth > 0
         heights = pixel_heights(depth, frame.intrinsics, frame.cam2world)
         sigma_d = depth_noise_std(depth, seg, np.asarray(frame.seg_ids))
-        self.last_depth_noise = sigma_d
         images = _Images.of(frame, heights, cfg.table_height + 0.005 + 3 * sigma_d)
         world2cam = frame.world2cam
         fx = float(frame.intrinsics[0, 0])
@@ -268,7 +265,6 @@ class GeometricTranslator(Translator):
                 sigma_top=float(meas),
                 sigma_bottom=sigma_bottom,
             )
-        self.last_observations = out
         return out
 
     def _support(

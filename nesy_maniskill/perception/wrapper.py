@@ -1,16 +1,13 @@
 """A gymnasium wrapper that adds the robot's belief to every observation.
 
-``SymbolicPerceptionWrapper(env)`` renders the scene camera on reset and step (via the
-env's on-demand ``capture``, so it works in every obs mode: create the env with
-``obs_mode="none"`` or ``"state_dict"`` to skip ManiSkill's own rendering), adds sensor
-noise, runs the translator, calibrates the translator's probabilities and refines them
-with the atom MRF, and returns the belief as ``obs["symbolic"]``; timings and the BP
-report go to ``info["perception"]``.
-
-Order of the pipeline, and why: calibration maps the translator's raw probabilities to
-honest ones *before* the MRF, because the MRF weighs evidence against constraints and
-only calibrated evidence has the right weight; thresholds (if given) only produce the
-deterministic reading ``info["perception"]["state"]``.
+``SymbolicPerceptionWrapper(env)`` is a thin adapter over a
+:class:`~nesy_maniskill.perception.perceiver.Perceiver` for users of the gymnasium API
+(the evaluator's runner uses the perceiver directly). It perceives on reset and step
+(via the env's on-demand ``capture``, so it works in every obs mode: create the env
+with ``obs_mode="none"`` or ``"state_dict"`` to skip ManiSkill's own rendering) and
+returns the belief as ``obs["symbolic"]``; the newest :class:`Percept`'s timings, BP
+report and evidence go to ``info["perception"]``. Thresholds (if given) only produce
+the deterministic reading ``info["perception"]["state"]``.
 
 Observation space: a ``gymnasium.spaces.Dict`` of the env's entries plus
 ``"symbolic": BeliefSpace()``. A belief is a variable-size structured object (its object
@@ -21,27 +18,22 @@ env's own observation is not a dict it sits under ``"observation"``.
 
 from __future__ import annotations
 
-import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
 
-from nesy_maniskill.perception.base import (
-    SCENE_CAMERA,
-    WRIST_CAMERA,
-    PerceptionFrame,
-    Translator,
-    capture_frame,
-)
+from nesy_maniskill.perception.base import SCENE_CAMERA, WRIST_CAMERA, Translator
 from nesy_maniskill.perception.noise import SensorNoise
-from nesy_maniskill.perception.registry import make_translator
+from nesy_maniskill.perception.perceiver import Perceiver, Percept
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, Relation
 from nesy_maniskill.symbolic.calibration import Calibrator
-from nesy_maniskill.symbolic.fusion import FusionConfig, fuse
-from nesy_maniskill.symbolic.mrf import BPConfig, BPReport, MRFWeights, refine
+from nesy_maniskill.symbolic.fusion import FusionConfig
+from nesy_maniskill.symbolic.mrf import BPConfig, MRFWeights
+
+if TYPE_CHECKING:
+    from nesy_maniskill.tasks.capture import CameraCapture
 
 _FUSION, _WEIGHTS, _BP = FusionConfig(), MRFWeights(), BPConfig()
 
@@ -89,64 +81,6 @@ class BeliefSpace(gym.Space):
         )
 
 
-@dataclass(frozen=True)
-class PerceptionInfo:
-    """What one perception cost and did (``info["perception"]`` holds its ``as_dict``)."""
-
-    translator: str
-    camera: str
-    ms_capture: float
-    ms_translate: float
-    ms_mrf: float
-    mrf: BPReport | None
-    evidence: ProbabilisticSymbolicState  # calibrated translator output, before the MRF
-
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "translator": self.translator,
-            "camera": self.camera,
-            "ms_capture": self.ms_capture,
-            "ms_translate": self.ms_translate,
-            "ms_mrf": self.ms_mrf,
-            "mrf": self.mrf,
-            "evidence": self.evidence,
-        }
-
-
-def restrict(
-    belief: ProbabilisticSymbolicState, names: Sequence[str]
-) -> ProbabilisticSymbolicState:
-    """The belief over a subset of its objects (in the order given)."""
-    idx = np.array([belief.index(n) for n in names], dtype=np.intp)
-    probs = {
-        rel: np.asarray(p)[idx] if rel.arity == 1 else np.asarray(p)[np.ix_(idx, idx)]
-        for rel, p in belief.probs.items()
-    }
-    estimates = {n: belief.estimates[n] for n in names if n in belief.estimates}
-    return ProbabilisticSymbolicState(tuple(names), probs, estimates)
-
-
-def fuse_view(
-    belief: ProbabilisticSymbolicState,
-    view: ProbabilisticSymbolicState,
-    config: FusionConfig = _FUSION,
-) -> ProbabilisticSymbolicState:
-    """Fuse a second look (e.g. :meth:`SymbolicPerceptionWrapper.perceive_wrist`) into ``belief``.
-
-    Only objects the view actually saw (an estimate with visibility above
-    ``config.min_visibility``) are fused: a close look that misses an object must not
-    count its uninformative 0.5s as evidence, whatever the fusion base rate.
-    """
-    seen = [
-        n
-        for n in view.objects
-        if n in view.estimates and view.estimates[n].visibility > config.min_visibility
-    ]
-    if not seen:
-        return belief
-    return fuse(belief, restrict(view, seen), config)
-
-
 class SymbolicPerceptionWrapper(gym.Wrapper):
     """Adds ``obs["symbolic"]``, the belief perceived from ``camera`` (see module doc).
 
@@ -176,30 +110,15 @@ class SymbolicPerceptionWrapper(gym.Wrapper):
         fusion: FusionConfig = _FUSION,
     ) -> None:
         super().__init__(env)
-        sensors = list(getattr(self.base_env.scene, "sensors", {}))
-        if camera not in sensors:
-            raise ValueError(f"unknown camera {camera!r}; valid choices: {sensors}")
-        if not hasattr(self.base_env, "capture"):
-            raise TypeError(
-                f"{type(self.base_env).__name__} has no capture(); wrap a NeSy stacking env"
-            )
-        self.translator = make_translator(translator) if isinstance(translator, str) else translator
-        if not isinstance(self.translator, Translator):
-            raise TypeError(f"translator must be a name or a Translator, got {translator!r}")
-        if calibrator is not None and not isinstance(calibrator, Calibrator):
-            raise TypeError(f"calibrator must be a Calibrator or None, got {calibrator!r}")
-        self.camera = camera
-        self.noise = SensorNoise(rgb_noise_std, depth_noise_std, depth_dropout)
-        self.refine_with_mrf = bool(refine_with_mrf)
-        self.calibrator = calibrator
+        self.perceiver = Perceiver(
+            env, translator, camera, SensorNoise(rgb_noise_std, depth_noise_std, depth_dropout),
+            refine_with_mrf, calibrator, seed, mrf_weights, bp_config, fusion,
+        )
         self.thresholds = 0.5 if thresholds is None else thresholds
-        self.seed = seed
         self.perceive_on_step = bool(perceive_on_step)
-        self.mrf_weights, self.bp_config, self.fusion = mrf_weights, bp_config, fusion
-        self._rng = np.random.default_rng(seed)
         self.belief: ProbabilisticSymbolicState | None = None
-        self.last_perception: PerceptionInfo | None = None
-        self.last_frame: PerceptionFrame | None = None
+        self.percept: Percept | None = None
+        """The newest percept: what the next ``info["perception"]`` reports."""
 
         space = env.observation_space
         entries = (
@@ -211,12 +130,19 @@ class SymbolicPerceptionWrapper(gym.Wrapper):
     def base_env(self):
         return self.env.unwrapped
 
+    @property
+    def translator(self) -> Translator:
+        return self.perceiver.translator
+
+    @property
+    def camera(self) -> str:
+        return self.perceiver.camera
+
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         if seed is not None:
-            self._rng = np.random.default_rng([s for s in (self.seed, seed) if s is not None])
-            self.translator.reseed(seed)
+            self.perceiver.reseed(seed)
         self.perceive()
         return self._observation(obs), self._info(info)
 
@@ -233,83 +159,28 @@ class SymbolicPerceptionWrapper(gym.Wrapper):
 
     def _info(self, info: dict) -> dict:
         info = dict(info)
-        assert self.last_perception is not None and self.belief is not None
-        info["perception"] = {
-            **self.last_perception.as_dict(),
-            "state": self.belief.threshold(self.thresholds),
-        }
+        assert self.percept is not None and self.belief is not None
+        info["perception"] = {**self.percept.as_dict(), "state": self.belief.threshold(self.thresholds)}
         return info
 
     # ------------------------------------------------------------------ perception
-    def frame(self, camera: str | None = None, capture: Mapping | None = None) -> PerceptionFrame:
-        """Render ``camera`` now (or wrap an earlier ``capture`` of it), with sensor noise,
-        as the translator will see it."""
-        camera = camera or self.camera
-        if capture is None:
-            frame = capture_frame(self.env, camera, with_env=self.translator.reads_simulator)
-        else:
-            base = self.base_env
-            frame = PerceptionFrame.from_capture(
-                capture, base.object_names, base.object_segmentation_ids(), camera=camera,
-                env=base if self.translator.reads_simulator else None,
-            )
-        return self.noise.apply(frame, self._rng)
-
-    def _translate(
-        self, camera: str, use_mrf: bool, capture: Mapping | None = None
-    ) -> tuple[ProbabilisticSymbolicState, PerceptionInfo]:
-        t0 = time.perf_counter()
-        frame = self.frame(camera, capture)
-        t1 = time.perf_counter()
-        evidence = self.translator.translate(frame)
-        if self.calibrator is not None:
-            evidence = self.calibrator.apply(evidence)
-        t2 = time.perf_counter()
-        belief, report = evidence, None
-        if use_mrf:
-            belief, report = refine(evidence, self.mrf_weights, self.bp_config)
-        t3 = time.perf_counter()
-        self.last_frame = frame
-        info = PerceptionInfo(
-            translator=self.translator.name,
-            camera=camera,
-            ms_capture=1000 * (t1 - t0),
-            ms_translate=1000 * (t2 - t1),
-            ms_mrf=1000 * (t3 - t2),
-            mrf=report,
-            evidence=evidence,
-        )
-        return belief, info
-
     def perceive(self, camera: str | None = None) -> ProbabilisticSymbolicState:
         """Perceive now from ``camera`` (default: the wrapper's); becomes :attr:`belief`."""
-        camera = camera or self.camera
-        self._check_camera(camera)
-        self.belief, self.last_perception = self._translate(camera, self.refine_with_mrf)
+        self.percept = self.perceiver.perceive(camera)
+        self.belief = self.percept.belief
         return self.belief
 
-    def perceive_wrist(self, capture: Mapping | None = None) -> ProbabilisticSymbolicState:
-        """The translated (and calibrated) wrist-camera view, as evidence to fuse.
+    def perceive_wrist(self, capture: CameraCapture | None = None) -> ProbabilisticSymbolicState:
+        """The translated (and calibrated) wrist-camera view, as evidence to fuse
+        (:meth:`Perceiver.view`); it does not replace :attr:`belief`."""
+        self.percept = self.perceiver.view(WRIST_CAMERA, capture)
+        return self.percept.belief
 
-        ``capture`` is a wrist-camera capture taken earlier (e.g. by the ``look_closer``
-        skill at its close viewpoint, before the arm moved away); without it the wrist
-        camera renders now. The view is not MRF-refined, and does not replace
-        :attr:`belief`: refined marginals are not independent evidence, so fusing them
-        would count the constraints twice.
-        """
-        self._check_camera(WRIST_CAMERA)
-        view, self.last_perception = self._translate(WRIST_CAMERA, use_mrf=False, capture=capture)
-        return view
-
-    def look_closer(self, capture: Mapping | None = None) -> ProbabilisticSymbolicState:
+    def look_closer(self, capture: CameraCapture | None = None) -> ProbabilisticSymbolicState:
         """Fuse a wrist-camera view (``capture``, or one rendered now) into :attr:`belief`."""
         if self.belief is None:
             self.perceive()
         assert self.belief is not None
-        self.belief = fuse_view(self.belief, self.perceive_wrist(capture), self.fusion)
+        self.percept = self.perceiver.look_closer(self.belief, capture)
+        self.belief = self.percept.belief
         return self.belief
-
-    def _check_camera(self, camera: str) -> None:
-        sensors = list(self.base_env.scene.sensors)
-        if camera not in sensors:
-            raise ValueError(f"unknown camera {camera!r}; valid choices: {sensors}")

@@ -30,13 +30,18 @@ def held_after(holding: str | None, last: ActionOutcome) -> str | None:
 
 @dataclass(frozen=True)
 class Decision:
-    """One decision: the action (``None`` means stop), why, and what it cost to decide."""
+    """One decision: the action (``None`` means stop), why, and what it cost to decide.
+
+    ``plan`` is the plan the decision was made from (empty for policies that do not plan
+    ahead, and for decisions that reused an earlier plan): it travels with the decision
+    so nobody reads it back from the policy afterwards."""
 
     action: SymbolicAction | None
     reason: str
     plan_ms: float = 0.0
     uncertainty: float | None = None  # state uncertainty U of the belief the decision saw
     info: dict = field(default_factory=dict, compare=False)
+    plan: tuple[SymbolicAction, ...] = ()
 
 
 class Policy(ABC):

@@ -100,7 +100,6 @@ class NesyPolicy(Policy):
         self.looks: dict[str, int] = {}
         self.expected: tuple[frozenset[GroundAtom], frozenset[GroundAtom]] | None = None
         self.u_before_info: float | None = None
-        self.last_plan: tuple[SymbolicAction, ...] = ()
         self.carried: ProbabilisticSymbolicState | None = None
 
     def _carry_over(self, observation: ProbabilisticSymbolicState, last: ActionOutcome | None) -> ProbabilisticSymbolicState:
@@ -159,7 +158,7 @@ class NesyPolicy(Policy):
             info.update(U_before_info=self.u_before_info, U_after_info=u_on)
         state = certain_stacking_state(belief, cfg.tau_plan, self.holding)
         result = plan(state, self.goal, self.holding, timeout_s=cfg.planner_timeout_s)
-        self.last_plan = result.plan
+        planned = result.plan
         info.update(plan=[str(a) for a in result.plan], plan_status=str(result.status))
 
         if cfg.info_gathering and self.retries < cfg.max_retries:
@@ -171,24 +170,25 @@ class NesyPolicy(Policy):
                     self.u_before_info = u_on
                     info.update(critical=[str(a) for a in critical], voi_per_cost=value)
                     why = f"critical uncertain atoms {sorted(map(str, critical))[:4]}; {action} has best VOI/cost {value:.2f}"
-                    return self._decide(action, "; ".join([*notes, why]), t0, u_on, info)
+                    return self._decide(action, "; ".join([*notes, why]), t0, u_on, info, planned)
 
         if result.status is not PlanStatus.SOLVED:
-            return self._decide(None, "; ".join([*notes, f"no plan: {result.reason}"]), t0, u_on, info)
+            return self._decide(None, "; ".join([*notes, f"no plan: {result.reason}"]), t0, u_on, info, planned)
         if not result.plan and self.holding is not None:
             # The goal holds, but success also needs an empty hand (e.g. Clear(A) reached by
             # lifting what covered A): put the held object down on the table.
             action = SymbolicAction(ActionKind.PLACE, (self.holding, TABLE))
             self.expected = expected_effects(action, state, self.holding)
-            return self._decide(action, "; ".join([*notes, "goal holds; emptying the hand"]), t0, u_on, info)
+            return self._decide(action, "; ".join([*notes, "goal holds; emptying the hand"]), t0, u_on, info, planned)
         if not result.plan:
-            return self._decide(None, "; ".join([*notes, "goal holds in the certain state"]), t0, u_on, info)
+            return self._decide(None, "; ".join([*notes, "goal holds in the certain state"]), t0, u_on, info, planned)
         action = result.plan[0]
         self.expected = expected_effects(action, state, self.holding)
-        return self._decide(action, "; ".join([*notes, f"first of a {len(result.plan)}-step optimal plan"]), t0, u_on, info)
+        return self._decide(action, "; ".join([*notes, f"first of a {len(result.plan)}-step optimal plan"]), t0, u_on,
+                            info, planned)
 
-    def _decide(self, action, reason, t0, u, info) -> Decision:
-        return Decision(action, reason, (time.perf_counter() - t0) * 1e3, u, info)
+    def _decide(self, action, reason, t0, u, info, planned: tuple[SymbolicAction, ...] = ()) -> Decision:
+        return Decision(action, reason, (time.perf_counter() - t0) * 1e3, u, info, planned)
 
     def _critical(
         self, belief: ProbabilisticSymbolicState, state: SymbolicState, planned: tuple[SymbolicAction, ...]
@@ -294,7 +294,7 @@ class ThresholdPolicy(NesyPolicy):
             t0 = time.perf_counter()
             return self._decide(self.queue.pop(0), "next step of the open-loop plan", t0, None, {})
         decision = super().act(belief, last)
-        self.queue = list(self.last_plan[1:]) if decision.action is not None else []
+        self.queue = list(decision.plan[1:]) if decision.action is not None else []
         return decision
 
 

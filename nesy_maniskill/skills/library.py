@@ -679,7 +679,7 @@ class SkillLibrary:
     ) -> ActionOutcome:
         """Bring the wrist camera close above the object and render ``cameras`` there.
 
-        The images are in ``outcome.info["capture"]`` (``env.capture``'s dict per camera),
+        The views are in ``outcome.info["capture"]`` (``env.capture``'s :class:`CameraCapture` per camera),
         the camera pose used in ``info["camera_pose"]``. A straight-down view from
         ``view_height`` above the estimated top is tried first, then higher and tilted ones.
         """

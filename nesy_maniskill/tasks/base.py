@@ -28,6 +28,7 @@ from transforms3d.euler import euler2quat
 
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
 from nesy_maniskill.symbolic.predicates import TOUCH_GAP, ground_truth_state, relation_matrices
+from nesy_maniskill.tasks.capture import CameraCapture
 from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
 from nesy_maniskill.tasks.scenes import (
     MAX_OBJECTS,
@@ -136,24 +137,20 @@ class NeSyStackEnv(BaseEnv):
         pose = sapien_utils.look_at([0.55, 0.65, 0.55], [-0.05, 0.0, 0.05])
         return CameraConfig(HUMAN_CAMERA, pose, 512, 512, 1.0, 0.01, 100)
 
-    def capture(self, cameras: Sequence[str] = (SCENE_CAMERA,)) -> dict[str, dict[str, torch.Tensor]]:
-        """Render the named cameras now: ``{uid: {rgb, depth, segmentation, intrinsic_cv, extrinsic_cv, cam2world_gl}}``.
-
-        Shapes follow ManiSkill's ``sensor_data``/``sensor_param`` (batched, rgb uint8,
-        depth int16 mm, segmentation int16 per-scene ids); works in every obs mode.
-        """
+    def capture(self, cameras: Sequence[str] = (SCENE_CAMERA,)) -> dict[str, CameraCapture]:
+        """Render the named cameras now, one :class:`CameraCapture` each; works in every obs mode."""
         unknown = [c for c in cameras if c not in self.scene.sensors]
         if unknown:
             raise ValueError(f"unknown camera(s) {unknown}; valid choices: {list(self.scene.sensors)}")
         self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
-        out: dict[str, dict[str, torch.Tensor]] = {}
+        out: dict[str, CameraCapture] = {}
         for uid in cameras:
             sensor = self.scene.sensors[uid]
             assert isinstance(sensor, Camera)
             sensor.capture()
             data = sensor.get_obs(rgb=True, depth=True, position=False, segmentation=True)
             data.update(sensor.get_params())
-            out[uid] = data
+            out[uid] = CameraCapture.from_sensor_data(uid, data)
         return out
 
     # ------------------------------------------------------------------ loading

@@ -39,9 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     fig, axes = plt.subplots(1, 3, figsize=(15, 5.2))
     axes[0].imshow(human)
     axes[0].set_title("render camera")
-    axes[1].imshow(scene["rgb"][0].cpu().numpy())
+    axes[1].imshow(scene.rgb)
     axes[1].set_title(f"{SCENE_CAMERA} (RGB)")
-    seg = scene["segmentation"][0, ..., 0].cpu().numpy()
+    seg = scene.segmentation
     axes[2].imshow(seg, cmap="tab20", interpolation="nearest")
     for name, sid in base.object_segmentation_ids().items():
         ys, xs = (seg == sid).nonzero()

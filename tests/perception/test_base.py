@@ -29,6 +29,7 @@ from nesy_maniskill.perception.geometry import (
 from nesy_maniskill.perception.registry import translator_settings
 from nesy_maniskill.perception.soft_relations import BoxEstimates, soft_relations
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, Relation
+from nesy_maniskill.tasks.capture import CameraCapture
 
 K = np.array([[100.0, 0.0, 32.0], [0.0, 100.0, 24.0], [0.0, 0.0, 1.0]])
 # a camera 1 m above the origin looking straight down (OpenCV: x right, y down, z forward)
@@ -58,14 +59,15 @@ def test_frame_from_capture_converts_units_and_inverts_the_extrinsics():
         "intrinsic_cv": torch.tensor(K[None], dtype=torch.float32),
         "extrinsic_cv": torch.tensor(world2cam[None, :3], dtype=torch.float32),
     }
-    frame = PerceptionFrame.from_capture(data, ["a", "b"], {"a": 1, "b": 7}, camera="cam")
+    capture = CameraCapture.from_sensor_data("cam", data)
+    frame = PerceptionFrame.from_capture(capture, ["a", "b"], {"a": 1, "b": 7})
     assert frame.depth.dtype == np.float32 and frame.depth[0, 0] == pytest.approx(0.75)
     np.testing.assert_allclose(frame.cam2world, CAM2WORLD, atol=1e-6)
     assert frame.seg_ids == (1, 7) and frame.camera == "cam" and frame.env is None
     with pytest.raises(ValueError, match="no segmentation id"):
-        PerceptionFrame.from_capture(data, ["a", "z"], {"a": 1})
+        PerceptionFrame.from_capture(capture, ["a", "z"], {"a": 1})
     with pytest.raises(ValueError, match="lacks"):
-        PerceptionFrame.from_capture({"rgb": data["rgb"]}, ["a"], {"a": 1})
+        CameraCapture.from_sensor_data("cam", {"rgb": data["rgb"]})
 
 
 def test_frame_rejects_mismatched_arrays():

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from nesy_maniskill.perception import GeometricTranslator, SensorNoise, capture_frame
+from nesy_maniskill.perception.geometry import depth_noise_std
 from nesy_maniskill.symbolic.atoms import Clear, CloseTo, LeftOf, On, Relation, Touching
 
 
@@ -56,7 +57,7 @@ def test_agrees_with_ground_truth_on_seen_objects(stack):
 
 
 def test_positions_within_two_centimetres(stack, primitive_env):
-    scene, _, translator, belief, _ = stack
+    scene, frame, translator, belief, _ = stack
     true = _true_centres(primitive_env)
     for name in (scene.top, scene.base, scene.far):
         est = belief.estimates[name]
@@ -66,7 +67,7 @@ def test_positions_within_two_centimetres(stack, primitive_env):
         spec = primitive_env.unwrapped.object_specs[name]
         assert sorted(est.size[:2]) == pytest.approx(sorted(spec.size[:2]), abs=0.015)
         assert est.size[2] == pytest.approx(spec.size[2], abs=0.01)
-    obs = translator.last_observations
+    obs = translator.observe(frame)
     assert obs[scene.top].support == scene.base
     assert obs[scene.base].support == "table"
 
@@ -88,13 +89,10 @@ def test_depth_noise_widens_the_stds_and_softens_probabilities(stack):
     noisy = SensorNoise(depth_std=0.01).apply(frame, np.random.default_rng(0))
     translator = GeometricTranslator()
     soft = translator.translate(noisy)
-    assert translator.last_depth_noise == pytest.approx(0.01, rel=0.3)
-    clean_obs = GeometricTranslator()
-    clean_obs.translate(frame)
+    assert depth_noise_std(noisy.depth, noisy.segmentation, np.asarray(noisy.seg_ids)) == pytest.approx(0.01, rel=0.3)
+    noisy_obs, clean_obs = translator.observe(noisy), GeometricTranslator().observe(frame)
     for name in (scene.top, scene.base, scene.far):
-        assert (
-            translator.last_observations[name].sigma_xy > clean_obs.last_observations[name].sigma_xy
-        )
+        assert noisy_obs[name].sigma_xy > clean_obs[name].sigma_xy
     atom = LeftOf(scene.base, scene.far)
     assert abs(soft[atom] - 0.5) <= abs(belief[atom] - 0.5)
     mean_u = [np.mean([u.mean() for u in b.atom_uncertainty().values()]) for b in (belief, soft)]

@@ -90,8 +90,8 @@ def test_bad_arguments_are_refused(primitive_env):
 def test_fusing_two_independent_looks_lowers_uncertainty(primitive_env):
     tr = make_translator("noisy", confidence=1.5, logit_std=1.5, flip_prob=0.0, seed=3)
     env = SymbolicPerceptionWrapper(primitive_env, translator=tr, refine_with_mrf=False, seed=0)
-    env.reset(seed=8)
-    first = env.last_perception.evidence
+    _, info = env.reset(seed=8)
+    first = info["perception"]["evidence"]
     second = env.perceive()
     fused = fuse_view(first, second)
     assert _mean_u(fused) < min(_mean_u(first), _mean_u(second))
@@ -102,7 +102,7 @@ def test_wrist_look_is_fused_only_where_it_saw(primitive_env):
     env.reset(seed=4)
     before = env.belief
     view = env.perceive_wrist()
-    assert env.last_perception.camera == "hand_camera"
+    assert env.percept.camera == "hand_camera" and env.percept.belief is view
     assert view.objects == before.objects
     fused = env.look_closer()
     assert fused is env.belief

@@ -60,6 +60,8 @@ def test_certain_belief_acts_on_the_optimal_plan():
     d = p.act(belief({}))
     assert d.action == SymbolicAction(ActionKind.PICK, ("b",))
     assert "optimal plan" in d.reason and d.plan_ms > 0
+    # the decision carries the plan it acts on, the same one its info records
+    assert d.plan[0] == d.action and [str(a) for a in d.plan] == d.info["plan"]
 
 
 def test_uncertain_critical_on_triggers_look_closer_only_with_information_gathering():
@@ -135,7 +137,8 @@ def test_threshold_policy_runs_its_plan_open_loop():
     d1 = p.act(belief({}))
     d2 = p.act(belief({("d", "c"): 0.9}), ActionOutcome(d1.action, True))  # belief changed, plan did not
     assert d2.reason == "next step of the open-loop plan"
-    assert d2.action == SymbolicAction(ActionKind.PLACE, ("b", "c"))
+    assert d2.action == SymbolicAction(ActionKind.PLACE, ("b", "c")) == d1.plan[1]
+    assert d2.plan == ()  # reused the first decision's plan, made no new one
 
 
 def test_goal_reached_with_object_in_hand_puts_it_down():

@@ -139,13 +139,13 @@ def test_look_closer_sees_the_object_bigger_than_the_scene_camera(scene):
     lib, a, _ = scene.reset()
     u = scene.env.unwrapped
     seg_id = u.object_segmentation_ids()[a]
-    before = u.capture((SCENE_CAMERA,))[SCENE_CAMERA]["segmentation"]
+    before = u.capture((SCENE_CAMERA,))[SCENE_CAMERA].segmentation
     est = true_estimates(scene.env)
     out = lib.execute(SymbolicAction(ActionKind.LOOK_CLOSER, (a,)), est)
     assert out.success, out
     cap = out.info["capture"]
     assert set(cap) == {WRIST_CAMERA, SCENE_CAMERA}
-    wrist = int((cap[WRIST_CAMERA]["segmentation"] == seg_id).sum())
+    wrist = int((cap[WRIST_CAMERA].segmentation == seg_id).sum())
     far = int((before == seg_id).sum())
     assert wrist > far > 0
     # the camera really was above the object, looking down at it

@@ -139,7 +139,7 @@ def test_wrist_camera_exists_for_each_robot():
         env = gym.make("NeSySimpleStack-v1", robot_uids=robot, obs_mode="none", object_set="primitive")
         env.reset(seed=0)
         cams = env.unwrapped.capture([SCENE_CAMERA, WRIST_CAMERA])
-        assert cams[WRIST_CAMERA]["rgb"].shape[-1] == 3
+        assert cams[WRIST_CAMERA].rgb.shape[-1] == 3
         env.close()
 
 
