@@ -57,3 +57,7 @@ class SensorNoise:
             if self.depth_dropout > 0:
                 depth[rng.random(depth.shape) < self.depth_dropout] = 0.0
         return frame.with_images(rgb=rgb, depth=depth)
+
+
+CAMERA_NOISE = SensorNoise(rgb_std=2.0, depth_std=0.002, depth_dropout=0.01)
+"""The default noise of perception: about a consumer RGB-D camera's at arm's length."""

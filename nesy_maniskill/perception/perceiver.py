@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from nesy_maniskill.perception.base import SCENE_CAMERA, WRIST_CAMERA, PerceptionFrame, Translator
-from nesy_maniskill.perception.noise import SensorNoise
+from nesy_maniskill.perception.noise import CAMERA_NOISE, SensorNoise
 from nesy_maniskill.perception.registry import make_translator
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState
 from nesy_maniskill.symbolic.calibration import Calibrator
@@ -34,7 +34,7 @@ from nesy_maniskill.symbolic.mrf import BPConfig, BPReport, MRFWeights, refine
 if TYPE_CHECKING:  # not at run time: importing nesy_maniskill.tasks loads the simulator
     from nesy_maniskill.tasks.capture import CameraCapture
 
-_FUSION, _WEIGHTS, _BP, _NO_NOISE = FusionConfig(), MRFWeights(), BPConfig(), SensorNoise()
+_FUSION, _WEIGHTS, _BP = FusionConfig(), MRFWeights(), BPConfig()
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,7 +120,7 @@ class Perceiver:
         env: Any,
         translator: str | Translator = "geometric",
         camera: str = SCENE_CAMERA,
-        noise: SensorNoise = _NO_NOISE,
+        noise: SensorNoise = CAMERA_NOISE,
         refine_with_mrf: bool = True,
         calibrator: Calibrator | None = None,
         seed: int | None = None,

@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 
 from nesy_maniskill.perception.base import SCENE_CAMERA, WRIST_CAMERA, Translator
-from nesy_maniskill.perception.noise import SensorNoise
+from nesy_maniskill.perception.noise import CAMERA_NOISE, SensorNoise
 from nesy_maniskill.perception.perceiver import Perceiver, Percept
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, Relation
 from nesy_maniskill.symbolic.calibration import Calibrator
@@ -97,9 +97,9 @@ class SymbolicPerceptionWrapper(gym.Wrapper):
         env: gym.Env,
         translator: str | Translator = "geometric",
         camera: str = SCENE_CAMERA,
-        rgb_noise_std: float = 2.0,
-        depth_noise_std: float = 0.002,
-        depth_dropout: float = 0.01,
+        rgb_noise_std: float = CAMERA_NOISE.rgb_std,
+        depth_noise_std: float = CAMERA_NOISE.depth_std,
+        depth_dropout: float = CAMERA_NOISE.depth_dropout,
         refine_with_mrf: bool = True,
         calibrator: Calibrator | None = None,
         thresholds: float | Mapping[Relation, float] | None = None,

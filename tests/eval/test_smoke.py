@@ -38,6 +38,9 @@ def test_smoke_protocol_end_to_end(tmp_path, capsys):
         assert len(r.plan_ms) == len(r.decisions) >= 1
         assert len(r.perception_ms) >= 1 and r.wall_s > 0
         assert r.success or r.failure
+        v = r.verdict  # the env's verdict, in its own columns
+        assert v is not None and v.success_at_end == r.success and v.goal_total >= 1
+        assert v.success_at_end <= v.success_once and (v.goal_atoms == v.goal_total) >= r.success
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["rows"]) == 4 and len(summary["comparisons"]) == 3
     assert {"success.png", "actions.png", "pipeline.png"} <= {p.name for p in (out / "figures").iterdir()}
