@@ -18,8 +18,9 @@ from tqdm import tqdm
 
 from nesy_maniskill.eval.pool import DEFAULT_EPISODE_FN, EpisodeFn, RunContext, run_jobs
 from nesy_maniskill.eval.protocol import Protocol, ProtocolError
-from nesy_maniskill.eval.report import Report, build_report, cell_table, text_table
+from nesy_maniskill.eval.report import Report, build_report
 from nesy_maniskill.eval.store import EpisodeRow, open_run, versions
+from nesy_maniskill.eval.tables import cell_table, text_table
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,6 @@ Conventions, stated once:
 from __future__ import annotations
 
 import argparse
-import html
 import json
 import math
 import sys
@@ -29,114 +28,28 @@ from pathlib import Path
 from typing import Any
 
 from nesy_maniskill.eval import theory
-from nesy_maniskill.eval.paper import PAPER_SOURCE, PAPER_SUCCESS
+from nesy_maniskill.eval.document import Document
+from nesy_maniskill.eval.paper import PAPER_SOURCE
 from nesy_maniskill.eval.pool import episode_stem
 from nesy_maniskill.eval.records import belief_pairs, load_frame
-from nesy_maniskill.eval.stats import compare_success, mean_sd, percentile, wilson
+from nesy_maniskill.eval.stats import wilson
 from nesy_maniskill.eval.store import EpisodeRow, load_rows
+from nesy_maniskill.eval.tables import (
+    REFERENCE,
+    CellSummary,
+    ComparisonRow,
+    cell_table,
+    compare,
+    comparison_table,
+    failure_kind,
+    paper_table,
+    summarize,
+    text_table,
+    verdict_table,
+)
 
-REFERENCE = "nesy"
 CALIBRATION_FILE = "calibration.json"
 """Optional file in a run folder: a list of ``{"belief", "truth"}`` records (see records.py)."""
-
-
-# ---------------------------------------------------------------------- tables
-@dataclass(frozen=True)
-class CellSummary:
-    task: str
-    robot: str
-    policy: str
-    trials: int
-    success_rate: float
-    ci95: tuple[float, float]
-    mean_actions: float
-    sd_actions: float
-    info_ratio: float
-    plan_ms_median: float
-    plan_ms_p95: float
-    errors: int
-
-
-@dataclass(frozen=True)
-class ComparisonRow:
-    task: str
-    robot: str
-    policy: str
-    baseline: str
-    pairs: int
-    diff: float
-    ci95: tuple[float, float]
-    p_mcnemar: float
-    p_ttest: float
-    cohens_h: float
-    cohens_d: float
-
-
-def _order(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> tuple[list, list, list]:
-    """Tasks, robots and policy labels in protocol order, then any others the rows hold."""
-    p = protocol or {}
-    tasks = list(dict.fromkeys([*p.get("tasks", []), *(r.task for r in rows)]))
-    robots = list(dict.fromkeys([*p.get("robots", []), *(r.robot for r in rows)]))
-    labels = [e["label"] for e in p.get("policies", [])]
-    labels = list(dict.fromkeys([*labels, *(r.policy for r in rows)]))
-    return tasks, robots, labels
-
-
-def _cells(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> Iterable[tuple[str, str, str, list[EpisodeRow]]]:
-    tasks, robots, labels = _order(rows, protocol)
-    for task in tasks:
-        for robot in robots:
-            for label in labels:
-                cell = [r for r in rows if (r.task, r.robot, r.policy) == (task, robot, label)]
-                if cell:
-                    yield task, robot, label, cell
-
-
-def summarize(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None) -> list[CellSummary]:
-    out = []
-    for task, robot, label, cell in _cells(rows, protocol):
-        ran = [r for r in cell if r.error is None]
-        wins = sum(r.success for r in cell)
-        actions = sum(r.actions for r in ran)
-        plan = [v for r in ran for v in r.plan_ms]
-        mean_a, sd_a = mean_sd([r.actions for r in ran])
-        out.append(CellSummary(
-            task=task, robot=robot, policy=label, trials=len(cell), success_rate=wins / len(cell),
-            ci95=wilson(wins, len(cell)), mean_actions=mean_a, sd_actions=sd_a,
-            info_ratio=sum(r.info_actions for r in ran) / actions if actions else math.nan,
-            plan_ms_median=percentile(plan, 50), plan_ms_p95=percentile(plan, 95),
-            errors=len(cell) - len(ran),
-        ))
-    return out
-
-
-def compare(
-    rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None, reference: str = REFERENCE
-) -> list[ComparisonRow]:
-    """Reference policy against every other policy, paired on common seeds per cell."""
-    tasks, robots, labels = _order(rows, protocol)
-    by_key = {r.key: r for r in rows}
-    out = []
-    for task in tasks:
-        for robot in robots:
-            ref = {r.seed: r for r in rows if (r.task, r.robot, r.policy) == (task, robot, reference)}
-            if not ref:
-                continue
-            for label in labels:
-                if label == reference:
-                    continue
-                seeds = sorted(s for s in ref if (task, robot, label, s) in by_key)
-                if not seeds:
-                    continue
-                a = [ref[s].success for s in seeds]
-                b = [by_key[(task, robot, label, s)].success for s in seeds]
-                c = compare_success(a, b)
-                out.append(ComparisonRow(
-                    task=task, robot=robot, policy=reference, baseline=label, pairs=c.pairs,
-                    diff=c.diff, ci95=c.ci95, p_mcnemar=c.p_mcnemar, p_ttest=c.p_ttest,
-                    cohens_h=c.cohens_h, cohens_d=c.cohens_d,
-                ))
-    return out
 
 
 def _versions(rows: Sequence[EpisodeRow]) -> dict[str, Any]:
@@ -170,159 +83,6 @@ def summary_json(
         "protocol": dict(protocol or {}),
         "versions": dict(versions),
     })
-
-
-# ---------------------------------------------------------------------- formatting
-def _pct(x: float) -> str:
-    return "-" if not math.isfinite(x) else f"{100 * x:.0f} %"
-
-
-def _ci(ci: Sequence[float], pct: bool = True) -> str:
-    lo, hi = ci
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        return "-"
-    return f"[{100 * lo:.0f}, {100 * hi:.0f}]" if pct else f"[{lo:+.2f}, {hi:+.2f}]"
-
-
-def _num(x: float, fmt: str = ".2f") -> str:
-    return "-" if x is None or not math.isfinite(x) else format(x, fmt)
-
-
-def failure_kind(row: EpisodeRow) -> str:
-    """The reason's kind (``budget``, ``policy_stopped``, ``error``, ...) with the first
-    condition of success the episode's verdict failed, if any: ``budget (not static)``."""
-    kind = (row.failure or "").split(":")[0]
-    failed = row.verdict.first_failed() if row.verdict is not None else None
-    return f"{kind} ({failed})" if failed else kind
-
-
-def verdict_table(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> tuple[list[str], list[list[str]]]:
-    """Per cell, over the episodes with a verdict: how often the goal held at some decision
-    (episodes of runs before that was measured are left out of it) and at the end, and
-    the share of goal atoms that held at the end."""
-    header = ["task", "robot", "policy", "scored", "success once", "success at end", "goal atoms at end"]
-    body = []
-    for task, robot, label, cell in _cells(rows, protocol):
-        scored = [r.verdict for r in cell if r.verdict is not None]
-        if not scored:
-            continue
-        once = [v.success_once for v in scored if v.success_once is not None]
-        atoms = sum(v.goal_atoms for v in scored) / max(1, sum(v.goal_total for v in scored))
-        body.append([
-            task, robot, label, str(len(scored)),
-            _pct(sum(once) / len(once)) if once else "-",
-            _pct(sum(v.success_at_end for v in scored) / len(scored)), _pct(atoms),
-        ])
-    return header, body
-
-
-def cell_table(cells: Sequence[CellSummary]) -> tuple[list[str], list[list[str]]]:
-    header = ["task", "robot", "policy", "trials", "success", "95 % CI", "actions (mean ± sd)",
-              "info ratio", "plan ms (median / p95)", "errors"]
-    body = [
-        [c.task, c.robot, c.policy, str(c.trials), _pct(c.success_rate), _ci(c.ci95),
-         f"{_num(c.mean_actions, '.1f')} ± {_num(c.sd_actions, '.1f')}", _num(c.info_ratio),
-         f"{_num(c.plan_ms_median, '.1f')} / {_num(c.plan_ms_p95, '.1f')}", str(c.errors)]
-        for c in cells
-    ]
-    return header, body
-
-
-def comparison_table(comparisons: Sequence[ComparisonRow]) -> tuple[list[str], list[list[str]]]:
-    header = ["task", "robot", "policy", "baseline", "pairs", "diff", "95 % CI", "p McNemar",
-              "p paired t", "Cohen's h", "Cohen's d_z"]
-    body = [
-        [c.task, c.robot, c.policy, c.baseline, str(c.pairs), f"{100 * c.diff:+.0f} pp" if math.isfinite(c.diff) else "-",
-         _ci(c.ci95), _num(c.p_mcnemar, ".3g"), _num(c.p_ttest, ".3g"), _num(c.cohens_h), _num(c.cohens_d)]
-        for c in comparisons
-    ]
-    return header, body
-
-
-def paper_table(cells: Sequence[CellSummary]) -> tuple[list[str], list[list[str]]]:
-    """Our success rates next to the paper's, per task and policy (one column per robot)."""
-    robots = list(dict.fromkeys(c.robot for c in cells))
-    header = ["task", "policy", "paper", *[f"ours ({r})" for r in robots]]
-    body = []
-    tasks = list(dict.fromkeys(t for per_task in PAPER_SUCCESS.values() for t in per_task))
-    for task in tasks:
-        for policy, per_task in PAPER_SUCCESS.items():
-            if task not in per_task:
-                continue
-            ours = []
-            for robot in robots:
-                cell = next((c for c in cells if (c.task, c.robot, c.policy) == (task, robot, policy)), None)
-                ours.append("not run" if cell is None else f"{_pct(cell.success_rate)} {_ci(cell.ci95)} (n={cell.trials})")
-            body.append([task, policy, f"{per_task[task]:.0f} %", *ours])
-    return header, body
-
-
-def text_table(header: Sequence[str], body: Sequence[Sequence[str]]) -> str:
-    """A fixed-width table for the terminal."""
-    widths = [max(len(str(x)) for x in col) for col in zip(header, *body, strict=True)]
-    lines = ["  ".join(str(x).ljust(w) for x, w in zip(row, widths, strict=True)) for row in [header, *body]]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
-
-
-class _Doc:
-    """A tiny document written both as Markdown and as self-contained HTML."""
-
-    def __init__(self) -> None:
-        self.blocks: list[tuple[str, Any]] = []
-
-    def heading(self, level: int, text: str) -> None:
-        self.blocks.append(("h", (level, text)))
-
-    def para(self, text: str) -> None:
-        self.blocks.append(("p", text))
-
-    def table(self, header: Sequence[str], body: Sequence[Sequence[str]]) -> None:
-        self.blocks.append(("table", (list(header), [list(r) for r in body])))
-
-    def image(self, rel_path: str, caption: str) -> None:
-        self.blocks.append(("img", (rel_path, caption)))
-
-    def markdown(self) -> str:
-        out = []
-        for kind, data in self.blocks:
-            if kind == "h":
-                out.append("#" * data[0] + " " + data[1])
-            elif kind == "p":
-                out.append(data)
-            elif kind == "table":
-                header, body = data
-                esc = [[str(x).replace("|", "\\|") for x in row] for row in [header, *body]]
-                out.append("\n".join(
-                    ["| " + " | ".join(esc[0]) + " |", "|" + "---|" * len(header)]
-                    + ["| " + " | ".join(r) + " |" for r in esc[1:]]
-                ))
-            else:
-                out.append(f"![{data[1]}]({data[0]})\n\n*{data[1]}*")
-        return "\n\n".join(out) + "\n"
-
-    def html(self, title: str) -> str:
-        e = html.escape
-        parts = []
-        for kind, data in self.blocks:
-            if kind == "h":
-                parts.append(f"<h{data[0]}>{e(data[1])}</h{data[0]}>")
-            elif kind == "p":
-                parts.append(f"<p>{e(data)}</p>")
-            elif kind == "table":
-                header, body = data
-                rows = "".join("<tr>" + "".join(f"<td>{e(str(x))}</td>" for x in r) + "</tr>" for r in body)
-                parts.append("<table><thead><tr>" + "".join(f"<th>{e(h)}</th>" for h in header)
-                             + f"</tr></thead><tbody>{rows}</tbody></table>")
-            else:
-                parts.append(f'<figure><img src="{e(data[0])}" alt="{e(data[1])}">'
-                             f"<figcaption>{e(data[1])}</figcaption></figure>")
-        style = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
-                 "table{border-collapse:collapse;margin:1em 0;font-size:90%}"
-                 "td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}th{background:#eee}"
-                 "img{max-width:100%}figcaption{font-style:italic;font-size:90%}")
-        return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{e(title)}</title>"
-                f"<style>{style}</style></head><body>\n" + "\n".join(parts) + "\n</body></html>\n")
 
 
 # ---------------------------------------------------------------------- figures
@@ -378,7 +138,7 @@ def frame_file(run_dir: Path, row: EpisodeRow) -> Path:
 
 
 def _figures(run_dir: Path, rows: Sequence[EpisodeRow], cells: Sequence[CellSummary],
-             protocol: Mapping[str, Any] | None, reference: str, doc: _Doc) -> list[str]:
+             protocol: Mapping[str, Any] | None, reference: str, doc: Document) -> list[str]:
     """Draw every figure the data allow into ``run_dir/figures``; say what the others need."""
     from nesy_maniskill.eval import figures
 
@@ -476,7 +236,7 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     summary = summary_json(cells, comparisons, protocol, versions)
 
     name = (protocol or {}).get("name", run_dir.name)
-    doc = _Doc()
+    doc = Document()
     doc.heading(1, f"Evaluation report: {name}")
     if protocol:
         doc.para(

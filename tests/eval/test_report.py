@@ -9,6 +9,7 @@ import pytest
 from episode_fns import expected_actions, expected_success, make_protocol
 
 from nesy_maniskill.eval import report as report_mod
+from nesy_maniskill.eval import tables
 from nesy_maniskill.eval.evaluate import evaluate
 from nesy_maniskill.eval.paper import PAPER_SUCCESS
 from nesy_maniskill.eval.stats import compare_success, wilson
@@ -136,7 +137,7 @@ def test_sweep_figure_from_one_policy_at_several_settings(tmp_path):
 
 
 def test_paper_table_lists_only_published_numbers():
-    header, body = report_mod.paper_table([])
+    header, body = tables.paper_table([])
     assert header == ["task", "policy", "paper"]
     assert {(r[0], r[1]) for r in body} == {(t, p) for p, per in PAPER_SUCCESS.items() for t in per}
     assert ["simple_stack", "nesy", "94 %"] in body and ["clear_stack", "pomcp", "74 %"] in body
@@ -144,7 +145,7 @@ def test_paper_table_lists_only_published_numbers():
 
 def test_failure_kinds_group_reasons_with_the_envs_verdict(run_dir):
     from nesy_maniskill.eval.episode import Verdict
-    from nesy_maniskill.eval.report import failure_kind
+    from nesy_maniskill.eval.tables import failure_kind
 
     with ResultStore(run_dir / DB_NAME) as store:
         row = store.rows()[0]
