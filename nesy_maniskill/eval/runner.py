@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from nesy_maniskill.eval.episode import (
@@ -72,7 +73,6 @@ def _world(spec: EpisodeSpec, translator: str, cache: dict) -> tuple[Any, Percei
 def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeResult:
     """Run one episode; episode-level failures are recorded in the result, not raised."""
     from nesy_maniskill.policies import make_policy
-    from nesy_maniskill.skills import SkillConfig, SkillLibrary
 
     spec = request.spec
     cache = {} if cache is None else cache
@@ -81,17 +81,7 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     translator = ORACLE_TRANSLATOR if policy.needs_oracle_perception else spec.translator
     env, perceiver = _world(spec, translator, cache)
     base = env.unwrapped
-    # Skills hold per-episode state (what is in the hand): a fresh library per episode.
-    skills = SkillLibrary(env, robot=spec.robot)
-    recorder = None
-    if request.video_dir is not None:
-        # The recorder renders the human camera at every control step, so the skills step
-        # through it (they otherwise step the scene directly, unseen by wrappers).
-        from mani_skill.utils.wrappers.record import RecordEpisode
-
-        recorder = RecordEpisode(env, output_dir=str(request.video_dir), save_trajectory=False, save_video=True,
-                                 save_on_reset=False, video_fps=20)
-        skills = SkillLibrary(recorder, robot=spec.robot, config=SkillConfig(step_through_env=True))
+    skills, recorder = _skills(env, spec.robot, request.video_dir)
 
     env.reset(seed=spec.seed)
     perceiver.reseed(spec.seed)
@@ -149,6 +139,22 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
         plan_ms=tuple(d.plan_ms for d in decisions), perception_ms=tuple(perception_ms),
         wall_s=time.perf_counter() - t_start, failure=failure, decisions=tuple(decisions), verdict=verdict,
     )
+
+
+def _skills(env: Any, robot: str, video_dir: Path | None) -> tuple[Any, Any]:
+    """A fresh skill library for one episode (skills hold per-episode state: what is in
+    the hand), and the video recorder it steps through when the episode is recorded."""
+    from nesy_maniskill.skills import SkillConfig, SkillLibrary
+
+    if video_dir is None:
+        return SkillLibrary(env, robot=robot), None
+    # The recorder renders the human camera at every control step, so the skills step
+    # through it (they otherwise step the scene directly, unseen by wrappers).
+    from mani_skill.utils.wrappers.record import RecordEpisode
+
+    recorder = RecordEpisode(env, output_dir=str(video_dir), save_trajectory=False, save_video=True,
+                             save_on_reset=False, video_fps=20)
+    return SkillLibrary(recorder, robot=robot, config=SkillConfig(step_through_env=True)), recorder
 
 
 def _execute(skills: Any, action: SymbolicAction, estimates: Any) -> SkillResult:
