@@ -124,12 +124,8 @@ def _now() -> str:
 
 _JSON_COLUMNS = ("plan_ms", "perception_ms", "versions", "decisions", "spec")
 _COLUMNS = tuple(f.name for f in fields(EpisodeRow) if f.name != "verdict")
-_VERDICT_COLUMNS = {
-    "goal_atoms": "INTEGER", "goal_total": "INTEGER", "static": "INTEGER", "hand_empty": "INTEGER",
-    "success_once": "INTEGER", "success_at_end": "INTEGER",
-}
-"""One nullable column per :class:`Verdict` field (all NULL: no verdict)."""
-assert tuple(_VERDICT_COLUMNS) == tuple(f.name for f in fields(Verdict))
+_VERDICT_COLUMNS = tuple(f.name for f in fields(Verdict))
+"""One nullable INTEGER column per :class:`Verdict` field (counts and flags; all NULL: no verdict)."""
 _ALL_COLUMNS = (*_COLUMNS, *_VERDICT_COLUMNS)
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS episodes (
@@ -156,15 +152,23 @@ def migrate_verdicts(db: sqlite3.Connection) -> int:
     parsed once here into the columns and cut from the reason. Whether the goal held at
     some decision was not measured then, so ``success_once`` stays NULL; successful and
     crashed old rows get no verdict. Returns how many rows got one."""
-    present = {r[1] for r in db.execute("PRAGMA table_info(episodes)")}
-    if set(_VERDICT_COLUMNS) <= present:
+    def columns() -> set[str]:
+        return {r[1] for r in db.execute("PRAGMA table_info(episodes)")}
+
+    if set(_VERDICT_COLUMNS) <= columns():
         return 0
     migrated = 0
-    db.execute("BEGIN")  # one transaction, DDL included: a store is migrated completely or not at all
+    # One transaction, DDL included, holding the write lock from the start: a store is
+    # migrated completely or not at all, and by one process (a report opening the store
+    # of a run that is starting finds it migrated once the lock is free).
+    db.execute("BEGIN IMMEDIATE")
     with db:  # commits, or rolls back on an exception
-        for name, kind in _VERDICT_COLUMNS.items():
+        present = columns()
+        if set(_VERDICT_COLUMNS) <= present:  # another process migrated it meanwhile
+            return 0
+        for name in _VERDICT_COLUMNS:
             if name not in present:
-                db.execute(f"ALTER TABLE episodes ADD COLUMN {name} {kind}")
+                db.execute(f"ALTER TABLE episodes ADD COLUMN {name} INTEGER")
         rows = db.execute("SELECT id, failure FROM episodes WHERE failure IS NOT NULL").fetchall()
         for rid, failure in rows:
             m = _OLD_VERDICT.search(failure)
