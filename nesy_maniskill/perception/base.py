@@ -13,14 +13,12 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState
-
-if TYPE_CHECKING:  # not at run time: importing nesy_maniskill.tasks loads the simulator
-    from nesy_maniskill.tasks.capture import CameraCapture
+from nesy_maniskill.tasks.capture import CameraCapture
 
 SCENE_CAMERA = "base_camera"
 WRIST_CAMERA = "hand_camera"

@@ -19,7 +19,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -30,9 +30,7 @@ from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.fusion import FusionConfig, fuse
 from nesy_maniskill.symbolic.mrf import BPConfig, BPReport, MRFWeights, refine
-
-if TYPE_CHECKING:  # not at run time: importing nesy_maniskill.tasks loads the simulator
-    from nesy_maniskill.tasks.capture import CameraCapture
+from nesy_maniskill.tasks.capture import CameraCapture
 
 _FUSION, _WEIGHTS, _BP = FusionConfig(), MRFWeights(), BPConfig()
 

@@ -19,7 +19,7 @@ env's own observation is not a dict it sits under ``"observation"``.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -31,9 +31,7 @@ from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState,
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.fusion import FusionConfig
 from nesy_maniskill.symbolic.mrf import BPConfig, MRFWeights
-
-if TYPE_CHECKING:
-    from nesy_maniskill.tasks.capture import CameraCapture
+from nesy_maniskill.tasks.capture import CameraCapture
 
 _FUSION, _WEIGHTS, _BP = FusionConfig(), MRFWeights(), BPConfig()
 
