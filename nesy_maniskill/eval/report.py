@@ -217,6 +217,33 @@ def _figures(run_dir: Path, rows: Sequence[EpisodeRow], cells: Sequence[CellSumm
     return made
 
 
+def _failures(doc: Document, rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> None:
+    """The report's section on why episodes failed: reasons with the verdict's first failed
+    condition, the verdicts per cell, and the crashed episodes."""
+    doc.heading(2, "Failure reasons")
+    reasons = Counter((r.task, r.robot, r.policy, failure_kind(r)) for r in rows if not r.success)
+    if reasons:
+        doc.table(["task", "robot", "policy", "reason", "episodes"],
+                  [[*k, str(n)] for k, n in sorted(reasons.items())])
+    else:
+        doc.para("Every stored episode succeeded.")
+    header, body = verdict_table(rows, protocol)
+    if body:
+        doc.para("The env's verdicts (from the simulator, never shown to the policies): success once: "
+                 "the goal held, objects at rest and the hand empty, at some decision; at end: after "
+                 "the final settling.")
+        doc.table(header, body)
+        unscored = sum(r.verdict is None and r.error is None for r in rows)
+        if unscored:
+            doc.para(f"{unscored} episodes that ran have no verdict: the successful episodes of a run "
+                     "stored before verdicts had their own columns (its failures kept theirs).")
+    crashed = [r for r in rows if r.error is not None]
+    if crashed:
+        doc.para("Crashed episodes (full tracebacks are in results.sqlite, column 'error'):")
+        doc.table(["task", "robot", "policy", "seed", "error"],
+                  [[r.task, r.robot, r.policy, str(r.seed), str(r.failure)] for r in crashed])
+
+
 # ---------------------------------------------------------------------- report
 @dataclass(frozen=True)
 class Report:
@@ -285,28 +312,7 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     else:
         doc.para(f"Nothing to compare: {PAPER_SOURCE} has none of this run's tasks ({', '.join(sorted(ran))}).")
 
-    doc.heading(2, "Failure reasons")
-    reasons = Counter((r.task, r.robot, r.policy, failure_kind(r)) for r in rows if not r.success)
-    if reasons:
-        doc.table(["task", "robot", "policy", "reason", "episodes"],
-                  [[*k, str(n)] for k, n in sorted(reasons.items())])
-    else:
-        doc.para("Every stored episode succeeded.")
-    header, body = verdict_table(rows, protocol)
-    if body:
-        doc.para("The env's verdicts (from the simulator, never shown to the policies): success once: "
-                 "the goal held, objects at rest and the hand empty, at some decision; at end: after "
-                 "the final settling.")
-        doc.table(header, body)
-        unscored = sum(r.verdict is None and r.error is None for r in rows)
-        if unscored:
-            doc.para(f"{unscored} episodes that ran have no verdict: the successful episodes of a run "
-                     "stored before verdicts had their own columns (its failures kept theirs).")
-    crashed = [r for r in rows if r.error is not None]
-    if crashed:
-        doc.para("Crashed episodes (full tracebacks are in results.sqlite, column 'error'):")
-        doc.table(["task", "robot", "policy", "seed", "error"],
-                  [[r.task, r.robot, r.policy, str(r.seed), str(r.failure)] for r in crashed])
+    _failures(doc, rows, protocol)
 
     doc.heading(2, "Figures")
     made = _figures(run_dir, rows, cells, protocol, reference, doc) if rows else []
