@@ -91,7 +91,7 @@ def evaluate(
             run_jobs(jobs, on_row, ctx, workers=workers, episode_fn=episode_fn)
         finally:
             bar.close()
-    missing = [d for j in jobs if (d := ctx.video_dir(j)) is not None and not Path(d).exists()]
+    missing = [str(d) for j in jobs if (d := ctx.video_dir(j)) is not None and not d.exists()]
     rep = build_report(out) if report else None
     return RunOutcome(out, len(jobs), len(done), errors, time.perf_counter() - t0, missing, rep)
 
@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--retry-errors", action="store_true", help="run crashed episodes again")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    from nesy_maniskill.eval.report import cell_table, text_table
+    from nesy_maniskill.eval.tables import cell_table, text_table
 
     protocol = Protocol.load(args.protocol)
     out = args.out or Path("runs") / protocol.name
@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
           f"wall time {result.wall_s:.1f} s")
     if result.missing_videos:
         print(f"warning: {len(result.missing_videos)} requested videos were not recorded (the episode "
-              "function ignores cache['record_video_dir'])", file=sys.stderr)
+              "function ignores its request's video_dir)", file=sys.stderr)
     print(f"report: {out / 'report.md'}  {out / 'report.html'}  {out / 'summary.json'}")
     return 0
 

@@ -100,17 +100,13 @@ class PerceptionFrame:
     @classmethod
     def from_capture(
         cls,
-        capture: CameraCapture | Mapping[str, Any],
+        capture: CameraCapture,
         object_names: Sequence[str],
         seg_ids: Mapping[str, int],
-        camera: str = SCENE_CAMERA,
         env: Any = None,
     ) -> PerceptionFrame:
-        """Build a frame from a :class:`CameraCapture` (what ``NeSyStackEnv.capture()``
-        returns per camera), or from ManiSkill's raw sensor data of ``camera``
-        (:meth:`CameraCapture.from_sensor_data` says what that holds)."""
-        if not isinstance(capture, CameraCapture):
-            capture = CameraCapture.from_sensor_data(camera, capture)
+        """The frame of one camera view (``NeSyStackEnv.capture()``'s, or a skill's), with
+        the segmentation ids tracked to ``object_names``."""
         unknown = [n for n in object_names if n not in seg_ids]
         if unknown:
             raise ValueError(f"no segmentation id for objects {unknown}")
@@ -122,7 +118,7 @@ class PerceptionFrame:
             cam2world=capture.cam2world,
             object_names=tuple(object_names),
             seg_ids=tuple(int(seg_ids[n]) for n in object_names),
-            camera=camera,
+            camera=capture.camera,
             env=env,
         )
 
@@ -133,13 +129,9 @@ def capture_frame(env: Any, camera: str = SCENE_CAMERA, with_env: bool = False) 
     ``with_env`` attaches the env for simulator-reading translators only.
     """
     base = env.unwrapped
-    data = base.capture((camera,))[camera]
+    capture = base.capture((camera,))[camera]
     return PerceptionFrame.from_capture(
-        data,
-        base.object_names,
-        base.object_segmentation_ids(),
-        camera=camera,
-        env=base if with_env else None,
+        capture, base.object_names, base.object_segmentation_ids(), env=base if with_env else None
     )
 
 
