@@ -14,6 +14,7 @@ which both need it, so neither imports the other to convert settings.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, fields, is_dataclass, replace
 from typing import Any
@@ -71,15 +72,34 @@ def validate_settings(kind: str, name: str, settings: Mapping[str, Any]) -> dict
     from nesy_maniskill.policies import policy_class
 
     cls = policy_class(name)
-    default = cls().config
+    default = getattr(cls(), "config", None)
+    if not is_dataclass(default):  # a plug-in without a config dataclass: its constructor says
+        _check_names(f"policy {name!r}", settings, _init_names(cls))
+        _build(cls, name, settings)
+        return dict(settings)
     _check_names(f"policy {name!r}", settings, _setting_names(default))
+    runs = asdict(_build(cls, name, settings).config)
     try:
-        runs = asdict(cls(**settings).config)
         plain = asdict(replace(type(default)(), **settings))
     except (TypeError, ValueError) as e:
         raise ValueError(f"bad settings for policy {name!r}: {e}") from None
     fixed = [k for k in runs if k not in settings and runs[k] != plain[k]]
     return {k: _restrict(runs[k], settings.get(k)) for k in [*settings, *fixed]}
+
+
+def _build(cls: type, name: str, settings: Mapping[str, Any]) -> Any:
+    try:
+        return cls(**settings)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"bad settings for policy {name!r}: {e}") from None
+
+
+def _init_names(cls: type) -> list[str]:
+    """The keyword settings ``cls(...)`` takes (a ``**kwargs`` constructor is asked at build time)."""
+    params = inspect.signature(cls).parameters.values()
+    if any(p.kind is p.VAR_KEYWORD for p in params):
+        return [p.name for p in params] + ["*"]
+    return [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
 
 
 def _setting_names(config: Any, prefix: str = "") -> list[str]:
@@ -99,7 +119,7 @@ def _check_names(where: str, settings: Mapping[str, Any], valid: Sequence[str], 
         path = prefix + str(key)
         if isinstance(value, Mapping) and any(v.startswith(path + ".") for v in valid):
             _check_names(where, value, valid, path + ".")
-        elif path not in valid:
+        elif path not in valid and "*" not in valid:
             unknown.append(path)
     if unknown:
         what = f"setting {unknown[0]!r}" if len(unknown) == 1 else f"settings {sorted(unknown)}"
