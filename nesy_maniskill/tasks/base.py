@@ -3,8 +3,9 @@
 Every task is the same world (a table, a robot, 3-10 catalogue objects, three
 cameras) with a different goal template. Objects come from a fixed *pool* with one
 actor per catalogue model, built once; each episode picks its objects from the pool
-and parks the rest on the floor far out of view. This makes ``reset`` cheap (no
-reconfiguration) while object identity, count and layout still change per episode.
+and parks the rest far out of view. This makes ``reset`` cheap (no reconfiguration)
+while object identity, count and layout still change per episode, and ``reset(seed=s)``
+gives the same state whatever ran before (see ``NeSyStackEnv._park_pool``).
 
 Sensors are rendered only when asked: ``capture()`` renders chosen cameras on demand,
 so skills can step the physics without paying for images (rendering dominates on CPU).
@@ -28,7 +29,7 @@ from transforms3d.euler import euler2quat
 
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
 from nesy_maniskill.symbolic.predicates import TOUCH_GAP, ground_truth_state, relation_matrices
-from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
+from nesy_maniskill.tasks.objects import CATALOGUE, build_object, resolve_object_set
 from nesy_maniskill.tasks.scenes import (
     MAX_OBJECTS,
     GoalTemplate,
@@ -49,7 +50,14 @@ OBSERVE_QPOS: dict[str, tuple[float, ...]] = {
 }
 """Arm tucked back towards its base, gripper down and open, so the scene camera sees the
 whole workspace. Episodes start here and skills return here before perception looks."""
-_PARK_X = 4.0  # behind every camera, on the floor
+_PARK_X = 4.0  # behind every camera
+_PARK_Z = FLOOR_Z + 0.5  # in the air, touching nothing
+
+
+def _set_gravity(actor, on: bool) -> None:
+    """Parked pool objects float without gravity; episode objects fall and rest as usual."""
+    for body in actor._bodies:
+        body.disable_gravity = not on
 
 
 def _panda_wrist_mount_pose() -> sapien.Pose:
@@ -164,13 +172,14 @@ class NeSyStackEnv(BaseEnv):
         self.table_scene = TableSceneBuilder(env=self, robot_init_qpos_noise=self.robot_init_qpos_noise)
         self.table_scene.build()
         self.pool = {
-            spec.model_id: build_object(self.scene, spec, self.object_set, spec.model_id, self._park_pose(i, spec))
+            spec.model_id: build_object(self.scene, spec, self.object_set, spec.model_id, self._park_pose(i))
             for i, spec in enumerate(CATALOGUE)
         }
 
     @staticmethod
-    def _park_pose(i: int, spec: ObjectSpec) -> sapien.Pose:
-        return sapien.Pose(p=[_PARK_X, 0.4 * i - 2.0, FLOOR_Z + spec.size[2] / 2 + 0.002])
+    def _park_pose(i: int) -> sapien.Pose:
+        """Pool slot ``i``: 0.4 m apart (wider than any object plus contact offsets), in the air."""
+        return sapien.Pose(p=[_PARK_X, 0.4 * i - 2.0, _PARK_Z])
 
     # ------------------------------------------------------------------ episodes
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
@@ -178,19 +187,34 @@ class NeSyStackEnv(BaseEnv):
         self.layout = sample_scene(rng, self._episode_num_objects(options), self.goal_template, self.prestack_prob)
         self.objects = {o.name: self.pool[o.spec.model_id] for o in self.layout.objects}
         self.object_specs = {o.name: o.spec for o in self.layout.objects}
-        used = {o.spec.model_id for o in self.layout.objects}
-        for i, spec in enumerate(CATALOGUE):
-            if spec.model_id not in used:
-                self.pool[spec.model_id].set_pose(self._park_pose(i, spec))
+        self._park_pool()
         for o in self.layout.objects:
             q = euler2quat(0, 0, o.yaw)
             pose = Pose.create_from_pq(p=torch.tensor([o.position]), q=torch.tensor(np.asarray([q])))
             self.objects[o.name].set_pose(pose)
-        for actor in self.pool.values():
-            actor.set_linear_velocity(torch.zeros(1, 3))
-            actor.set_angular_velocity(torch.zeros(1, 3))
+            _set_gravity(self.objects[o.name], True)
         self._reset_robot(rng)
         self._settle()
+
+    def _park_pool(self) -> None:
+        """Park every pool object at rest in its own slot, gravity off, and step PhysX once.
+
+        Poses and velocities are not all of PhysX's state: contact pairs, their cached
+        manifolds and friction anchors, and the order in which pairs were made persist
+        across ``set_pose``. Objects re-posed straight from the last episode therefore
+        settled differently (DeepStack seed 2000 by up to 3.9 mm after another episode),
+        and objects parked on the floor kept rocking chaotically, which changed the
+        solver's constraint order for the table too. Parked apart in the air, nothing
+        touches, so one step drops every pair of every pool object and leaves them exactly
+        where they are; the layout's pairs are then made afresh in the same order each time.
+        """
+        for i, spec in enumerate(CATALOGUE):
+            actor = self.pool[spec.model_id]
+            _set_gravity(actor, False)
+            actor.set_pose(self._park_pose(i))
+            actor.set_linear_velocity(torch.zeros(1, 3))
+            actor.set_angular_velocity(torch.zeros(1, 3))
+        self.scene.step()
 
     def _episode_num_objects(self, options: dict) -> tuple[int, int]:
         """The object-count range of this episode: ``reset(options={"num_objects": n})``
