@@ -202,11 +202,14 @@ class NeSyStackEnv(BaseEnv):
         Poses and velocities are not all of PhysX's state: contact pairs, their cached
         manifolds and friction anchors, and the order in which pairs were made persist
         across ``set_pose``. Objects re-posed straight from the last episode therefore
-        settled differently (DeepStack seed 2000 by up to 3.9 mm after another episode),
-        and objects parked on the floor kept rocking chaotically, which changed the
-        solver's constraint order for the table too. Parked apart in the air, nothing
-        touches, so one step drops every pair of every pool object and leaves them exactly
-        where they are; the layout's pairs are then made afresh in the same order each time.
+        settled differently (DeepStack seed 2000 by up to 4e-3 in its observation after
+        another episode), and objects parked on the floor kept rocking chaotically, which
+        changed the solver's constraint order for the table too. Parked apart in the air,
+        nothing touches, so one step drops every pair of every pool object and leaves them
+        exactly where they are; the layout's pairs are then made afresh. Primitive scenes
+        now repeat to float precision; YCB meshes that are still bouncing at t = 0 can keep
+        a sub-millimetre residual (PhysX's internal pair order), where reconfiguring each
+        reset (seconds) would be the only cure.
         """
         for i, spec in enumerate(CATALOGUE):
             actor = self.pool[spec.model_id]
