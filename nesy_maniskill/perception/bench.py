@@ -3,8 +3,9 @@
 Fresh scenes are rendered from the stacking tasks (one env per task, ``obs_mode="none"``,
 scene camera via ``capture``, sensor noise as in the wrapper's defaults), ``--scenes``
 per object-count band (3-4, 5-6, 7-10 objects; each reset draws its object count in the
-band that lacks the most scenes, with successive seeds from ``1e6 * (seed + 1)`` on, away
-from the seeds the tests and the translator's tuning used). Each
+band that lacks the most scenes, its reset seed derived from ``--seed`` and the reset's
+number by :func:`scene_seed`, away from the small seeds the tests and the translator's
+tuning used). Each
 translator reads the same noisy frames. The scenes are split per band into a validation part
 (``--calibration-split``) and a test part; on validation a per-relation temperature
 calibrator is fitted to the raw translator output and F1-maximising thresholds to the
@@ -43,6 +44,7 @@ from nesy_maniskill.perception.registry import (
     make_translator,
     translator_settings,
 )
+from nesy_maniskill.seeding import derive_rng, derive_seed
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, SymbolicState
 from nesy_maniskill.symbolic.calibration import brier, ece, fit_calibrator, mce
 from nesy_maniskill.symbolic.labels import paired_arrays
@@ -169,7 +171,7 @@ def collect(
     envs = _make_envs(args.task, args.object_set) if envs is None else envs
     t_built = time.perf_counter()
     noise = SensorNoise(args.rgb_noise, args.depth_noise, args.depth_dropout)
-    rng = np.random.default_rng(args.seed)
+    rng = derive_rng(args.seed)  # the sensor noise: the same stream as default_rng(seed)
     need = {band: args.scenes for band in BANDS}
     scenes: list[Scene] = []
     counter, resets, ms_reset = 0, 0, 0.0
@@ -193,7 +195,7 @@ def collect(
             continue
         band = max(open_bands, key=lambda b: need[b])
         t0 = time.perf_counter()
-        env.reset(seed=1_000_000 * (args.seed + 1) + counter, options={"num_objects": BANDS[band]})
+        env.reset(seed=scene_seed(args.seed, counter), options={"num_objects": BANDS[band]})
         ms_reset += 1000 * (time.perf_counter() - t0)
         resets += 1
         if _band_of(len(base.object_names)) != band:
@@ -239,8 +241,13 @@ def collect(
     return scenes, timing
 
 
+def scene_seed(seed: int, counter: int) -> int:
+    """The reset seed of the ``counter``-th scene of a run with ``--seed seed`` (any seed >= 0)."""
+    return derive_seed(seed, "perception-bench-scene", counter)
+
+
 def _split(scenes: list[Scene], fraction: float, seed: int) -> tuple[list[Scene], list[Scene]]:
-    rng = np.random.default_rng(seed + 1)
+    rng = derive_rng(seed, "perception-bench-split")
     val, test = [], []
     for band in BANDS:
         members = [s for s in scenes if s.band == band]

@@ -33,6 +33,7 @@ import numpy as np
 
 from nesy_maniskill.perception.base import PerceptionFrame, Translator, require_env
 from nesy_maniskill.perception.truth import true_estimates
+from nesy_maniskill.seeding import derive_rng
 from nesy_maniskill.symbolic.atoms import (
     RELATIONS,
     ProbabilisticSymbolicState,
@@ -157,7 +158,7 @@ class NoisyTranslator(Translator):
         self.rng = np.random.default_rng(config.seed)
 
     def reseed(self, seed: int) -> None:
-        self.rng = np.random.default_rng([s for s in (self.config.seed, seed) if s is not None])
+        self.rng = derive_rng(*(s for s in (self.config.seed, seed) if s is not None))
 
     def translate(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:
         cfg = self.config
@@ -165,7 +166,7 @@ class NoisyTranslator(Translator):
         estimates = true_estimates(env, frame)
         n = len(frame.object_names)
         vis = np.array([estimates[o].visibility for o in frame.object_names])
-        bias_rng = np.random.default_rng([cfg.bias_seed, _scene_key(env)])
+        bias_rng = derive_rng(cfg.bias_seed, _scene_key(env))
         truths = truth_arrays(truth)
         probs: dict[Relation, np.ndarray] = {}
         for rel in RELATIONS:

@@ -38,6 +38,7 @@ from nesy_maniskill.perception.base import (
 )
 from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.registry import make_translator
+from nesy_maniskill.seeding import derive_rng
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, Relation
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.fusion import FusionConfig, fuse
@@ -215,7 +216,7 @@ class SymbolicPerceptionWrapper(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         if seed is not None:
-            self._rng = np.random.default_rng([s for s in (self.seed, seed) if s is not None])
+            self._rng = derive_rng(*(s for s in (self.seed, seed) if s is not None))
             self.translator.reseed(seed)
         self.perceive()
         return self._observation(obs), self._info(info)

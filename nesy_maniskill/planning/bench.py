@@ -23,6 +23,7 @@ import numpy as np
 
 from nesy_maniskill.planning.planner import plan
 from nesy_maniskill.planning.random_problems import random_problem
+from nesy_maniskill.seeding import derive_seed
 
 SIZES = (3, 5, 7, 10)
 
@@ -33,7 +34,7 @@ def run(problems: int, seed: int, sizes: tuple[int, ...] = SIZES) -> list[dict]:
         raise ValueError(f"--problems must be at least 1, got {problems}")
     rows = []
     for n in sizes:
-        rng = random.Random(f"{seed}-{n}")
+        rng = random.Random(derive_seed(seed, "planning-bench", n))
         warm = random_problem(rng, n)
         plan(warm.state, warm.goal, warm.holding)
         times, lengths = [], []

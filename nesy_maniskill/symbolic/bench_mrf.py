@@ -68,7 +68,7 @@ def _median_ms(fn: Callable[[], object], repeats: int) -> float:
 def run(sizes: list[int], repeats: int, seed: int, config: BPConfig) -> list[dict]:
     rows = []
     for n in sizes:
-        belief = noisy_belief(n, np.random.default_rng(seed + n))
+        belief = noisy_belief(n, np.random.default_rng([seed, n]))
         mrf = build_mrf(belief, eps=config.eps)
         result = loopy_bp(mrf, config)
         rows.append(

@@ -67,3 +67,15 @@ def test_bench_refuses_bad_flags(argv, message, capsys):
     with pytest.raises(SystemExit):
         bench.main(argv)
     assert message in capsys.readouterr().err
+
+
+def test_scene_seeds_work_for_any_root_seed():
+    """``bench perception --seed 777000`` died: 1e6 * (seed + 1) + counter passed 2**32."""
+    from nesy_maniskill.perception.bench import scene_seed
+    from nesy_maniskill.seeding import RESET_SEED_LIMIT
+
+    for root in (0, 777000, 2**32, 2**40):
+        seeds = [scene_seed(root, counter) for counter in range(1, 200)]
+        assert all(0 <= s < RESET_SEED_LIMIT for s in seeds)
+        assert len(set(seeds)) == len(seeds)
+    assert scene_seed(777000, 1) != scene_seed(777001, 1)

@@ -47,6 +47,7 @@ import numpy as np
 
 from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame
 from nesy_maniskill.perception.learned.features import mask_points, segmentation_boxes
+from nesy_maniskill.seeding import derive_rng
 from nesy_maniskill.symbolic.atoms import RELATIONS, GroundAtom, Relation, SymbolicState
 from nesy_maniskill.symbolic.labels import truth_arrays
 from nesy_maniskill.tasks.scenes import MAX_OBJECTS, MIN_OBJECTS
@@ -129,7 +130,7 @@ def object_count_probs(config: GenerationConfig) -> np.ndarray:
 
 def plan_scene(config: GenerationConfig, index: int) -> ScenePlan:
     """The plan of scene ``index``, a pure function of ``(config.seed, index)``."""
-    rng = np.random.default_rng([config.seed, index])
+    rng = derive_rng(config.seed, index)
     n = int(rng.choice(np.arange(MIN_OBJECTS, MAX_OBJECTS + 1), p=object_count_probs(config)))
     if n <= 4:
         prestack = 1.0 if rng.random() < config.small_stack_prob else 0.0
@@ -140,7 +141,8 @@ def plan_scene(config: GenerationConfig, index: int) -> ScenePlan:
 
 def split_indices(config: GenerationConfig) -> dict[str, list[int]]:
     """Scene indices of each split: a seeded permutation cut into test, val and train."""
-    perm = np.random.default_rng([config.seed, 2**31]).permutation(config.scenes)
+    # key 2**31 lies beyond every scene index; kept so the committed checkpoint's split holds
+    perm = derive_rng(config.seed, 2**31).permutation(config.scenes)
     n_test = int(round(config.test_fraction * config.scenes))
     n_val = int(round(config.val_fraction * config.scenes))
     return {

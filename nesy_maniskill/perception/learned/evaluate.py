@@ -26,6 +26,7 @@ from nesy_maniskill.perception.learned.features import box_iou
 from nesy_maniskill.perception.learned.model import RelationNet, forward_matched
 from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.translator import LearnedTranslator, postprocess
+from nesy_maniskill.seeding import derive_rng
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, SymbolicState
 from nesy_maniskill.symbolic.calibration import Calibrator, ece, fit_calibrator
 from nesy_maniskill.symbolic.labels import paired_arrays
@@ -47,7 +48,7 @@ def translate_scenes(
     beliefs, truths = [], []
     for i in tqdm(indices, desc=desc, disable=not progress, unit="scene"):
         frame, truth = dataset.scene(i)
-        frame = WRAPPER_NOISE.apply(frame, np.random.default_rng([seed, i]))
+        frame = WRAPPER_NOISE.apply(frame, derive_rng(seed, i))
         beliefs.append(translator.translate_raw(frame))
         truths.append(truth)
     return beliefs, truths

@@ -22,6 +22,7 @@ import numpy as np
 
 from nesy_maniskill.planning.random_problems import random_problem
 from nesy_maniskill.policies.pomdp.policy import DESPOTPolicy, POMCPPolicy
+from nesy_maniskill.seeding import derive_seed
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, Relation, SymbolicState
 
 SOLVERS = ("pomcp", "despot")
@@ -55,7 +56,7 @@ def run(
     rows = []
     for solver in solvers:
         for n in sizes:
-            rng = random.Random(seed * 1000 + n)
+            rng = random.Random(derive_seed(seed, "pomdp-bench", n))
             sims_per_s, ms = [], []
             for _ in range(problems):
                 prob = random_problem(rng, n)
