@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from nesy_maniskill.eval.pool import DEFAULT_EPISODE_FN, EpisodeFn, RunContext, run_jobs
 from nesy_maniskill.eval.protocol import Protocol, ProtocolError
+from nesy_maniskill.eval.provenance import realise
 from nesy_maniskill.eval.report import Report, build_report, cell_table, text_table
 from nesy_maniskill.eval.store import EpisodeRow, open_run, versions
 
@@ -44,6 +45,7 @@ def evaluate(
 ) -> RunOutcome:
     """Run the protocol's missing episodes into ``out`` and (re)build the report there."""
     t0 = time.perf_counter()
+    protocol = realise(protocol)
     protocol.check_runnable()
     out = Path(out)
     workers = protocol.workers if workers is None else workers
@@ -97,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     assert result.report is not None
     print(text_table(*cell_table(result.report.cells)))
+    for warning in result.report.summary.get("warnings", []):
+        print(warning, file=sys.stderr)
     print(f"\n{result.ran} episodes run, {result.skipped} already stored, {result.errors} crashed; "
           f"wall time {result.wall_s:.1f} s")
     if result.missing_videos:

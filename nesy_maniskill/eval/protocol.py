@@ -63,6 +63,7 @@ REQUIRED_KEYS = ("name", "tasks", "robots", "policies", "trials")
 OPTIONAL_KEYS = (
     "description", "translator", "object_set", "num_objects", "goal_template",
     "seed_base", "max_actions", "workers", "videos", "suite", "task_variants",
+    "realised_object_set",
 )
 EXECUTION_KEYS = ("description", "workers", "videos")
 """Keys that change how a run is executed or described, not its results: not hashed."""
@@ -210,6 +211,9 @@ class Protocol:
     description: str = ""
     variants: tuple[TaskVariant, ...] = ()
     """Definitions of the tasks that are variants, not registered tasks as they are."""
+    realised_object_set: str | None = None
+    """The set a run built for ``object_set`` (see :mod:`nesy_maniskill.eval.provenance`);
+    hashed and stored only where it says more than ``object_set`` (i.e. for ``auto``)."""
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -256,7 +260,8 @@ class Protocol:
                     for entry in self.policies:
                         spec = EpisodeSpec(
                             task=task, robot=robot, policy=entry.name, seed=seed,
-                            translator=self.translator.name, object_set=self.object_set,
+                            translator=self.translator.name,
+                            object_set=self.realised_object_set or self.object_set,
                             num_objects=num_objects, goal_template=goal_template,
                             max_actions=self.max_actions, policy_config=entry.settings,
                             translator_config=self.translator.settings, env_task=env_task,
@@ -276,7 +281,8 @@ class Protocol:
         """The protocol as YAML-safe data, with policy settings resolved (files inlined).
 
         ``task_variants`` is left out when there are none, so that protocols running only
-        registered tasks keep the config hash they had before variants existed.
+        registered tasks keep the config hash they had before variants existed; likewise
+        ``realised_object_set`` where it equals ``object_set`` (a set named, not ``auto``).
         """
         out = {
             "name": self.name,
@@ -296,6 +302,8 @@ class Protocol:
         }
         if self.variants:
             out["task_variants"] = {v.name: v.to_dict() for v in self.variants}
+        if self.realised_object_set not in (None, self.object_set):
+            out["realised_object_set"] = self.realised_object_set
         return out
 
     def hashed_dict(self) -> dict[str, Any]:
@@ -369,6 +377,11 @@ class _Parser:
             workers=self.integer("workers", data.get("workers", 1), minimum=0),
             videos=(),
             variants=tuple(v for v in map(suite.get, tasks) if not v.is_builtin),
+            realised_object_set=(
+                self.choice("realised_object_set", data["realised_object_set"],
+                            ("ycb", "primitive") if object_set == "auto" else (object_set,))
+                if "realised_object_set" in data else None
+            ),
         )
         labels = protocol.labels()
         videos = self.videos(data.get("videos") or [], tasks, robots, labels)

@@ -32,6 +32,7 @@ from nesy_maniskill.eval import theory
 from nesy_maniskill.eval.episode import failure_kind
 from nesy_maniskill.eval.paper import PAPER_SOURCE, PAPER_SUCCESS
 from nesy_maniskill.eval.pool import episode_stem
+from nesy_maniskill.eval.provenance import COMMIT_KEY, mixed_commits_warning
 from nesy_maniskill.eval.records import belief_pairs, load_frame
 from nesy_maniskill.eval.stats import compare_success, mean_sd, percentile, wilson
 from nesy_maniskill.eval.store import EpisodeRow, load_rows
@@ -447,6 +448,9 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     comparisons = compare(rows, protocol, reference)
     versions = _versions(rows)
     summary = summary_json(cells, comparisons, protocol, versions)
+    mixed = mixed_commits_warning(r.versions.get(COMMIT_KEY, "") for r in rows)
+    if mixed:
+        summary["warnings"] = [mixed]
 
     name = (protocol or {}).get("name", run_dir.name)
     doc = _Doc()
@@ -456,7 +460,8 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
             f"Tasks {', '.join(protocol['tasks'])}; robots {', '.join(protocol['robots'])}; policies "
             f"{', '.join(e['label'] for e in protocol['policies'])}; {protocol['trials']} trials per cell on "
             f"seeds {protocol['seed_base']}..{protocol['seed_base'] + protocol['trials'] - 1} (common to all "
-            f"policies); translator {protocol['translator']['name']}; object set {protocol['object_set']}; "
+            f"policies); translator {protocol['translator']['name']}; object set {protocol['object_set']}"
+            f"{' (built: ' + protocol['realised_object_set'] + ')' if protocol.get('realised_object_set') else ''}; "
             f"num_objects {protocol['num_objects'] or 'task default'}; goal "
             f"{protocol['goal_template'] or 'task default'}; at most {protocol['max_actions']} actions."
         )
@@ -470,6 +475,8 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     errors = sum(r.error is not None for r in rows)
     doc.para(f"{len(rows)} of {expected} episodes stored; {errors} crashed (counted as failures).")
     doc.para("Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + ".")
+    if mixed:
+        doc.para(f"**{mixed}**")
 
     doc.heading(2, "Results")
     doc.table(*cell_table(cells))
@@ -543,6 +550,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(text_table(*cell_table(report.cells)))
+    for warning in report.summary.get("warnings", []):
+        print(warning, file=sys.stderr)
     print(f"\nreport: {args.run_dir / 'report.md'}, {args.run_dir / 'report.html'}, {args.run_dir / 'summary.json'}")
     return 0
 

@@ -25,16 +25,21 @@ from typing import Any
 
 from nesy_maniskill.eval.episode import EpisodeResult, EpisodeSpec
 from nesy_maniskill.eval.protocol import Job, Protocol, ProtocolError, thaw_settings
+from nesy_maniskill.eval.provenance import COMMIT_KEY, git_commit
 from nesy_maniskill.eval.records import to_jsonable
 
 DB_NAME = "results.sqlite"
 PROTOCOL_NAME = "protocol.yaml"
-VERSIONED = {"nesy_maniskill": "nesy-maniskill", "mani_skill": "mani-skill", "sapien": "sapien", "torch": "torch"}
+VERSIONED = {
+    "nesy_maniskill": "nesy-maniskill", "mani_skill": "mani-skill", "sapien": "sapien", "torch": "torch",
+    "numpy": "numpy",
+}
 """Versions stored with every row: module name -> distribution name."""
 
 
 def versions() -> dict[str, str]:
-    """Versions of the code that produces results (read from package metadata, no imports)."""
+    """Versions of the code that produces results (package metadata, no imports) and the
+    git commit of this checkout (see :mod:`nesy_maniskill.eval.provenance`)."""
     out = {}
     for key, dist in VERSIONED.items():
         try:
@@ -42,6 +47,7 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[key] = "not installed"
     out["python"] = platform.python_version()
+    out[COMMIT_KEY] = git_commit()
     return out
 
 
@@ -68,6 +74,7 @@ class EpisodeRow:
     decisions: list[dict[str, Any]]
     spec: dict[str, Any]
     finished_at: str = ""
+    object_set: str = ""  # the set built ("ycb" or "primitive"); "" in stores from before it was kept
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -86,7 +93,7 @@ class EpisodeRow:
             wall_s=float(result.wall_s), failure=result.failure, error=None,
             versions=dict(versions), config_hash=config_hash,
             decisions=to_jsonable(list(result.decisions)), spec=spec_to_json(job.spec),
-            finished_at=_now(),
+            finished_at=_now(), object_set=job.spec.object_set,
         )
 
     @classmethod
@@ -99,7 +106,7 @@ class EpisodeRow:
             trial=job.trial, seed=job.spec.seed, success=False, actions=0, info_actions=0,
             plan_ms=[], perception_ms=[], wall_s=float(wall_s), failure=f"error: {message}",
             error=traceback, versions=dict(versions), config_hash=config_hash, decisions=[],
-            spec=spec_to_json(job.spec), finished_at=_now(),
+            spec=spec_to_json(job.spec), finished_at=_now(), object_set=job.spec.object_set,
         )
 
 
@@ -129,6 +136,17 @@ CREATE TABLE IF NOT EXISTS episodes (
 );
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
+_ADDED_COLUMNS = {"object_set": "TEXT NOT NULL DEFAULT ''"}
+"""Columns added since the first schema: :func:`_migrate` adds them to every store that
+lacks them (old run folders open, their rows read with the default)."""
+
+
+def _migrate(db: sqlite3.Connection) -> None:
+    have = {row[1] for row in db.execute("PRAGMA table_info(episodes)")}
+    for name, declaration in _ADDED_COLUMNS.items():
+        if name not in have:
+            db.execute(f"ALTER TABLE episodes ADD COLUMN {name} {declaration}")
+    db.commit()
 
 
 class ResultStore:
@@ -140,6 +158,7 @@ class ResultStore:
         self._db = sqlite3.connect(self.path)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.executescript(_SCHEMA)
+        _migrate(self._db)
 
     def __enter__(self) -> ResultStore:
         return self

@@ -33,7 +33,7 @@ def test_summary_json_layout_and_values(run_dir, protocol):
     assert all(list(r) == ROW_KEYS for r in summary["rows"])
     assert all(list(c) == COMPARISON_KEYS for c in summary["comparisons"])
     assert summary["protocol"] == protocol.to_dict()
-    assert set(summary["versions"]) == {"nesy_maniskill", "mani_skill", "sapien", "torch", "python"}
+    assert set(summary["versions"]) == {"nesy_maniskill", "mani_skill", "sapien", "torch", "numpy", "python", "git_commit"}
     assert len(summary["rows"]) == 8 and len(summary["comparisons"]) == 4
 
     jobs = {j.key: j.spec for j in protocol.jobs()}

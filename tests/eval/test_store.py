@@ -36,7 +36,8 @@ def test_rows_hold_every_field(tmp_path, protocol):
         assert len(r.plan_ms) == r.actions and r.perception_ms == [5.0] * (r.actions + 1)
         assert r.failure == (None if r.success else "budget") and r.error is None
         assert r.config_hash == protocol.config_hash and r.trial == r.seed
-        assert set(r.versions) == {"nesy_maniskill", "mani_skill", "sapien", "torch", "python"}
+        assert set(r.versions) == {"nesy_maniskill", "mani_skill", "sapien", "torch", "numpy", "python", "git_commit"}
+        assert r.object_set == "primitive"
         assert r.spec["task"] == r.task and r.spec["object_set"] == "primitive"
         info = r.decisions[0]["info"]
         assert info["belief"]["objects"] == ["a", "b", "c"] and info["truth"]["atoms"] == ["On(a, b)"]
