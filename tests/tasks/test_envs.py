@@ -53,12 +53,8 @@ def test_each_task_with_ycb_resets_steps_and_scores(task):
 
 
 def test_same_seed_same_scene_and_goal(simple_env):
-    """Layout, goal and symbols repeat exactly; settled poses to within PhysX's history effects.
-
-    PhysX's contact caches depend on what the scene did before, so after the settling
-    steps a can resting on a YCB mesh may differ by a fraction of a degree between
-    resets in one process.
-    """
+    """Layout, goal and symbols repeat exactly; settled poses too (the tight, history-proof
+    comparison of observations and state dicts is in ``test_seeded_reset.py``)."""
     base = simple_env.unwrapped
     simple_env.reset(seed=11)
     layout, state = base.layout, base.symbolic_state()
