@@ -23,6 +23,7 @@ from nesy_maniskill.errors import RunInterrupted, UserError
 from nesy_maniskill.eval.lock import run_lock
 from nesy_maniskill.eval.pool import DEFAULT_EPISODE_FN, EpisodeFn, RunContext, run_jobs
 from nesy_maniskill.eval.protocol import Protocol
+from nesy_maniskill.eval.provenance import realise
 from nesy_maniskill.eval.store import DB_NAME, EpisodeRow, ResultStore, open_run, versions
 
 if TYPE_CHECKING:
@@ -57,6 +58,7 @@ def evaluate(
     from nesy_maniskill.eval.report import build_report  # scipy: seconds, not for --help
 
     t0 = time.perf_counter()
+    protocol = realise(protocol)
     out = Path(out)
     workers = protocol.workers if workers is None else workers
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
@@ -119,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
         raise RunInterrupted(_interrupted(protocol, out)) from None
     assert result.report is not None
     print(text_table(*cell_table(result.report.cells)))
+    for warning in result.report.summary.get("warnings", []):
+        print(warning, file=sys.stderr)
     print(f"\n{result.ran} episodes run, {result.skipped} already stored, {result.errors} crashed; "
           f"wall time {result.wall_s:.1f} s")
     if result.missing_videos:

@@ -32,17 +32,22 @@ from typing import Any
 from nesy_maniskill.errors import UserError
 from nesy_maniskill.eval.episode import EpisodeResult, EpisodeSpec, Verdict
 from nesy_maniskill.eval.protocol import Job, Protocol, ProtocolError
+from nesy_maniskill.eval.provenance import COMMIT_KEY, git_commit
 from nesy_maniskill.eval.records import to_jsonable
 from nesy_maniskill.eval.settings import thaw_settings
 
 DB_NAME = "results.sqlite"
 PROTOCOL_NAME = "protocol.yaml"
-VERSIONED = {"nesy_maniskill": "nesy-maniskill", "mani_skill": "mani-skill", "sapien": "sapien", "torch": "torch"}
+VERSIONED = {
+    "nesy_maniskill": "nesy-maniskill", "mani_skill": "mani-skill", "sapien": "sapien", "torch": "torch",
+    "numpy": "numpy",
+}
 """Versions stored with every row: module name -> distribution name."""
 
 
 def versions() -> dict[str, str]:
-    """Versions of the code that produces results (read from package metadata, no imports)."""
+    """Versions of the code that produces results (package metadata, no imports) and the
+    git commit of this checkout (see :mod:`nesy_maniskill.eval.provenance`)."""
     out = {}
     for key, dist in VERSIONED.items():
         try:
@@ -50,6 +55,7 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[key] = "not installed"
     out["python"] = platform.python_version()
+    out[COMMIT_KEY] = git_commit()
     return out
 
 
@@ -76,6 +82,7 @@ class EpisodeRow:
     decisions: list[dict[str, Any]]
     spec: dict[str, Any]
     finished_at: str = ""
+    object_set: str = ""  # the set built ("ycb" or "primitive"); "" in stores from before it was kept
     verdict: Verdict | None = None  # None for crashed episodes and old rows without one
 
     @property
@@ -95,7 +102,7 @@ class EpisodeRow:
             wall_s=float(result.wall_s), failure=result.failure, error=None,
             versions=dict(versions), config_hash=config_hash,
             decisions=to_jsonable(list(result.decisions)), spec=spec_to_json(job.spec),
-            finished_at=_now(), verdict=result.verdict,
+            finished_at=_now(), object_set=job.spec.object_set, verdict=result.verdict,
         )
 
     @classmethod
@@ -108,7 +115,7 @@ class EpisodeRow:
             trial=job.trial, seed=job.spec.seed, success=False, actions=0, info_actions=0,
             plan_ms=[], perception_ms=[], wall_s=float(wall_s), failure=f"error: {message}",
             error=traceback, versions=dict(versions), config_hash=config_hash, decisions=[],
-            spec=spec_to_json(job.spec), finished_at=_now(),
+            spec=spec_to_json(job.spec), finished_at=_now(), object_set=job.spec.object_set,
         )
 
 
@@ -141,6 +148,21 @@ CREATE TABLE IF NOT EXISTS episodes (
 );
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
+_ADDED_COLUMNS = {"object_set": "TEXT NOT NULL DEFAULT ''"}
+"""Columns added since the first schema: :func:`_migrate` adds them to every store that
+lacks them (old run folders open, their rows read with the default)."""
+
+
+def _migrate(db: sqlite3.Connection) -> None:
+    """Bring a store of any earlier schema up to this one: the plain added columns, then
+    the verdict columns (:func:`migrate_verdicts`, which also fills them from old rows)."""
+    have = {row[1] for row in db.execute("PRAGMA table_info(episodes)")}
+    for name, declaration in _ADDED_COLUMNS.items():
+        if name not in have:
+            db.execute(f"ALTER TABLE episodes ADD COLUMN {name} {declaration}")
+    db.commit()
+    migrate_verdicts(db)
+
 
 _OLD_VERDICT = re.compile(r" \[goal atoms (\d+)/(\d+), static (True|False), holding (True|False)\]$")
 """How stores before the verdict columns appended the verdict to a failed episode's reason."""
@@ -199,7 +221,7 @@ class ResultStore:
         try:
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.executescript(_SCHEMA)
-            migrate_verdicts(self._db)
+            _migrate(self._db)
         except sqlite3.DatabaseError as e:
             self._db.close()
             raise StoreError(f"{self.path} is not a readable results store (corrupted?): {e}") from None

@@ -26,6 +26,7 @@ import numpy as np
 from nesy_maniskill.perception.base import SCENE_CAMERA, WRIST_CAMERA, PerceptionFrame, Translator
 from nesy_maniskill.perception.noise import CAMERA_NOISE, SensorNoise
 from nesy_maniskill.perception.registry import make_translator
+from nesy_maniskill.seeding import derive_rng
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.fusion import FusionConfig, fuse
@@ -147,7 +148,7 @@ class Perceiver:
         """Restart the sensor noise and the translator's randomness for an episode of
         ``seed``, so its perceptions depend on its seed alone (combined with the
         perceiver's own ``seed``), not on the episodes perceived before."""
-        self._rng = np.random.default_rng([s for s in (self.seed, seed) if s is not None])
+        self._rng = derive_rng(*(s for s in (self.seed, seed) if s is not None))
         self.translator.reseed(seed)
 
     # ------------------------------------------------------------------ perceiving
