@@ -157,9 +157,15 @@ class Driver:
                     break
                 self.step(q)
 
-    def settle_and_evaluate(self, max_steps: int = 60, every: int = 10) -> dict:
+    def settle_and_evaluate(self, max_steps: int = 300, every: int = 10) -> dict:
         """The env's ``evaluate()``, giving a tower just built up to ``max_steps`` control
-        steps (3 s) to come to rest, the arm holding still, before "static" counts against it."""
+        steps (15 s) to come to rest, the arm holding still, before "static" counts against it.
+
+        Why 15 s: a YCB soup can placed on the Rubik's cube was measured rocking at 2-8 cm/s
+        for 12 s before it came to rest for good (``nesy_check``, clear_stack / panda / seed
+        506), so the earlier 3 s scored a tower that stands as "not static". Only the
+        simulator steps here (no rendering), and the loop ends as soon as the env scores
+        success, so a longer window costs nothing for episodes that already succeed."""
         scored = self.env.evaluate()
         for _ in range(max_steps // every):
             if bool(scored["success"][0]):

@@ -212,3 +212,29 @@ def test_benchmark_writes_its_table_as_json(tmp_path, capsys):
     assert row["sec_per_skill"] > 0 and isinstance(row["failures"], dict)
     with pytest.raises(SystemExit):
         bench_main(["--robots", "kuka"])
+
+
+def test_a_rocking_tower_that_will_stand_is_scored_standing():
+    """Scoring waits (up to 15 s, the arm still) until a just-built tower is at rest: a top
+    block set spinning on its support is not static at first, and scores success once it settles."""
+    env = gym.make("NeSySimpleStack-v1", robot_uids="panda", obs_mode="none", object_set="primitive",
+                   num_objects=3, control_mode=SkillLibrary.CONTROL_MODE, goal_template="On(A,B)")
+    env.reset(seed=0)
+    base = env.unwrapped
+    (goal,) = base.goal
+    top, bottom = goal.args
+    lo, hi = base.object_boxes()
+    i, j = base.object_names.index(top), base.object_names.index(bottom)
+    below = base.objects[bottom].pose.p[0].numpy()
+    import torch
+    from mani_skill.utils.structs.pose import Pose
+
+    z = float(hi[j][2] + (hi[i][2] - lo[i][2]) / 2 + 0.002)
+    base.objects[top].set_pose(Pose.create_from_pq(p=torch.tensor([[below[0], below[1], z]]),
+                                                   q=torch.tensor([[1.0, 0.0, 0.0, 0.0]])))
+    base.objects[top].set_angular_velocity(torch.tensor([[0.0, 0.0, 3.0]]))
+    lib = SkillLibrary(env)
+    assert not bool(base.evaluate()["objects_static"][0])
+    scored = lib.settle_and_evaluate()
+    assert bool(scored["success"][0]), scored
+    env.close()
