@@ -19,7 +19,8 @@ from nesy_maniskill.policies.pomdp import (
     on_confusion_rates,
 )
 from nesy_maniskill.policies.pomdp.bench import blurred_belief
-from nesy_maniskill.policies.pomdp.stacking import FAILED, HELD, TABLE_ID
+from nesy_maniskill.policies.pomdp.stacking_models import FAILED, StackingPOMDP
+from nesy_maniskill.policies.pomdp.stacking_world import HELD, TABLE_ID
 from nesy_maniskill.symbolic import (
     TABLE,
     ActionKind,
@@ -110,7 +111,7 @@ def test_blurred_beliefs_stay_consistent_with_a_held_object():
 def test_transitions_rewards_and_failures():
     cfg = StackingModelConfig(pick_fail=0.0, place_fail=0.0)
     world = StackingWorld(OBJS, GOAL, cfg)
-    m = world.pomdp(certain(OBJS, [On("d", "c")]))
+    m = StackingPOMDP.of(world, certain(OBJS, [On("d", "c")]))
     s = world.config_of(SymbolicState.from_atoms(OBJS, [On("d", "c")]))
     rng = random.Random(0)
     aid = world.action_id
@@ -127,7 +128,7 @@ def test_transitions_rewards_and_failures():
     assert m.policy.actions(held) == world.places[3]
     assert {world.actions[a] for a in m.policy.actions(s)} == (
         {act("pick", o) for o in OBJS} | {act("look_closer", o) for o in OBJS})
-    always = StackingWorld(OBJS, GOAL, StackingModelConfig(pick_fail=0.5)).pomdp(certain(OBJS, []))
+    always = StackingPOMDP.of(StackingWorld(OBJS, GOAL, StackingModelConfig(pick_fail=0.5)), certain(OBJS, []))
     outcomes = Counter(always.step(s, aid[act("pick", "a")], rng)[1] for _ in range(2000))
     assert outcomes[0] == pytest.approx(1000, abs=120)
 
@@ -137,7 +138,7 @@ def test_look_observations_are_a_distribution_that_sampling_follows():
     world = StackingWorld(OBJS, GOAL, cfg)
     hidden = {o: ObjectEstimate(o, (0, 0, 0), (0.05,) * 3, 0.0, 0.2 if o == "c" else 1.0)
               for o in OBJS}
-    m = world.pomdp(certain(OBJS, [On("d", "c")], **hidden))
+    m = StackingPOMDP.of(world, certain(OBJS, [On("d", "c")], **hidden))
     s = (TABLE_ID, TABLE_ID, TABLE_ID, 2)  # d on c
     rng = random.Random(0)
     for target in ("c", "a"):
@@ -162,7 +163,7 @@ def test_fused_step_equals_the_composed_models():
     world = StackingWorld(prob.state.objects, prob.goal, StackingModelConfig(pick_fail=0.3,
                                                                            place_fail=0.3))
     belief = blurred_belief(prob.state, rng, blur=0.4, spurious=4)
-    fused = world.pomdp(belief, prob.holding)
+    fused = StackingPOMDP.of(world, belief, prob.holding)
     composed = POMDP(fused.transition, fused.observation, fused.reward, fused.policy)
     particles = world.particle_belief(belief, 300, np.random.default_rng(0), prob.holding)
     states = [s for s in set(particles.particles) if not world.goal_holds(s)]
@@ -185,7 +186,7 @@ def test_pushes_need_an_occluded_target_and_a_free_obstacle():
     close[2, 3] = close[3, 2] = 0.9
     belief = base.with_probs({**base.probs, Relation.CLOSE_TO: close})
     world = StackingWorld(objs, (On("a", "b"),))
-    m = world.pomdp(belief)
+    m = StackingPOMDP.of(world, belief)
     push = world.action_id[act("push_obstacle", "e", "c")]
     assert push in m.policy.actions((TABLE_ID,) * 4)
     assert len([a for a in m.policy.actions((TABLE_ID,) * 4) if world.kind[a] == 3]) == 1
@@ -256,7 +257,7 @@ def test_both_solvers_take_an_optimal_first_action_on_a_certain_belief(objs, ato
     world = StackingWorld(objs, goal)
     belief = world.particle_belief(ProbabilisticSymbolicState.from_state(state), 100,
                                    np.random.default_rng(0))
-    model = world.pomdp(ProbabilisticSymbolicState.from_state(state))
+    model = StackingPOMDP.of(world, ProbabilisticSymbolicState.from_state(state))
     pomcp = POMCP(exploration_const=50, sims=3000, seed=1)
     chosen = world.actions[pomcp.plan(Agent(model, belief))]
     assert _is_optimal_first(state, goal, chosen), chosen

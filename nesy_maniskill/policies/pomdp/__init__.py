@@ -1,8 +1,9 @@
 """Online POMDP baselines: POMCP and AR-DESPOT over a stacking POMDP.
 
 :mod:`.framework` holds the problem-independent parts (models, particle belief,
-agent), :mod:`.pomcp` and :mod:`.despot` the solvers, :mod:`.stacking` the stacking
-POMDP built from a perception belief, :mod:`.policy` the project policies ``pomcp``
+agent), :mod:`.pomcp` and :mod:`.despot` the solvers, :mod:`.stacking_world` the stacking
+POMDP's world and beliefs from perception, :mod:`.stacking_models` its models for one
+decision, :mod:`.policy` the project policies ``pomcp``
 and ``despot``, and :mod:`.bench` their speed benchmark.
 """
 
@@ -24,7 +25,7 @@ from nesy_maniskill.policies.pomdp.policy import (
     SearchConfig,
 )
 from nesy_maniskill.policies.pomdp.pomcp import POMCP
-from nesy_maniskill.policies.pomdp.stacking import (
+from nesy_maniskill.policies.pomdp.stacking_world import (
     StackingModelConfig,
     StackingWorld,
     on_confusion_rates,

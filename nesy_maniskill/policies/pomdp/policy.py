@@ -32,7 +32,8 @@ from nesy_maniskill.policies.base import Decision, Policy, held_after
 from nesy_maniskill.policies.pomdp.despot import DESPOT
 from nesy_maniskill.policies.pomdp.framework import Agent, ParticleBelief
 from nesy_maniskill.policies.pomdp.pomcp import POMCP
-from nesy_maniskill.policies.pomdp.stacking import StackingModelConfig, StackingWorld
+from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
+from nesy_maniskill.policies.pomdp.stacking_world import StackingModelConfig, StackingWorld
 from nesy_maniskill.policies.registry import register_policy
 from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation
@@ -127,7 +128,7 @@ class _SearchPolicy(Policy):
             return self._decide(None, notes + [why], t0, u_on, info)
         live = [(s, w) for s, w in zip(particles.particles, particles.weights, strict=True)
                 if not world.goal_holds(s)]
-        agent = Agent(world.pomdp(belief, self.holding),
+        agent = Agent(StackingPOMDP.of(world, belief, self.holding),
                       ParticleBelief([s for s, _ in live], [w for _, w in live]))
         action = world.actions[self.planner.plan(agent)]
         info.update(sims=self.planner.last_num_sims, search_ms=self.planner.last_planning_time * 1e3)
