@@ -40,7 +40,7 @@ the settings resolved (policy files and the variants it runs inlined as ``task_v
 so it does not depend on the files it was read from.
 
 Names and setting names are checked against the code's registries when the protocol is
-loaded (:func:`validate_settings`); policy settings are stored as the policy runs them
+loaded (:func:`~nesy_maniskill.eval.settings.validate_settings`); policy settings are stored as the policy runs them
 (``nesy-noinfo`` always runs with ``info_gathering: false``, whatever its config file
 says); the translator's setting values are checked by :meth:`Protocol.check_runnable`
 just before running, since building a translator can be slow.
@@ -50,19 +50,27 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from nesy_maniskill.errors import UserError
 from nesy_maniskill.eval.episode import EpisodeSpec
-from nesy_maniskill.eval.settings import freeze_settings, thaw_settings, validate_settings
+from nesy_maniskill.eval.protocol_parts import (
+    FieldReader,
+    PolicyEntry,
+    ProtocolError,
+    TranslatorEntry,
+    VideoEntry,
+    valid_object_sets,
+    valid_robots,
+)
+from nesy_maniskill.eval.settings import thaw_settings
 
 if TYPE_CHECKING:
-    from nesy_maniskill.tasks.suite import TaskSuite, TaskVariant
+    from nesy_maniskill.tasks.suite import TaskVariant
 
 REQUIRED_KEYS = ("name", "tasks", "robots", "policies", "trials")
 OPTIONAL_KEYS = (
@@ -71,79 +79,6 @@ OPTIONAL_KEYS = (
 )
 EXECUTION_KEYS = ("description", "workers", "videos")
 """Keys that change how a run is executed or described, not its results: not hashed."""
-
-POLICY_KEYS = ("name", "label", "config", "settings")
-VIDEO_KEYS = ("task", "robot", "policy", "trial")
-
-
-class ProtocolError(UserError, ValueError):
-    """A protocol file or mapping that cannot be run; the message says what and where."""
-
-
-# ---------------------------------------------------------------------- registries
-def valid_robots() -> list[str]:
-    from nesy_maniskill.tasks.base import NeSyStackEnv
-
-    return list(NeSyStackEnv.SUPPORTED_ROBOTS)
-
-
-def valid_object_sets() -> list[str]:
-    from nesy_maniskill.tasks.objects import OBJECT_SETS
-
-    return list(OBJECT_SETS)
-
-
-def valid_translators() -> list[str]:
-    from nesy_maniskill.perception.registry import available_translators
-
-    return available_translators()
-
-
-def registered_policies() -> list[str]:
-    from nesy_maniskill.policies import available_policies
-
-    return available_policies()
-
-
-# ---------------------------------------------------------------------- parts
-@dataclass(frozen=True)
-class PolicyEntry:
-    """One compared policy: its registered ``name``, results ``label`` and settings."""
-
-    name: str
-    label: str
-    settings: tuple[tuple[str, Any], ...] = ()
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "label": self.label, "settings": thaw_settings(self.settings)}
-
-
-@dataclass(frozen=True)
-class TranslatorEntry:
-    name: str = "geometric"
-    settings: tuple[tuple[str, Any], ...] = ()
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "settings": thaw_settings(self.settings)}
-
-
-@dataclass(frozen=True)
-class VideoEntry:
-    """Which episodes to record; a field left ``None`` matches every value."""
-
-    task: str | None = None
-    robot: str | None = None
-    policy: str | None = None  # a policy label
-    trial: int | None = None
-
-    def matches(self, task: str, robot: str, label: str, trial: int) -> bool:
-        return all(
-            want is None or want == got
-            for want, got in ((self.task, task), (self.robot, robot), (self.policy, label), (self.trial, trial))
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in VIDEO_KEYS if getattr(self, k) is not None}
 
 
 @dataclass(frozen=True)
@@ -201,7 +136,43 @@ class Protocol:
         cls, data: Any, base_dir: str | Path | None = None, source: str = "<protocol>"
     ) -> Protocol:
         """Validate a protocol mapping; ``base_dir`` anchors relative policy config paths."""
-        return _Parser(Path(base_dir) if base_dir is not None else None, source).protocol(data)
+        read = FieldReader(Path(base_dir) if base_dir is not None else None, source)
+        if not isinstance(data, Mapping):
+            raise read.error(f"a protocol must be a mapping of keys, got {type(data).__name__}")
+        missing = [k for k in REQUIRED_KEYS if k not in data]
+        if missing:
+            raise read.error(f"missing required key(s) {missing}")
+        unknown = sorted(set(data) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
+        if unknown:
+            raise read.error(f"unknown key(s) {unknown}; valid keys: {[*REQUIRED_KEYS, *OPTIONAL_KEYS]}")
+        name = data["name"]
+        if not isinstance(name, str) or not name.strip() or "/" in name:
+            raise read.error(f"name must be a non-empty string without '/', got {name!r}")
+        suite = read.task_suite(data.get("suite"), data.get("task_variants"))
+        tasks = read.names("tasks", data["tasks"], suite.names())
+        robots = read.names("robots", data["robots"], valid_robots())
+        policies = read.policies(data["policies"])
+        object_set = read.choice("object_set", data.get("object_set", "auto"), valid_object_sets())
+        protocol = cls(
+            name=name,
+            description=str(data.get("description") or ""),
+            tasks=tasks,
+            robots=robots,
+            policies=policies,
+            trials=read.integer("trials", data["trials"], minimum=1),
+            translator=read.translator(data.get("translator", "geometric")),
+            object_set=object_set,
+            num_objects=read.num_objects(data.get("num_objects")),
+            goal_template=read.goal_template(data.get("goal_template")),
+            seed_base=read.integer("seed_base", data.get("seed_base", 0), minimum=0),
+            max_actions=read.integer("max_actions", data.get("max_actions", 20), minimum=1),
+            workers=read.integer("workers", data.get("workers", 1), minimum=0),
+            videos=(),
+            variants=tuple(v for v in map(suite.get, tasks) if not v.is_builtin),
+        )
+        labels = protocol.labels()
+        videos = read.videos(data.get("videos") or [], tasks, robots, labels)
+        return replace(protocol, videos=videos)
 
     # ------------------------------------------------------------------ contents
     def seeds(self) -> list[int]:
@@ -300,215 +271,3 @@ class Protocol:
             make_translator(self.translator.name, **thaw_settings(self.translator.settings))
         except (ValueError, TypeError, OSError) as e:
             raise ProtocolError(f"protocol {self.name!r}: translator {self.translator.name!r}: {e}") from None
-
-
-class _Parser:
-    """Validation of a protocol mapping, with every error prefixed by the file it came from."""
-
-    def __init__(self, base_dir: Path | None, source: str) -> None:
-        self.base_dir, self.source = base_dir, source
-
-    def error(self, message: str) -> ProtocolError:
-        return ProtocolError(f"{self.source}: {message}")
-
-    def protocol(self, data: Any) -> Protocol:
-        if not isinstance(data, Mapping):
-            raise self.error(f"a protocol must be a mapping of keys, got {type(data).__name__}")
-        missing = [k for k in REQUIRED_KEYS if k not in data]
-        if missing:
-            raise self.error(f"missing required key(s) {missing}")
-        unknown = sorted(set(data) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS))
-        if unknown:
-            raise self.error(f"unknown key(s) {unknown}; valid keys: {[*REQUIRED_KEYS, *OPTIONAL_KEYS]}")
-        name = data["name"]
-        if not isinstance(name, str) or not name.strip() or "/" in name:
-            raise self.error(f"name must be a non-empty string without '/', got {name!r}")
-        suite = self.task_suite(data.get("suite"), data.get("task_variants"))
-        tasks = self.names("tasks", data["tasks"], suite.names())
-        robots = self.names("robots", data["robots"], valid_robots())
-        policies = self.policies(data["policies"])
-        object_set = self.choice("object_set", data.get("object_set", "auto"), valid_object_sets())
-        protocol = Protocol(
-            name=name,
-            description=str(data.get("description") or ""),
-            tasks=tasks,
-            robots=robots,
-            policies=policies,
-            trials=self.integer("trials", data["trials"], minimum=1),
-            translator=self.translator(data.get("translator", "geometric")),
-            object_set=object_set,
-            num_objects=self.num_objects(data.get("num_objects")),
-            goal_template=self.goal_template(data.get("goal_template")),
-            seed_base=self.integer("seed_base", data.get("seed_base", 0), minimum=0),
-            max_actions=self.integer("max_actions", data.get("max_actions", 20), minimum=1),
-            workers=self.integer("workers", data.get("workers", 1), minimum=0),
-            videos=(),
-            variants=tuple(v for v in map(suite.get, tasks) if not v.is_builtin),
-        )
-        labels = protocol.labels()
-        videos = self.videos(data.get("videos") or [], tasks, robots, labels)
-        return replace(protocol, videos=videos)
-
-    # ------------------------------------------------------------------ scalars
-    def integer(self, key: str, value: Any, minimum: int) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(f"{key} must be an integer, got {value!r}")
-        if value < minimum:
-            raise self.error(f"{key} must be >= {minimum}, got {value}")
-        return value
-
-    def choice(self, key: str, value: Any, valid: Sequence[str]) -> str:
-        if value not in valid:
-            raise self.error(f"unknown {key} {value!r}; valid choices: {list(valid)}")
-        return value
-
-    def names(self, key: str, value: Any, valid: Sequence[str]) -> tuple[str, ...]:
-        if isinstance(value, str):
-            value = [value]
-        if not isinstance(value, list) or not value:
-            raise self.error(f"{key} must be a non-empty list, got {value!r}")
-        singular = key[:-1]
-        out = tuple(self.choice(singular, v, valid) for v in value)
-        if len(set(out)) != len(out):
-            raise self.error(f"{key} lists a name twice: {list(out)}")
-        return out
-
-    def settings(self, where: str, value: Any) -> dict[str, Any]:
-        if value is None:
-            return {}
-        if not isinstance(value, Mapping) or not all(isinstance(k, str) for k in value):
-            raise self.error(f"{where} settings must be a mapping of names to values, got {value!r}")
-        return dict(value)
-
-    # ------------------------------------------------------------------ parts
-    def policies(self, value: Any) -> tuple[PolicyEntry, ...]:
-        if not isinstance(value, list) or not value:
-            raise self.error(f"policies must be a non-empty list, got {value!r}")
-        known = registered_policies()
-        entries = []
-        for item in value:
-            item = {"name": item} if isinstance(item, str) else item
-            if not isinstance(item, Mapping) or "name" not in item:
-                raise self.error(f"a policy entry must be a name or a mapping with 'name', got {item!r}")
-            unknown = sorted(set(item) - set(POLICY_KEYS))
-            if unknown:
-                raise self.error(f"policy entry {item!r} has unknown key(s) {unknown}; valid: {list(POLICY_KEYS)}")
-            name = self.choice("policy", item["name"], known)
-            label = item.get("label", name)
-            if not isinstance(label, str) or not label.strip():
-                raise self.error(f"policy label must be a non-empty string, got {label!r}")
-            settings = self.policy_file(item["config"]) if item.get("config") is not None else {}
-            settings.update(self.settings(f"policy {label!r}", item.get("settings")))
-            try:
-                settings = validate_settings("policy", name, settings)
-            except ValueError as e:
-                raise self.error(f"policy {label!r}: {e}") from None
-            entries.append(PolicyEntry(name, label, freeze_settings(settings)))
-        labels = [e.label for e in entries]
-        if len(set(labels)) != len(labels):
-            raise self.error(f"policy labels must be unique (add 'label:' to repeated policies), got {labels}")
-        return tuple(entries)
-
-    def policy_file(self, value: Any) -> dict[str, Any]:
-        if not isinstance(value, str):
-            raise self.error(f"policy config must be a path to a YAML file, got {value!r}")
-        found = self.find_file("policy config", value)
-        from nesy_maniskill.policies import load_policy_config
-
-        try:
-            return dict(load_policy_config(found))
-        except yaml.YAMLError as e:
-            raise self.error(f"malformed YAML in policy config {found}: {e}") from None
-        except ValueError as e:
-            raise self.error(str(e)) from None
-
-    def task_suite(self, suite: Any, inline: Any) -> TaskSuite:
-        """The tasks a protocol may run: the registered ones, its suite file's variants and
-        its inline ones, as one suite named after the protocol's source."""
-        from nesy_maniskill.tasks.suite import TaskSuite, TaskSuiteError, variant_from_dict
-
-        out: dict[str, TaskVariant] = {}
-        if suite is not None:
-            if not isinstance(suite, str):
-                raise self.error(f"suite must be a path to a task suite YAML file, got {suite!r}")
-            try:
-                out.update((v.name, v) for v in TaskSuite.load(self.find_file("task suite", suite)).variants)
-            except TaskSuiteError as e:
-                raise self.error(str(e)) from None
-        if inline is not None:
-            if not isinstance(inline, Mapping):
-                raise self.error(f"task_variants must be a mapping of task names to settings, got {inline!r}")
-            for name, entry in inline.items():
-                if name in out:
-                    raise self.error(f"task {name!r} is defined both in the suite and in task_variants")
-                out[str(name)] = variant_from_dict(str(name), entry, self.error)
-        return TaskSuite(name=self.source, variants=tuple(out.values()))
-
-    def find_file(self, what: str, value: str) -> Path:
-        """A relative path next to the protocol, in its parent folder, or in the current directory."""
-        path = Path(value)
-        bases = [] if path.is_absolute() else [b for b in (self.base_dir, self.base_dir and self.base_dir.parent) if b]
-        tried = [b / path for b in bases] + [path]
-        found = next((p for p in tried if p.is_file()), None)
-        if found is None:
-            raise self.error(f"{what} file not found: {value} (tried {[str(p) for p in tried]})")
-        return found
-
-    def translator(self, value: Any) -> TranslatorEntry:
-        if isinstance(value, str):
-            value = {"name": value}
-        if not isinstance(value, Mapping) or "name" not in value:
-            raise self.error(f"translator must be a name or a mapping with 'name', got {value!r}")
-        unknown = sorted(set(value) - {"name", "settings"})
-        if unknown:
-            raise self.error(f"translator has unknown key(s) {unknown}; valid: ['name', 'settings']")
-        name = self.choice("translator", value["name"], valid_translators())
-        try:
-            settings = validate_settings("translator", name, self.settings("translator", value.get("settings")))
-        except ValueError as e:
-            raise self.error(str(e)) from None
-        return TranslatorEntry(name, freeze_settings(settings))
-
-    def num_objects(self, value: Any) -> int | tuple[int, int] | None:
-        if value is None:
-            return None
-        from nesy_maniskill.tasks.scenes import check_num_objects
-
-        try:
-            lo, hi = check_num_objects(value)
-        except ValueError as e:
-            raise self.error(str(e)) from None
-        return lo if isinstance(value, int) else (lo, hi)
-
-    def goal_template(self, value: Any) -> str | None:
-        if value is None:
-            return None
-        if not isinstance(value, str):
-            raise self.error(f"goal_template must be a string such as 'On(A,B), On(C,D)', got {value!r}")
-        from nesy_maniskill.tasks.scenes import GoalTemplate
-
-        try:
-            GoalTemplate.parse(value)
-        except ValueError as e:
-            raise self.error(f"bad goal_template {value!r}: {e}") from None
-        return value
-
-    def videos(
-        self, value: Any, tasks: Sequence[str], robots: Sequence[str], labels: Sequence[str]
-    ) -> tuple[VideoEntry, ...]:
-        if not isinstance(value, list):
-            raise self.error(f"videos must be a list of mappings, got {value!r}")
-        out = []
-        for item in value:
-            if not isinstance(item, Mapping) or not item:
-                raise self.error(f"a video entry must be a non-empty mapping of {list(VIDEO_KEYS)}, got {item!r}")
-            unknown = sorted(set(item) - set(VIDEO_KEYS))
-            if unknown:
-                raise self.error(f"video entry {dict(item)} has unknown key(s) {unknown}; valid: {list(VIDEO_KEYS)}")
-            for key, valid in (("task", tasks), ("robot", robots), ("policy", labels)):
-                if key in item:
-                    self.choice(f"video {key}", item[key], valid)
-            if "trial" in item:
-                self.integer("video trial", item["trial"], minimum=0)
-            out.append(VideoEntry(**dict(item)))
-        return tuple(out)

@@ -31,7 +31,8 @@ from typing import Any
 
 from nesy_maniskill.errors import UserError
 from nesy_maniskill.eval.episode import EpisodeResult, EpisodeSpec, Verdict
-from nesy_maniskill.eval.protocol import Job, Protocol, ProtocolError
+from nesy_maniskill.eval.protocol import Job, Protocol
+from nesy_maniskill.eval.protocol_parts import ProtocolError
 from nesy_maniskill.eval.records import to_jsonable
 from nesy_maniskill.eval.settings import thaw_settings
 

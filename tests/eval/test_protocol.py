@@ -4,7 +4,8 @@ import pytest
 import yaml
 from episode_fns import make_protocol
 
-from nesy_maniskill.eval.protocol import Protocol, ProtocolError, registered_policies
+from nesy_maniskill.eval.protocol import Protocol
+from nesy_maniskill.eval.protocol_parts import ProtocolError, registered_policies
 from nesy_maniskill.policies import available_policies
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -11,7 +11,7 @@ import pytest
 from episode_fns import expected_actions, expected_success, expected_verdict, make_protocol
 
 from nesy_maniskill.eval.evaluate import evaluate
-from nesy_maniskill.eval.protocol import ProtocolError
+from nesy_maniskill.eval.protocol_parts import ProtocolError
 from nesy_maniskill.eval.report import build_report
 from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore
 
