@@ -1,8 +1,9 @@
 """Named plug-ins: one registry per kind (policies, translators), one way to fill it.
 
 Like ManiSkill's ``@register_env``, a class registers itself under a name where it is
-defined (``@register_policy("nesy")``); the package ``__init__`` imports the built-in
-modules, so their names exist as soon as the package does. A distribution installed
+defined (``@register_policy("nesy")``); the built-in modules are imported by the package
+``__init__`` (policies) or by the registry before its first use (translators, whose
+modules import torch and ManiSkill), so their names exist whenever a name is asked for. A distribution installed
 beside this project adds its own by declaring an entry point in the kind's group::
 
     # the plug-in's pyproject.toml
@@ -19,6 +20,7 @@ be loaded raises :class:`PluginError` naming the entry point and the package it 
 
 from __future__ import annotations
 
+import importlib
 import re
 from collections.abc import Iterator
 from importlib.metadata import EntryPoint, entry_points
@@ -50,13 +52,22 @@ def check_name(kind: str, name: object) -> str:
 class Registry(Generic[T]):
     """Names -> entries of one kind, filled by a decorator and by the entry-point ``group``.
 
-    ``decorator`` is the name of the kind's registration decorator, for error messages.
+    ``decorator`` is the name of the kind's registration decorator, for error messages;
+    ``builtins`` the modules that register the built-in entries, imported when the registry
+    is first read (not on :meth:`add`: a built-in module's own decorator calls it while that
+    module is half imported, and the other built-ins may import it).
     """
 
-    def __init__(self, kind: str, group: str, decorator: str) -> None:
+    def __init__(self, kind: str, group: str, decorator: str, builtins: tuple[str, ...] = ()) -> None:
         self.kind, self.group, self.decorator = kind, group, decorator
         self._entries: dict[str, T] = {}
         self._loaded: set[tuple[str, str]] = set()  # (name, value) of entry points loaded
+        self._builtins = builtins
+
+    def _load_builtins(self) -> None:
+        modules, self._builtins = self._builtins, ()  # emptied first: imported once, whatever happens
+        for module in modules:
+            importlib.import_module(module)
 
     def add(self, name: str, entry: T, replace: bool = False) -> None:
         """Register ``entry`` as ``name``; a second registration needs ``replace=True``."""
@@ -67,6 +78,7 @@ class Registry(Generic[T]):
 
     def get(self, name: str) -> T:
         """The entry of ``name``, loading its entry point if it is not registered yet."""
+        self._load_builtins()
         if name not in self._entries and isinstance(name, str):
             for ep in self._entry_points(name):
                 self._load(ep)
@@ -79,6 +91,7 @@ class Registry(Generic[T]):
 
     def names(self) -> list[str]:
         """Every registered name, after loading every entry point of the group."""
+        self._load_builtins()
         for ep in self._entry_points():
             self._load(ep)
         return sorted(self._entries)

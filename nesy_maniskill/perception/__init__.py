@@ -4,48 +4,47 @@
 ``noisy`` read the simulator; ``learned`` in :mod:`.learned`); a :class:`Perceiver` runs
 the pipeline (sensor noise, translator, calibration, MRF, wrist-view fusion) on one env and
 returns each result as a :class:`Percept`; :class:`SymbolicPerceptionWrapper` puts its
-belief into every observation of a NeSy stacking env. Importing the package imports the
-built-in translators' modules, which register them; see :mod:`.registry` for adding one.
+belief into every observation of a NeSy stacking env. The registry imports the built-in
+translators' modules when it is first used; see :mod:`.registry` for adding one.
+
+The names below are imported on first access (as in :mod:`nesy_maniskill.tasks`): the
+translators import torch and ManiSkill, which a light submodule (the ``generate-data``
+and ``train`` commands' ``--help``) should not pay for.
 """
 
-import nesy_maniskill.perception.learned.translator  # noqa: F401  (registers ``learned``)
-from nesy_maniskill.perception.base import (
-    SCENE_CAMERA,
-    WRIST_CAMERA,
-    PerceptionFrame,
-    Translator,
-    capture_frame,
-)
-from nesy_maniskill.perception.geometric import GeometricConfig, GeometricTranslator
-from nesy_maniskill.perception.noise import SensorNoise
-from nesy_maniskill.perception.oracle import NoiseConfig, NoisyTranslator, OracleTranslator
-from nesy_maniskill.perception.perceiver import Perceiver, Percept, fuse_view, restrict
-from nesy_maniskill.perception.registry import (
-    available_translators,
-    make_translator,
-    register_translator,
-)
-from nesy_maniskill.perception.wrapper import BeliefSpace, SymbolicPerceptionWrapper
+from __future__ import annotations
 
-__all__ = [
-    "SCENE_CAMERA",
-    "WRIST_CAMERA",
-    "BeliefSpace",
-    "GeometricConfig",
-    "GeometricTranslator",
-    "NoiseConfig",
-    "NoisyTranslator",
-    "OracleTranslator",
-    "Percept",
-    "PerceptionFrame",
-    "Perceiver",
-    "SensorNoise",
-    "SymbolicPerceptionWrapper",
-    "Translator",
-    "available_translators",
-    "capture_frame",
-    "fuse_view",
-    "make_translator",
-    "register_translator",
-    "restrict",
-]
+import importlib
+from typing import Any
+
+_HOMES = {
+    "SCENE_CAMERA": "base",
+    "WRIST_CAMERA": "base",
+    "PerceptionFrame": "base",
+    "Translator": "base",
+    "capture_frame": "base",
+    "GeometricConfig": "geometric",
+    "GeometricTranslator": "geometric",
+    "SensorNoise": "noise",
+    "NoiseConfig": "oracle",
+    "NoisyTranslator": "oracle",
+    "OracleTranslator": "oracle",
+    "Perceiver": "perceiver",
+    "Percept": "perceiver",
+    "fuse_view": "perceiver",
+    "restrict": "perceiver",
+    "available_translators": "registry",
+    "make_translator": "registry",
+    "register_translator": "registry",
+    "BeliefSpace": "wrapper",
+    "SymbolicPerceptionWrapper": "wrapper",
+}
+"""Public name -> the submodule that defines it."""
+
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _HOMES:
+        return getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

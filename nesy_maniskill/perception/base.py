@@ -18,8 +18,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState
-from nesy_maniskill.tasks.base import SCENE_CAMERA, WRIST_CAMERA
-from nesy_maniskill.tasks.capture import CameraCapture
+from nesy_maniskill.tasks.capture import SCENE_CAMERA, WRIST_CAMERA, CameraCapture
 
 __all__ = ["SCENE_CAMERA", "WRIST_CAMERA", "PerceptionFrame", "Translator", "capture_frame", "require_env"]
 

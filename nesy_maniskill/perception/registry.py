@@ -7,9 +7,10 @@ A translator registers where it is defined, with the frozen dataclass of its set
     class NoisyTranslator(Translator): ...
 
 so settings are checked in one place: unknown names and malformed values raise
-``ValueError`` naming the valid choices. The built-in translators register when
-:mod:`nesy_maniskill.perception` is imported; another installed package adds one through
-the ``nesy_maniskill.translators`` entry-point group (see :mod:`nesy_maniskill.plugins`).
+``ValueError`` naming the valid choices. The built-in translators' modules
+(:data:`BUILTIN_MODULES`) are imported when the registry is first read; another installed
+package adds one through the ``nesy_maniskill.translators`` entry-point group (see
+:mod:`nesy_maniskill.plugins`).
 """
 
 from __future__ import annotations
@@ -34,7 +35,16 @@ class TranslatorEntry:
     description: str = ""
 
 
-_REGISTRY: Registry[TranslatorEntry] = Registry("translator", ENTRY_POINT_GROUP, "register_translator")
+BUILTIN_MODULES = (
+    "nesy_maniskill.perception.geometric",
+    "nesy_maniskill.perception.oracle",
+    "nesy_maniskill.perception.learned.translator",
+)
+"""The modules whose decorators register ``geometric``, ``oracle``, ``noisy`` and ``learned``."""
+
+_REGISTRY: Registry[TranslatorEntry] = Registry(
+    "translator", ENTRY_POINT_GROUP, "register_translator", builtins=BUILTIN_MODULES
+)
 
 F = TypeVar("F", bound=Callable[..., Translator])
 

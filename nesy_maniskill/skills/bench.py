@@ -23,18 +23,20 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
+from typing import TYPE_CHECKING
 
-import gymnasium as gym
 import numpy as np
 
-import nesy_maniskill  # noqa: F401  (registers the envs and the ur5 agent)
 from nesy_maniskill.cli import plain
-from nesy_maniskill.skills import SkillConfig, SkillLibrary
+from nesy_maniskill.skills.config import SkillConfig
 from nesy_maniskill.skills.oracle import next_move, true_estimates
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import On
 from nesy_maniskill.symbolic.stacks import Stacks
 from nesy_maniskill.tasks import env_id
+
+if TYPE_CHECKING:
+    from nesy_maniskill.skills.library import SkillLibrary
 
 TASK_NAMES = ("simple_stack", "deep_stack", "clear_stack")
 ROBOT_NAMES = ("panda", "ur5")
@@ -128,6 +130,8 @@ def _call(env, lib: SkillLibrary, action: SymbolicAction, rec: EpisodeRecord) ->
 
 def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = None) -> EpisodeRecord:
     """One oracle episode: reset, then pick-and-place moves until the goal holds or a budget ends."""
+    from nesy_maniskill.skills.library import SkillLibrary  # ManiSkill: not for --help
+
     t0 = time.perf_counter()
     _LIBC.srand(seed)  # mplib's IK restarts draw from the C library's rand(): repeatable runs
     env.reset(seed=seed)
@@ -250,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seeds < 1:
         parser.error("--seeds must be at least 1")
+
+    import gymnasium as gym  # (the package registered the env ids; gym.make imports ManiSkill)
 
     config = SkillConfig(park=not args.no_park)
     rows = []

@@ -18,7 +18,7 @@ from nesy_maniskill.skills.motion import PlanResult
 from nesy_maniskill.skills.result import SkillResult
 from nesy_maniskill.symbolic.actions import ActionKind, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate
-from nesy_maniskill.tasks.base import WRIST_CAMERA
+from nesy_maniskill.tasks.capture import WRIST_CAMERA
 
 
 def look_closer(

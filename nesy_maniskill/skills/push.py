@@ -24,7 +24,7 @@ from nesy_maniskill.skills.geometry import (
 from nesy_maniskill.skills.motion import PlanResult, Trajectory
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate
-from nesy_maniskill.tasks.base import SCENE_CAMERA
+from nesy_maniskill.tasks.capture import SCENE_CAMERA
 
 
 def push(

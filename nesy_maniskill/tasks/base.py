@@ -33,7 +33,7 @@ from transforms3d.euler import euler2quat
 
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
 from nesy_maniskill.symbolic.predicates import TOUCH_GAP, ground_truth_state, relation_matrices
-from nesy_maniskill.tasks.capture import CameraCapture
+from nesy_maniskill.tasks.capture import HUMAN_CAMERA, SCENE_CAMERA, WRIST_CAMERA, CameraCapture
 from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
 from nesy_maniskill.tasks.robots import OBSERVE_KEYFRAME
 from nesy_maniskill.tasks.scenes import (
@@ -44,10 +44,6 @@ from nesy_maniskill.tasks.scenes import (
     sample_scene,
 )
 
-SCENE_CAMERA = "base_camera"
-WRIST_CAMERA = "hand_camera"
-HUMAN_CAMERA = "render_camera"
-"""The cameras' uids, defined here once: the env builds them, everyone else names them."""
 FLOOR_Z = -0.9196429
 _PARK_X = 4.0  # behind every camera, on the floor
 

@@ -16,6 +16,12 @@ from typing import Any
 
 import numpy as np
 
+SCENE_CAMERA = "base_camera"
+WRIST_CAMERA = "hand_camera"
+HUMAN_CAMERA = "render_camera"
+"""The cameras' uids, defined here once (without ManiSkill, so perception can name them
+cheaply): the env builds them, everyone else names them."""
+
 
 @dataclass(frozen=True, eq=False)
 class CameraCapture:

@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     import gymnasium as gym
     import matplotlib.pyplot as plt
 
-    from nesy_maniskill.tasks.base import SCENE_CAMERA
+    from nesy_maniskill.tasks.capture import SCENE_CAMERA
     from nesy_maniskill.tasks.scenes import check_num_objects
 
     if args.num_objects is not None:

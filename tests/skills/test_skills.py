@@ -24,8 +24,7 @@ from nesy_maniskill.skills.oracle import true_estimates  # noqa: E402
 from nesy_maniskill.skills.push import scene_camera_xy  # noqa: E402
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction  # noqa: E402
 from nesy_maniskill.symbolic.atoms import On, Relation  # noqa: E402
-from nesy_maniskill.tasks.base import SCENE_CAMERA, WRIST_CAMERA  # noqa: E402
-from nesy_maniskill.tasks.capture import CameraCapture  # noqa: E402
+from nesy_maniskill.tasks.capture import SCENE_CAMERA, WRIST_CAMERA, CameraCapture  # noqa: E402
 
 ROBOTS = ["panda", "ur5"]
 

@@ -12,7 +12,7 @@ import torch
 import nesy_maniskill  # noqa: F401
 from nesy_maniskill.symbolic import Clear, On, Touching
 from nesy_maniskill.tasks import TASKS
-from nesy_maniskill.tasks.base import SCENE_CAMERA, WRIST_CAMERA
+from nesy_maniskill.tasks.capture import SCENE_CAMERA, WRIST_CAMERA
 from nesy_maniskill.tasks.objects import FALLBACK_WARNED
 from nesy_maniskill.tasks.robots import OBSERVE_KEYFRAME
 

@@ -46,7 +46,6 @@ import h5py
 import numpy as np
 
 from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame
-from nesy_maniskill.perception.learned.features import mask_points, segmentation_boxes
 from nesy_maniskill.symbolic.atoms import RELATIONS, GroundAtom, Relation, SymbolicState
 from nesy_maniskill.symbolic.labels import truth_arrays
 from nesy_maniskill.tasks.scenes import MAX_OBJECTS, MIN_OBJECTS
@@ -177,6 +176,8 @@ class SceneRecord:
 
 def render_scene(env: Any, plan: ScenePlan, min_pixels: int) -> SceneRecord:
     """Reset ``env`` as ``plan`` says and record what the scene camera and the truth say."""
+    from nesy_maniskill.perception.learned.features import mask_points, segmentation_boxes  # torch
+
     base = env.unwrapped
     base.num_objects_range = (plan.num_objects, plan.num_objects)
     base.prestack_prob = plan.prestack_prob
