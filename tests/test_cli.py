@@ -18,8 +18,9 @@ from nesy_maniskill.cli import BENCHMARKS, COMMANDS, main, plain
 
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("torch", "mani_skill", "sapien", "scipy.stats", "matplotlib")
-LIGHT_HELP = [[], ["eval"], ["report"], ["theory"], ["demo"], ["bench", "tasks"], ["bench", "planner"],
-              ["bench", "pomdp"], ["bench", "mrf"], ["bench"]]
+LIGHT_HELP = [[], ["eval"], ["report"], ["theory"], ["demo"], ["generate-data"], ["train"],
+              ["bench", "tasks"], ["bench", "planner"], ["bench", "pomdp"], ["bench", "mrf"],
+              ["bench", "skills"], ["bench"]]
 """Sub-commands whose ``--help`` imports none of :data:`HEAVY`."""
 
 
@@ -143,6 +144,22 @@ def test_demo_with_too_many_objects(tmp_path, capsys):
     assert main(["demo", "--num-objects", "11", "--out", str(tmp_path / "d.png")]) == 2
     one_line_error(capsys, "--num-objects", "10")
     assert not (tmp_path / "d.png").exists()
+
+
+# ---------------------------------------------------------------------------- generate-data, train
+def test_generate_data_bad_option_leaves_nothing_behind(tmp_path, capsys):
+    assert main(["generate-data", "--out", str(tmp_path / "data"), "--scenes", "0", "--no-progress"]) == 2
+    one_line_error(capsys, "generate-data: scenes must be an integer >= 1, got 0")
+    assert not (tmp_path / "data").exists()
+
+
+def test_train_bad_threads_and_missing_dataset(tmp_path, capsys):
+    out = tmp_path / "ckpt.pt"
+    assert main(["train", "--data", str(tmp_path), "--out", str(out), "--threads", "-1"]) == 2
+    one_line_error(capsys, "train: --threads must be >= 0, got -1")
+    assert main(["train", "--data", str(tmp_path), "--out", str(out), "--no-progress"]) == 2
+    one_line_error(capsys, "train: ", "no manifest.json")
+    assert not out.exists()
 
 
 def test_effective_settings_are_stored(tmp_path):

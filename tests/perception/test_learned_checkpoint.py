@@ -9,7 +9,8 @@ from nesy_maniskill.perception.learned.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from nesy_maniskill.perception.learned.model import ModelConfig, RelationNet
+from nesy_maniskill.perception.learned.config import ModelConfig
+from nesy_maniskill.perception.learned.model import RelationNet
 from nesy_maniskill.symbolic.atoms import Relation
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds

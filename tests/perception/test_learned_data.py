@@ -11,12 +11,14 @@ import pytest
 import torch
 
 import nesy_maniskill.tasks  # noqa: F401
+from nesy_maniskill.errors import UserError
 from nesy_maniskill.perception import SymbolicPerceptionWrapper, make_translator
 from nesy_maniskill.perception.learned.checkpoint import (
     Checkpoint,
     load_checkpoint,
     save_checkpoint,
 )
+from nesy_maniskill.perception.learned.config import ModelConfig
 from nesy_maniskill.perception.learned.dataset import (
     GenerationConfig,
     SceneDataset,
@@ -26,7 +28,7 @@ from nesy_maniskill.perception.learned.dataset import (
     training_indices,
 )
 from nesy_maniskill.perception.learned.generate import main as generate_main
-from nesy_maniskill.perception.learned.model import ModelConfig, RelationNet
+from nesy_maniskill.perception.learned.model import RelationNet
 from nesy_maniskill.perception.learned.train import main as train_main
 from nesy_maniskill.perception.learned.translator import (
     DEFAULT_CHECKPOINT,
@@ -100,7 +102,7 @@ def test_generation_resumes_only_missing_shards(tiny, capsys):
     with h5py.File(path, "r") as f:
         for k, v in before.items():
             np.testing.assert_array_equal(f[k][:], v)
-    with pytest.raises(SystemExit, match="different settings"):
+    with pytest.raises(UserError, match="different settings"):
         generate_main(["--out", str(tiny), "--scenes", str(SCENES + 1), "--no-progress"])
 
 
@@ -166,7 +168,7 @@ def test_train_cli_fits_and_scores_on_a_tiny_set(tiny, tmp_path, capsys):
     assert ckpt.thresholds is not None and ckpt.calibrator.method == "temperature"
     assert set(meta["test"]["relations"]) == {r.value for r in Relation}
     assert "test" in capsys.readouterr().out
-    with pytest.raises(SystemExit, match="no manifest.json"):
+    with pytest.raises(UserError, match="no manifest.json"):
         train_main(["--data", str(tmp_path), "--out", str(out)])
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from nesy_maniskill.perception.learned.config import LossConfig, ModelConfig
 from nesy_maniskill.perception.learned.features import (
     EDGE_FEATURES,
     box_iou,
@@ -16,7 +17,6 @@ from nesy_maniskill.perception.learned.features import (
     segmentation_boxes,
 )
 from nesy_maniskill.perception.learned.losses import (
-    LossConfig,
     Targets,
     detection_loss,
     focal_loss,
@@ -25,7 +25,6 @@ from nesy_maniskill.perception.learned.losses import (
 )
 from nesy_maniskill.perception.learned.model import (
     PAIR_RELATIONS,
-    ModelConfig,
     RelationNet,
     forward_matched,
 )

@@ -5,8 +5,9 @@
 * :mod:`.features` holds the computed inputs (segment boxes, 3D points, the 18 edge
   features, slot matching);
 * :mod:`.model` the network (ResNet-18 from scratch, object queries, relation GNN);
-* :mod:`.losses` the multi-task loss; :mod:`.train` training and the post-hoc fit
-  (``nesy-maniskill train``); :mod:`.evaluate` the post-hoc fit and test scores;
+* :mod:`.config` the settings of the network, the loss and training, with the presets;
+* :mod:`.losses` the multi-task loss; :mod:`.training` training and the post-hoc fit
+  (``nesy-maniskill train``, :mod:`.train`); :mod:`.evaluate` the post-hoc fit and test scores;
 * :mod:`.checkpoint` saving and loading.
 
 The translator itself, registered as ``learned``, is

@@ -20,7 +20,8 @@ from typing import Any
 import torch
 
 from nesy_maniskill.errors import UserError
-from nesy_maniskill.perception.learned.model import ModelConfig, RelationNet
+from nesy_maniskill.perception.learned.config import ModelConfig
+from nesy_maniskill.perception.learned.model import RelationNet
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds
 

@@ -13,6 +13,7 @@ import argparse
 import os
 from collections.abc import Sequence
 
+from nesy_maniskill.errors import UserError
 from nesy_maniskill.perception.learned.dataset import GenerationConfig, generate
 
 _DEFAULTS = GenerationConfig()
@@ -46,7 +47,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         report = generate(config, args.out, progress=not args.no_progress)
     except ValueError as e:
-        raise SystemExit(f"generate-data: {e}") from None
+        raise UserError(f"generate-data: {e}") from None
     print(
         f"{args.out}: {config.scenes} scenes in {config.num_shards} shard(s); rendered "
         f"{report.rendered} in {report.seconds:.1f} s ({report.scenes_per_second:.2f} scenes/s), "

@@ -19,27 +19,9 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from nesy_maniskill.perception.learned.config import LossConfig
 from nesy_maniskill.perception.learned.model import PAIR_RELATIONS
 from nesy_maniskill.symbolic.atoms import Relation
-
-
-@dataclass(frozen=True)
-class LossConfig:
-    rel_weight: float = 2.0
-    gamma: float = 2.0
-    alpha: float = 1.0
-    on_weight: float = 2.0
-    small_scene_weight: float = 2.0
-    small_scene_max_objects: int = 4
-
-    def __post_init__(self) -> None:
-        for name in ("rel_weight", "gamma", "alpha", "on_weight", "small_scene_weight"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not v >= 0:
-                raise ValueError(f"{name} must be a number >= 0, got {v!r}")
-        m = self.small_scene_max_objects
-        if isinstance(m, bool) or not isinstance(m, int) or m < 0:
-            raise ValueError(f"small_scene_max_objects must be an integer >= 0, got {m!r}")
 
 
 def focal_loss(

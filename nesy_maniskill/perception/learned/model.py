@@ -26,13 +26,14 @@ dilated last stage, which keeps a 128-px input at an 8 x 8 map instead of 4 x 4.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from nesy_maniskill.perception.learned.config import ModelConfig
 from nesy_maniskill.perception.learned.features import (
     NUM_EDGE_FEATURES,
     edge_features,
@@ -48,43 +49,6 @@ PAIR_RELATIONS: tuple[Relation, ...] = (
 """The binary relations, in the order of the pair classifier's outputs."""
 IMAGE_MEAN = (0.485, 0.456, 0.406)
 IMAGE_STD = (0.229, 0.224, 0.225)
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """Architecture settings (see the module docstring for why two of them vary)."""
-
-    num_queries: int = 10
-    num_heads: int = 8
-    attn_dim: int = 512
-    output_stride: int = 32
-    gnn_hidden: int = 256
-    gnn_layers: int = 2
-    det_hidden: int = 256
-    cls_hidden: int = 64
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{f.name} must be an integer >= 1, got {v!r}")
-        if self.output_stride not in (16, 32):
-            raise ValueError(f"output_stride must be 16 or 32, got {self.output_stride}")
-        if self.attn_dim % self.num_heads:
-            raise ValueError(
-                f"attn_dim ({self.attn_dim}) must be divisible by num_heads ({self.num_heads})"
-            )
-
-    def to_dict(self) -> dict[str, int]:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> ModelConfig:
-        valid = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - valid)
-        if unknown:
-            raise ValueError(f"unknown model setting(s) {unknown}; valid: {sorted(valid)}")
-        return cls(**data)
 
 
 # ---------------------------------------------------------------------- backbone

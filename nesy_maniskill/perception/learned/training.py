@@ -1,4 +1,5 @@
-"""Training the learned translator, then fitting its decision settings (``nesy-maniskill train``).
+"""Training the learned translator, then fitting its decision settings (the torch work of
+``nesy-maniskill train``).
 
 ``L = L_det + 2.0 L_rel`` (:mod:`~nesy_maniskill.perception.learned.losses`), Adam,
 batches of 32, learning rate halved at two milestones, early stopping on the
@@ -7,26 +8,16 @@ patience 10; the best epoch's weights are kept. Afterwards, on validation scenes
 through the translator as on the robot: per-relation temperature scaling, then
 F1-optimal thresholds; test scenes give the metrics saved in the checkpoint.
 
-Two presets:
-
-* ``paper``: 224 px input, 50 epochs, lr 1e-4 halved at epochs 30 and 40, full-width
-  attention (``attn_dim`` 512, 28 MB fp16 checkpoint): for a GPU.
-* ``cpu``: what a 2-core machine finishes in about an hour on ~2,000 scenes: 128 px
-  input with the backbone's last stage dilated (an 8 x 8 feature map; 4 x 4 would
-  leave a few cells per object), 10 epochs, a 3x higher learning rate (3e-4, halved at
-  60 % and 80 % of the epochs: a dozen epochs at 1e-4 barely move a network trained
-  from scratch) and ``attn_dim`` 64, which keeps the fp16 checkpoint at 24.5 MB.
+The settings and the two presets are in :mod:`.config`; the command is :mod:`.train`.
 """
 
 from __future__ import annotations
 
-import argparse
 import copy
 import dataclasses
 import platform
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +26,7 @@ import torch
 from tqdm import tqdm
 
 from nesy_maniskill.perception.learned.checkpoint import Checkpoint, save_checkpoint
+from nesy_maniskill.perception.learned.config import TrainConfig
 from nesy_maniskill.perception.learned.dataset import (
     DatasetError,
     SceneDataset,
@@ -43,7 +35,6 @@ from nesy_maniskill.perception.learned.dataset import (
     training_indices,
 )
 from nesy_maniskill.perception.learned.losses import (
-    LossConfig,
     Targets,
     detection_loss,
     relation_loss,
@@ -51,73 +42,12 @@ from nesy_maniskill.perception.learned.losses import (
 )
 from nesy_maniskill.perception.learned.model import (
     PAIR_RELATIONS,
-    ModelConfig,
     RelationNet,
     count_parameters,
     forward_matched,
 )
 from nesy_maniskill.symbolic.atoms import Relation
 from nesy_maniskill.symbolic.thresholds import precision_recall_f1
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Everything that shapes a training run (``max_train_scenes`` 0: the whole split;
-    ``time_limit_min`` 0: none, else training stops after the epoch that passes it)."""
-
-    image_size: int = 224
-    epochs: int = 50
-    batch_size: int = 32
-    lr: float = 1e-4
-    lr_milestones: tuple[int, ...] = (30, 40)
-    lr_gamma: float = 0.5
-    patience: int = 10
-    max_train_scenes: int = 0
-    seed: int = 0
-    time_limit_min: float = 0.0
-    model: ModelConfig = field(default_factory=ModelConfig)
-    loss: LossConfig = field(default_factory=LossConfig)
-
-    def __post_init__(self) -> None:
-        for name in ("image_size", "epochs", "batch_size", "patience"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        if self.image_size % 32:
-            raise ValueError(f"image_size must be a multiple of 32, got {self.image_size}")
-        for name in ("max_train_scenes", "seed"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
-        if not self.lr > 0 or not 0 < self.lr_gamma <= 1 or not self.time_limit_min >= 0:
-            raise ValueError(
-                f"need lr > 0, 0 < lr_gamma <= 1, time_limit_min >= 0; got {self.lr}, "
-                f"{self.lr_gamma}, {self.time_limit_min}"
-            )
-        milestones = tuple(int(m) for m in self.lr_milestones)
-        if any(m < 1 for m in milestones) or list(milestones) != sorted(set(milestones)):
-            raise ValueError(f"lr_milestones must be increasing epochs >= 1, got {self.lr_milestones}")
-        object.__setattr__(self, "lr_milestones", milestones)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["lr_milestones"] = list(self.lr_milestones)
-        return d
-
-
-PRESETS: dict[str, TrainConfig] = {
-    "paper": TrainConfig(),
-    "cpu": TrainConfig(
-        image_size=128, epochs=10, lr=3e-4, lr_milestones=(6, 8),
-        model=ModelConfig(attn_dim=64, output_stride=16),
-    ),
-}
-
-
-def scaled_milestones(epochs: int) -> tuple[int, ...]:
-    """The paper's milestones (30, 40 of 50 epochs) at the same shares of ``epochs``."""
-    ms = sorted({max(1, round(0.6 * epochs)), max(1, round(0.8 * epochs))})
-    return tuple(m for m in ms if m < epochs) or (max(1, epochs - 1),)
 
 
 # ---------------------------------------------------------------------- batches
@@ -312,66 +242,3 @@ def fit_and_score(checkpoint: Checkpoint, ds: SceneDataset, progress: bool = Tru
         checkpoint, thresholds=fit.thresholds, calibrator=fit.calibrator, metadata=meta
     )
 
-
-# ---------------------------------------------------------------------- CLI
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="nesy-maniskill train",
-        description="Train the learned translator on a generated dataset.",
-    )
-    p.add_argument("--data", required=True, help="dataset directory (from generate-data)")
-    p.add_argument("--out", required=True, help="checkpoint file to write")
-    p.add_argument("--config", choices=sorted(PRESETS), default="cpu",
-                   help="preset: 'cpu' (about an hour on 2 cores) or 'paper' (GPU)")
-    p.add_argument("--epochs", type=int, help="override the preset's epochs (milestones scale)")
-    p.add_argument("--image-size", type=int)
-    p.add_argument("--batch-size", type=int)
-    p.add_argument("--lr", type=float)
-    p.add_argument("--max-train-scenes", type=int, help="use only the first N training scenes")
-    p.add_argument("--time-limit-min", type=float, help="stop after the epoch that passes this")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
-    p.add_argument("--no-posthoc", action="store_true",
-                   help="skip the threshold/calibration fit and the test scores")
-    p.add_argument("--no-progress", action="store_true")
-    return p
-
-
-def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    config = PRESETS[args.config]
-    changes: dict[str, Any] = {}
-    for name in ("image_size", "batch_size", "lr", "max_train_scenes", "time_limit_min", "seed"):
-        if getattr(args, name) is not None:
-            changes[name] = getattr(args, name)
-    if args.epochs is not None:
-        changes["epochs"] = args.epochs
-        changes["lr_milestones"] = scaled_milestones(args.epochs)
-    return dataclasses.replace(config, **changes)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        config = config_from_args(args)
-        if args.threads < 0:
-            raise ValueError(f"--threads must be >= 0, got {args.threads}")
-        if args.threads:
-            torch.set_num_threads(args.threads)
-        result = train(config, args.data, args.out, args.device, not args.no_progress,
-                       not args.no_posthoc)
-    except ValueError as e:  # bad settings, or a dataset that is missing or incomplete
-        raise SystemExit(f"train: {e}") from None
-    meta = result.metadata
-    print(f"{args.out}: best epoch {meta['best_epoch']} of {meta['epochs_run']} "
-          f"({meta['stopped']}), val macro F1 {meta['best_val_f1']:.3f}, "
-          f"{meta['epoch_train_seconds_mean']:.0f} s/epoch")
-    if "test" in meta:
-        for rel, s in meta["test"]["relations"].items():
-            print(f"  test {rel:9s} P {s['precision']:.3f} R {s['recall']:.3f} F1 {s['f1']:.3f} "
-                  f"ECE {s['ece']:.3f} (raw {s['ece_raw']:.3f}) threshold {s['threshold']:.2f}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

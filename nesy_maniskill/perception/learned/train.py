@@ -1,0 +1,86 @@
+"""``nesy-maniskill train``: train the learned translator on a generated dataset.
+
+Example (the ``cpu`` preset: about an hour on two cores for ~2,000 scenes)::
+
+    nesy-maniskill train --data runs/data/cpu2k --out runs/ckpt/cpu2k.pt --config cpu --threads 1
+
+The options and presets are :mod:`.config`'s settings; the training itself
+(:mod:`.training`) imports torch, so it is imported only once the options are checked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+from nesy_maniskill.errors import UserError
+from nesy_maniskill.perception.learned.config import PRESETS, TrainConfig, scaled_milestones
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="nesy-maniskill train",
+        description="Train the learned translator on a generated dataset.",
+    )
+    p.add_argument("--data", required=True, help="dataset directory (from generate-data)")
+    p.add_argument("--out", required=True, help="checkpoint file to write")
+    p.add_argument("--config", choices=sorted(PRESETS), default="cpu",
+                   help="preset: 'cpu' (about an hour on 2 cores) or 'paper' (GPU)")
+    p.add_argument("--epochs", type=int, help="override the preset's epochs (milestones scale)")
+    p.add_argument("--image-size", type=int)
+    p.add_argument("--batch-size", type=int)
+    p.add_argument("--lr", type=float)
+    p.add_argument("--max-train-scenes", type=int, help="use only the first N training scenes")
+    p.add_argument("--time-limit-min", type=float, help="stop after the epoch that passes this")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    p.add_argument("--no-posthoc", action="store_true",
+                   help="skip the threshold/calibration fit and the test scores")
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    config = PRESETS[args.config]
+    changes: dict[str, Any] = {}
+    for name in ("image_size", "batch_size", "lr", "max_train_scenes", "time_limit_min", "seed"):
+        if getattr(args, name) is not None:
+            changes[name] = getattr(args, name)
+    if args.epochs is not None:
+        changes["epochs"] = args.epochs
+        changes["lr_milestones"] = scaled_milestones(args.epochs)
+    return dataclasses.replace(config, **changes)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        config = config_from_args(args)
+        if args.threads < 0:
+            raise ValueError(f"--threads must be >= 0, got {args.threads}")
+        import torch  # (here, not at the top: --help and bad options answer without it)
+
+        from nesy_maniskill.perception.learned.training import train
+
+        if args.threads:
+            torch.set_num_threads(args.threads)
+        result = train(config, args.data, args.out, args.device, not args.no_progress,
+                       not args.no_posthoc)
+    except ValueError as e:  # bad settings, or a dataset that is missing or incomplete
+        raise UserError(f"train: {e}") from None
+    meta = result.metadata
+    print(f"{args.out}: best epoch {meta['best_epoch']} of {meta['epochs_run']} "
+          f"({meta['stopped']}), val macro F1 {meta['best_val_f1']:.3f}, "
+          f"{meta['epoch_train_seconds_mean']:.0f} s/epoch")
+    if "test" in meta:
+        for rel, s in meta["test"]["relations"].items():
+            print(f"  test {rel:9s} P {s['precision']:.3f} R {s['recall']:.3f} F1 {s['f1']:.3f} "
+                  f"ECE {s['ece']:.3f} (raw {s['ece_raw']:.3f}) threshold {s['threshold']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
