@@ -17,7 +17,8 @@ from dataclasses import replace
 from functools import cache
 from pathlib import Path
 
-from nesy_maniskill.eval.protocol import Protocol, ProtocolError
+from nesy_maniskill.eval.protocol import Protocol
+from nesy_maniskill.eval.protocol_parts import ProtocolError
 
 COMMIT_KEY = "git_commit"
 """Key of the commit in each row's versions; "unknown" outside a git checkout."""

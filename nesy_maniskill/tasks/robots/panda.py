@@ -10,7 +10,11 @@ ManiSkill's own uids (``panda``, ``panda_wristcam``) with ``override=True`` so t
 
 from __future__ import annotations
 
+import logging
+from contextlib import contextmanager
+
 import numpy as np
+from mani_skill import logger as maniskill_logger
 from mani_skill.agents.base_agent import Keyframe
 from mani_skill.agents.registration import register_agent
 from mani_skill.agents.robots.panda.panda import Panda as ManiSkillPanda
@@ -33,15 +37,32 @@ class _StackingPanda:
     """rad/s^2 for the skills' plans."""
 
 
-@register_agent(override=True)
+@contextmanager
+def _quiet_override():
+    """ManiSkill logs a warning for every ``override=True`` registration; ours is on purpose
+    and happens in every process that makes an env, so it would sit above every one-line
+    error of the command line. Other ManiSkill warnings stay visible."""
+    log = maniskill_logger
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
 class Panda(_StackingPanda, ManiSkillPanda):
     """ManiSkill's ``panda`` (panda_v2, no camera: the stacking env mounts the wrist camera)."""
 
     srdf_path = ManiSkillPanda.urdf_path.replace(".urdf", ".srdf")
 
 
-@register_agent(override=True)
 class PandaWristCam(_StackingPanda, ManiSkillPandaWristCam):
     """ManiSkill's ``panda_wristcam`` (panda_v3 with its RealSense on the hand)."""
 
     srdf_path = ManiSkillPandaWristCam.urdf_path.replace(".urdf", ".srdf")
+
+
+with _quiet_override():
+    register_agent(override=True)(Panda)
+    register_agent(override=True)(PandaWristCam)
