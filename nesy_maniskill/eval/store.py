@@ -22,7 +22,7 @@ import json
 import platform
 import re
 import sqlite3
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from datetime import UTC, datetime
 from importlib import metadata
@@ -308,7 +308,3 @@ def load_rows(run_dir: str | Path) -> tuple[list[EpisodeRow], dict[str, Any] | N
     with ResultStore(path) as store:
         config_hash = store.meta("config_hash")
         return store.rows(config_hash), store.meta("protocol")
-
-
-def rows_by_key(rows: Iterable[EpisodeRow]) -> dict[tuple[str, str, str, int], EpisodeRow]:
-    return {r.key: r for r in rows}

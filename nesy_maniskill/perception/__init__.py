@@ -1,12 +1,14 @@
 """Perception: camera views in, probabilistic symbolic states out.
 
 ``make_translator(name)`` builds a translator (``geometric`` by default; ``oracle`` and
-``noisy`` read the simulator); a :class:`Perceiver` runs the pipeline (sensor noise,
-translator, calibration, MRF, wrist-view fusion) on one env and returns each result as a
-:class:`Percept`; :class:`SymbolicPerceptionWrapper` puts its belief into every
-observation of a NeSy stacking env.
+``noisy`` read the simulator; ``learned`` in :mod:`.learned`); a :class:`Perceiver` runs
+the pipeline (sensor noise, translator, calibration, MRF, wrist-view fusion) on one env and
+returns each result as a :class:`Percept`; :class:`SymbolicPerceptionWrapper` puts its
+belief into every observation of a NeSy stacking env. Importing the package imports the
+built-in translators' modules, which register them; see :mod:`.registry` for adding one.
 """
 
+import nesy_maniskill.perception.learned.translator  # noqa: F401  (registers ``learned``)
 from nesy_maniskill.perception.base import (
     SCENE_CAMERA,
     WRIST_CAMERA,
