@@ -67,5 +67,7 @@ if [ "${NESY_TORCH:-cpu}" = "cuda" ]; then
 else
   "${pip[@]}" "torch==2.13.0"
 fi
-"${pip[@]}" -e "$root[dev]"
+# dev: the tests' tools; ray: the Ray backend (--backend ray), whose tests CI runs too.
+# The numpy<2 constraint goes along so no extra's resolver upgrades numpy.
+"${pip[@]}" -e "$root[dev,ray]" "numpy<2"
 echo "[setup] done: activate with 'source $venv/bin/activate'"

@@ -1,9 +1,13 @@
-"""``nesy-maniskill eval --protocol eval/smoke.yaml [--workers N] [--out runs/NAME]``.
+"""``nesy-maniskill eval --protocol eval/smoke.yaml [--workers N] [--out runs/NAME] [--backend ray]``.
 
 Runs every episode of a protocol that its run folder does not hold yet, writing each
 row the moment it ends, then rebuilds the report there and prints the summary table.
 Re-running the same command resumes a killed run; a changed protocol needs a new
 ``--out`` (see :func:`nesy_maniskill.eval.store.open_run`).
+
+The episodes run on the process pool (:mod:`nesy_maniskill.eval.pool`) or on Ray actors
+(:mod:`nesy_maniskill.distributed.eval_ray`); either way this driver alone writes the
+store, and the backend is not part of the config hash, so a run resumes on either.
 """
 
 from __future__ import annotations
@@ -16,6 +20,14 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from nesy_maniskill.distributed.cluster import (
+    RayOptions,
+    RayOptionsError,
+    RayUnavailable,
+    import_ray,
+    options_from_args,
+)
+from nesy_maniskill.distributed.cluster import add_arguments as add_backend_arguments
 from nesy_maniskill.eval.pool import DEFAULT_EPISODE_FN, EpisodeFn, RunContext, run_jobs
 from nesy_maniskill.eval.protocol import Protocol, ProtocolError
 from nesy_maniskill.eval.report import Report, build_report
@@ -42,10 +54,17 @@ def evaluate(
     retry_errors: bool = False,
     progress: bool = True,
     report: bool = True,
+    ray: RayOptions | None = None,
 ) -> RunOutcome:
-    """Run the protocol's missing episodes into ``out`` and (re)build the report there."""
+    """Run the protocol's missing episodes into ``out`` and (re)build the report there.
+
+    ``ray``: run them on Ray actors instead of the process pool (``workers`` is then the
+    number of actors of a local Ray, unless ``ray.actors`` says otherwise).
+    """
     t0 = time.perf_counter()
     protocol.check_runnable()
+    if ray is not None:
+        import_ray()  # no Ray: a one-line error before the run folder exists
     out = Path(out)
     workers = protocol.workers if workers is None else workers
     with open_run(out, protocol) as store:
@@ -68,7 +87,12 @@ def evaluate(
             bar.update(1)
 
         try:
-            run_jobs(jobs, on_row, ctx, workers=workers, episode_fn=episode_fn)
+            if ray is None:
+                run_jobs(jobs, on_row, ctx, workers=workers, episode_fn=episode_fn)
+            else:  # issue 16: the same rows, stored by the same on_row, from Ray actors
+                from nesy_maniskill.distributed.eval_ray import run_jobs_ray
+
+                run_jobs_ray(jobs, on_row, ctx, ray, episode_fn=episode_fn, local_actors=max(workers, 1))
         finally:
             bar.close()
     missing = [str(d) for j in jobs if (d := ctx.video_dir(j)) is not None and not d.exists()]
@@ -87,13 +111,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<protocol name>)")
     parser.add_argument("--retry-errors", action="store_true", help="run crashed episodes again")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_arguments(parser, actors_default="--workers, or the protocol's workers; a cluster's CPUs")
     args = parser.parse_args(argv)
     try:
+        ray = options_from_args(args)
         protocol = Protocol.load(args.protocol)
         out = args.out or Path("runs") / protocol.name
         result = evaluate(protocol, out, args.workers, retry_errors=args.retry_errors,
-                          progress=not args.no_progress)
-    except ProtocolError as e:
+                          progress=not args.no_progress, ray=ray)
+    except (ProtocolError, RayUnavailable, RayOptionsError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     assert result.report is not None

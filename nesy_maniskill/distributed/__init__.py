@@ -1,0 +1,6 @@
+"""Running evaluation and data generation beyond one machine's process pool, on Ray.
+
+Ray is an optional extra (``pip install nesy-maniskill[ray]``): nothing here imports it
+at module import time, so the package and its process pool work without it. See
+``docs/scaling.md`` for running on a cluster.
+"""
