@@ -137,3 +137,10 @@ def note_video_dir(request: EpisodeRequest, cache: dict) -> EpisodeResult:
     if request.video_dir is not None:
         request.video_dir.mkdir(parents=True)
     return scripted(request, cache)
+
+
+def scripted_slowly(request: EpisodeRequest, cache: dict) -> EpisodeResult:
+    """:func:`scripted`, taking a moment: an actor killed after the episode was handed to
+    it dies mid-episode."""
+    time.sleep(0.2)
+    return scripted(request, cache)

@@ -36,7 +36,7 @@ import dataclasses
 import json
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -230,7 +230,7 @@ def write_shard(path: Path, records: Sequence[SceneRecord], config: GenerationCo
     """Write ``records`` to ``path`` atomically (a ``.partial`` file renamed when complete)."""
     m = MAX_OBJECTS
     s = len(records)
-    tmp = path.with_suffix(".partial")
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.partial")  # one per writer (Ray actors)
     with h5py.File(tmp, "w") as f:
         f.attrs.update(format=FORMAT, version=VERSION, shard=k, count=s,
                        config=json.dumps(config.to_dict(), sort_keys=True))
@@ -341,7 +341,34 @@ class GenerationReport:
         return self.rendered / self.seconds if self.seconds > 0 else float("nan")
 
 
-def generate(config: GenerationConfig, out: str | Path, progress: bool = True) -> GenerationReport:
+def render_shard(env: Any, config: GenerationConfig, out: Path, k: int,
+                 advance: Callable[[int], None] = lambda n: None) -> None:
+    """Render shard ``k`` into ``out`` (written atomically), ``advance(1)`` per scene."""
+    records = []
+    for i in shard_range(config, k):
+        records.append(render_scene(env, plan_scene(config, i), config.min_pixels))
+        advance(1)
+    write_shard(out / shard_name(k), records, config, k)
+
+
+ShardRunner = Callable[[GenerationConfig, Path, list[int], Callable[[int], None]], None]
+"""Renders shards ``todo`` into ``out`` calling ``advance(n)`` for n more scenes: here, or
+on Ray actors (:func:`nesy_maniskill.distributed.data_ray.ray_shard_runner`)."""
+
+
+def render_here(config: GenerationConfig, out: Path, todo: list[int],
+                advance: Callable[[int], None]) -> None:
+    """The default :data:`ShardRunner`: one env in this process."""
+    env = make_env(config)
+    try:
+        for k in todo:
+            render_shard(env, config, out, k, advance)
+    finally:
+        env.close()
+
+
+def generate(config: GenerationConfig, out: str | Path, progress: bool = True,
+             shards: ShardRunner = render_here) -> GenerationReport:
     """Render every missing shard of ``config`` into ``out`` and write the manifest."""
     from tqdm import tqdm
 
@@ -355,18 +382,13 @@ def generate(config: GenerationConfig, out: str | Path, progress: bool = True) -
     t0 = time.perf_counter()
     rendered = 0
     if todo:
-        env = make_env(config)
-        try:
-            with tqdm(total=total, unit="scene", disable=not progress, desc="generate-data") as bar:
-                for k in todo:
-                    records = []
-                    for i in shard_range(config, k):
-                        records.append(render_scene(env, plan_scene(config, i), config.min_pixels))
-                        bar.update(1)
-                    write_shard(out / shard_name(k), records, config, k)
-                    rendered += len(records)
-        finally:
-            env.close()
+        with tqdm(total=total, unit="scene", disable=not progress, desc="generate-data") as bar:
+            def advance(n: int) -> None:
+                nonlocal rendered
+                rendered += n
+                bar.update(n)
+
+            shards(config, out, todo, advance)
     seconds = time.perf_counter() - t0
     _write_json(out / MANIFEST, _manifest(config, complete=True, stats=dataset_stats(out, config)))
     return GenerationReport(rendered, config.num_shards - len(todo), seconds)

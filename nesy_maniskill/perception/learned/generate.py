@@ -5,6 +5,8 @@ Example (the paper's size; about 0.3 s a scene on one CPU core)::
     nesy-maniskill generate-data --scenes 10047 --out runs/data/paper --seed 0
 
 Rerunning the same command resumes: finished shards are kept, the rest rendered.
+``--backend ray [--address auto|HOST:PORT] [--actors N]`` renders the shards on Ray
+actors into the same folder (:mod:`nesy_maniskill.distributed.data_ray`).
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ import argparse
 import os
 from collections.abc import Sequence
 
-from nesy_maniskill.perception.learned.dataset import GenerationConfig, generate
+from nesy_maniskill.distributed.cluster import RayUnavailable, import_ray, options_from_args
+from nesy_maniskill.distributed.cluster import add_arguments as add_backend_arguments
+from nesy_maniskill.perception.learned.dataset import GenerationConfig, generate, render_here
 
 _DEFAULTS = GenerationConfig()
 
@@ -33,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scene-camera resolution (square)")
     p.add_argument("--object-set", choices=("ycb", "primitive"), default=_DEFAULTS.object_set)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_arguments(p, actors_default="one per CPU here; a cluster's CPUs")
     return p
 
 
@@ -44,8 +49,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             scenes=args.scenes, seed=args.seed, shard_size=args.shard_size,
             image_size=args.image_size, object_set=args.object_set,
         )
-        report = generate(config, args.out, progress=not args.no_progress)
-    except ValueError as e:
+        ray = options_from_args(args)
+        shards = render_here
+        if ray is not None:  # issue 16: shards on Ray actors, manifest still written here
+            import_ray()
+            from nesy_maniskill.distributed.data_ray import ray_shard_runner
+
+            shards = ray_shard_runner(ray)
+        report = generate(config, args.out, progress=not args.no_progress, shards=shards)
+    except (ValueError, RayUnavailable) as e:
         raise SystemExit(f"generate-data: {e}") from None
     print(
         f"{args.out}: {config.scenes} scenes in {config.num_shards} shard(s); rendered "
