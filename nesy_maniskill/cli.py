@@ -18,6 +18,7 @@ BENCHMARKS: dict[str, str] = {
     "skills": "nesy_maniskill.skills.bench",
     "pomdp": "nesy_maniskill.policies.pomdp.bench",
     "mrf": "nesy_maniskill.symbolic.bench",
+    "scaling": "nesy_maniskill.distributed.bench",  # issue 16: process pool vs Ray
 }
 """``nesy-maniskill bench NAME`` -> module with ``main(argv) -> int``."""
 

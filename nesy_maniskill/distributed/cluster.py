@@ -79,10 +79,10 @@ def add_arguments(parser: argparse.ArgumentParser, actors_default: str) -> None:
     g = parser.add_argument_group("backend")
     g.add_argument("--backend", choices=("pool", "ray"), default="pool",
                    help="pool: worker processes on this machine (default); ray: Ray actors")
-    g.add_argument("--address", default=None,
+    g.add_argument("--address", default=None, metavar="auto|HOST:PORT",
                    help="Ray cluster to join ('auto' or HOST:PORT); default: start a local one")
-    g.add_argument("--actors", type=int, default=None, help=f"Ray actors (default: {actors_default})")
-    g.add_argument("--recycle-every", type=int, default=DEFAULT_RECYCLE_EVERY,
+    g.add_argument("--actors", type=int, default=None, metavar="N", help=f"Ray actors (default: {actors_default})")
+    g.add_argument("--recycle-every", type=int, default=DEFAULT_RECYCLE_EVERY, metavar="K",
                    help=f"replace each Ray actor after K episodes/shards (default {DEFAULT_RECYCLE_EVERY})")
 
 
