@@ -2,6 +2,7 @@
 no dashboard): the same rows as the process pool, retries when an actor is killed,
 recycled actors, resume across backends and Ctrl-C."""
 
+import time
 from collections import Counter
 from dataclasses import replace
 from pathlib import Path
@@ -53,7 +54,7 @@ def test_smoke_episodes_on_ray_match_the_process_pool(tmp_path):
         p.name for p in (tmp_path / "pool" / "frames").glob("*.npz")} != set()
 
 
-def _run(jobs, fn="episode_fns:scripted_slowly", **kw):
+def _run(jobs, fn="episode_fns:scripted_marking", **kw):
     ctx = RunContext("h", {"x": "1"})
     rows, dispatched = [], []
     hook = kw.pop("hook", None)
@@ -67,26 +68,42 @@ def _run(jobs, fn="episode_fns:scripted_slowly", **kw):
     return rows, dispatched
 
 
-@pytest.mark.slow
-def test_an_actor_killed_mid_episode_costs_one_retry_then_an_error_row():
-    jobs = make_protocol(robots=["panda"], tasks=["simple_stack"]).jobs()  # 6 jobs, one cell
-    retried, doomed = jobs[1].key, jobs[3].key
+def _marks(folder, job, count):
+    """The pids of the processes that started ``job`` (waiting until ``count`` did)."""
+    stem = f"{job.spec.task}-{job.spec.robot}-{job.spec.policy}-{job.spec.seed}-"
+    deadline = time.monotonic() + 120
+    while len(found := sorted(folder.glob(stem + "*"), key=lambda p: p.stat().st_mtime_ns)) < count:
+        assert time.monotonic() < deadline, f"{stem} never started"
+        time.sleep(0.02)
+    return [int(p.name.removeprefix(stem)) for p in found]
 
-    def kill(job, attempt, actor):
-        if (job.key == retried and attempt == 1) or job.key == doomed:  # doomed dies twice
+
+@pytest.mark.slow
+def test_an_actor_killed_mid_episode_costs_one_retry_then_an_error_row(tmp_path, monkeypatch):
+    monkeypatch.setenv(episode_fns.MARKS, str(tmp_path))  # the local Ray's actors inherit it
+    jobs = make_protocol(robots=["panda"], tasks=["simple_stack"]).jobs()  # 6 jobs, one cell
+    retried, doomed = jobs[1], jobs[3]
+
+    def kill_mid_episode(job, attempt, actor):
+        if (job.key == retried.key and attempt == 1) or job.key == doomed.key:  # doomed dies on both attempts
+            _marks(tmp_path, job, attempt)  # it is inside the episode now
             ray.kill(actor)
 
-    rows, dispatched = _run(jobs, actors=2, hook=kill)
+    rows, dispatched = _run(jobs, actors=2, hook=kill_mid_episode)
     assert not ray.is_initialized()  # the backend started Ray, and shut it down
     assert sorted(r.key for r in rows) == sorted(j.key for j in jobs)  # the run finished
-    assert Counter(k for k, _ in dispatched) == Counter({j.key: 1 for j in jobs} | {retried: 2, doomed: 2})
+    assert Counter(k for k, _ in dispatched) == Counter(
+        {j.key: 1 for j in jobs} | {retried.key: 2, doomed.key: 2})
     by_key = {r.key: r for r in rows}
-    assert by_key[retried].error is None  # the retry on a fresh actor ran it
-    assert by_key[retried].success == episode_fns.expected_success(jobs[1].spec)
-    dead = by_key[doomed]
+    killed, rerun = _marks(tmp_path, retried, 2)
+    row = by_key[retried.key]
+    assert row.error is None and row.decisions[0]["info"]["pid"] == rerun != killed  # a fresh actor ran it
+    assert row.success == episode_fns.expected_success(retried.spec)
+    dead = by_key[doomed.key]
+    assert len(set(_marks(tmp_path, doomed, 2))) == 2  # killed in the episode on two actors
     assert dead.failure.startswith("error: Ray actor failed") and "ActorDiedError" in dead.failure
     assert "actor died on each of 2 attempts" in dead.failure and "No Python traceback" in dead.error
-    assert all(r.error is None for k, r in by_key.items() if k != doomed)
+    assert all(r.error is None for k, r in by_key.items() if k != doomed.key)
 
 
 @pytest.mark.slow

@@ -139,8 +139,18 @@ def note_video_dir(request: EpisodeRequest, cache: dict) -> EpisodeResult:
     return scripted(request, cache)
 
 
-def scripted_slowly(request: EpisodeRequest, cache: dict) -> EpisodeResult:
-    """:func:`scripted`, taking a moment: an actor killed after the episode was handed to
-    it dies mid-episode."""
-    time.sleep(0.2)
+
+MARKS = "NESY_TEST_MARKS"
+"""A folder where :func:`scripted_marking` leaves a mark as each episode starts."""
+
+
+def scripted_marking(request: EpisodeRequest, cache: dict) -> EpisodeResult:
+    """:func:`scripted`, leaving the mark ``<task>-<robot>-<policy>-<seed>-<pid>`` in the
+    folder ``$NESY_TEST_MARKS`` when it starts and then taking half a second, so a test
+    can kill the process while it is inside this very episode."""
+    spec = request.spec
+    if os.environ.get(MARKS):
+        name = f"{spec.task}-{spec.robot}-{spec.policy}-{spec.seed}-{os.getpid()}"
+        open(os.path.join(os.environ[MARKS], name), "w").close()
+    time.sleep(0.5)
     return scripted(request, cache)
