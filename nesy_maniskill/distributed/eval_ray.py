@@ -46,9 +46,6 @@ class EpisodeActor:
     def run(self, job: Job) -> EpisodeRow:
         return run_one(job, self.fn, self.cache, self.ctx)
 
-    def pid(self) -> int:
-        return os.getpid()
-
     def close(self) -> None:
         close_cache(self.cache)
 
