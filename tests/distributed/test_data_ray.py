@@ -12,11 +12,11 @@ from nesy_maniskill.distributed.cluster import RayOptions
 from nesy_maniskill.distributed.data_ray import ray_shard_runner
 from nesy_maniskill.perception.learned.dataset import (
     GenerationConfig,
-    SceneDataset,
     generate,
     plan_scene,
     shard_name,
 )
+from nesy_maniskill.perception.learned.reading import SceneDataset
 
 ray = pytest.importorskip("ray")
 CONFIG = GenerationConfig(scenes=4, shard_size=2, seed=3, object_set="primitive", image_size=64,

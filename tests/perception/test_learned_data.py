@@ -21,14 +21,13 @@ from nesy_maniskill.perception.learned.checkpoint import (
 from nesy_maniskill.perception.learned.config import ModelConfig
 from nesy_maniskill.perception.learned.dataset import (
     GenerationConfig,
-    SceneDataset,
     generate,
     plan_scene,
     shard_name,
-    training_indices,
 )
 from nesy_maniskill.perception.learned.generate import main as generate_main
 from nesy_maniskill.perception.learned.model import RelationNet
+from nesy_maniskill.perception.learned.reading import SceneDataset, training_indices
 from nesy_maniskill.perception.learned.train import main as train_main
 from nesy_maniskill.perception.learned.translator import (
     DEFAULT_CHECKPOINT,

@@ -27,13 +27,6 @@ from tqdm import tqdm
 
 from nesy_maniskill.perception.learned.checkpoint import Checkpoint, save_checkpoint
 from nesy_maniskill.perception.learned.config import TrainConfig
-from nesy_maniskill.perception.learned.dataset import (
-    DatasetError,
-    SceneDataset,
-    TrainArrays,
-    load_arrays,
-    training_indices,
-)
 from nesy_maniskill.perception.learned.losses import (
     Targets,
     detection_loss,
@@ -45,6 +38,13 @@ from nesy_maniskill.perception.learned.model import (
     RelationNet,
     count_parameters,
     forward_matched,
+)
+from nesy_maniskill.perception.learned.reading import (
+    DatasetError,
+    SceneDataset,
+    TrainArrays,
+    load_arrays,
+    training_indices,
 )
 from nesy_maniskill.symbolic.atoms import Relation
 from nesy_maniskill.symbolic.thresholds import precision_recall_f1
