@@ -14,6 +14,7 @@ the table of the last measurement.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import statistics
@@ -90,14 +91,33 @@ def table(rows: Sequence[Measurement]) -> str:
     return "\n".join(lines)
 
 
+def as_json(rows: Sequence[Measurement]) -> dict:
+    """The table's figures, one entry per setting, each round's run kept."""
+    out: dict[str, dict] = {}
+    for label in dict.fromkeys(m.label for m in rows):
+        ms = [m for m in rows if m.label == label]
+        out[label] = {
+            "episodes": ms[0].episodes, "crashed": sum(m.errors for m in ms), "parallel": ms[0].parallel,
+            "wall_s": [m.wall_s for m in ms],
+            "episodes_per_hour": statistics.median(m.per_hour for m in ms),
+            "median_episode_s": statistics.median(m.episode_s for m in ms),
+            "episodes_per_hour_once_started": statistics.median(m.steady_per_hour for m in ms),
+            "load": [min(m.load_before for m in ms), max(m.load_after for m in ms)],
+        }
+    return {"settings": out}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="nesy-maniskill bench scaling", description=__doc__.splitlines()[0])
+    from nesy_maniskill.cli import plain
+
+    p = argparse.ArgumentParser(prog="nesy-maniskill bench scaling", description=plain(__doc__.splitlines()[0]))
     p.add_argument("--protocol", type=Path, default=DEFAULT_PROTOCOL, help="protocol YAML (default: smoke)")
     p.add_argument("--only", choices=list(SETTINGS), action="append",
                    help="measure only these settings (repeatable; default: all)")
     p.add_argument("--rounds", type=int, default=1,
                    help="measure every setting this many times, interleaved (the load drifts)")
     p.add_argument("--keep", type=Path, default=None, help="keep the run folders here (default: a temp dir)")
+    p.add_argument("--json", type=Path, default=None, metavar="PATH", help="also write the figures as JSON")
     args = p.parse_args(argv)
     protocol = Protocol.load(args.protocol)
     print(f"{protocol.name}: {len(protocol.jobs())} episodes; {os.cpu_count()} CPUs "
@@ -111,6 +131,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 results.append(m := measure(protocol, label, workers, ray, root / f"round{r}"))
                 print(f"  round {r + 1}, {label}: {m.episodes} episodes in {m.wall_s:.0f} s", flush=True)
     print(table(results))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(as_json(results), indent=2) + "\n")
     differ = sorted({k for m in results for k in m.outcomes if m.outcomes[k] != results[0].outcomes.get(k)})
     if not differ:
         print("same (success, actions) per episode in every run")

@@ -14,3 +14,14 @@ def test_table_rates_and_medians():
     assert lines[2] == "| pool, 2 workers | 8 | 0 | 80, 160 | 270 | 3.0 | 2700 | 1.0-2.0 |"
     assert lines[3] == "| ray, 1 actor | 8 | 0 | 36 | 800 | 3.6 | 1000 | 1.0-2.0 |"
     assert set(SETTINGS) == {"pool, 2 workers", "ray, 1 actor", "ray, 2 actors"}
+
+
+def test_json_holds_the_tables_figures():
+    from nesy_maniskill.distributed.bench import as_json
+
+    rows = [Measurement("pool, 2 workers", 8, 0, 80.0, 1.0, 2.0, {}, 2, 4.0),
+            Measurement("pool, 2 workers", 8, 1, 160.0, 1.5, 3.0, {}, 2, 2.0)]
+    pool = as_json(rows)["settings"]["pool, 2 workers"]
+    assert pool["wall_s"] == [80.0, 160.0] and pool["crashed"] == 1
+    assert pool["episodes_per_hour"] == 270.0 and pool["median_episode_s"] == 3.0
+    assert pool["episodes_per_hour_once_started"] == 2700.0 and pool["load"] == [1.0, 3.0]
