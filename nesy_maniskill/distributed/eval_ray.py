@@ -23,10 +23,10 @@ from nesy_maniskill.distributed.cluster import RayOptions, connect
 from nesy_maniskill.eval.pool import (
     DEFAULT_EPISODE_FN,
     EpisodeFn,
+    JobGroups,
     RunContext,
-    _group,
-    _Groups,
     close_cache,
+    job_group,
     resolve_episode_fn,
     run_one,
 )
@@ -98,13 +98,13 @@ def run_jobs_ray(
             ))
 
         run_on_actors(
-            _Groups(jobs),
+            JobGroups(jobs),
             spawn=lambda: remote.remote(episode_fn, ctx),
             submit=submit,
             on_result=lambda job, row: on_row(row),
             on_failure=on_failure,
             actors=min(n, len(jobs)),
             recycle_every=options.recycle_every,
-            group_of=_group,
+            group_of=job_group,
             on_dispatch=on_dispatch,
         )

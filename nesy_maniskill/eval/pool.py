@@ -127,7 +127,7 @@ def run_one(job: Job, fn: EpisodeFn, cache: dict, ctx: RunContext) -> EpisodeRow
 
 
 # ---------------------------------------------------------------------- scheduling
-class _Groups:
+class JobGroups:
     """Pending jobs grouped by (task, robot), in protocol order within each group."""
 
     def __init__(self, jobs: Iterable[Job]) -> None:
@@ -156,7 +156,7 @@ class _Groups:
         self.groups[(job.spec.task, job.spec.robot)].appendleft(job)
 
 
-def _group(job: Job) -> tuple[str, str]:
+def job_group(job: Job) -> tuple[str, str]:
     return (job.spec.task, job.spec.robot)
 
 
@@ -194,7 +194,7 @@ class _Worker:
 
     def give(self, job: Job) -> None:
         self.conn.send(job)
-        self.job, self.group, self.started = job, _group(job), time.perf_counter()
+        self.job, self.group, self.started = job, job_group(job), time.perf_counter()
 
     def stop(self) -> None:
         try:
@@ -241,13 +241,13 @@ def run_jobs(
     if workers < 0:
         raise ValueError(f"workers must be >= 0, got {workers}")
     fn = resolve_episode_fn(episode_fn)  # fail here, not once per worker
-    groups = _Groups(jobs)
+    groups = JobGroups(jobs)
     if workers == 0:
         cache: dict = {}
         try:
             current = None
             while (job := groups.take(current)) is not None:
-                current = _group(job)
+                current = job_group(job)
                 on_row(run_one(job, fn, cache, ctx))
         finally:
             close_cache(cache)
@@ -256,7 +256,7 @@ def run_jobs(
 
 
 def _run_pool(
-    groups: _Groups, on_row: Callable[[EpisodeRow], None], ctx: RunContext, n: int,
+    groups: JobGroups, on_row: Callable[[EpisodeRow], None], ctx: RunContext, n: int,
     fn_ref: str | EpisodeFn,
 ) -> None:
     ctx_mp = mp.get_context("spawn")

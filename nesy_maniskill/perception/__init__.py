@@ -14,8 +14,7 @@ and ``train`` commands' ``--help``) should not pay for.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from nesy_maniskill.lazy import lazy_getattr
 
 _HOMES = {
     "SCENE_CAMERA": "base",
@@ -44,7 +43,4 @@ _HOMES = {
 __all__ = sorted(_HOMES)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _HOMES:
-        return getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _HOMES)

@@ -7,8 +7,7 @@ skills drive ManiSkill, so importing a light submodule such as :mod:`.config` or
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from nesy_maniskill.lazy import lazy_getattr
 
 _HOMES = {
     "Held": "arm",
@@ -26,7 +25,4 @@ _HOMES = {
 __all__ = sorted(_HOMES)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _HOMES:
-        return getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _HOMES)

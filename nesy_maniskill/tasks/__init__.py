@@ -8,9 +8,7 @@ imported (e.g. for ``--help``) without paying for ManiSkill.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
+from nesy_maniskill.lazy import lazy_getattr
 from nesy_maniskill.registration import TASKS, env_id
 
 _ENV_CLASSES = ("ClearStackEnv", "DeepStackEnv", "SimpleStackEnv")
@@ -18,7 +16,4 @@ _ENV_CLASSES = ("ClearStackEnv", "DeepStackEnv", "SimpleStackEnv")
 __all__ = ["TASKS", *_ENV_CLASSES, "env_id"]
 
 
-def __getattr__(name: str) -> Any:
-    if name in _ENV_CLASSES:
-        return getattr(importlib.import_module("nesy_maniskill.tasks.stacking"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, dict.fromkeys(_ENV_CLASSES, "stacking"))

@@ -5,12 +5,12 @@ import pytest
 from episode_fns import make_protocol
 
 from nesy_maniskill.eval.evaluate import evaluate
-from nesy_maniskill.eval.pool import _Groups, resolve_episode_fn
+from nesy_maniskill.eval.pool import JobGroups, resolve_episode_fn
 from nesy_maniskill.eval.store import DB_NAME, ResultStore
 
 
 def test_groups_spread_workers_then_keep_them_on_their_cell(protocol):
-    groups = _Groups(protocol.jobs())
+    groups = JobGroups(protocol.jobs())
     first = groups.take(None)
     second = groups.take(None)
     assert (first.spec.task, first.spec.robot) != (second.spec.task, second.spec.robot)
