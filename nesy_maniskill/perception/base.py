@@ -145,6 +145,12 @@ class Translator(ABC):
     name: ClassVar[str]
     #: True only for translators that read the simulator's truth (``oracle``, ``noisy``).
     reads_simulator: ClassVar[bool] = False
+    #: True for every translator that takes anything from the simulator beyond what a real
+    #: robot's sensors give (segmentation, poses, the env): it is handed a
+    #: :class:`PerceptionFrame`, and reports print ``privileged`` beside its numbers.
+    #: Sensor-only translators say ``False`` and are handed a
+    #: :class:`~nesy_maniskill.perception.sensing.SensorFrame` instead.
+    privileged: ClassVar[bool] = True
 
     @abstractmethod
     def translate(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:

@@ -34,9 +34,16 @@ from transforms3d.euler import euler2quat
 
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
 from nesy_maniskill.symbolic.predicates import TOUCH_GAP, ground_truth_state, relation_matrices
-from nesy_maniskill.tasks.capture import HUMAN_CAMERA, SCENE_CAMERA, WRIST_CAMERA, CameraCapture
-from nesy_maniskill.tasks.objects import CATALOGUE, build_object, resolve_object_set
+from nesy_maniskill.tasks.capture import (
+    HUMAN_CAMERA,
+    SCENE_CAMERA,
+    WRIST_CAMERA,
+    CameraCapture,
+    RobotBody,
+)
+from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
 from nesy_maniskill.tasks.robots import OBSERVE_KEYFRAME
+from nesy_maniskill.tasks.robots.body import RobotSurface
 from nesy_maniskill.tasks.scenes import (
     MAX_OBJECTS,
     GoalTemplate,
@@ -173,6 +180,7 @@ class NeSyStackEnv(BaseEnv):
         if unknown:
             raise ValueError(f"unknown camera(s) {unknown}; valid choices: {list(self.scene.sensors)}")
         self.scene.update_render(update_sensors=True, update_human_render_cameras=False)
+        robot = self.robot_body()
         out: dict[str, CameraCapture] = {}
         for uid in cameras:
             sensor = self.scene.sensors[uid]
@@ -180,7 +188,7 @@ class NeSyStackEnv(BaseEnv):
             sensor.capture()
             data = sensor.get_obs(rgb=True, depth=True, position=False, segmentation=True)
             data.update(sensor.get_params())
-            out[uid] = CameraCapture.from_sensor_data(uid, data)
+            out[uid] = CameraCapture.from_sensor_data(uid, data, robot)
         return out
 
     # ------------------------------------------------------------------ loading
@@ -188,6 +196,7 @@ class NeSyStackEnv(BaseEnv):
         """The robot where its ``observe`` keyframe stands it (the agent class says where)."""
         observe = REGISTERED_AGENTS[self.robot_uids].agent_cls.keyframes[OBSERVE_KEYFRAME]
         super()._load_agent(options, observe.pose)
+        self._robot_surface: RobotSurface | None = None
 
     def _load_scene(self, options: dict):
         self.table_scene = TableSceneBuilder(env=self, robot_init_qpos_noise=self.robot_init_qpos_noise)
@@ -286,6 +295,18 @@ class NeSyStackEnv(BaseEnv):
     def goal(self) -> tuple[GroundAtom, ...]:
         """This episode's goal: a conjunction of On / Clear atoms over ``object_names``."""
         return self.layout.goal if self.layout else ()
+
+    def catalogue(self) -> tuple[ObjectSpec, ...]:
+        """The catalogue entries of this episode's objects, in name order: what a robot is
+        told about the objects it may meet (names, shapes, sizes, looks), not where they are."""
+        return tuple(self.object_specs[n] for n in self.object_names)
+
+    def robot_body(self) -> RobotBody:
+        """The robot's joint positions and its collision surface posed by its own forward
+        kinematics (see :mod:`nesy_maniskill.tasks.robots.body`): proprioception, no scene state."""
+        if self._robot_surface is None:
+            self._robot_surface = RobotSurface(self.agent.robot)
+        return self._robot_surface.body()
 
     def object_segmentation_ids(self) -> dict[str, int]:
         """Per-scene segmentation id of each episode object (what the segmentation image holds)."""
