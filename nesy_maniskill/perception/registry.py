@@ -39,6 +39,7 @@ BUILTIN_MODULES = (
     "nesy_maniskill.perception.geometric",
     "nesy_maniskill.perception.oracle",
     "nesy_maniskill.perception.learned.translator",
+    "nesy_maniskill.perception.learned.sensor_translator",
 )
 """The modules whose decorators register ``geometric``, ``oracle``, ``noisy`` and ``learned``."""
 

@@ -48,6 +48,7 @@ from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame
 from nesy_maniskill.seeding import derive_rng
 from nesy_maniskill.symbolic.atoms import RELATIONS, Relation
 from nesy_maniskill.symbolic.labels import truth_arrays
+from nesy_maniskill.tasks.capture import RobotBody
 from nesy_maniskill.tasks.scenes import MAX_OBJECTS, MIN_OBJECTS
 
 FORMAT = "nesy-maniskill-learned-dataset"
@@ -56,6 +57,8 @@ ENV_ID = "NeSySimpleStack-v1"
 GOAL_TEMPLATE = "On(A,B)"
 MANIFEST = "manifest.json"
 SPLITS = ("train", "val", "test")
+SENSORS = ("ideal", "noisy", "stereo")
+"""The env's sensor models (``sensor=`` of the NeSy envs); ``ideal`` is the plain render."""
 LABEL_KEYS: dict[Relation, str] = {rel: rel.name.lower() for rel in RELATIONS}
 """HDF5 dataset name of each relation's labels (``on``, ``left_of``, ...)."""
 
@@ -75,6 +78,8 @@ class GenerationConfig:
     val_fraction: float = 0.1
     test_fraction: float = 0.1
     min_pixels: int = 10
+    sensor: str = "ideal"
+    domain_randomization: bool = False
 
     def __post_init__(self) -> None:
         for name in ("scenes", "shard_size", "image_size", "min_pixels"):
@@ -92,9 +97,19 @@ class GenerationConfig:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}")
         if self.val_fraction + self.test_fraction >= 1.0:
             raise ValueError("val_fraction + test_fraction must be < 1 (some scenes must train)")
+        if self.sensor not in SENSORS:
+            raise ValueError(f"sensor must be one of {list(SENSORS)}, got {self.sensor!r}")
+        if not isinstance(self.domain_randomization, bool):
+            raise ValueError(f"domain_randomization must be True or False, got {self.domain_randomization!r}")
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The settings; the sensor ones only when not the defaults, so data sets made
+        before they existed (the shipped checkpoint's) keep resuming and comparing equal."""
+        d = dataclasses.asdict(self)
+        for name in ("sensor", "domain_randomization"):
+            if d[name] == getattr(GenerationConfig, name):
+                del d[name]
+        return d
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> GenerationConfig:
@@ -169,6 +184,7 @@ class SceneRecord:
     aabb_lo: np.ndarray  # (n, 3) true
     aabb_hi: np.ndarray
     labels: dict[Relation, np.ndarray]
+    robot: RobotBody  # the arm's joint state and posed surface at the capture
 
     @property
     def num_objects(self) -> int:
@@ -185,9 +201,8 @@ def render_scene(env: Any, plan: ScenePlan, min_pixels: int) -> SceneRecord:
     env.reset(seed=plan.reset_seed)
     names = base.object_names
     seg_ids = base.object_segmentation_ids()
-    frame = PerceptionFrame.from_capture(
-        base.capture((SCENE_CAMERA,))[SCENE_CAMERA], names, seg_ids
-    )
+    capture = base.capture((SCENE_CAMERA,))[SCENE_CAMERA]
+    frame = PerceptionFrame.from_capture(capture, names, seg_ids)
     instance = np.zeros(frame.shape, dtype=np.uint8)
     for k, sid in enumerate(frame.seg_ids):
         instance[frame.segmentation == sid] = k + 1
@@ -210,6 +225,7 @@ def render_scene(env: Any, plan: ScenePlan, min_pixels: int) -> SceneRecord:
         aabb_lo=lo,
         aabb_hi=hi,
         labels=truth_arrays(base.symbolic_state()),
+        robot=capture.robot,
     )
 
 
@@ -257,6 +273,12 @@ def write_shard(path: Path, records: Sequence[SceneRecord], config: GenerationCo
         put("points", np.stack([_pad(r.points, (m, 3), np.nan) for r in records]).astype(np.float32))
         put("aabb_lo", np.stack([_pad(r.aabb_lo, (m, 3)) for r in records]).astype(np.float32))
         put("aabb_hi", np.stack([_pad(r.aabb_hi, (m, 3)) for r in records]).astype(np.float32))
+        vlen = h5py.vlen_dtype(np.float32)  # the arm's point count varies with its pose
+        for name, get in (("robot_points", lambda b: b.points), ("robot_qpos", lambda b: b.qpos)):
+            column = f.create_dataset(name, (s,), dtype=vlen)
+            for i, r in enumerate(records):
+                column[i] = np.asarray(get(r.robot), dtype=np.float32).reshape(-1)
+        put("robot_spacing", np.array([r.robot.spacing for r in records], dtype=np.float32))
         for rel, key in LABEL_KEYS.items():
             shape = (m,) if rel.arity == 1 else (m, m)
             put(key, np.stack([_pad(r.labels[rel], shape, False) for r in records]))
@@ -322,6 +344,7 @@ def make_env(config: GenerationConfig) -> Any:
 
     import nesy_maniskill.tasks  # noqa: F401  (registers the envs)
 
+    sensor = {k: v for k, v in config.to_dict().items() if k in ("sensor", "domain_randomization")}
     return gym.make(
         ENV_ID,
         obs_mode="none",
@@ -329,6 +352,7 @@ def make_env(config: GenerationConfig) -> Any:
         goal_template=GOAL_TEMPLATE,
         num_objects=(MIN_OBJECTS, MAX_OBJECTS),
         camera_size=config.image_size,
+        **sensor,  # the env's sensor model and domain randomization, when not the defaults
     )
 
 

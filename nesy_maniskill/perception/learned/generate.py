@@ -3,6 +3,7 @@
 Example (the paper's size; about 0.3 s a scene on one CPU core)::
 
     nesy-maniskill generate-data --scenes 10047 --out runs/data/paper --seed 0
+    nesy-maniskill generate-data --scenes 1200 --out runs/data/noisy --sensor noisy --domain-randomization
 
 Rerunning the same command resumes: finished shards are kept, the rest rendered.
 ``--backend ray [--address auto|HOST:PORT] [--actors N]`` renders the shards on Ray
@@ -18,7 +19,12 @@ from collections.abc import Sequence
 from nesy_maniskill.distributed.cluster import add_arguments as add_backend_arguments
 from nesy_maniskill.distributed.cluster import import_ray, options_from_args
 from nesy_maniskill.errors import UserError
-from nesy_maniskill.perception.learned.dataset import GenerationConfig, generate, render_here
+from nesy_maniskill.perception.learned.dataset import (
+    SENSORS,
+    GenerationConfig,
+    generate,
+    render_here,
+)
 
 _DEFAULTS = GenerationConfig()
 
@@ -37,6 +43,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--image-size", type=int, default=_DEFAULTS.image_size,
                    help="scene-camera resolution (square)")
     p.add_argument("--object-set", choices=("ycb", "primitive"), default=_DEFAULTS.object_set)
+    p.add_argument("--sensor", choices=SENSORS, default=_DEFAULTS.sensor,
+                   help="the env's sensor model the scenes are rendered through (learned-rgbd: noisy)")
+    p.add_argument("--domain-randomization", action="store_true",
+                   help="per-episode lighting and camera-pose jitter (the env's option)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_arguments(p, actors_default="one per CPU here; a cluster's CPUs")
     return p
@@ -49,6 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         config = GenerationConfig(
             scenes=args.scenes, seed=args.seed, shard_size=args.shard_size,
             image_size=args.image_size, object_set=args.object_set,
+            sensor=args.sensor, domain_randomization=args.domain_randomization,
         )
         ray = options_from_args(args)
         shards = render_here

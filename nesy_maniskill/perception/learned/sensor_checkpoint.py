@@ -1,0 +1,121 @@
+"""Saving and loading ``learned-rgbd`` checkpoints (plain dicts, ``torch.load(weights_only=True)``).
+
+As :mod:`.checkpoint` for ``learned``: a format tag, the architecture, the input size, fp16
+weights, the post-hoc settings fitted on validation (relation temperatures, thresholds,
+the On geometry check, and here the identity calibration) and JSON-like metadata. Its own
+format tag, so neither translator can load the other's file by mistake.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from nesy_maniskill.perception.learned.checkpoint import CheckpointError, _load_weights
+from nesy_maniskill.perception.learned.config import ModelConfig
+from nesy_maniskill.perception.learned.sensor_model import SensorRelationNet
+from nesy_maniskill.symbolic.calibration import Calibrator
+from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds
+
+FORMAT = "nesy-maniskill-learned-rgbd"
+VERSION = 1
+MAX_BYTES = 25_000_000
+"""The shipping limit of a checkpoint (issue 15)."""
+_KEYS = ("format", "version", "model_config", "image_size", "state_dict", "thresholds",
+         "calibrator", "identity", "on_geometry", "metadata")
+
+
+@dataclass(frozen=True)
+class IdentityCalibration:
+    """Platt scaling of the assignment score: ``q = sigmoid(a * logit(score) + b)``
+    (Platt, 1999), fitted on validation to "the query really is this object"; objects
+    with ``q < min_confidence`` are unseen."""
+
+    a: float = 1.0
+    b: float = 0.0
+    min_confidence: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.min_confidence <= 1.0:
+            raise ValueError(f"min_confidence must lie in [0, 1], got {self.min_confidence}")
+
+    def to_dict(self) -> dict[str, float]:
+        return {"a": self.a, "b": self.b, "min_confidence": self.min_confidence}
+
+
+@dataclass(frozen=True, eq=False)
+class SensorCheckpoint:
+    """A loaded ``learned-rgbd`` checkpoint: the network (fp32, eval) and its settings."""
+
+    model: SensorRelationNet
+    image_size: int
+    thresholds: Thresholds | None = None
+    calibrator: Calibrator | None = None
+    identity: IdentityCalibration = IdentityCalibration()
+    on_geometry: OnGeometry = OnGeometry()
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+def save_sensor_checkpoint(path: str | Path, checkpoint: SensorCheckpoint) -> Path:
+    """Write ``checkpoint`` to ``path`` (atomically, parents created)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {
+        k: v.detach().to("cpu", torch.float16) if v.is_floating_point() else v.detach().cpu()
+        for k, v in checkpoint.model.state_dict().items()
+    }
+    g = checkpoint.on_geometry
+    data = {
+        "format": FORMAT,
+        "version": VERSION,
+        "model_config": checkpoint.model.config.to_dict(),
+        "image_size": int(checkpoint.image_size),
+        "state_dict": state,
+        "thresholds": None if checkpoint.thresholds is None else checkpoint.thresholds.to_dict(),
+        "calibrator": None if checkpoint.calibrator is None else checkpoint.calibrator.to_dict(),
+        "identity": checkpoint.identity.to_dict(),
+        "on_geometry": {"min_z_gap": g.min_z_gap, "max_xy_dist": g.max_xy_dist, "decay": g.decay},
+        "metadata": json.loads(json.dumps(checkpoint.metadata)),  # plain types only
+    }
+    tmp = path.with_suffix(path.suffix + ".partial")
+    torch.save(data, tmp)
+    tmp.replace(path)
+    return path
+
+
+def load_sensor_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> SensorCheckpoint:
+    """Read a file written by :func:`save_sensor_checkpoint`; anything else raises
+    :class:`~nesy_maniskill.perception.learned.checkpoint.CheckpointError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001  (the unpickler fails on garbage in many ways)
+        raise CheckpointError(f"{path} is not a readable torch checkpoint: {type(e).__name__}: {e}") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        got = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint (format: {got!r})")
+    if data.get("version") != VERSION:
+        raise CheckpointError(f"{path} has version {data.get('version')!r}; this code reads {VERSION}")
+    missing = [k for k in _KEYS if k not in data]
+    if missing:
+        raise CheckpointError(f"{path} lacks {missing}")
+    try:
+        config = ModelConfig.from_dict(dict(data["model_config"]))
+        thresholds = None if data["thresholds"] is None else Thresholds.from_dict(data["thresholds"])
+        calibrator = None if data["calibrator"] is None else Calibrator.from_dict(data["calibrator"])
+        identity = IdentityCalibration(**data["identity"])
+        on_geometry = OnGeometry(**data["on_geometry"])
+        image_size = int(data["image_size"])
+    except (TypeError, ValueError, KeyError) as e:
+        raise CheckpointError(f"{path} has invalid settings: {e}") from None
+    model = SensorRelationNet(config)
+    _load_weights(model, data["state_dict"], path)
+    model.to(device).eval()
+    return SensorCheckpoint(model, image_size, thresholds, calibrator, identity, on_geometry,
+                            dict(data["metadata"]))

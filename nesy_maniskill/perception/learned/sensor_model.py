@@ -1,0 +1,187 @@
+"""``learned-rgbd``'s network: the ``learned`` RelationNet whose queries also name the object.
+
+The privileged ``learned`` translator matches its query slots to the simulator's segments
+to know which slot is which object. Here each query predicts, besides its box and
+objectness, the catalogue identity of what it sees (logits over the
+:data:`~nesy_maniskill.tasks.objects.CATALOGUE`'s models, a small head beside the
+detection head, as DETR's class head (Carion et al., ECCV 2020)). The graph network's 3D
+edge input is the median foreground depth point inside each query's *predicted* box
+(:mod:`.sensor_features`), so nothing at inference comes from the simulator.
+
+* **training** (:func:`forward_train`): DETR's bipartite matching of queries to the
+  ground-truth objects (segments are allowed when making training targets), cost
+  ``1 - IoU + L1 - p(true model)``; the matched queries get box, objectness and identity
+  targets, and the graph network runs over them in object order;
+* **inference** (:func:`assign_queries`): the identity probabilities restricted to the
+  episode's models (``SensorFrame.catalogue``), times objectness, give each query-object
+  pair a score; a one-to-one Hungarian assignment on ``-log score`` names the queries.
+
+The backbone, decoder, detection head and graph network are the shipped ``learned``
+checkpoint's (:func:`init_from_learned`), fine-tuned; only the identity head (33 k
+parameters, 67 kB in fp16) is new, so the checkpoint stays under 25 MB.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy.optimize import linear_sum_assignment
+from torch import nn
+
+from nesy_maniskill.perception.learned.config import ModelConfig
+from nesy_maniskill.perception.learned.features import box_iou, edge_features
+from nesy_maniskill.perception.learned.model import (
+    FEATURE_DIM,
+    RelationNet,
+    _mlp,
+    gather_slots,
+)
+from nesy_maniskill.perception.learned.sensor_features import batch_box_points
+from nesy_maniskill.tasks.objects import CATALOGUE
+
+MODEL_IDS: tuple[str, ...] = tuple(s.model_id for s in CATALOGUE)
+"""The identity head's classes, in catalogue order."""
+IDENTITY_HIDDEN = 64
+ID_MATCH_WEIGHT = 1.0
+"""Weight of ``-p(true model)`` in the training matching cost (DETR uses 1 too)."""
+_EPS = 1e-6
+
+
+class SensorRelationNet(nn.Module):
+    """RelationNet + an identity head on every query slot (see module docstring)."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.net = RelationNet(config)
+        self.identity_head = _mlp(FEATURE_DIM, IDENTITY_HIDDEN, len(MODEL_IDS))
+
+    def detect(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """slots (B, N, 512), boxes (B, N, 4), objectness logits (B, N), identity logits (B, N, 11)."""
+        slots, boxes, objectness = self.net.detect(images)
+        return slots, boxes, objectness, self.identity_head(slots)
+
+    def relate(self, slots: torch.Tensor, edges: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.net.relate(slots, edges, valid)
+
+
+def init_from_learned(model: SensorRelationNet, learned: RelationNet) -> None:
+    """Copy the privileged ``learned`` network's trained weights into ``model.net``."""
+    model.net.load_state_dict(learned.state_dict())
+
+
+def match_cost_identity(pred_boxes: np.ndarray, id_prob: np.ndarray, target_boxes: np.ndarray,
+                        target_ids: np.ndarray) -> np.ndarray:
+    """(Q, T) training matching cost: ``1 - IoU + L1 - ID_MATCH_WEIGHT * p(true model)``."""
+    p = torch.as_tensor(pred_boxes, dtype=torch.float32)[:, None]
+    t = torch.as_tensor(target_boxes, dtype=torch.float32)[None]
+    iou = box_iou(p, t).numpy()
+    l1 = np.abs(pred_boxes[:, None, :] - target_boxes[None, :, :]).sum(-1)
+    return (1.0 - iou) + l1 - ID_MATCH_WEIGHT * id_prob[:, target_ids]
+
+
+def match_training(boxes: torch.Tensor, id_logits: torch.Tensor, target_boxes: torch.Tensor,
+                   target_ids: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """(B, M) query matched to every valid ground-truth object (0 for padding)."""
+    pb = boxes.detach().float().cpu().numpy()
+    pi = torch.softmax(id_logits.detach().float(), -1).cpu().numpy()
+    tb = target_boxes.cpu().numpy()
+    ti = target_ids.cpu().numpy()
+    ok = valid.cpu().numpy()
+    out = np.zeros(ok.shape, dtype=np.int64)
+    for b in range(len(ok)):
+        idx = np.flatnonzero(ok[b])
+        if len(idx):
+            rows, cols = linear_sum_assignment(match_cost_identity(pb[b], pi[b], tb[b, idx], ti[b, idx]))
+            out[b, idx[cols]] = rows
+    return torch.from_numpy(out).to(boxes.device)
+
+
+@dataclass(frozen=True, eq=False)
+class TrainOutput:
+    """One training forward pass (N queries, M objects): ``slots`` (B, M) matched query per
+    object; ``rel_valid`` (B, M) objects whose matched box holds a 3D point."""
+
+    boxes: torch.Tensor
+    objectness: torch.Tensor
+    id_logits: torch.Tensor
+    slots: torch.Tensor
+    rel_valid: torch.Tensor
+    pair_logits: torch.Tensor
+    clear_logits: torch.Tensor
+
+
+def relate_queries(model: SensorRelationNet, slot_feats: torch.Tensor, boxes: torch.Tensor,
+                   slots: torch.Tensor, valid: torch.Tensor, grid_points: np.ndarray,
+                   grid_masks: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The graph network over queries ``slots`` (B, M): edge features from their predicted
+    boxes (detached) and the foreground depth points inside them, in training and at
+    inference alike. Returns ``(pair_logits, clear_logits, valid & has a 3D point)``."""
+    chosen = gather_slots(boxes.detach(), slots)
+    pts, _ = batch_box_points(grid_points, grid_masks, chosen.float().cpu().numpy())
+    has = torch.from_numpy(np.isfinite(pts).all(-1)).to(valid.device) & valid
+    points = torch.from_numpy(np.nan_to_num(pts, nan=0.0)).to(boxes.device, torch.float32)
+    edges = edge_features(chosen, points)
+    pair, clear = model.relate(gather_slots(slot_feats, slots), edges, has)
+    return pair, clear, has
+
+
+def forward_train(model: SensorRelationNet, images: torch.Tensor, target_boxes: torch.Tensor,
+                  target_ids: torch.Tensor, valid: torch.Tensor, grid_points: np.ndarray,
+                  grid_masks: np.ndarray) -> TrainOutput:
+    """Detect, match queries to the true objects (boxes and identities), relate them."""
+    feats, boxes, objectness, id_logits = model.detect(images)
+    slots = match_training(boxes, id_logits, target_boxes, target_ids, valid)
+    pair, clear, has = relate_queries(model, feats, boxes, slots, valid, grid_points, grid_masks)
+    return TrainOutput(boxes, objectness, id_logits, slots, has, pair, clear)
+
+
+def identity_loss(id_logits: torch.Tensor, slots: torch.Tensor, target_ids: torch.Tensor,
+                  valid: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy of the matched queries' identity logits, averaged over objects."""
+    logits = gather_slots(id_logits, slots)
+    ce = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), target_ids.reshape(-1), reduction="none")
+    w = valid.reshape(-1).to(ce.dtype)
+    return (ce * w).sum() / w.sum().clamp(min=1)
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """Which query names each episode object: ``query`` (M,) (-1: none) and ``score`` (M,),
+    ``objectness * p(model | query, episode)`` of the chosen pair (0 when none)."""
+
+    query: np.ndarray
+    score: np.ndarray
+
+
+def assign_queries(objectness: np.ndarray, id_prob: np.ndarray, episode_models: np.ndarray) -> Assignment:
+    """One-to-one assignment of queries to the episode's objects (see module docstring).
+
+    ``objectness`` (Q,) probabilities, ``id_prob`` (Q, 11) over the catalogue,
+    ``episode_models`` (M,) catalogue indices of the episode's objects in name order.
+    The identity probabilities are renormalised over the episode's models: the robot is
+    told which objects it may meet, so the others cannot be there.
+    """
+    p = id_prob[:, episode_models]
+    p = p / np.clip(p.sum(1, keepdims=True), _EPS, None)
+    score = objectness[:, None] * p
+    m = len(episode_models)
+    query = np.full(m, -1, dtype=np.int64)
+    best = np.zeros(m)
+    if m == 0 or len(objectness) == 0:
+        return Assignment(query, best)
+    rows, cols = linear_sum_assignment(-np.log(np.clip(score, _EPS, None)))
+    query[cols] = rows
+    best[cols] = score[rows, cols]
+    return Assignment(query, best)
+
+
+def catalogue_indices(model_ids) -> np.ndarray:
+    """Catalogue index of each model id, with a clear error for one not in the catalogue."""
+    unknown = [m for m in model_ids if m not in MODEL_IDS]
+    if unknown:
+        raise ValueError(f"model ids {unknown} are not in the catalogue; valid: {list(MODEL_IDS)}")
+    return np.array([MODEL_IDS.index(m) for m in model_ids], dtype=np.int64)
