@@ -15,8 +15,15 @@ from nesy_maniskill.perception import make_translator
 from nesy_maniskill.perception.base import SCENE_CAMERA, capture_frame
 from nesy_maniskill.perception.learned import sensor_features, sensor_model, sensor_translator
 from nesy_maniskill.perception.learned.checkpoint import CheckpointError, load_checkpoint
-from nesy_maniskill.perception.learned.sensor_checkpoint import FORMAT, MAX_BYTES, load_sensor_checkpoint
-from nesy_maniskill.perception.learned.sensor_translator import DEFAULT_CHECKPOINT, LearnedRGBDTranslator
+from nesy_maniskill.perception.learned.sensor_checkpoint import (
+    FORMAT,
+    MAX_BYTES,
+    load_sensor_checkpoint,
+)
+from nesy_maniskill.perception.learned.sensor_translator import (
+    DEFAULT_CHECKPOINT,
+    LearnedRGBDTranslator,
+)
 from nesy_maniskill.perception.learned.translator import DEFAULT_CHECKPOINT as LEARNED_CHECKPOINT
 from nesy_maniskill.perception.sensing import SensorFrame, sensor_frame
 from nesy_maniskill.symbolic.atoms import RELATIONS

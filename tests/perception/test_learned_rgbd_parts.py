@@ -9,6 +9,7 @@ import torch
 from nesy_maniskill.perception.learned.config import LossConfig, ModelConfig
 from nesy_maniskill.perception.learned.dataset import GenerationConfig
 from nesy_maniskill.perception.learned.losses import Targets, detection_loss, relation_loss
+from nesy_maniskill.perception.learned.sensor_checkpoint import IdentityCalibration
 from nesy_maniskill.perception.learned.sensor_features import (
     GRID,
     TABLE_MARGIN,
@@ -25,7 +26,6 @@ from nesy_maniskill.perception.learned.sensor_model import (
     identity_loss,
 )
 from nesy_maniskill.perception.learned.sensor_translator import platt
-from nesy_maniskill.perception.learned.sensor_checkpoint import IdentityCalibration
 from nesy_maniskill.tasks.capture import RobotBody
 
 H = W = 224
