@@ -13,6 +13,12 @@ The scene and wrist cameras share one size (``camera_size``, 224 px) unless
 ``wrist_camera_size`` says otherwise, as ManiSkill's own tasks do: wrappers such as
 ManiSkill's ``FlattenRGBDObservationWrapper`` stack every camera's image into one array.
 Perception reads each view through its own intrinsics, so it is right at any size.
+
+What the cameras deliver is the ``sensor`` model's (:mod:`nesy_maniskill.tasks.sensors`):
+``capture()`` passes every view's colour and depth through it, with randomness drawn from
+the episode seed and the number of views captured so far in the episode, so the same reset
+seed and the same sequence of captures give the same images. ``domain_randomization``
+varies the lights and the scene camera's pose per episode, from the same seed.
 """
 
 from __future__ import annotations
@@ -51,10 +57,23 @@ from nesy_maniskill.tasks.scenes import (
     check_num_objects,
     sample_scene,
 )
+from nesy_maniskill.tasks.sensors import check_sensor
+from nesy_maniskill.tasks.sensors.noisy import noisy_capture
+from nesy_maniskill.tasks.sensors.randomization import (
+    DomainRandomizationConfig,
+    SceneLights,
+    jitter_pose,
+    sample_lighting,
+)
 
 FLOOR_Z = -0.9196429
 _PARK_X = 4.0  # behind every camera
 _PARK_Z = FLOOR_Z + 0.5  # in the air, touching nothing
+_SCENE_CAMERA_POSE = sapien_utils.look_at(eye=[0.40, 0.0, 0.55], target=[-0.06, 0.0, 0.0]).sp
+_CAPTURE_STREAM = 1
+_RANDOMIZATION_STREAM = 2
+"""Sub-streams of the episode seed (numpy ``SeedSequence`` entropy ``[seed, stream, ...]``),
+so sensor noise and domain randomization never shift the layout's own draws."""
 
 
 def _set_gravity(actor, on: bool) -> None:
@@ -95,8 +114,16 @@ class NeSyStackEnv(BaseEnv):
         camera_size: int = 224,
         wrist_camera_size: int | None = None,
         robot_init_qpos_noise: float = 0.02,
+        sensor: str = "ideal",
+        domain_randomization: bool = False,
         **kwargs: Any,
     ) -> None:
+        self.sensor = check_sensor(sensor)
+        if not isinstance(domain_randomization, bool):
+            raise ValueError(f"domain_randomization must be True or False, got {domain_randomization!r}")
+        self.domain_randomization = domain_randomization
+        self.randomization_config = DomainRandomizationConfig()
+        self._capture_count = 0
         if robot_uids not in self.SUPPORTED_ROBOTS:
             raise ValueError(f"unknown robot {robot_uids!r} for {type(self).__name__}; valid choices: {self.SUPPORTED_ROBOTS}")
         if kwargs.get("num_envs", 1) != 1:
@@ -153,8 +180,15 @@ class NeSyStackEnv(BaseEnv):
 
     @property
     def _default_sensor_configs(self):
-        pose = sapien_utils.look_at(eye=[0.40, 0.0, 0.55], target=[-0.06, 0.0, 0.0])
-        cams = [CameraConfig(SCENE_CAMERA, pose, self.camera_size, self.camera_size, np.deg2rad(62), 0.01, 10)]
+        if self.domain_randomization:  # on its mount, posed per episode
+            pose, mount = sapien.Pose(), self._camera_mount
+        else:
+            pose, mount = _SCENE_CAMERA_POSE, None
+        cams = [
+            CameraConfig(
+                SCENE_CAMERA, pose, self.camera_size, self.camera_size, np.deg2rad(62), 0.01, 10, mount=mount
+            )
+        ]
         if self.robot_uids == "panda":  # panda_v2 has no camera of its own
             cams.append(
                 CameraConfig(
@@ -188,8 +222,23 @@ class NeSyStackEnv(BaseEnv):
             sensor.capture()
             data = sensor.get_obs(rgb=True, depth=True, position=False, segmentation=True)
             data.update(sensor.get_params())
-            out[uid] = CameraCapture.from_sensor_data(uid, data, robot)
+            out[uid] = self._sense(CameraCapture.from_sensor_data(uid, data, robot))
         return out
+
+    def _sense(self, capture: CameraCapture) -> CameraCapture:
+        """``capture`` as the ``sensor`` model delivers it (``ideal``: as rendered)."""
+        if self.sensor == "ideal":
+            return capture
+        rng = np.random.default_rng([int(self._episode_seed[0]), _CAPTURE_STREAM, self._capture_count])
+        self._capture_count += 1
+        return noisy_capture(capture, rng)
+
+    def _load_lighting(self, options: dict):
+        """ManiSkill's default lights, built so that each episode can vary them under
+        ``domain_randomization`` (otherwise exactly ManiSkill's own)."""
+        if not self.domain_randomization:
+            return super()._load_lighting(options)
+        self._lights = SceneLights(self.scene.sub_scenes[0], shadow=self.enable_shadow)
 
     # ------------------------------------------------------------------ loading
     def _load_agent(self, options: dict):
@@ -205,6 +254,10 @@ class NeSyStackEnv(BaseEnv):
             spec.model_id: build_object(self.scene, spec, self.object_set, spec.model_id, self._park_pose(i))
             for i, spec in enumerate(CATALOGUE)
         }
+        if self.domain_randomization:
+            builder = self.scene.create_actor_builder()
+            builder.initial_pose = _SCENE_CAMERA_POSE
+            self._camera_mount = builder.build_kinematic(name="scene_camera_mount")
 
     @staticmethod
     def _park_pose(i: int) -> sapien.Pose:
@@ -225,6 +278,14 @@ class NeSyStackEnv(BaseEnv):
             _set_gravity(self.objects[o.name], True)
         self._reset_robot(rng)
         self._settle()
+        self._capture_count = 0
+        if self.domain_randomization:
+            self._randomize(np.random.default_rng([int(self._episode_seed[0]), _RANDOMIZATION_STREAM]))
+
+    def _randomize(self, rng: np.random.Generator) -> None:
+        """This episode's lights and scene-camera pose (see :mod:`.sensors.randomization`)."""
+        self._lights.apply(sample_lighting(rng, self.randomization_config))
+        self._camera_mount.set_pose(Pose.create(jitter_pose(_SCENE_CAMERA_POSE, rng, self.randomization_config)))
 
     def _park_pool(self) -> None:
         """Park every pool object at rest in its own slot, gravity off, and step PhysX once.

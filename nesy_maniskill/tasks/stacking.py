@@ -26,6 +26,13 @@ class SimpleStackEnv(NeSyStackEnv):
     - which objects play A, B, C, subject to feasibility: A and B can be picked, each
       support is larger than what goes on it, and the goal does not hold at reset
     - robot joint positions get Gaussian noise (``robot_init_qpos_noise``)
+    - ``sensor``: what the cameras deliver (``capture()``), seeded by the episode seed and the
+      number of views taken: ``"ideal"`` (the render, default), ``"noisy"`` (Kinect-style depth
+      noise, holes and quantisation, colour noise and exposure; see
+      ``nesy_maniskill.tasks.sensors.depth_noise``); scene and wrist cameras alike
+    - ``domain_randomization=True``: per-episode ambient and directional light intensities, key
+      light direction, and scene-camera pose jitter (about 2 cm, 2 degrees) on a camera mount;
+      the captured calibration is the true, jittered one
 
     **Success Conditions:**
     - every goal atom holds in the simulator's state (see ``nesy_maniskill.symbolic.predicates``)
@@ -51,6 +58,8 @@ class DeepStackEnv(NeSyStackEnv):
     - the binding of A-E to objects is feasible (A, C, D pickable; larger below smaller)
       and the goal does not hold at reset
     - robot joint noise
+    - ``sensor`` (``"ideal"`` | ``"noisy"``) and ``domain_randomization``, as in
+      Simple Stack
 
     **Success Conditions:**
     - all three On atoms hold in the simulator's state
@@ -75,6 +84,8 @@ class ClearStackEnv(NeSyStackEnv):
     - A is always covered at reset; up to two further distractor stacks
     - random non-overlapping layout and yaw; feasible binding of A, B, C
     - robot joint noise
+    - ``sensor`` (``"ideal"`` | ``"noisy"``) and ``domain_randomization``, as in
+      Simple Stack
 
     **Success Conditions:**
     - nothing is On A and On(B, C) holds in the simulator's state
