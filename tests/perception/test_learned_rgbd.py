@@ -67,9 +67,17 @@ def test_translate_gives_a_belief_over_all_names(translator, scene):
     assert set(belief.estimates) <= set(base.object_names)
     for name, est in belief.estimates.items():
         assert est.size == frame.spec(name).size and 0 <= est.visibility <= 1
-    for k, name in enumerate(belief.objects):  # an object without an estimate is unseen
+    n = len(belief.objects)
+    for k, name in enumerate(belief.objects):  # an object without an estimate is unseen: 0.5
         if name not in belief.estimates:
-            assert belief.probs[RELATIONS[0]][k, [j for j in range(len(belief.objects)) if j != k]] == pytest.approx(0.5)
+            others = [j for j in range(n) if j != k]
+            for rel in RELATIONS:
+                p = np.asarray(belief.probs[rel])
+                if rel.arity == 1:
+                    assert p[k] == pytest.approx(0.5)
+                else:
+                    np.testing.assert_allclose(p[k, others], 0.5)
+                    np.testing.assert_allclose(p[others, k], 0.5)
     with pytest.raises(TypeError, match="takes a SensorFrame"):
         translator.translate(capture_frame(base))
 

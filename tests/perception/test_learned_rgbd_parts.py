@@ -12,8 +12,10 @@ from nesy_maniskill.perception.learned.losses import Targets, detection_loss, re
 from nesy_maniskill.perception.learned.sensor_checkpoint import IdentityCalibration
 from nesy_maniskill.perception.learned.sensor_features import (
     GRID,
+    NUM_DESCRIPTORS,
     TABLE_MARGIN,
     box_points,
+    box_stats,
     foreground_grid,
     table_height,
 )
@@ -48,7 +50,9 @@ def _scene():
     arm = np.stack([(cols + 0.5 - W / 2) / F * z, -((rows + 0.5 - H / 2) / F * z),
                     np.full(rows.shape, 0.2)], -1).reshape(-1, 3)
     robot = RobotBody(qpos=np.zeros(9), points=arm[::3], spacing=0.008)
-    return depth, k, cam2world, robot
+    rgb = np.full((H, W, 3), 128, dtype=np.uint8)
+    rgb[80:140, 40:100] = (200, 30, 30)  # a red object
+    return rgb, depth, k, cam2world, robot
 
 
 def test_table_height_is_the_mode_of_heights():
@@ -59,8 +63,8 @@ def test_table_height_is_the_mode_of_heights():
 
 
 def test_foreground_excludes_table_and_robot_points():
-    depth, k, cam2world, robot = _scene()
-    grid = foreground_grid(depth, k, cam2world, robot)
+    rgb, depth, k, cam2world, robot = _scene()
+    grid = foreground_grid(rgb, depth, k, cam2world, robot)
     assert grid.mask.shape == (GRID, GRID) and grid.points.shape == (GRID, GRID, 3)
     assert abs(grid.table_z) < 0.002
     fg = grid.points[grid.mask]
@@ -69,20 +73,26 @@ def test_foreground_excludes_table_and_robot_points():
     assert (grid.points[~grid.mask][:, 2] < TABLE_MARGIN).sum() > 0.5 * (~grid.mask).sum()
     # a box over the object, the arm and the table: its point is the object's
     both = np.array([[0.5, 0.5, 0.9, 0.5]])
-    pts, counts = box_points(grid.points, grid.mask, both)
+    pts, counts = box_points(grid, both)
     assert counts[0] == len(fg)
     assert pts[0, 2] == pytest.approx(0.1) and pts[0, 0] < 0
+    desc = box_stats(grid, both).descriptors[0]  # the object's colour and its 1 dm height
+    assert len(desc) == NUM_DESCRIPTORS
+    np.testing.assert_allclose(desc[:6], [200 / 255, 30 / 255, 30 / 255, 0, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(desc[6:8], 1.0, atol=0.03)
+    assert 2.0 < desc[8] < 2.3 and 2.0 < desc[9] < 2.3  # 60 px at 0.9 m, f 200 px: 2.7 dm; p10-p90
     # with the arm's points elsewhere, the arm is foreground and drags the box's point
     far = RobotBody(qpos=np.zeros(9), points=robot.points + [0, 0, 5.0], spacing=0.008)
-    grid_arm = foreground_grid(depth, k, cam2world, far)
+    grid_arm = foreground_grid(rgb, depth, k, cam2world, far)
     assert (grid_arm.points[grid_arm.mask][:, 2] > 0.15).sum() > 100
-    assert box_points(grid_arm.points, grid_arm.mask, both)[0][0, 0] > pts[0, 0] + 0.05
+    assert box_points(grid_arm, both)[0][0, 0] > pts[0, 0] + 0.05
     # a box over bare table has no point
     table_only = np.array([[0.5, 0.9, 0.2, 0.1]])
-    pts, counts = box_points(grid.points, grid.mask, table_only)
+    pts, counts = box_points(grid, table_only)
     assert counts[0] == 0 and np.isnan(pts[0]).all()
     # a degenerate box has none either
-    assert np.isnan(box_points(grid.points, grid.mask, np.array([[0.3, 0.3, 0.0, 0.0]]))[0]).all()
+    degenerate = box_stats(grid, np.array([[0.3, 0.3, 0.0, 0.0]]))
+    assert np.isnan(degenerate.points).all() and not degenerate.descriptors.any()
 
 
 def test_assignment_is_one_to_one_and_restricted_to_the_episode():
@@ -118,10 +128,8 @@ def test_forward_train_losses_and_backward_on_tiny_tensors():
     boxes = torch.tensor([[[0.3, 0.4, 0.2, 0.2], [0.7, 0.6, 0.2, 0.3], [0, 0, 0, 0]]] * 2)
     valid = torch.tensor([[True, True, False], [True, True, False]])
     ids = torch.tensor([[1, 4, 0], [3, 9, 0]])
-    depth, k, cam2world, robot = _scene()
-    grid = foreground_grid(depth, k, cam2world, robot)
-    gp, gm = np.stack([grid.points] * 2), np.stack([grid.mask] * 2)
-    out = forward_train(model, images, boxes, ids, valid, gp, gm)
+    grid = foreground_grid(*_scene())
+    out = forward_train(model, model.features(images), boxes, ids, valid, [grid, grid])
     assert out.slots.shape == (2, m) and len(set(out.slots[0, :2].tolist())) == 2
     assert out.pair_logits.shape == (2, m, m, 4) and out.id_logits.shape == (2, 4, len(MODEL_IDS))
     assert not out.rel_valid[:, 2].any()  # padding never relates
@@ -139,5 +147,5 @@ def test_generation_config_sensor_settings():
     d = GenerationConfig(sensor="noisy", domain_randomization=True).to_dict()
     assert d["sensor"] == "noisy" and d["domain_randomization"] is True
     assert GenerationConfig.from_dict(d) == GenerationConfig(sensor="noisy", domain_randomization=True)
-    with pytest.raises(ValueError, match=r"sensor must be one of \['ideal', 'noisy', 'stereo'\]"):
+    with pytest.raises(ValueError, match=r"unknown sensor 'kinect'; valid choices: \['ideal', 'noisy'"):
         GenerationConfig(sensor="kinect")

@@ -50,6 +50,7 @@ from nesy_maniskill.symbolic.atoms import RELATIONS, Relation
 from nesy_maniskill.symbolic.labels import truth_arrays
 from nesy_maniskill.tasks.capture import RobotBody
 from nesy_maniskill.tasks.scenes import MAX_OBJECTS, MIN_OBJECTS
+from nesy_maniskill.tasks.sensors import check_sensor
 
 FORMAT = "nesy-maniskill-learned-dataset"
 VERSION = 1
@@ -57,8 +58,6 @@ ENV_ID = "NeSySimpleStack-v1"
 GOAL_TEMPLATE = "On(A,B)"
 MANIFEST = "manifest.json"
 SPLITS = ("train", "val", "test")
-SENSORS = ("ideal", "noisy", "stereo")
-"""The env's sensor models (``sensor=`` of the NeSy envs); ``ideal`` is the plain render."""
 LABEL_KEYS: dict[Relation, str] = {rel: rel.name.lower() for rel in RELATIONS}
 """HDF5 dataset name of each relation's labels (``on``, ``left_of``, ...)."""
 
@@ -97,8 +96,7 @@ class GenerationConfig:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}")
         if self.val_fraction + self.test_fraction >= 1.0:
             raise ValueError("val_fraction + test_fraction must be < 1 (some scenes must train)")
-        if self.sensor not in SENSORS:
-            raise ValueError(f"sensor must be one of {list(SENSORS)}, got {self.sensor!r}")
+        check_sensor(self.sensor)  # the env's sensor models
         if not isinstance(self.domain_randomization, bool):
             raise ValueError(f"domain_randomization must be True or False, got {self.domain_randomization!r}")
 

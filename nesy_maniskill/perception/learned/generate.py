@@ -19,12 +19,8 @@ from collections.abc import Sequence
 from nesy_maniskill.distributed.cluster import add_arguments as add_backend_arguments
 from nesy_maniskill.distributed.cluster import import_ray, options_from_args
 from nesy_maniskill.errors import UserError
-from nesy_maniskill.perception.learned.dataset import (
-    SENSORS,
-    GenerationConfig,
-    generate,
-    render_here,
-)
+from nesy_maniskill.perception.learned.dataset import GenerationConfig, generate, render_here
+from nesy_maniskill.tasks.sensors import SENSORS
 
 _DEFAULTS = GenerationConfig()
 

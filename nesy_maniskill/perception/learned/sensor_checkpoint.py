@@ -33,18 +33,26 @@ _KEYS = ("format", "version", "model_config", "image_size", "state_dict", "thres
 class IdentityCalibration:
     """Platt scaling of the assignment score: ``q = sigmoid(a * logit(score) + b)``
     (Platt, 1999), fitted on validation to "the query really is this object"; objects
-    with ``q < min_confidence`` are unseen."""
+    with ``q < min_confidence`` are unseen. ``priors``: each relation's rate of truth in
+    the training data (by relation name), what an atom about a misnamed object is worth."""
 
     a: float = 1.0
     b: float = 0.0
     min_confidence: float = 0.5
+    priors: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_confidence <= 1.0:
             raise ValueError(f"min_confidence must lie in [0, 1], got {self.min_confidence}")
+        bad = {k: v for k, v in self.priors.items() if not 0.0 <= v <= 1.0}
+        if bad:
+            raise ValueError(f"priors must lie in [0, 1], got {bad}")
 
-    def to_dict(self) -> dict[str, float]:
-        return {"a": self.a, "b": self.b, "min_confidence": self.min_confidence}
+    def prior(self, relation: str) -> float:
+        return float(self.priors.get(relation, 0.5))
+
+    def to_dict(self) -> dict:
+        return {"a": self.a, "b": self.b, "min_confidence": self.min_confidence, "priors": dict(self.priors)}
 
 
 @dataclass(frozen=True, eq=False)

@@ -17,7 +17,7 @@ that are neither the table nor the robot:
   spacing plus :data:`ROBOT_MARGIN` to the arm are dropped.
 
 :func:`foreground_grid` runs once per frame (when a scene is written to the data set and
-on the robot alike) and :func:`box_points` once per predicted box, in training and at
+on the robot alike) and :func:`box_stats` once per predicted box, in training and at
 inference, so the network is trained on exactly the features it will get.
 """
 
@@ -48,11 +48,13 @@ class ForegroundGrid:
     """World points on a ``GRID x GRID`` grid over the image, and which are foreground.
 
     ``points`` (G, G, 3) float32 (0 where there is no depth); ``mask`` (G, G) bool: valid
-    depth, above the table, off the robot; ``table_z`` the estimated table height.
+    depth, above the table, off the robot; ``colours`` (G, G, 3) uint8 the image there;
+    ``table_z`` the estimated table height.
     """
 
     points: np.ndarray
     mask: np.ndarray
+    colours: np.ndarray
     table_z: float
 
 
@@ -93,6 +95,7 @@ def robot_mask(points: np.ndarray, robot: RobotBody, margin: float = ROBOT_MARGI
 
 
 def foreground_grid(
+    rgb: np.ndarray,
     depth: np.ndarray,
     intrinsics: np.ndarray,
     cam2world: np.ndarray,
@@ -111,21 +114,35 @@ def foreground_grid(
     idx = np.flatnonzero(mask)
     mask[idx[robot_mask(world[idx], robot)]] = False
     world[~valid] = 0.0
-    return ForegroundGrid(world.reshape(grid, grid, 3).astype(np.float32), mask.reshape(grid, grid), table_z)
+    return ForegroundGrid(world.reshape(grid, grid, 3).astype(np.float32), mask.reshape(grid, grid),
+                          np.asarray(rgb)[rr, cc], table_z)
 
 
-def box_points(
-    points: np.ndarray, mask: np.ndarray, boxes: np.ndarray, min_points: int = MIN_BOX_POINTS
-) -> tuple[np.ndarray, np.ndarray]:
-    """Median foreground point (Q, 3) inside each normalised (cx, cy, w, h) box (Q, 4), and
-    the number of foreground points (Q,) it came from; NaN with fewer than ``min_points``.
+NUM_DESCRIPTORS = 10
+"""Per box: mean and std colour (6), top and median height above the table (2, dm), the
+x and y spread of its points (2, dm): what the catalogue says an object looks like."""
+
+
+@dataclass(frozen=True, eq=False)
+class BoxStats:
+    """Per box (Q): the median foreground point (NaN with too few), the point count, and
+    the :data:`NUM_DESCRIPTORS` appearance and shape descriptors (0 with too few)."""
+
+    points: np.ndarray  # (Q, 3)
+    counts: np.ndarray  # (Q,)
+    descriptors: np.ndarray  # (Q, D)
+
+
+def box_stats(grid: ForegroundGrid, boxes: np.ndarray, min_points: int = MIN_BOX_POINTS) -> BoxStats:
+    """The foreground cells inside each normalised (cx, cy, w, h) box (Q, 4), summarised.
 
     A grid cell belongs to a box when its centre lies inside it.
     """
-    g = mask.shape[0]
+    g = grid.mask.shape[0]
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     out = np.full((len(boxes), 3), np.nan)
     counts = np.zeros(len(boxes), dtype=np.int64)
+    desc = np.zeros((len(boxes), NUM_DESCRIPTORS))
     for q, (cx, cy, w, h) in enumerate(boxes):
         c0 = int(np.clip(np.ceil((cx - w / 2) * g - 0.5), 0, g))
         c1 = int(np.clip(np.floor((cx + w / 2) * g - 0.5) + 1, 0, g))
@@ -133,19 +150,22 @@ def box_points(
         r1 = int(np.clip(np.floor((cy + h / 2) * g - 0.5) + 1, 0, g))
         if c1 <= c0 or r1 <= r0:
             continue
-        sel = points[r0:r1, c0:c1][mask[r0:r1, c0:c1]]
+        inside = grid.mask[r0:r1, c0:c1]
+        sel = grid.points[r0:r1, c0:c1][inside].astype(np.float64)
         counts[q] = len(sel)
-        if len(sel) >= min_points:
-            out[q] = np.median(sel, axis=0)
-    return out, counts
+        if len(sel) < min_points:
+            continue
+        out[q] = np.median(sel, axis=0)
+        col = grid.colours[r0:r1, c0:c1][inside] / 255.0
+        height = (sel[:, 2] - grid.table_z) * 10.0
+        lo, hi = np.percentile(sel[:, :2], [10, 90], axis=0)
+        desc[q] = [*col.mean(0), *col.std(0), np.percentile(height, 95), np.median(height),
+                   *((hi - lo) * 10.0)]
+    return BoxStats(out, counts, desc)
 
 
-def batch_box_points(
-    points: np.ndarray, masks: np.ndarray, boxes: np.ndarray, min_points: int = MIN_BOX_POINTS
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`box_points` over a batch: grids (B, G, G, 3) / (B, G, G), boxes (B, Q, 4)."""
-    pts = np.full((*boxes.shape[:2], 3), np.nan)
-    counts = np.zeros(boxes.shape[:2], dtype=np.int64)
-    for b in range(len(boxes)):
-        pts[b], counts[b] = box_points(points[b], masks[b], boxes[b], min_points)
-    return pts, counts
+def box_points(grid: ForegroundGrid, boxes: np.ndarray, min_points: int = MIN_BOX_POINTS
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`box_stats`' median points (Q, 3) and counts (Q,)."""
+    stats = box_stats(grid, boxes, min_points)
+    return stats.points, stats.counts

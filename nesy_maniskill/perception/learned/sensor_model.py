@@ -4,7 +4,10 @@ The privileged ``learned`` translator matches its query slots to the simulator's
 to know which slot is which object. Here each query predicts, besides its box and
 objectness, the catalogue identity of what it sees (logits over the
 :data:`~nesy_maniskill.tasks.objects.CATALOGUE`'s models, a small head beside the
-detection head, as DETR's class head (Carion et al., ECCV 2020)). The graph network's 3D
+detection head, as DETR's class head (Carion et al., ECCV 2020)). Its input is the
+query's slot feature and the descriptors of the foreground inside its box (mean and
+spread of colour, height above the table, horizontal extent:
+:func:`.sensor_features.box_stats`), the cues the catalogue describes objects by. The graph network's 3D
 edge input is the median foreground depth point inside each query's *predicted* box
 (:mod:`.sensor_features`), so nothing at inference comes from the simulator.
 
@@ -23,6 +26,7 @@ parameters, 67 kB in fp16) is new, so the checkpoint stays under 25 MB.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,7 +43,11 @@ from nesy_maniskill.perception.learned.model import (
     _mlp,
     gather_slots,
 )
-from nesy_maniskill.perception.learned.sensor_features import batch_box_points
+from nesy_maniskill.perception.learned.sensor_features import (
+    NUM_DESCRIPTORS,
+    ForegroundGrid,
+    box_stats,
+)
 from nesy_maniskill.tasks.objects import CATALOGUE
 
 MODEL_IDS: tuple[str, ...] = tuple(s.model_id for s in CATALOGUE)
@@ -57,12 +65,24 @@ class SensorRelationNet(nn.Module):
         super().__init__()
         self.config = config
         self.net = RelationNet(config)
-        self.identity_head = _mlp(FEATURE_DIM, IDENTITY_HIDDEN, len(MODEL_IDS))
+        self.identity_head = _mlp(FEATURE_DIM + NUM_DESCRIPTORS, IDENTITY_HIDDEN, len(MODEL_IDS))
 
-    def detect(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """slots (B, N, 512), boxes (B, N, 4), objectness logits (B, N), identity logits (B, N, 11)."""
-        slots, boxes, objectness = self.net.detect(images)
-        return slots, boxes, objectness, self.identity_head(slots)
+    def features(self, images: torch.Tensor) -> torch.Tensor:
+        """The backbone's feature map (B, 512, h, w) of ``images`` (B, 3, H, W), uint8 or [0, 1]."""
+        if images.dtype == torch.uint8:
+            images = images.float() / 255.0
+        return self.net.backbone((images - self.net.mean) / self.net.std)
+
+    def detect_features(self, fmap: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """slots (B, N, 512), boxes (B, N, 4), objectness logits (B, N) from a feature map
+        (training with a frozen backbone caches it)."""
+        slots = self.net.decoder(fmap)
+        out = self.net.det_head(slots)
+        return slots, torch.sigmoid(out[..., :4]), out[..., 4]
+
+    def identify(self, slots: torch.Tensor, descriptors: torch.Tensor) -> torch.Tensor:
+        """Identity logits (B, N, 11) from the slot features and the box descriptors."""
+        return self.identity_head(torch.cat([slots, descriptors.to(slots.dtype)], -1))
 
     def relate(self, slots: torch.Tensor, edges: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.net.relate(slots, edges, valid)
@@ -114,28 +134,39 @@ class TrainOutput:
     clear_logits: torch.Tensor
 
 
+def query_stats(boxes: torch.Tensor, grids: Sequence[ForegroundGrid]) -> tuple[np.ndarray, torch.Tensor]:
+    """Box-depth points (B, N, 3) (NaN: none) and descriptors (B, N, D) of every query's
+    predicted box (detached) on its frame's foreground grid."""
+    b = boxes.detach().double().cpu().numpy()
+    stats = [box_stats(g, bb) for g, bb in zip(grids, b, strict=True)]
+    points = np.stack([st.points for st in stats])
+    desc = torch.from_numpy(np.stack([st.descriptors for st in stats])).to(boxes.device, torch.float32)
+    return points, desc
+
+
 def relate_queries(model: SensorRelationNet, slot_feats: torch.Tensor, boxes: torch.Tensor,
-                   slots: torch.Tensor, valid: torch.Tensor, grid_points: np.ndarray,
-                   grid_masks: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                   points: np.ndarray, slots: torch.Tensor, valid: torch.Tensor
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The graph network over queries ``slots`` (B, M): edge features from their predicted
-    boxes (detached) and the foreground depth points inside them, in training and at
-    inference alike. Returns ``(pair_logits, clear_logits, valid & has a 3D point)``."""
-    chosen = gather_slots(boxes.detach(), slots)
-    pts, _ = batch_box_points(grid_points, grid_masks, chosen.float().cpu().numpy())
-    has = torch.from_numpy(np.isfinite(pts).all(-1)).to(valid.device) & valid
-    points = torch.from_numpy(np.nan_to_num(pts, nan=0.0)).to(boxes.device, torch.float32)
-    edges = edge_features(chosen, points)
+    boxes (detached) and box-depth ``points`` (B, N, 3), in training and at inference
+    alike. Returns ``(pair_logits, clear_logits, valid & has a 3D point)``."""
+    chosen = np.take_along_axis(points, slots.cpu().numpy()[..., None], axis=1)
+    has = torch.from_numpy(np.isfinite(chosen).all(-1)).to(valid.device) & valid
+    pts = torch.from_numpy(np.nan_to_num(chosen, nan=0.0)).to(boxes.device, torch.float32)
+    edges = edge_features(gather_slots(boxes.detach(), slots), pts)
     pair, clear = model.relate(gather_slots(slot_feats, slots), edges, has)
     return pair, clear, has
 
 
-def forward_train(model: SensorRelationNet, images: torch.Tensor, target_boxes: torch.Tensor,
-                  target_ids: torch.Tensor, valid: torch.Tensor, grid_points: np.ndarray,
-                  grid_masks: np.ndarray) -> TrainOutput:
-    """Detect, match queries to the true objects (boxes and identities), relate them."""
-    feats, boxes, objectness, id_logits = model.detect(images)
+def forward_train(model: SensorRelationNet, fmap: torch.Tensor, target_boxes: torch.Tensor,
+                  target_ids: torch.Tensor, valid: torch.Tensor, grids: Sequence[ForegroundGrid]) -> TrainOutput:
+    """From the backbone's feature map: detect, describe and name every query, match the
+    queries to the true objects (boxes and identities), relate the matched ones."""
+    feats, boxes, objectness = model.detect_features(fmap)
+    points, desc = query_stats(boxes, grids)
+    id_logits = model.identify(feats, desc)
     slots = match_training(boxes, id_logits, target_boxes, target_ids, valid)
-    pair, clear, has = relate_queries(model, feats, boxes, slots, valid, grid_points, grid_masks)
+    pair, clear, has = relate_queries(model, feats, boxes, points, slots, valid)
     return TrainOutput(boxes, objectness, id_logits, slots, has, pair, clear)
 
 

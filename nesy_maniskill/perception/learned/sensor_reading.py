@@ -82,8 +82,7 @@ class SensorArrays:
     pairs: np.ndarray  # (K, M, M, 4) PAIR_RELATIONS order
     clear: np.ndarray  # (K, M)
     num_objects: np.ndarray  # (K,)
-    grid_points: np.ndarray  # (K, G, G, 3) float32
-    grid_masks: np.ndarray  # (K, G, G) bool
+    grids: np.ndarray  # (K,) ForegroundGrid objects
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -100,13 +99,13 @@ def load_sensor_arrays(dataset: SceneDataset, indices: Sequence[int], image_size
     if not len(uniq):
         raise ValueError("no scenes to load")
     out: dict[str, list] = {name: [] for name in ("images", "boxes", "valid", "model_index", "pairs",
-                                                   "clear", "num_objects", "grid_points", "grid_masks")}
+                                                   "clear", "num_objects", "grids")}
     for start in range(0, len(uniq), 256):
         d = dataset.read(uniq[start:start + 256].tolist(), keys)
         for r in range(len(d["rgb"])):
             row = {key: v[r] for key, v in d.items()}
             frame = _frame(row)
-            grid = foreground_grid(frame.depth, frame.intrinsics, frame.cam2world, frame.robot)
+            grid = foreground_grid(frame.rgb, frame.depth, frame.intrinsics, frame.cam2world, frame.robot)
             img = frame.rgb
             if img.shape[0] != image_size:
                 img = cv2.resize(img, (image_size, image_size), interpolation=cv2.INTER_AREA)
@@ -120,7 +119,8 @@ def load_sensor_arrays(dataset: SceneDataset, indices: Sequence[int], image_size
             out["pairs"].append(np.stack([row[LABEL_KEYS[rel]] for rel in pair_relations], -1).astype(bool))
             out["clear"].append(row[LABEL_KEYS[Relation.CLEAR]].astype(bool))
             out["num_objects"].append(n)
-            out["grid_points"].append(grid.points)
-            out["grid_masks"].append(grid.mask)
-    arrays = {name: np.stack(v) for name, v in out.items()}
+            out["grids"].append(grid)
+    arrays = {name: np.stack(v) for name, v in out.items() if name != "grids"}
+    arrays["grids"] = np.empty(len(out["grids"]), dtype=object)
+    arrays["grids"][:] = out["grids"]
     return SensorArrays(indices=uniq[inverse], **{name: v[inverse] for name, v in arrays.items()})

@@ -22,8 +22,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="dataset directory (from generate-data)")
     p.add_argument("--out", required=True, help="checkpoint file to write")
     p.add_argument("--init", default="", help="learned checkpoint to start from (default: the shipped one)")
-    p.add_argument("--epochs", type=int, default=12)
-    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--epochs", type=int, default=30)
+    p.add_argument("--lr", type=float, default=5e-5, help="learning rate of the pretrained parts")
+    p.add_argument("--head-lr", type=float, default=2e-3, help="learning rate of the new identity head")
     p.add_argument("--time-limit-min", type=float, default=30.0, help="stop training after this (0: none)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
@@ -40,7 +41,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         from nesy_maniskill.perception.learned.sensor_training import SensorTrainConfig, train_rgbd
 
-        config = SensorTrainConfig(epochs=args.epochs, lr=args.lr, time_limit_min=args.time_limit_min,
+        config = SensorTrainConfig(epochs=args.epochs, lr=args.lr, head_lr=args.head_lr,
+                                   time_limit_min=args.time_limit_min,
                                    seed=args.seed, init=args.init)
         if args.threads:
             torch.set_num_threads(args.threads)

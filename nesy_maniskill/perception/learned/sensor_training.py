@@ -2,13 +2,18 @@
 
 Training starts from the privileged network's weights (its backbone, queries, detection
 head and GNN are trained; :func:`.sensor_model.init_from_learned`) plus a fresh identity
-head, so a CPU run of half an hour suffices. Loss per batch, with DETR's matching of
-queries to the true objects (:func:`.sensor_model.forward_train`):
+head. The backbone is frozen and its feature maps are computed once per image
+(:func:`backbone_features`): on a shared 2-core CPU the backward pass through ResNet-18 is
+most of a step's cost, and the from-scratch backbone already separates the objects well
+enough for the privileged network's detection; what is new (naming each query, boxes
+good enough to take depth from, relations from box depth) lives in the query decoder and
+the heads, which are fine-tuned. Loss per batch, with DETR's matching of queries to the
+true objects (:func:`.sensor_model.forward_train`):
 ``L = L_det + rel_weight * L_rel + identity_weight * L_id``, ``L_det`` and ``L_rel`` as
 for ``learned`` (:mod:`.losses`; relations over the objects whose matched box holds depth
-points) and ``L_id`` the cross-entropy of the matched queries' identities. Adam (the new
-head at a 10x learning rate), the best epoch by the mean of the validation macro F1 and
-identity accuracy is kept.
+points) and ``L_id`` the cross-entropy of the matched queries' identities. Adam (the
+pretrained parts at ``lr``, the new identity head at ``head_lr``), learning rates halved at 60 % and 80 % of the epochs; the
+best epoch by the mean of the validation macro F1 and identity accuracy is kept.
 
 Post-hoc, on validation frames translated exactly as on the robot: the identity Platt
 scaling (the target: the query's box-depth point lies on the object it was named, i.e.
@@ -61,6 +66,7 @@ from nesy_maniskill.perception.learned.sensor_translator import (
 )
 from nesy_maniskill.perception.learned.translator import DEFAULT_CHECKPOINT as LEARNED_CHECKPOINT
 from nesy_maniskill.perception.learned.translator import postprocess
+from nesy_maniskill.symbolic.atoms import Relation
 from nesy_maniskill.symbolic.calibration import ece, fit_calibrator
 from nesy_maniskill.symbolic.labels import paired_arrays
 from nesy_maniskill.symbolic.thresholds import fit_thresholds, precision_recall_f1
@@ -73,12 +79,12 @@ IDENTITY_MARGIN = 0.02
 class SensorTrainConfig:
     """A fine-tuning run (``time_limit_min`` 0: none; ``init`` empty: the shipped ``learned``)."""
 
-    epochs: int = 12
+    epochs: int = 30
     batch_size: int = 32
-    lr: float = 1e-4
-    head_lr_factor: float = 10.0
+    lr: float = 5e-5
+    head_lr: float = 2e-3
     identity_weight: float = 1.0
-    patience: int = 4
+    patience: int = 6
     time_limit_min: float = 30.0
     seed: int = 0
     init: str = ""
@@ -89,23 +95,33 @@ class SensorTrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-        if not (self.lr > 0 and self.head_lr_factor > 0 and self.identity_weight >= 0
-                and self.time_limit_min >= 0):
-            raise ValueError("need lr > 0, head_lr_factor > 0, identity_weight >= 0, time_limit_min >= 0")
+        if not (self.lr > 0 and self.head_lr > 0 and self.identity_weight >= 0 and self.time_limit_min >= 0):
+            raise ValueError("need lr > 0, head_lr > 0, identity_weight >= 0, time_limit_min >= 0")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
-def _batch(arrays: SensorArrays, rows: np.ndarray) -> tuple[torch.Tensor, Targets, torch.Tensor, SensorArrays]:
+def _batch(arrays: SensorArrays, feats: torch.Tensor, rows: np.ndarray
+           ) -> tuple[torch.Tensor, Targets, torch.Tensor, SensorArrays]:
     t = lambda a: torch.from_numpy(np.ascontiguousarray(a[rows]))  # noqa: E731
     targets = Targets(boxes=t(arrays.boxes), valid=t(arrays.valid), pairs=t(arrays.pairs).float(),
                       clear=t(arrays.clear).float(), num_objects=t(arrays.num_objects))
-    return t(arrays.images), targets, t(arrays.model_index), arrays.take(rows)
+    return feats[torch.from_numpy(rows)].float(), targets, t(arrays.model_index), arrays.take(rows)
 
 
 @torch.no_grad()
-def validate(model: SensorRelationNet, arrays: SensorArrays, batch_size: int = 32) -> dict[str, float]:
+def backbone_features(model: SensorRelationNet, images: np.ndarray, batch_size: int = 32) -> torch.Tensor:
+    """(K, 512, h, w) fp16 feature maps of the frozen backbone (eval mode), computed once."""
+    model.net.backbone.eval()
+    out = [model.features(torch.from_numpy(images[s:s + batch_size])).half()
+           for s in range(0, len(images), batch_size)]
+    return torch.cat(out)
+
+
+@torch.no_grad()
+def validate(model: SensorRelationNet, arrays: SensorArrays, feats: torch.Tensor,
+             batch_size: int = 32) -> dict[str, float]:
     """Matched as in training: macro F1 at 0.5 over the related objects, and the share of
     seen objects whose matched query's top identity is right."""
     model.eval()
@@ -114,8 +130,8 @@ def validate(model: SensorRelationNet, arrays: SensorArrays, batch_size: int = 3
     right, total = 0, 0
     for start in range(0, len(arrays), batch_size):
         rows = np.arange(start, min(start + batch_size, len(arrays)))
-        images, targets, ids, part = _batch(arrays, rows)
-        out = forward_train(model, images, targets.boxes, ids, targets.valid, part.grid_points, part.grid_masks)
+        fmap, targets, ids, part = _batch(arrays, feats, rows)
+        out = forward_train(model, fmap, targets.boxes, ids, targets.valid, part.grids)
         top = torch.take_along_dim(out.id_logits.argmax(-1), out.slots, dim=1)
         right += int(((top == ids) & targets.valid).sum())
         total += int(targets.valid.sum())
@@ -156,21 +172,29 @@ def train_rgbd(config: SensorTrainConfig, data: str | Path, out: str | Path, pro
         "parameters": count_parameters(model), "threads": torch.get_num_threads(),
         "load_seconds": time.perf_counter() - t_load, "history": [],
     }
+    for p in model.net.backbone.parameters():
+        p.requires_grad_(False)
+    t_feat = time.perf_counter()
+    train_feats = backbone_features(model, train_arr.images)
+    val_feats = backbone_features(model, val_arr.images)
+    meta["feature_seconds"] = time.perf_counter() - t_feat
+    tuned = [p for name, p in model.net.named_parameters() if not name.startswith("backbone.")]
     head = list(model.identity_head.parameters())
-    opt = torch.optim.Adam([{"params": list(model.net.parameters()), "lr": config.lr},
-                            {"params": head, "lr": config.lr * config.head_lr_factor}])
+    opt = torch.optim.Adam([{"params": tuned, "lr": config.lr},
+                            {"params": head, "lr": config.head_lr}])
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, list(scaled_milestones(config.epochs)), 0.5)
     best, best_epoch, best_state = -1.0, 0, copy.deepcopy(model.state_dict())
     t0 = time.perf_counter()
     over = lambda: config.time_limit_min and time.perf_counter() - t0 > 60 * config.time_limit_min  # noqa: E731
     for epoch in range(1, config.epochs + 1):
         model.train()
+        model.net.backbone.eval()  # frozen: its batch-norm statistics stay the trained ones
         t_epoch = time.perf_counter()
         perm = rng.permutation(len(train_arr))
         sums, n_b = np.zeros(4), 0
         for start in range(0, len(perm), config.batch_size):
-            images, targets, ids, part = _batch(train_arr, perm[start:start + config.batch_size])
-            o = forward_train(model, images, targets.boxes, ids, targets.valid, part.grid_points, part.grid_masks)
+            fmap, targets, ids, part = _batch(train_arr, train_feats, perm[start:start + config.batch_size])
+            o = forward_train(model, fmap, targets.boxes, ids, targets.valid, part.grids)
             det = detection_loss(o.boxes, o.objectness, o.slots, targets)
             rel = relation_loss(o.pair_logits, o.clear_logits, dataclasses.replace(targets, valid=o.rel_valid),
                                 config.loss)
@@ -184,7 +208,7 @@ def train_rgbd(config: SensorTrainConfig, data: str | Path, out: str | Path, pro
             if over():
                 break
         sched.step()
-        val = validate(model, val_arr, config.batch_size)
+        val = validate(model, val_arr, val_feats, config.batch_size)
         sel = (val["macro"] + val["identity_accuracy"]) / 2
         meta["history"].append({"epoch": epoch, "loss": sums[0] / n_b, "det": sums[1] / n_b,
                                 "rel": sums[2] / n_b, "identity": sums[3] / n_b, "batches": n_b,
@@ -202,7 +226,8 @@ def train_rgbd(config: SensorTrainConfig, data: str | Path, out: str | Path, pro
     model.load_state_dict(best_state)
     model.eval()
     meta.update(epochs_run=len(meta["history"]), train_wall_seconds=time.perf_counter() - t0)
-    checkpoint = fit_and_score(SensorCheckpoint(model, size, metadata=meta), ds, progress)
+    checkpoint = fit_and_score(SensorCheckpoint(model, size, metadata=meta), ds, relation_priors(train_arr),
+                               progress)
     save_sensor_checkpoint(out, checkpoint)
     nbytes = Path(out).stat().st_size
     if nbytes > MAX_BYTES:
@@ -274,41 +299,65 @@ def identity_scores(perceptions: list[Perception], truths: list, min_pixels: int
             "coverage": acc / max(vis, 1), "identity_ece": ece(np.concatenate(conf), np.concatenate(corr))}
 
 
-def fit_and_score(checkpoint: SensorCheckpoint, ds: SceneDataset, progress: bool = True) -> SensorCheckpoint:
-    """Identity Platt scaling, relation temperatures and thresholds on val; scores on test."""
+MIN_CONFIDENCES = (0.05, 0.1, 0.2, 0.3, 0.5)
+"""Candidates for the confidence below which an object is unseen, chosen on validation."""
+
+
+def relation_priors(arrays: SensorArrays) -> dict[str, float]:
+    """Each relation's rate of truth over the atoms of the seen objects of ``arrays``."""
+    valid = arrays.valid
+    mask = valid[:, :, None] & valid[:, None, :] & ~np.eye(valid.shape[1], dtype=bool)
+    out = {rel.value: float(arrays.pairs[..., k][mask].mean()) for k, rel in enumerate(PAIR_RELATIONS)}
+    out[Relation.CLEAR.value] = float(arrays.clear[valid].mean())
+    return out
+
+
+def fit_and_score(checkpoint: SensorCheckpoint, ds: SceneDataset, priors: dict[str, float],
+                  progress: bool = True) -> SensorCheckpoint:
+    """On validation: the identity Platt scaling, then per candidate ``min_confidence`` the
+    relation temperatures, keeping the candidate with the lowest ECE over all atoms; then
+    the thresholds. Scores on test."""
     t0 = time.perf_counter()
     tr = LearnedRGBDTranslator.from_checkpoint(checkpoint, LearnedRGBDConfig(calibrate=False, validate_on=False))
     frames, dets, truths, _ = _run(tr, ds, "val", progress)
-    tr.identity = IdentityCalibration(1.0, 0.0, 0.0)
+    val_states = [t.state for t in truths]
+    tr.identity = IdentityCalibration(1.0, 0.0, 0.0, priors)
     first = [tr.interpret(f, d) for f, d in zip(frames, dets, strict=True)]
     s = np.concatenate([p.score[p.query >= 0] for p in first])
-    y = np.concatenate([identity_correct(p, t.aabb_lo, t.aabb_hi)[p.query >= 0] for p, t in zip(first, truths, strict=True)])
+    y = np.concatenate([identity_correct(p, t.aabb_lo, t.aabb_hi)[p.query >= 0]
+                        for p, t in zip(first, truths, strict=True)])
     s = np.clip(s, 1e-6, 1 - 1e-6)
+    a, b = 1.0, 0.0  # all right (or all wrong) on validation: the raw score is all there is
     if len(np.unique(y)) == 2:
-        lr = LogisticRegression(C=1e4).fit(np.log(s / (1 - s))[:, None], y)
-        identity = IdentityCalibration(float(lr.coef_[0, 0]), float(lr.intercept_[0]), 0.5)
-    else:  # all right (or all wrong) on validation: the raw score is all there is
-        identity = IdentityCalibration(1.0, 0.0, 0.5)
-    tr.identity = identity
+        fit = LogisticRegression(C=1e4).fit(np.log(s / (1 - s))[:, None], y)
+        a, b = float(fit.coef_[0, 0]), float(fit.intercept_[0])
+    best = None
+    for c in MIN_CONFIDENCES:
+        tr.identity = IdentityCalibration(a, b, c, priors)
+        raw = [tr.interpret(f, d).belief for f, d in zip(frames, dets, strict=True)]
+        calibrator = fit_calibrator(raw, val_states, method="temperature")
+        e = overall_ece([postprocess(r, calibrator, checkpoint.on_geometry) for r in raw], val_states)
+        if best is None or e < best[0]:
+            best = (e, c, calibrator)
+    _, c, calibrator = best
+    identity = tr.identity = IdentityCalibration(a, b, c, priors)
     val_p = [tr.interpret(f, d) for f, d in zip(frames, dets, strict=True)]
     val_raw = [p.belief for p in val_p]
-    val_states = [t.state for t in truths]
-    calibrator = fit_calibrator(val_raw, val_states, method="temperature")
-    val_final = [postprocess(b, calibrator, checkpoint.on_geometry) for b in val_raw]
+    val_final = [postprocess(r, calibrator, checkpoint.on_geometry) for r in val_raw]
     thresholds = fit_thresholds(val_final, val_states)
     t_frames, t_dets, t_truths, det_seconds = _run(tr, ds, "test", progress)
     t1 = time.perf_counter()
     test_p = [tr.interpret(f, d) for f, d in zip(t_frames, t_dets, strict=True)]
     per_frame = (det_seconds + time.perf_counter() - t1) / max(len(t_frames), 1)
     test_raw = [p.belief for p in test_p]
-    test_final = [postprocess(b, calibrator, checkpoint.on_geometry) for b in test_raw]
+    test_final = [postprocess(r, calibrator, checkpoint.on_geometry) for r in test_raw]
+    test_states = [t.state for t in t_truths]
     meta = dict(checkpoint.metadata)
     mp = ds.config.min_pixels
     meta["val"] = score(val_final, val_states, thresholds, raw=val_raw) | identity_scores(val_p, truths, mp)
-    meta["test"] = (score(test_final, [t.state for t in t_truths], thresholds, raw=test_raw)
-                    | identity_scores(test_p, t_truths, mp))
+    meta["test"] = score(test_final, test_states, thresholds, raw=test_raw) | identity_scores(test_p, t_truths, mp)
     meta["val"]["overall_ece"] = overall_ece(val_final, val_states)
-    meta["test"]["overall_ece"] = overall_ece(test_final, [t.state for t in t_truths])
+    meta["test"]["overall_ece"] = overall_ece(test_final, test_states)
     meta["test_ms_per_frame"] = 1000 * per_frame
     meta["posthoc_seconds"] = time.perf_counter() - t0
     return dataclasses.replace(checkpoint, thresholds=thresholds, calibrator=calibrator, identity=identity,

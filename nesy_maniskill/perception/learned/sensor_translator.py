@@ -15,9 +15,12 @@ calibration, the arm's own posed surface, the episode's catalogue) and nothing e
 4. the relation GNN runs over the accepted queries, in object order, on their predicted
    boxes and box-depth points;
 5. identity uncertainty is carried into the relations: a wrong identity makes the
-   network's answer about some other object, which says nothing about this one, so
-   ``P = q_a q_b P_net + (1 - q_a q_b) / 2`` (``Clear``: ``q P_net + (1 - q) / 2``);
-   then the relation temperatures and the On geometry check, as ``learned`` does.
+   network's answer about some other object, which says nothing about this one, whose
+   atom is then only as likely as the relation is in general (its training-data rate
+   ``pi``), so ``P = q_a q_b P_net + (1 - q_a q_b) pi`` (``Clear``: ``q P_net + (1 - q)
+   pi``), the law of total probability over "both named right" or not; then the relation
+   temperatures and the On geometry check, as ``learned`` does. (Mixing towards 0.5
+   instead would make a rare relation such as On look 25x likelier than it is.)
 
 Estimates: the median foreground point in the box (the visible surface's centre) with the
 catalogue's size of the identified model (yaw unknown: 0) and a visibility from the point
@@ -26,6 +29,7 @@ count against the model's expected visible area.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,8 +46,9 @@ from nesy_maniskill.perception.learned.sensor_checkpoint import (
 )
 from nesy_maniskill.perception.learned.sensor_features import (
     GRID,
+    BoxStats,
     ForegroundGrid,
-    box_points,
+    box_stats,
     foreground_grid,
 )
 from nesy_maniskill.perception.learned.sensor_model import (
@@ -97,14 +102,15 @@ class LearnedRGBDConfig:
 
 @dataclass(frozen=True, eq=False)
 class Detections:
-    """The image part of one frame: per query (Q) box, objectness and identity
-    probabilities, the slot features, and the frame's foreground point grid."""
+    """The network's part of one frame: per query (Q) box, objectness and identity
+    probabilities, the slot features, the frame's foreground grid and the boxes' stats."""
 
     boxes: torch.Tensor  # (1, Q, 4)
     objectness: np.ndarray  # (Q,)
     id_prob: np.ndarray  # (Q, 11)
     slot_feats: torch.Tensor  # (1, Q, 512)
     grid: ForegroundGrid
+    stats: BoxStats
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,7 +172,7 @@ class LearnedRGBDTranslator(Translator):
         self.on_geometry = checkpoint.on_geometry if self.config.validate_on else None
         identity = checkpoint.identity
         if self.config.min_confidence >= 0:
-            identity = IdentityCalibration(identity.a, identity.b, self.config.min_confidence)
+            identity = dataclasses.replace(identity, min_confidence=self.config.min_confidence)
         self.identity = identity
 
     # ------------------------------------------------------------------ translating
@@ -187,13 +193,18 @@ class LearnedRGBDTranslator(Translator):
         if rgb.shape[:2] != (size, size):
             rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
         image = torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1)))[None].to(self.device)
-        feats, boxes, objectness, id_logits = self.model.detect(image)
+        feats, boxes, objectness = self.model.detect_features(self.model.features(image))
+        grid = foreground_grid(frame.rgb, frame.depth, frame.intrinsics, frame.cam2world, frame.robot)
+        stats = box_stats(grid, boxes[0].double().cpu().numpy())
+        desc = torch.from_numpy(stats.descriptors)[None].to(self.device, torch.float32)
+        id_logits = self.model.identify(feats, desc)
         return Detections(
             boxes=boxes,
             objectness=torch.sigmoid(objectness[0]).double().cpu().numpy(),
             id_prob=torch.softmax(id_logits[0].double(), -1).cpu().numpy(),
             slot_feats=feats,
-            grid=foreground_grid(frame.depth, frame.intrinsics, frame.cam2world, frame.robot),
+            grid=grid,
+            stats=stats,
         )
 
     @torch.no_grad()
@@ -208,16 +219,15 @@ class LearnedRGBDTranslator(Translator):
         assignment = assign_queries(det.objectness, det.id_prob,
                                     catalogue_indices([s.model_id for s in frame.catalogue]))
         q = np.where(assignment.query >= 0, platt(assignment.score, self.identity), 0.0)
-        boxes = det.boxes[0].double().cpu().numpy()
-        points, counts = box_points(det.grid.points, det.grid.mask, boxes[np.maximum(assignment.query, 0)])
+        chosen = np.maximum(assignment.query, 0)
+        points, counts = det.stats.points[chosen], det.stats.counts[chosen]
         accepted = (assignment.query >= 0) & (q >= self.identity.min_confidence) & np.isfinite(points).all(1)
         idx = np.flatnonzero(accepted)
         if len(idx):
             slots = torch.as_tensor(assignment.query[idx], device=self.device)[None]
             pair, clear, _ = relate_queries(
-                self.model, det.slot_feats, det.boxes, slots,
+                self.model, det.slot_feats, det.boxes, det.stats.points[None], slots,
                 torch.ones(1, len(idx), dtype=torch.bool, device=self.device),
-                det.grid.points[None], det.grid.mask[None],
             )
             pair = torch.sigmoid(pair[0]).double().cpu().numpy()
             clear = torch.sigmoid(clear[0]).double().cpu().numpy()
@@ -227,10 +237,12 @@ class LearnedRGBDTranslator(Translator):
                 p = pair[..., k]
                 if rel.symmetric:
                     p = (p + p.T) / 2
-                p = qq * p + (1 - qq) * 0.5
+                prior = self.identity.prior(rel.value)
+                p = qq * p + (1 - qq) * prior
                 np.fill_diagonal(p, 0.0)
                 probs[rel][np.ix_(idx, idx)] = p
-            probs[Relation.CLEAR][idx] = qa * clear + (1 - qa) * 0.5
+            prior = self.identity.prior(Relation.CLEAR.value)
+            probs[Relation.CLEAR][idx] = qa * clear + (1 - qa) * prior
         estimates = {
             names[k]: self._estimate(frame, names[k], points[k], int(counts[k])) for k in idx
         }
