@@ -18,7 +18,7 @@ from nesy_maniskill.cli import BENCHMARKS, COMMANDS, main, plain
 
 ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("torch", "mani_skill", "sapien", "scipy.stats", "matplotlib")
-LIGHT_HELP = [[], ["eval"], ["report"], ["theory"], ["demo"], ["generate-data"], ["train"],
+LIGHT_HELP = [[], ["eval"], ["report"], ["theory"], ["demo"], ["generate-data"], ["train"], ["train-rgbd"],
               ["bench", "tasks"], ["bench", "planner"], ["bench", "pomdp"], ["bench", "mrf"],
               ["bench", "skills"], ["bench"]]
 """Sub-commands whose ``--help`` imports none of :data:`HEAVY`."""

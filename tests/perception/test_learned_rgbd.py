@@ -20,6 +20,7 @@ from nesy_maniskill.perception.learned.sensor_checkpoint import (
     MAX_BYTES,
     load_sensor_checkpoint,
 )
+from nesy_maniskill.perception.learned.sensor_training import MIN_CONFIDENCES
 from nesy_maniskill.perception.learned.sensor_translator import (
     DEFAULT_CHECKPOINT,
     LearnedRGBDTranslator,
@@ -44,7 +45,8 @@ def scene(primitive_env):
 def test_shipped_checkpoint_is_small_and_loads_weights_only():
     assert DEFAULT_CHECKPOINT.stat().st_size <= MAX_BYTES
     data = torch.load(DEFAULT_CHECKPOINT, map_location="cpu", weights_only=True)
-    assert data["format"] == FORMAT and data["identity"]["min_confidence"] == 0.5
+    assert data["format"] == FORMAT and data["identity"]["min_confidence"] in MIN_CONFIDENCES
+    assert set(data["identity"]["priors"]) == {rel.value for rel in RELATIONS}
     assert all(v.dtype == torch.float16 for v in data["state_dict"].values() if v.is_floating_point())
     meta = data["metadata"]
     assert {"macro_f1", "overall_ece", "identity_accuracy"} <= set(meta["test"])

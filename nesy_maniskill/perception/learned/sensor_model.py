@@ -161,10 +161,13 @@ def relate_queries(model: SensorRelationNet, slot_feats: torch.Tensor, boxes: to
 def forward_train(model: SensorRelationNet, fmap: torch.Tensor, target_boxes: torch.Tensor,
                   target_ids: torch.Tensor, valid: torch.Tensor, grids: Sequence[ForegroundGrid]) -> TrainOutput:
     """From the backbone's feature map: detect, describe and name every query, match the
-    queries to the true objects (boxes and identities), relate the matched ones."""
+    queries to the true objects (boxes and identities), relate the matched ones.
+
+    The identity head reads the slot features detached: naming is learned on top of the
+    decoder, so the identity loss cannot move the boxes the depth points come from."""
     feats, boxes, objectness = model.detect_features(fmap)
     points, desc = query_stats(boxes, grids)
-    id_logits = model.identify(feats, desc)
+    id_logits = model.identify(feats.detach(), desc)
     slots = match_training(boxes, id_logits, target_boxes, target_ids, valid)
     pair, clear, has = relate_queries(model, feats, boxes, points, slots, valid)
     return TrainOutput(boxes, objectness, id_logits, slots, has, pair, clear)
