@@ -11,6 +11,11 @@
 * :mod:`.checkpoint` saving and loading.
 
 The translator itself, registered as ``learned``, is
-:class:`nesy_maniskill.perception.learned.translator.LearnedTranslator`. See
-``docs/learned_translator.md``.
+:class:`nesy_maniskill.perception.learned.translator.LearnedTranslator` (privileged: its
+slots are matched to the simulator's segments). Its sensor-only sibling ``learned-rgbd``
+(:class:`nesy_maniskill.perception.learned.sensor_translator.LearnedRGBDTranslator`) lives
+in the ``sensor_*`` modules: network with identity head (:mod:`.sensor_model`), box-depth
+features (:mod:`.sensor_features`), reading (:mod:`.sensor_reading`), fine-tuning
+(:mod:`.sensor_training`, ``nesy-maniskill train-rgbd``: :mod:`.sensor_train`) and
+checkpoints (:mod:`.sensor_checkpoint`). See ``docs/learned_translator.md``.
 """

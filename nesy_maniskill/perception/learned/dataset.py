@@ -6,7 +6,11 @@ the scene camera: RGB, depth and instance segmentation, plus its ground truth: d
 label arrays of all five relations from ``env.symbolic_state()``, 2D boxes of every
 object's segment, the median back-projected point of each segment (the 3D input of
 the edge features) and the objects' true AABBs (for evaluation only; no model input
-comes from them).
+comes from them), and the arm's posed surface points, joint positions and point spacing
+(``robot_points``, ``robot_qpos`` as variable-length rows, ``robot_spacing``), from which
+``learned-rgbd`` masks the arm out as on the robot. ``sensor`` and
+``domain_randomization`` are the env's options the scenes are rendered through
+(``learned-rgbd`` is trained on ``noisy`` with randomization).
 
 Balancing, as we read the paper:
 
