@@ -73,6 +73,19 @@ def _clean(value: Any) -> Any:
     return value
 
 
+def _perception_kind(protocol: Mapping[str, Any]) -> str:
+    """How honest the run's perception is, printed beside its numbers: privileged
+    translators read the simulator's segmentation or state, sensor-only ones do not."""
+    from nesy_maniskill.perception.registry import translator_privileged
+
+    name = protocol["translator"]["name"]
+    try:
+        privileged = translator_privileged(name)
+    except ValueError:
+        return "not installed here: privileged unknown"
+    return "privileged: reads the simulator" if privileged else "sensor-only, not privileged"
+
+
 def summary_json(
     cells: Sequence[CellSummary], comparisons: Sequence[ComparisonRow],
     protocol: Mapping[str, Any] | None, versions: Mapping[str, Any],
@@ -82,6 +95,7 @@ def summary_json(
         "rows": [asdict(c) for c in cells],
         "comparisons": comp,
         "protocol": dict(protocol or {}),
+        "perception": _perception_kind(protocol) if protocol else None,
         "versions": dict(versions),
     })
 
@@ -274,7 +288,8 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
             f"Tasks {', '.join(protocol['tasks'])}; robots {', '.join(protocol['robots'])}; policies "
             f"{', '.join(e['label'] for e in protocol['policies'])}; {protocol['trials']} trials per cell on "
             f"seeds {protocol['seed_base']}..{protocol['seed_base'] + protocol['trials'] - 1} (common to all "
-            f"policies); translator {protocol['translator']['name']}; object set {protocol['object_set']}"
+            f"policies); translator {protocol['translator']['name']} ({_perception_kind(protocol)}); "
+            f"object set {protocol['object_set']}"
             f"{' (built: ' + protocol['realised_object_set'] + ')' if protocol.get('realised_object_set') else ''}; "
             f"num_objects {protocol['num_objects'] or 'task default'}; goal "
             f"{protocol['goal_template'] or 'task default'}; at most {protocol['max_actions']} actions."

@@ -123,12 +123,20 @@ class ObjectObservation:
 
 
 @register_translator(
-    "geometric", config=GeometricConfig, description="depth + segmentation geometry (default)"
+    "geometric",
+    config=GeometricConfig,
+    description="depth + simulator segmentation geometry (default; privileged)",
 )
 class GeometricTranslator(Translator):
-    """Depth + segmentation -> boxes with stds -> soft geometric relation tests."""
+    """Depth + segmentation -> boxes with stds -> soft geometric relation tests.
+
+    A PRIVILEGED reference (``privileged = True``): it takes from the simulator which
+    pixels belong to which named object (the segmentation and its ids), which no real
+    sensor gives. ``rgbd`` is its sensor-only counterpart.
+    """
 
     reads_simulator = False
+    privileged = True
 
     def __init__(self, config: GeometricConfig = GeometricConfig()) -> None:
         self.config = config

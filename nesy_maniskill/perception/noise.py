@@ -10,16 +10,22 @@ is deliberately simple and stated in sensor terms:
   random ``depth_dropout`` fraction of pixels set to 0 (no return), as stereo and
   time-of-flight sensors drop pixels at grazing angles and on dark surfaces.
 
-The segmentation is left exact: it stands for a tracked instance segmenter.
+The segmentation is left exact: it stands for a tracked instance segmenter. This is
+the perception side's stand-in for a sensor when the env renders ideal images; the
+env's own sensor models (``sensor="noisy"``, ``"stereo"``) are the realistic ones.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
 from nesy_maniskill.perception.base import PerceptionFrame
+from nesy_maniskill.perception.sensing import SensorFrame
+
+FrameT = TypeVar("FrameT", PerceptionFrame, SensorFrame)
 
 
 @dataclass(frozen=True)
@@ -40,7 +46,7 @@ class SensorNoise:
     def is_zero(self) -> bool:
         return self.rgb_std == 0 and self.depth_std == 0 and self.depth_dropout == 0
 
-    def apply(self, frame: PerceptionFrame, rng: np.random.Generator) -> PerceptionFrame:
+    def apply(self, frame: FrameT, rng: np.random.Generator) -> FrameT:
         """The frame with noisy images (the input frame is not changed)."""
         if self.is_zero:
             return frame

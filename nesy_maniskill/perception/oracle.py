@@ -1,7 +1,8 @@
 """The ``oracle`` and ``noisy`` translators: the simulator's truth, exact or through noise.
 
-Both READ THE SIMULATOR (``reads_simulator = True``): they need frames built with the
-env and are upper bounds or controlled baselines, never perception.
+Both READ THE SIMULATOR (``reads_simulator = True``, hence ``privileged = True``): they
+need frames built with the env and are upper bounds or controlled baselines, never
+perception.
 
 The noise model of ``noisy`` (:class:`NoiseConfig`) has three sources, applied to the
 logit of every atom (true atoms start at ``+confidence``, false ones at ``-confidence``):

@@ -2,8 +2,11 @@
 produced, as one value (:class:`Percept`).
 
 A perceiver belongs to one env: it renders a camera (or takes a view a skill rendered,
-a :class:`~nesy_maniskill.tasks.capture.CameraCapture`), adds sensor noise, runs the
-translator, calibrates the translator's probabilities and refines them with the atom
+a :class:`~nesy_maniskill.tasks.capture.CameraCapture`), wraps it as the frame its
+translator may see (a privileged translator's :class:`PerceptionFrame`, or a sensor-only
+translator's :class:`~nesy_maniskill.perception.sensing.SensorFrame`: images,
+calibration, the robot's body and the catalogue, nothing of the simulator), adds sensor
+noise when the env renders ideal images, runs the translator, calibrates the translator's probabilities and refines them with the atom
 MRF. Order of the pipeline, and why: calibration maps the translator's raw
 probabilities to honest ones *before* the MRF, because the MRF weighs evidence against
 constraints and only calibrated evidence has the right weight.
@@ -26,6 +29,7 @@ import numpy as np
 from nesy_maniskill.perception.base import SCENE_CAMERA, WRIST_CAMERA, PerceptionFrame, Translator
 from nesy_maniskill.perception.noise import CAMERA_NOISE, SensorNoise
 from nesy_maniskill.perception.registry import make_translator
+from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.seeding import derive_rng
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState
 from nesy_maniskill.symbolic.calibration import Calibrator
@@ -43,7 +47,7 @@ class Percept:
     MRF's report (``None`` without the MRF), and what each stage cost."""
 
     belief: ProbabilisticSymbolicState
-    frame: PerceptionFrame
+    frame: PerceptionFrame | SensorFrame
     evidence: ProbabilisticSymbolicState
     mrf: BPReport | None
     translator: str
@@ -109,9 +113,11 @@ def fuse_view(
 class Perceiver:
     """The perception pipeline of one env (see module doc).
 
-    ``translator`` is a registered name (``geometric``, ``noisy``, ``oracle``, ...) or a
+    ``translator`` is a registered name (``geometric``, ``rgbd``, ``oracle``, ...) or a
     :class:`Translator`; ``noise`` is the :class:`SensorNoise` added to every frame,
-    drawn from a generator seeded by ``seed`` and each :meth:`reseed`.
+    drawn from a generator seeded by ``seed`` and each :meth:`reseed`, when the env
+    renders ideal images (``sensor="ideal"``). An env with a sensor model (``noisy``,
+    ``stereo``) already delivers a real sensor's errors, so nothing is added twice.
     """
 
     def __init__(
@@ -138,6 +144,8 @@ class Perceiver:
             raise TypeError(f"calibrator must be a Calibrator or None, got {calibrator!r}")
         if not isinstance(noise, SensorNoise):
             raise TypeError(f"noise must be a SensorNoise, got {noise!r}")
+        if getattr(self.env, "sensor", "ideal") != "ideal":
+            noise = SensorNoise()
         self.camera, self.noise, self.calibrator = camera, noise, calibrator
         self.refine_with_mrf = bool(refine_with_mrf)
         self.seed = seed
@@ -175,16 +183,22 @@ class Perceiver:
         return replace(seen, belief=fuse_view(belief, seen.belief, self.fusion))
 
     # ------------------------------------------------------------------ internals
-    def frame(self, camera: str, capture: CameraCapture | None = None) -> PerceptionFrame:
+    def frame(self, camera: str, capture: CameraCapture | None = None) -> PerceptionFrame | SensorFrame:
         """Render ``camera`` now (or wrap ``capture``), with sensor noise, as the translator
-        will see it (the simulator attached only for translators that read it)."""
+        will see it: a :class:`SensorFrame` for a sensor-only translator; a
+        :class:`PerceptionFrame` for a privileged one (the simulator attached only for
+        translators that read it)."""
         self._check_camera(camera)
         if capture is None:
             capture = self.env.capture((camera,))[camera]
-        frame = PerceptionFrame.from_capture(
-            capture, self.env.object_names, self.env.object_segmentation_ids(),
-            env=self.env if self.translator.reads_simulator else None,
-        )
+        frame: PerceptionFrame | SensorFrame
+        if self.translator.privileged:
+            frame = PerceptionFrame.from_capture(
+                capture, self.env.object_names, self.env.object_segmentation_ids(),
+                env=self.env if self.translator.reads_simulator else None,
+            )
+        else:
+            frame = SensorFrame.from_capture(capture, self.env.object_names, self.env.catalogue())
         return self.noise.apply(frame, self._rng)
 
     def _percept(self, camera: str, capture: CameraCapture | None, use_mrf: bool) -> Percept:

@@ -82,6 +82,14 @@ def translator_description(name: str) -> str:
     return _REGISTRY.get(name).description
 
 
+def translator_privileged(name: str) -> bool:
+    """Whether ``name`` reads anything of the simulator beyond a real robot's sensors
+    (:attr:`Translator.privileged`); factories that are not Translator classes count as
+    privileged, since nothing says they are not."""
+    factory = _REGISTRY.get(name).factory
+    return bool(getattr(factory, "privileged", True))
+
+
 def translator_settings(name: str) -> list[str]:
     """The setting names ``make_translator(name, ...)`` accepts."""
     config = _REGISTRY.get(name).config

@@ -95,12 +95,18 @@ def postprocess(
 @register_translator(
     "learned",
     config=LearnedConfig,
-    description="ResNet-18 + object queries + relation GNN, trained on rendered scenes",
+    description="ResNet-18 + object queries + relation GNN, slots matched to simulator segments (privileged)",
 )
 class LearnedTranslator(Translator):
-    """RGB -> matched object slots -> relation GNN -> belief (see module docstring)."""
+    """RGB -> matched object slots -> relation GNN -> belief (see module docstring).
+
+    A PRIVILEGED reference (``privileged = True``): its slots are matched to the
+    simulator's segments and its 3D points come from them. ``learned-rgbd`` is the
+    sensor-only version of the same network.
+    """
 
     reads_simulator = False
+    privileged = True
 
     def __init__(self, config: LearnedConfig = LearnedConfig()) -> None:
         self.config = config
