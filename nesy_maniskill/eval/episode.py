@@ -35,6 +35,9 @@ class EpisodeSpec:
     env_task: str | None = None
     """The registered task the env is made from when ``task`` names a variant of it
     (:mod:`nesy_maniskill.tasks.suite`); ``None``: ``task`` itself."""
+    sensor: str = "ideal"
+    """The env's sensor model (``ideal``, ``noisy``, ``stereo``)."""
+    domain_randomization: bool = False
 
     @property
     def registered_task(self) -> str:

@@ -66,6 +66,7 @@ from nesy_maniskill.eval.protocol_parts import (
     VideoEntry,
     valid_object_sets,
     valid_robots,
+    valid_sensors,
 )
 from nesy_maniskill.eval.settings import thaw_settings
 
@@ -76,7 +77,7 @@ REQUIRED_KEYS = ("name", "tasks", "robots", "policies", "trials")
 OPTIONAL_KEYS = (
     "description", "translator", "object_set", "num_objects", "goal_template",
     "seed_base", "max_actions", "workers", "videos", "suite", "task_variants",
-    "realised_object_set",
+    "realised_object_set", "sensor", "domain_randomization",
 )
 EXECUTION_KEYS = ("description", "workers", "videos")
 """Keys that change how a run is executed or described, not its results: not hashed."""
@@ -121,6 +122,10 @@ class Protocol:
     realised_object_set: str | None = None
     """The set a run built for ``object_set`` (see :mod:`nesy_maniskill.eval.provenance`);
     hashed and stored only where it says more than ``object_set`` (i.e. for ``auto``)."""
+    sensor: str = "ideal"
+    """The envs' sensor model (``ideal``, ``noisy``, ``stereo``; see ``nesy_maniskill.tasks.sensors``)."""
+    domain_randomization: bool = False
+    """Per-episode lighting and scene-camera pose jitter."""
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -178,6 +183,8 @@ class Protocol:
                             ("ycb", "primitive") if object_set == "auto" else (object_set,))
                 if "realised_object_set" in data else None
             ),
+            sensor=read.choice("sensor", data.get("sensor", "ideal"), valid_sensors()),
+            domain_randomization=read.flag("domain_randomization", data.get("domain_randomization", False)),
         )
         labels = protocol.labels()
         videos = read.videos(data.get("videos") or [], tasks, robots, labels)
@@ -213,6 +220,7 @@ class Protocol:
                             num_objects=num_objects, goal_template=goal_template,
                             max_actions=self.max_actions, policy_config=entry.settings,
                             translator_config=self.translator.settings, env_task=env_task,
+                            sensor=self.sensor, domain_randomization=self.domain_randomization,
                         )
                         video = any(v.matches(task, robot, entry.label, trial) for v in self.videos)
                         out.append(Job(spec, entry.label, trial, video))
@@ -230,7 +238,8 @@ class Protocol:
 
         ``task_variants`` is left out when there are none, so that protocols running only
         registered tasks keep the config hash they had before variants existed; likewise
-        ``realised_object_set`` where it equals ``object_set`` (a set named, not ``auto``).
+        ``realised_object_set`` where it equals ``object_set`` (a set named, not ``auto``),
+        and ``sensor`` / ``domain_randomization`` at their defaults (ideal, off).
         """
         out = {
             "name": self.name,
@@ -252,6 +261,10 @@ class Protocol:
             out["task_variants"] = {v.name: v.to_dict() for v in self.variants}
         if self.realised_object_set not in (None, self.object_set):
             out["realised_object_set"] = self.realised_object_set
+        if self.sensor != "ideal":
+            out["sensor"] = self.sensor
+        if self.domain_randomization:
+            out["domain_randomization"] = True
         return out
 
     def hashed_dict(self) -> dict[str, Any]:

@@ -43,6 +43,12 @@ def valid_object_sets() -> list[str]:
     return list(OBJECT_SETS)
 
 
+def valid_sensors() -> list[str]:
+    from nesy_maniskill.tasks.sensors import SENSORS
+
+    return list(SENSORS)
+
+
 def valid_translators() -> list[str]:
     from nesy_maniskill.perception.registry import available_translators
 
@@ -113,6 +119,11 @@ class FieldReader:
             raise self.error(f"{key} must be an integer, got {value!r}")
         if value < minimum:
             raise self.error(f"{key} must be >= {minimum}, got {value}")
+        return value
+
+    def flag(self, key: str, value: Any) -> bool:
+        if not isinstance(value, bool):
+            raise self.error(f"{key} must be true or false, got {value!r}")
         return value
 
     def choice(self, key: str, value: Any, valid: Sequence[str]) -> str:

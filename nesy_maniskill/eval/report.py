@@ -289,6 +289,8 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
             f"{', '.join(e['label'] for e in protocol['policies'])}; {protocol['trials']} trials per cell on "
             f"seeds {protocol['seed_base']}..{protocol['seed_base'] + protocol['trials'] - 1} (common to all "
             f"policies); translator {protocol['translator']['name']} ({_perception_kind(protocol)}); "
+            f"sensor {protocol.get('sensor', 'ideal')}"
+            f"{' with domain randomization' if protocol.get('domain_randomization') else ''}; "
             f"object set {protocol['object_set']}"
             f"{' (built: ' + protocol['realised_object_set'] + ')' if protocol.get('realised_object_set') else ''}; "
             f"num_objects {protocol['num_objects'] or 'task default'}; goal "

@@ -36,7 +36,10 @@ ORACLE_TRANSLATOR = "oracle"
 
 
 def _env_key(spec: EpisodeSpec) -> tuple:
-    return (spec.registered_task, spec.robot, spec.object_set, spec.num_objects, spec.goal_template)
+    return (
+        spec.registered_task, spec.robot, spec.object_set, spec.num_objects, spec.goal_template,
+        spec.sensor, spec.domain_randomization,
+    )
 
 
 def _world(spec: EpisodeSpec, translator: str, cache: dict) -> tuple[Any, Perceiver]:
@@ -58,6 +61,7 @@ def _world(spec: EpisodeSpec, translator: str, cache: dict) -> tuple[Any, Percei
             env_id(spec.registered_task), robot_uids=spec.robot, obs_mode="none", render_mode="rgb_array",
             control_mode=SkillLibrary.CONTROL_MODE,
             object_set=spec.object_set, num_objects=num, goal_template=spec.goal_template,
+            sensor=spec.sensor, domain_randomization=spec.domain_randomization,
         )
         cache.clear()
         cache.update(env_key=key, env=env, perceivers={})

@@ -1,12 +1,16 @@
 """Benchmark: how well each translator reads rendered scenes, and how honest it is.
 
 Fresh scenes are rendered from the stacking tasks (one env per task, ``obs_mode="none"``,
-scene camera via ``capture``, sensor noise as in the wrapper's defaults), ``--scenes``
+scene camera via ``capture``), through the env's sensor model (``--sensor ideal|noisy|stereo``,
+``--domain-randomization``; at ``ideal`` the wrapper's default sensor noise is added, as the
+perceiver does), ``--scenes``
 per object-count band (3-4, 5-6, 7-10 objects; each reset draws its object count in the
 band that lacks the most scenes, its reset seed derived from ``--seed`` and the reset's
 number by :func:`scene_seed`, away from the small seeds the tests and the translator's
 tuning used). Each
-translator reads the same noisy frames. The scenes are split per band into a validation part
+translator reads the same noisy frames: a privileged one (``privileged``, printed beside its
+numbers) the frame with the simulator's segmentation, a sensor-only one the
+:class:`~nesy_maniskill.perception.sensing.SensorFrame` of the same capture. The scenes are split per band into a validation part
 (``--calibration-split``) and a test part; on validation a per-relation temperature
 calibrator is fitted to the raw translator output and F1-maximising thresholds to the
 calibrated, MRF-refined beliefs; everything reported is measured on the test part:
@@ -14,8 +18,11 @@ calibrated, MRF-refined beliefs; everything reported is measured on the test par
 * precision / recall / F1 (micro-averaged over atoms) overall, per relation and per band;
 * ECE / MCE / Brier of the final beliefs, and ECE of the MRF-refined beliefs before
   calibration; the mean MRF energy decrease (BP report) of the final beliefs;
-* ms per translation (the translator alone; capture is timed apart), and the
-  mean position error of the object estimates against the true box centres.
+* ms per translation (the translator alone; capture, with its stereo renders, is timed
+  apart), and the mean position error of the object estimates against the true box centres;
+* identity accuracy: the share of the objects a translator reports (gives an estimate
+  for) whose estimate lies nearer the named object's true centre than any other object's
+  (a sensor-only translator has to name what it found; a privileged one is told).
 
 Runtime on a shared 2-core CPU with software rendering, measured with ``--scenes 6``
 beside another job: ~0.2 s per scene with all three translators (capture ~115 ms, one
@@ -38,7 +45,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from nesy_maniskill.cli import plain
-from nesy_maniskill.perception.base import PerceptionFrame, Translator, capture_frame
+from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame, Translator
 from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.registry import (
     available_translators,
@@ -46,12 +53,14 @@ from nesy_maniskill.perception.registry import (
     translator_description,
     translator_settings,
 )
+from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.seeding import derive_rng, derive_seed
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, SymbolicState
 from nesy_maniskill.symbolic.calibration import brier, ece, fit_calibrator, mce
 from nesy_maniskill.symbolic.labels import paired_arrays
 from nesy_maniskill.symbolic.mrf import refine
 from nesy_maniskill.symbolic.thresholds import Thresholds, fit_thresholds, precision_recall_f1
+from nesy_maniskill.tasks.sensors import SENSORS
 
 BANDS: dict[str, tuple[int, int]] = {"3-4": (3, 4), "5-6": (5, 6), "7-10": (7, 10)}
 PAPER = {"overall": 0.68, "On": 0.52, "LeftOf": 0.68, "CloseTo": 0.58, "Clear": 0.75, "ece": 0.073}
@@ -66,6 +75,7 @@ class Scene:
     raw: dict[str, ProbabilisticSymbolicState]
     ms: dict[str, float]
     errors: dict[str, list[tuple[float, float]]]  # translator -> (error m, true visibility)
+    identities: dict[str, tuple[int, int]]  # translator -> (correctly named, reported)
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -101,10 +111,21 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
         help="fraction of each band's scenes used to fit calibration and thresholds",
     )
     p.add_argument("--object-set", default="auto", choices=["auto", "ycb", "primitive"])
-    p.add_argument("--rgb-noise", type=float, default=2.0, help="RGB noise std (levels)")
-    p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std (m)")
     p.add_argument(
-        "--depth-dropout", type=float, default=0.01, help="fraction of depth pixels lost"
+        "--sensor",
+        default="ideal",
+        choices=list(SENSORS),
+        help="the env's sensor model (ideal: rendered images plus the noise below)",
+    )
+    p.add_argument(
+        "--domain-randomization",
+        action="store_true",
+        help="per-episode lighting and scene-camera pose jitter",
+    )
+    p.add_argument("--rgb-noise", type=float, default=2.0, help="RGB noise std (levels), ideal only")
+    p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std (m), ideal only")
+    p.add_argument(
+        "--depth-dropout", type=float, default=0.01, help="fraction of depth pixels lost, ideal only"
     )
     p.add_argument("--no-mrf", action="store_true", help="score translator output without the MRF")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON")
@@ -120,7 +141,9 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
-def _make_envs(task: str, object_set: str) -> dict[str, object]:
+def _make_envs(
+    task: str, object_set: str, sensor: str = "ideal", domain_randomization: bool = False
+) -> dict[str, object]:
     os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
     import gymnasium as gym
     from mani_skill.utils.registration import REGISTERED_ENVS
@@ -138,6 +161,8 @@ def _make_envs(task: str, object_set: str) -> dict[str, object]:
             obs_mode="none",
             object_set=object_set,
             num_objects=(max(3, n_vars), MAX_OBJECTS),
+            sensor=sensor,
+            domain_randomization=domain_randomization,
         )
     return envs
 
@@ -160,6 +185,20 @@ def _position_errors(
     ]
 
 
+def _identities(belief: ProbabilisticSymbolicState, env) -> tuple[int, int]:
+    """(correctly named, reported): an estimate names its object correctly when the
+    object's true centre is the nearest of all the scene's objects' to the estimate."""
+    lo, hi = env.object_boxes()
+    centres = (lo + hi) / 2
+    names = env.object_names
+    reported = [(n, e) for n, e in belief.estimates.items() if n in names]
+    correct = sum(
+        names[int(np.argmin(np.linalg.norm(centres - np.asarray(e.position), axis=1)))] == n
+        for n, e in reported
+    )
+    return int(correct), len(reported)
+
+
 def collect(
     args: argparse.Namespace, translators: dict[str, Translator], envs: dict | None = None
 ) -> tuple[list[Scene], dict]:
@@ -172,9 +211,18 @@ def collect(
 
     t_start = time.perf_counter()
     owned = envs is None
-    envs = _make_envs(args.task, args.object_set) if envs is None else envs
+    envs = (
+        _make_envs(args.task, args.object_set, args.sensor, args.domain_randomization)
+        if envs is None
+        else envs
+    )
     t_built = time.perf_counter()
-    noise = SensorNoise(args.rgb_noise, args.depth_noise, args.depth_dropout)
+    # at ideal the wrapper's noise stands in for a sensor; a sensor model brings its own
+    noise = (
+        SensorNoise(args.rgb_noise, args.depth_noise, args.depth_dropout)
+        if args.sensor == "ideal"
+        else SensorNoise()
+    )
     rng = derive_rng(args.seed)  # the sensor noise: the same stream as default_rng(seed)
     need = {band: args.scenes for band in BANDS}
     scenes: list[Scene] = []
@@ -208,19 +256,28 @@ def collect(
         first_capture = task not in warm
         warm.add(task)
         t0 = time.perf_counter()
-        frame = noise.apply(capture_frame(env, with_env=True), rng)
+        capture = base.capture((SCENE_CAMERA,))[SCENE_CAMERA]
         (warmup if first_capture else captures).append(time.perf_counter() - t0)
+        frame = noise.apply(
+            PerceptionFrame.from_capture(
+                capture, base.object_names, base.object_segmentation_ids(), env=base
+            ),
+            rng,
+        )
         blind = dataclasses.replace(frame, env=None)
+        sensed = SensorFrame.from_capture(capture, base.object_names, base.catalogue())
+        sensed = sensed.with_images(rgb=frame.rgb, depth=frame.depth)  # the same noise
         truth = base.symbolic_state()
         vis = true_visibility(base, frame)
-        raw, ms, errors = {}, {}, {}
+        raw, ms, errors, identities = {}, {}, {}, {}
         for name, tr in translators.items():
-            f: PerceptionFrame = frame if tr.reads_simulator else blind
+            f = (frame if tr.reads_simulator else blind) if tr.privileged else sensed
             t0 = time.perf_counter()
             raw[name] = tr.translate(f)
             ms[name] = 1000 * (time.perf_counter() - t0)
             errors[name] = _position_errors(raw[name], base, vis)
-        scenes.append(Scene(band, truth, raw, ms, errors))
+            identities[name] = _identities(raw[name], base)
+        scenes.append(Scene(band, truth, raw, ms, errors, identities))
         done = len(scenes)
         if done % 50 == 0:
             print(f"  {done}/{3 * args.scenes} scenes", file=sys.stderr, flush=True)
@@ -278,7 +335,14 @@ def _pooled(beliefs, truths) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def evaluate(name: str, val: list[Scene], test: list[Scene], use_mrf: bool) -> tuple[dict, dict]:
+def _identity_accuracy(counts: list[tuple[int, int]]) -> float:
+    reported = sum(n for _, n in counts)
+    return sum(c for c, _ in counts) / reported if reported else float("nan")
+
+
+def evaluate(
+    name: str, val: list[Scene], test: list[Scene], use_mrf: bool, privileged: bool = True
+) -> tuple[dict, dict]:
     """The JSON entry of one translator, and extras outside the fixed layout."""
 
     def refined(beliefs):
@@ -320,6 +384,8 @@ def evaluate(name: str, val: list[Scene], test: list[Scene], use_mrf: bool) -> t
         if reports
         else 0.0,
         "ms_per_translation": float(np.mean([s.ms[name] for s in val + test])),
+        "identity_accuracy": _identity_accuracy([s.identities[name] for s in val + test]),
+        "privileged": bool(privileged),
     }
     errors = np.array([e for s in val + test for e in s.errors[name]]).reshape(-1, 2)
     visible = errors[errors[:, 1] >= 0.9, 0]
@@ -368,26 +434,27 @@ def _error_summary(e: np.ndarray) -> dict[str, float | int]:
 def _table(results: dict, extras: dict) -> str:
     rels = [r.value for r in RELATIONS]
     head = (
-        f"{'translator':<10} {'F1':>5} {'P':>5} {'R':>5} "
+        f"{'translator':<12} {'priv':>4} {'F1':>5} {'P':>5} {'R':>5} "
         + " ".join(f"{r:>8}" for r in rels)
         + f" {'3-4':>5} {'5-6':>5} {'7-10':>5} {'ECE':>6} {'ECE0':>6} {'MCE':>5}"
-        + f" {'Brier':>6} {'dE_MRF':>7} {'ms':>6} {'pos_err':>8}"
+        + f" {'Brier':>6} {'dE_MRF':>7} {'ms':>6} {'pos_err':>8} {'ident':>5}"
     )
     lines = [head, "-" * len(head)]
     for name, r in results.items():
         pe = extras[name]["position_error_m"].get("mean", float("nan"))
         lines.append(
-            f"{name:<10} {r['overall']['f1']:5.2f} {r['overall']['precision']:5.2f} "
+            f"{name:<12} {'yes' if r['privileged'] else 'no':>4} "
+            f"{r['overall']['f1']:5.2f} {r['overall']['precision']:5.2f} "
             f"{r['overall']['recall']:5.2f} "
             + " ".join(f"{r['per_relation'][rel]['f1']:8.2f}" for rel in rels)
             + " "
             + " ".join(f"{r['per_object_count'][b]['f1']:5.2f}" for b in BANDS)
             + f" {r['ece']:6.3f} {r['ece_before_calibration']:6.3f} {r['mce']:5.2f}"
             + f" {r['brier']:6.3f} {r['mrf_energy_decrease']:7.2f} {r['ms_per_translation']:6.1f}"
-            + f" {pe:8.4f}"
+            + f" {pe:8.4f} {r['identity_accuracy']:5.2f}"
         )
     lines.append(
-        f"{'paper':<10} {PAPER['overall']:5.2f} {'':>5} {'':>5} "
+        f"{'paper':<12} {'':>4} {PAPER['overall']:5.2f} {'':>5} {'':>5} "
         + " ".join(f"{PAPER[rel]:8.2f}" if rel in PAPER else f"{'-':>8}" for rel in rels)
         + f" {'':>5} {'':>5} {'':>5} {PAPER['ece']:6.3f}"
         + "   (learned translator; overall over On/LeftOf/CloseTo/Clear)"
@@ -417,11 +484,14 @@ def main(argv: list[str] | None = None, envs: dict | None = None) -> int:
     results, extras = {}, {}
     t0 = time.perf_counter()
     for name in translators:
-        results[name], extras[name] = evaluate(name, val, test, not args.no_mrf)
+        results[name], extras[name] = evaluate(
+            name, val, test, not args.no_mrf, translators[name].privileged
+        )
     timing["seconds_evaluating"] = time.perf_counter() - t0
     timing["estimated_seconds_for_1000_per_band"] += (
         timing["seconds_evaluating"] * 3000 / len(scenes)
     )
+    print(f"sensor {args.sensor}, domain randomization {'on' if args.domain_randomization else 'off'}; priv: the translator reads the simulator's segmentation or state")
     print(_table(results, extras))
     print(
         f"{len(scenes)} scenes ({len(val)} validation, {len(test)} test), "

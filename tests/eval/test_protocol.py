@@ -121,6 +121,8 @@ def test_seeds_are_common_to_all_policies(protocol):
         ({"videos": [{"policy": "despot"}]}, "unknown video policy 'despot'"),
         ({"policies": ["pomcpp"]}, r"unknown policy 'pomcpp'; valid choices: .*'pomcp'"),
         ({"tasks": []}, "tasks must be a non-empty list"),
+        ({"sensor": "lidar"}, r"unknown sensor 'lidar'; valid choices: \['ideal', 'noisy', 'stereo'\]"),
+        ({"domain_randomization": "yes"}, "domain_randomization must be true or false"),
     ],
 )
 def test_validation_errors_name_the_problem(override, message):
@@ -177,6 +179,16 @@ def test_config_hash_and_round_trip(tmp_path, protocol):
     assert hash(nested.episodes()[0])  # specs stay hashable with nested settings
     diffs = protocol.differences(make_protocol(trials=5, max_actions=9))
     assert diffs == ["trials: 3 -> 5", "max_actions: 6 -> 9"]
+
+
+def test_sensor_settings_reach_every_episode_and_the_hash(tmp_path, protocol):
+    """Defaults (ideal, no randomization) keep the hash protocols had before sensors existed."""
+    assert "sensor" not in protocol.to_dict() and "domain_randomization" not in protocol.to_dict()
+    stereo = make_protocol(sensor="stereo", domain_randomization=True)
+    assert stereo.config_hash != protocol.config_hash
+    assert {(j.spec.sensor, j.spec.domain_randomization) for j in stereo.jobs()} == {("stereo", True)}
+    stereo.save(tmp_path / "stereo.yaml")
+    assert Protocol.load(tmp_path / "stereo.yaml") == stereo
 
 
 def test_videos_select_episodes():

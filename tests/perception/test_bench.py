@@ -18,6 +18,8 @@ ENTRY_KEYS = {
     "ece_before_calibration",
     "mrf_energy_decrease",
     "ms_per_translation",
+    "identity_accuracy",
+    "privileged",
 }
 
 
@@ -50,7 +52,10 @@ def test_bench_writes_the_documented_layout(primitive_env, tmp_path, capsys):
             assert set(scores) == {"precision", "recall", "f1"}
             assert all(0.0 <= v <= 1.0 for v in scores.values())
         assert entry["ms_per_translation"] > 0
+    assert data["settings"]["sensor"] == "ideal" and data["settings"]["domain_randomization"] is False
     oracle = data["translators"]["oracle"]
+    assert oracle["privileged"] is True and oracle["identity_accuracy"] == 1.0
+    assert "sensor ideal" in out
     assert oracle["overall"]["f1"] == 1.0 and oracle["ece"] < 1e-3
     assert data["extras"]["oracle"]["position_error_m"]["mean"] < 1e-4
 
@@ -61,6 +66,7 @@ def test_bench_writes_the_documented_layout(primitive_env, tmp_path, capsys):
         (["--translators", "geometric,magic"], "unknown translator"),
         (["--calibration-split", "1.0"], "calibration-split"),
         (["--scenes", "1"], "at least 2"),
+        (["--sensor", "lidar"], "invalid choice"),
     ],
 )
 def test_bench_refuses_bad_flags(argv, message, capsys):
