@@ -24,6 +24,7 @@ varies the lights and the scene camera's pose per episode, from the same seed.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,7 @@ import sapien
 import torch
 from mani_skill.agents.registration import REGISTERED_AGENTS
 from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.render.shaders import set_shader_pack
 from mani_skill.sensors.camera import Camera, CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.scene_builder.table import TableSceneBuilder
@@ -58,13 +60,15 @@ from nesy_maniskill.tasks.scenes import (
     sample_scene,
 )
 from nesy_maniskill.tasks.sensors import check_sensor
-from nesy_maniskill.tasks.sensors.noisy import noisy_capture
+from nesy_maniskill.tasks.sensors.noisy import NoisySensorConfig, noisy_capture
 from nesy_maniskill.tasks.sensors.randomization import (
     DomainRandomizationConfig,
     SceneLights,
     jitter_pose,
     sample_lighting,
 )
+from nesy_maniskill.tasks.sensors.rgb_noise import noisy_rgb
+from nesy_maniskill.tasks.sensors.stereo import StereoConfig, StereoSensor
 
 FLOOR_Z = -0.9196429
 _PARK_X = 4.0  # behind every camera
@@ -123,6 +127,8 @@ class NeSyStackEnv(BaseEnv):
             raise ValueError(f"domain_randomization must be True or False, got {domain_randomization!r}")
         self.domain_randomization = domain_randomization
         self.randomization_config = DomainRandomizationConfig()
+        self.noisy_config = NoisySensorConfig()
+        self.stereo_config = StereoConfig()
         self._capture_count = 0
         if robot_uids not in self.SUPPORTED_ROBOTS:
             raise ValueError(f"unknown robot {robot_uids!r} for {type(self).__name__}; valid choices: {self.SUPPORTED_ROBOTS}")
@@ -231,7 +237,23 @@ class NeSyStackEnv(BaseEnv):
             return capture
         rng = np.random.default_rng([int(self._episode_seed[0]), _CAPTURE_STREAM, self._capture_count])
         self._capture_count += 1
-        return noisy_capture(capture, rng)
+        if self.sensor == "noisy":
+            return noisy_capture(capture, rng, self.noisy_config)
+        depth = self._stereo.depth(capture.camera, rng)  # stereo: its own depth, the colour camera's noise
+        return replace(capture, rgb=noisy_rgb(capture.rgb, rng, self.noisy_config.rgb), depth=depth)
+
+    def _setup_sensors(self, options: dict):
+        """ManiSkill's sensors, and under ``sensor="stereo"`` an IR pair on the scene and
+        wrist cameras' own entities plus the projector (see :mod:`.sensors.stereo`)."""
+        super()._setup_sensors(options)
+        if self.sensor == "stereo":
+            cameras = {
+                uid: self.scene.sensors[uid].camera._render_cameras[0]
+                for uid in (SCENE_CAMERA, WRIST_CAMERA)
+                if uid in self.scene.sensors
+            }
+            set_shader_pack(self.scene.sensors[SCENE_CAMERA].config.shader_config)  # the IR pairs' too
+            self._stereo = StereoSensor(self.scene.sub_scenes[0], cameras, self.stereo_config)
 
     def _load_lighting(self, options: dict):
         """ManiSkill's default lights, built so that each episode can vary them under

@@ -29,7 +29,9 @@ class SimpleStackEnv(NeSyStackEnv):
     - ``sensor``: what the cameras deliver (``capture()``), seeded by the episode seed and the
       number of views taken: ``"ideal"`` (the render, default), ``"noisy"`` (Kinect-style depth
       noise, holes and quantisation, colour noise and exposure; see
-      ``nesy_maniskill.tasks.sensors.depth_noise``); scene and wrist cameras alike
+      ``nesy_maniskill.tasks.sensors.depth_noise``) or ``"stereo"`` (active stereo: two IR views
+      of a dot-pattern projector matched by OpenCV SGBM, ``...sensors.stereo``); scene and
+      wrist cameras alike
     - ``domain_randomization=True``: per-episode ambient and directional light intensities, key
       light direction, and scene-camera pose jitter (about 2 cm, 2 degrees) on a camera mount;
       the captured calibration is the true, jittered one
@@ -58,7 +60,7 @@ class DeepStackEnv(NeSyStackEnv):
     - the binding of A-E to objects is feasible (A, C, D pickable; larger below smaller)
       and the goal does not hold at reset
     - robot joint noise
-    - ``sensor`` (``"ideal"`` | ``"noisy"``) and ``domain_randomization``, as in
+    - ``sensor`` (``"ideal"`` | ``"noisy"`` | ``"stereo"``) and ``domain_randomization``, as in
       Simple Stack
 
     **Success Conditions:**
@@ -84,7 +86,7 @@ class ClearStackEnv(NeSyStackEnv):
     - A is always covered at reset; up to two further distractor stacks
     - random non-overlapping layout and yaw; feasible binding of A, B, C
     - robot joint noise
-    - ``sensor`` (``"ideal"`` | ``"noisy"``) and ``domain_randomization``, as in
+    - ``sensor`` (``"ideal"`` | ``"noisy"`` | ``"stereo"``) and ``domain_randomization``, as in
       Simple Stack
 
     **Success Conditions:**

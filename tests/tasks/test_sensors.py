@@ -170,7 +170,7 @@ def ideal_env():
 
 
 def test_bad_sensor_options_fail_naming_the_choices():
-    with pytest.raises(ValueError, match=r"unknown sensor 'kinect'; valid choices: \['ideal', 'noisy'\]"):
+    with pytest.raises(ValueError, match=r"unknown sensor 'kinect'; valid choices: \['ideal', 'noisy', 'stereo'\]"):
         gym.make("NeSySimpleStack-v1", sensor="kinect")
     with pytest.raises(ValueError, match="domain_randomization must be True or False"):
         gym.make("NeSySimpleStack-v1", domain_randomization="yes")

@@ -4,13 +4,15 @@ perfect render (``NeSyStackEnv(sensor=...)``), and per-episode domain randomizat
 - ``ideal``: the renderer's colour and depth as they are.
 - ``noisy``: depth and colour through the noise models of :mod:`.depth_noise` and
   :mod:`.rgb_noise` (numpy/OpenCV, a few ms per frame).
+- ``stereo``: active stereo, depth matched by OpenCV from two rendered IR views lit by a
+  dot-pattern projector (:mod:`.stereo`); colour through the colour-noise model.
 
 Segmentation always stays the simulator's: it is for labels and privileged use only.
 """
 
 from __future__ import annotations
 
-SENSORS = ("ideal", "noisy")
+SENSORS = ("ideal", "noisy", "stereo")
 
 
 def check_sensor(sensor: str) -> str:
