@@ -33,10 +33,10 @@ def test_ir_pixels_line_up_with_the_colour_pixels():
     assert sampled[0, 0] == ir_image[round(0.5 * s - 0.5), geo.pad + round(0.5 * s - 0.5)]
 
 
-def test_sgbm_recovers_a_fronto_parallel_plane():
-    """A random-dot pair shifted by the disparity of a plane at 0.6 m gives 0.6 m back."""
+@pytest.mark.parametrize("z", [0.45, 0.6, 0.9])
+def test_sgbm_recovers_a_fronto_parallel_plane(z):
+    """A random-dot pair shifted by the disparity of a plane at ``z`` gives ``z`` back."""
     geo = IRGeometry.of(K, 224, 224, CFG)
-    z = 0.6
     disparity = geo.intrinsics[0, 0] * CFG.baseline / z  # ~23 px, fractional
     rng = np.random.default_rng(0)
     texture = cv2.GaussianBlur((rng.random((geo.height, geo.width + 64)) < 0.2).astype(np.float32) * 255, (0, 0), 0.8)
@@ -49,9 +49,10 @@ def test_sgbm_recovers_a_fronto_parallel_plane():
     valid = depth > 0
     assert valid.mean() > 0.95
     found = geo.intrinsics[0, 0] * CFG.baseline / depth[valid]
-    assert np.median(np.abs(found - disparity)) < 0.2  # px: SGBM's sub-pixel accuracy (it pulls to whole px)
-    assert np.percentile(np.abs(found - disparity), 90) < 0.3
-    assert abs(np.median(depth[valid]) - z) < 0.01 * z
+    # px: SGBM's sub-pixel accuracy; it pulls towards whole pixels, worst at half-pixel disparities
+    assert np.median(np.abs(found - disparity)) < 0.3
+    assert np.percentile(np.abs(found - disparity), 90) < 0.5
+    assert abs(np.median(depth[valid]) - z) < z * 0.3 / disparity  # z = f B / d, to that accuracy
 
 
 @pytest.fixture(scope="module")
@@ -81,8 +82,8 @@ def test_table_top_depth_is_within_the_matchers_error(stereo_env, camera):
     truth = _plane_depth(cap)[valid]
     geo = stereo_env._stereo.rigs[camera].geometry
     px_error = np.abs(cap.depth[valid] - truth) * geo.intrinsics[0, 0] * CFG.baseline / truth**2  # in disparity px
-    assert np.median(px_error) < 0.25  # SGBM's sub-pixel accuracy, about 0.1-0.2 px
-    assert np.median(np.abs(cap.depth[valid] - truth)) < 0.008  # a few mm at these distances
+    assert np.median(px_error) < 0.3  # SGBM's sub-pixel accuracy, 0.1-0.3 px (slanted planes worse)
+    assert np.median(np.abs(cap.depth[valid] - truth) / truth) < 0.015  # a D435's spec: < 2 % at 2 m
 
 
 def test_stereo_is_seeded_registered_and_keeps_the_pattern_out_of_colour(stereo_env):

@@ -17,10 +17,12 @@ SAPIEN's ``StereoDepthSensor`` (CUDA-only) and ManiSkill's ``StereoDepthCamera``
 3.0.1, ManiSkill issues #953, #1458) are not used. The IR cameras are not ManiSkill sensors,
 so they are never rendered by ``get_obs`` and are not cameras one can name in ``capture()``.
 SAPIEN's shader takes one textured light per scene, so one projector serves every camera,
-moved to the camera being rendered. The IR views are rendered ``ir_scale`` times finer than
-the colour image (as a D435's IR imagers out-resolve the depth it registers to colour) and
-wider on the left by the disparity search range, so every colour pixel has a match and there
-is no invalid band at the left border.
+moved to the camera being rendered. The IR views are wider on the left by the disparity
+search range, so every colour pixel has a match and there is no invalid band at the left
+border, and can be rendered ``ir_scale`` times finer than the colour image (as a D435's IR
+imagers out-resolve the depth it registers to colour): SGBM's error is about 0.15-0.3 px of
+disparity, i.e. ``0.15 z^2 / (f B)`` or more in depth, so the default 1.5 cuts the depth error
+by a third against 1.0 (median 4.6 vs 7.1 mm on the table at 0.7 m) for about 30 % more time.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ class StereoConfig:
     baseline: float = 0.05
     """m between the IR imagers (D435: 50 mm)."""
     ir_scale: float = 1.5
-    """IR image size relative to the colour image."""
+    """IR image size relative to the colour image (>= 1)."""
     min_depth: float = 0.15
     """m: the nearest depth matched; sets the disparity search range ``f B / min_depth``."""
     max_depth: float = 3.0
