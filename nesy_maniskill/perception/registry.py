@@ -39,8 +39,9 @@ BUILTIN_MODULES = (
     "nesy_maniskill.perception.geometric",
     "nesy_maniskill.perception.oracle",
     "nesy_maniskill.perception.learned.translator",
+    "nesy_maniskill.perception.rgbd.translator",
 )
-"""The modules whose decorators register ``geometric``, ``oracle``, ``noisy`` and ``learned``."""
+"""The modules whose decorators register ``geometric``, ``oracle``, ``noisy``, ``learned`` and ``rgbd``."""
 
 _REGISTRY: Registry[TranslatorEntry] = Registry(
     "translator", ENTRY_POINT_GROUP, "register_translator", builtins=BUILTIN_MODULES

@@ -1,0 +1,124 @@
+"""From a depth image to the points that may belong to objects.
+
+The table is found, not assumed: a RANSAC plane fit (Fischler & Bolles, 1981) over a
+subsample of the back-projected pixels, restricted to planes within ``max_tilt`` of the
+world's up axis (the camera calibration says where up is), refined by least squares on
+its inliers. Heights are measured from that plane. A pixel is a candidate object point
+when it lies above the plane by a margin that grows with the measured depth noise, and
+is farther than ``robot_radius`` from the robot's own surface points (posed by its
+forward kinematics, what a real robot knows of itself).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from nesy_maniskill.perception.geometry import backproject, depth_noise_std
+from nesy_maniskill.perception.sensing import SensorFrame
+
+
+@dataclass(frozen=True)
+class CloudConfig:
+    """RANSAC and masking settings (metres, radians)."""
+
+    ransac_samples: int = 3000
+    ransac_iterations: int = 120
+    inlier_tol: float = 0.006
+    max_tilt: float = 0.35
+    base_margin: float = 0.005
+    noise_margin: float = 3.0
+    max_height: float = 0.6
+    robot_radius_spacings: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("ransac_samples", "ransac_iterations"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 3:
+                raise ValueError(f"{name} must be an integer >= 3, got {getattr(self, name)!r}")
+        for name in ("inlier_tol", "max_tilt", "max_height", "robot_radius_spacings"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if self.base_margin < 0 or self.noise_margin < 0:
+            raise ValueError("base_margin and noise_margin must be >= 0")
+
+
+@dataclass(frozen=True, eq=False)
+class Cloud:
+    """One frame's pixels in the world: ``points`` (H, W, 3) world points (NaN without
+    depth), ``height`` (H, W) above the table plane (NaN without depth), ``candidate``
+    (H, W) pixels that may belong to an object, ``sigma_depth`` the measured per-pixel
+    depth noise, ``plane`` (normal (3,), offset) with ``height = normal . p + offset``."""
+
+    points: np.ndarray
+    height: np.ndarray
+    candidate: np.ndarray
+    sigma_depth: float
+    normal: np.ndarray
+    offset: float
+
+    def table_z(self, xy: np.ndarray) -> np.ndarray:
+        """World z of the table plane under horizontal positions ``xy`` (..., 2)."""
+        n = self.normal
+        return -(self.offset + xy[..., 0] * n[0] + xy[..., 1] * n[1]) / n[2]
+
+
+def fit_table_plane(
+    points: np.ndarray, config: CloudConfig, rng: np.random.Generator
+) -> tuple[np.ndarray, float]:
+    """Unit upward normal and offset of the dominant near-horizontal plane in ``points``
+    (M, 3), fitted on a subsample of ``config.ransac_samples`` points."""
+    if len(points) < 3:
+        raise ValueError(f"need at least 3 depth points to find the table, got {len(points)}")
+    sample = points[rng.choice(len(points), min(len(points), config.ransac_samples), replace=False)]
+    tri = sample[rng.integers(0, len(sample), size=(config.ransac_iterations, 3))]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(normals, axis=1)
+    ok = norm > 1e-9
+    normals = normals[ok] / norm[ok, None]
+    normals *= np.sign(normals[:, 2:3] + 1e-12)
+    upright = normals[:, 2] >= np.cos(config.max_tilt)
+    if not upright.any():
+        raise ValueError("no near-horizontal plane in the depth image: is the table in view?")
+    normals, anchors = normals[upright], tri[ok][upright, 0]
+    offsets = -np.einsum("kd,kd->k", normals, anchors)
+    dist = np.abs(sample @ normals.T + offsets)  # (samples, hypotheses)
+    best = int(np.argmax((dist < config.inlier_tol).sum(axis=0)))
+    # least-squares refinement: the plane through the inliers' centroid along their
+    # direction of least variance
+    pts = sample[dist[:, best] < config.inlier_tol]
+    centroid = pts.mean(axis=0)
+    _, vecs = np.linalg.eigh(np.cov((pts - centroid).T))
+    normal = vecs[:, 0] * np.sign(vecs[2, 0])
+    return normal, float(-normal @ centroid)
+
+
+def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Cloud:
+    """The frame's points, table plane, and candidate object pixels (see module doc)."""
+    depth = frame.depth
+    valid = np.isfinite(depth) & (depth > 0)
+    points = backproject(np.where(valid, depth, 0.0), frame.intrinsics, frame.cam2world)
+    flat = points[valid]
+    rng = np.random.default_rng(0)  # the same frame always gives the same plane
+    normal, offset = fit_table_plane(flat, config, rng)
+    height = np.full(depth.shape, np.nan)
+    height[valid] = flat @ normal + offset
+    table = np.zeros(depth.shape, dtype=np.int32)
+    table[valid] = np.abs(height[valid]) < config.inlier_tol
+    sigma = depth_noise_std(depth, table, np.array([1]))
+    margin = config.base_margin + config.noise_margin * sigma
+    with np.errstate(invalid="ignore"):
+        candidate = valid & (height > margin) & (height < config.max_height)
+    radius = config.robot_radius_spacings * frame.robot.spacing
+    robot = frame.robot.points
+    if candidate.any() and len(robot):
+        near = points[candidate]
+        lo, hi = near.min(axis=0) - radius, near.max(axis=0) + radius
+        robot = robot[np.all((robot >= lo) & (robot <= hi), axis=1)]
+    if candidate.any() and len(robot):
+        d, _ = cKDTree(robot).query(points[candidate], k=1, distance_upper_bound=radius)
+        keep = candidate.copy()
+        keep[candidate] = ~np.isfinite(d)
+        candidate = keep
+    return Cloud(points, height, candidate, float(sigma), normal, offset)

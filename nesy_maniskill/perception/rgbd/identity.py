@@ -1,0 +1,108 @@
+"""Which catalogue model each segment is: a calibrated classifier and a soft assignment.
+
+The classifier is a multinomial logistic regression over the features of
+:mod:`.features` (standardised), with one class per catalogue model and a ``none``
+class for segments that are no object (arm remnants, table edges). It is trained
+offline (:mod:`.train_identity`) and shipped as plain arrays in an ``.npz`` (no
+pickle); its temperature was fitted on held-out crops (Guo et al., 2017, "On
+Calibration of Modern Neural Networks"). At run time its probabilities are restricted
+to the episode's models (and ``none``) and renormalised.
+
+Segments and objects are then matched softly. Each object is at most one segment and
+each segment at most one object, so the per-segment probabilities are made consistent
+by Sinkhorn scaling (Sinkhorn, 1964) of the matrix of segment-object probabilities
+augmented with slack rows and columns (a segment explained by ``none``, an object not
+seen with prior weight ``miss_weight``): the doubly stochastic result approximates the
+marginals of the distribution over one-to-one assignments, the quantity the relation
+probabilities are averaged over.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.special import log_softmax
+
+from nesy_maniskill.perception.rgbd.features import N_FEATURES
+from nesy_maniskill.tasks.objects import CATALOGUE
+
+NONE = "none"
+CLASSES: tuple[str, ...] = (*(s.model_id for s in CATALOGUE), NONE)
+DEFAULT_PATH = Path(__file__).resolve().parents[2] / "assets" / "rgbd_identity.npz"
+
+
+@dataclass(frozen=True, eq=False)
+class IdentityModel:
+    """Standardiser, logistic-regression weights and temperature over :data:`CLASSES`."""
+
+    mean: np.ndarray  # (F,)
+    scale: np.ndarray  # (F,)
+    coef: np.ndarray  # (C, F)
+    intercept: np.ndarray  # (C,)
+    temperature: float
+    classes: tuple[str, ...] = CLASSES
+
+    def __post_init__(self) -> None:
+        c, f = len(self.classes), N_FEATURES
+        for name, shape in (("mean", (f,)), ("scale", (f,)), ("coef", (c, f)), ("intercept", (c,))):
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            if arr.shape != shape or not np.all(np.isfinite(arr)):
+                raise ValueError(f"identity model {name} must be finite with shape {shape}, got {arr.shape}")
+            object.__setattr__(self, name, arr)
+        if not self.temperature > 0:
+            raise ValueError(f"temperature must be > 0, got {self.temperature!r}")
+
+    def logits(self, x: np.ndarray) -> np.ndarray:
+        """(S, C) calibrated logits of feature rows ``x`` (S, F)."""
+        z = (np.asarray(x, dtype=np.float64) - self.mean) / self.scale
+        return (z @ self.coef.T + self.intercept) / self.temperature
+
+    def probabilities(self, x: np.ndarray, models: tuple[str, ...]) -> np.ndarray:
+        """(S, len(models) + 1) probabilities over ``models`` (in that order) and ``none``."""
+        unknown = [m for m in models if m not in self.classes]
+        if unknown:
+            raise ValueError(f"models {unknown} not known to the identity model; valid: {list(self.classes)}")
+        cols = [self.classes.index(m) for m in (*models, NONE)]
+        return np.exp(log_softmax(self.logits(x)[:, cols], axis=1))
+
+    def save(self, path: str | Path) -> None:
+        np.savez(
+            path, mean=self.mean, scale=self.scale, coef=self.coef, intercept=self.intercept,
+            temperature=np.float64(self.temperature), classes=np.array(self.classes),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path = DEFAULT_PATH) -> IdentityModel:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"no identity model at {path}; train one with "
+                "`python -m nesy_maniskill.perception.rgbd.train_identity --out PATH`"
+            )
+        with np.load(path, allow_pickle=False) as data:
+            return cls(
+                mean=data["mean"], scale=data["scale"], coef=data["coef"],
+                intercept=data["intercept"], temperature=float(data["temperature"]),
+                classes=tuple(str(c) for c in data["classes"]),
+            )
+
+
+def assign(probs: np.ndarray, miss_weight: float = 0.05, iterations: int = 60) -> np.ndarray:
+    """(S, N) soft assignment of S segments to N objects from ``probs`` (S, N + 1), the
+    last column ``none`` (see module doc). Rows sum to at most 1 (the rest: ``none``),
+    columns to at most 1 (the rest: unseen)."""
+    p = np.asarray(probs, dtype=np.float64)
+    s, n = p.shape[0], p.shape[1] - 1
+    if s == 0:
+        return np.zeros((0, n))
+    a = np.zeros((s + n, n + s))
+    a[:s, :n] = p[:, :n]
+    a[:s, n:] = np.diag(p[:, n])
+    a[s:, :n] = np.eye(n) * miss_weight
+    a[s:, n:] = 1.0  # slack against slack: free
+    for _ in range(iterations):
+        a /= a.sum(axis=1, keepdims=True)
+        a /= a.sum(axis=0, keepdims=True)
+    return a[:s, :n]

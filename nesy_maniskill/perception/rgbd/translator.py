@@ -1,0 +1,191 @@
+"""The ``rgbd`` translator: relation beliefs from the sensors alone.
+
+Segments come from :mod:`.segments`, their identities from :mod:`.identity`. Each
+segment gets an upright box with stds as the ``geometric`` translator builds them
+(top from its top face, footprint from the oriented rectangle, bottom snapped to its
+support when close or when its lower outline is hidden), with the catalogue filling
+in what the view misses: the footprint is at least the identified object's
+(``max(measured, c * catalogue)``, ``c`` the identity's confidence), and a bottom not
+snapped is pulled towards ``top - catalogue height`` with weight ``c``, its std
+including the spread of the height under the identity distribution.
+
+Relation probabilities over segments ``R = soft_relations(boxes)`` are carried to
+the objects through the soft assignment ``Q`` (segments x objects)::
+
+    P(rel(a, b)) = sum_{s != t} Q[s, a] Q[t, b] R[s, t] + (1 - sum_{s != t} Q[s, a] Q[t, b]) / 2
+
+and ``P(Clear(a)) = sum_s Q[s, a] C[s] + (1 - sum_s Q[s, a]) / 2``: identity
+uncertainty dilutes the evidence towards 0.5, and an object no segment explains is
+unseen (0.5 everywhere, no estimate). Nothing here reads segmentation, poses or the env.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nesy_maniskill.perception.base import Translator
+from nesy_maniskill.perception.geometry import box_corners, convex_silhouette, project
+from nesy_maniskill.perception.registry import register_translator
+from nesy_maniskill.perception.rgbd.cloud import Cloud, CloudConfig, build_cloud
+from nesy_maniskill.perception.rgbd.features import segment_features
+from nesy_maniskill.perception.rgbd.identity import DEFAULT_PATH, IdentityModel, assign
+from nesy_maniskill.perception.rgbd.measures import SegmentMeasure, measure_segments
+from nesy_maniskill.perception.rgbd.segments import SegmentConfig, segment
+from nesy_maniskill.perception.sensing import SensorFrame
+from nesy_maniskill.perception.soft_relations import BoxEstimates, soft_relations
+from nesy_maniskill.symbolic.atoms import RELATIONS, ObjectEstimate, ProbabilisticSymbolicState
+
+
+@dataclass(frozen=True)
+class RGBDConfig:
+    """Settings of the ``rgbd`` translator (metres). The std terms mean what they mean
+    in :class:`~nesy_maniskill.perception.geometric.GeometricConfig`."""
+
+    cloud: CloudConfig = field(default_factory=CloudConfig)
+    segments: SegmentConfig = field(default_factory=SegmentConfig)
+    identity_path: str = str(DEFAULT_PATH)
+    miss_weight: float = 0.05
+    seen_mass: float = 0.5
+    snap_tol: float = 0.03
+    bottom_occluded_share: float = 0.3
+    base_std: float = 0.002
+    pixel_std: float = 0.3
+    occlusion_std: float = 0.1
+    truncation_std: float = 0.3
+    hidden_extent: float = 0.15
+    full_pixels: int = 150
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.cloud, CloudConfig) or not isinstance(self.segments, SegmentConfig):
+            raise TypeError("cloud must be a CloudConfig and segments a SegmentConfig")
+        if not (self.miss_weight > 0.0 and 0.0 < self.seen_mass < 1.0):
+            raise ValueError("need miss_weight > 0 and 0 < seen_mass < 1")
+        for name in ("base_std", "snap_tol", "pixel_std", "occlusion_std", "truncation_std", "hidden_extent"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.base_std <= 0 or self.full_pixels < 1:
+            raise ValueError("need base_std > 0 and full_pixels >= 1")
+
+
+@dataclass(frozen=True, eq=False)
+class Observation:
+    """Everything the translator found in one frame (for inspection and training)."""
+
+    cloud: Cloud
+    labels: np.ndarray  # (H, W) segment labels, 0: none
+    segments: list[SegmentMeasure]
+    features: np.ndarray  # (S, F)
+
+
+def catalogue_sizes(frame: SensorFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Heights (N,) and footprints (N, 2: long, short) of the frame's objects."""
+    heights = np.array([s.size[2] for s in frame.catalogue])
+    footprints = np.array([sorted(s.size[:2], reverse=True) for s in frame.catalogue])
+    return heights, footprints
+
+
+def observe(frame: SensorFrame, config: RGBDConfig) -> Observation:
+    """Cloud, segments, their measures and identity features of one frame."""
+    fx = float(frame.intrinsics[0, 0])
+    cloud = build_cloud(frame, config.cloud)
+    heights, footprints = catalogue_sizes(frame)
+    labels, up = segment(cloud, frame.rgb, frame.depth, fx, heights, footprints, config.segments)
+    segs = measure_segments(labels, up, cloud, frame.depth, fx, config.segments.up_cos)
+    feats = np.array([segment_features(frame.rgb, m) for m in segs]).reshape(len(segs), -1)
+    return Observation(cloud, labels, segs, feats)
+
+
+@register_translator("rgbd", config=RGBDConfig, description="sensors only: RANSAC table, clusters, identity classifier")
+class RGBDTranslator(Translator):
+    """RGB-D + calibration + robot kinematics + catalogue -> beliefs (see module doc)."""
+
+    privileged = False
+
+    def __init__(self, config: RGBDConfig = RGBDConfig()) -> None:
+        self.config = config
+        self.identity = IdentityModel.load(config.identity_path)
+
+    def translate(self, frame: SensorFrame) -> ProbabilisticSymbolicState:
+        if not isinstance(frame, SensorFrame):
+            raise TypeError(f"rgbd is sensor-only and reads a SensorFrame, got {type(frame).__name__}")
+        names = frame.object_names
+        n = len(names)
+        obs = observe(frame, self.config)
+        models = tuple(s.model_id for s in frame.catalogue)
+        probs_id = self.identity.probabilities(obs.features, models) if obs.segments else np.zeros((0, n + 1))
+        q = assign(probs_id, self.config.miss_weight)
+        boxes, extras = self._boxes(frame, obs, q)
+        probs = {
+            rel: np.full(n, 0.5) if rel.arity == 1 else np.where(np.eye(n, dtype=bool), 0.0, 0.5)
+            for rel in RELATIONS
+        }
+        mass = q.sum(axis=0)
+        if boxes is not None:
+            pair_mass = np.outer(mass, mass) - q.T @ q
+            for rel, r in soft_relations(boxes).items():
+                if rel.arity == 1:
+                    probs[rel] = q.T @ r + (1.0 - mass) * 0.5
+                else:
+                    r = np.where(np.eye(len(r), dtype=bool), 0.0, r)
+                    p = q.T @ r @ q + (1.0 - pair_mass) * 0.5
+                    probs[rel] = np.where(np.eye(n, dtype=bool), 0.0, np.clip(p, 0.0, 1.0))
+        estimates = {}
+        for j, name in enumerate(names):
+            if mass[j] < self.config.seen_mass:
+                continue
+            s = int(np.argmax(q[:, j]))
+            centre, size, yaw, vis = extras[s]
+            estimates[name] = ObjectEstimate(name, centre, size, yaw, vis)
+        return ProbabilisticSymbolicState(names, probs, estimates)
+
+    def _boxes(self, frame: SensorFrame, obs: Observation, q: np.ndarray):
+        """Segment boxes with stds (or None without segments) and, per segment, the
+        estimate's world centre, size, yaw and visibility."""
+        cfg = self.config
+        if not obs.segments:
+            return None, []
+        heights, footprints = catalogue_sizes(frame)
+        sigma_d = obs.cloud.sigma_depth
+        world2cam = frame.world2cam
+        rows, extras = [], []
+        for s, m in enumerate(obs.segments):
+            w = q[s]
+            real = float(w.sum())
+            conf = float(w.max()) if real > 0 else 0.0
+            h_mean = float(w @ heights / real) if real > 1e-9 else m.height
+            h_std = float(np.sqrt(max(w @ (heights - h_mean) ** 2 / real, 0.0))) if real > 1e-9 else 0.0
+            best = int(np.argmax(w)) if len(w) else 0
+            gap = m.low - m.support
+            snap = gap <= cfg.snap_tol or m.low_occluded > cfg.bottom_occluded_share
+            if snap:
+                bottom, bridged = m.support, max(gap, 0.0)
+            else:
+                bottom = (1 - conf) * m.low + conf * max(m.support, m.top - heights[best])
+                bridged = abs(m.low - bottom)
+            ext = np.maximum(m.extents, conf * footprints[best]) if len(w) else m.extents
+            height = max(m.top - bottom, m.px)
+            inflate = np.sqrt(max(1.0, cfg.full_pixels / m.n_pixels))
+            meas = np.sqrt(cfg.base_std**2 + (cfg.pixel_std * m.px) ** 2 + sigma_d**2) * inflate
+            z0 = float(obs.cloud.table_z(m.centre_xy))
+            centre = np.array([*m.centre_xy, z0 + bottom + height / 2])
+            size = np.array([ext[0], ext[1], height])
+            uv, _ = project(box_corners(centre, size, m.yaw), frame.intrinsics, world2cam)
+            _, area = convex_silhouette(uv, frame.shape)
+            vis = min(1.0 - m.occluded, m.n_pixels / area if area > 0 else 1.0)
+            reach = max(ext[0], cfg.hidden_extent)
+            sigma_xy = float(np.linalg.norm([
+                meas, cfg.occlusion_std * np.sqrt(max(1.0 - vis, 0.0)) * reach,
+                cfg.truncation_std * m.truncated * reach,
+            ]))
+            sigma_bottom = float(np.linalg.norm([meas, 0.5 * bridged, 0.0 if snap else conf * h_std]))
+            rows.append((m.centre_xy, ext, m.yaw, bottom, m.top, sigma_xy, meas, sigma_bottom))
+            extras.append((tuple(float(v) for v in centre), tuple(float(v) for v in size), float(m.yaw), float(max(vis, 0.0))))
+        cols = list(zip(*rows, strict=True))
+        boxes = BoxEstimates(
+            centre_xy=np.array(cols[0]), extents=np.array(cols[1]), yaw=np.array(cols[2]),
+            bottom=np.array(cols[3]), top=np.array(cols[4]), sigma_xy=np.array(cols[5]),
+            sigma_top=np.array(cols[6]), sigma_bottom=np.array(cols[7]),
+        )
+        return boxes, extras
