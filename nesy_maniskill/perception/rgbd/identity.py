@@ -10,11 +10,8 @@ to the episode's models (and ``none``) and renormalised.
 
 Segments and objects are then matched softly. Each object is at most one segment and
 each segment at most one object, so the per-segment probabilities are made consistent
-by Sinkhorn scaling (Sinkhorn, 1964) of the matrix of segment-object probabilities
-augmented with slack rows and columns (a segment explained by ``none``, an object not
-seen with prior weight ``miss_weight``): the doubly stochastic result approximates the
-marginals of the distribution over one-to-one assignments, the quantity the relation
-probabilities are averaged over.
+as the marginals of the distribution over one-to-one assignments (:func:`assign`),
+the quantity the relation probabilities are averaged over.
 """
 
 from __future__ import annotations
@@ -89,20 +86,38 @@ class IdentityModel:
             )
 
 
-def assign(probs: np.ndarray, miss_weight: float = 0.05, iterations: int = 60) -> np.ndarray:
-    """(S, N) soft assignment of S segments to N objects from ``probs`` (S, N + 1), the
-    last column ``none`` (see module doc). Rows sum to at most 1 (the rest: ``none``),
-    columns to at most 1 (the rest: unseen)."""
+def assign(
+    probs: np.ndarray, miss_weight: float = 0.1, iterations: int = 50, damping: float = 0.5
+) -> np.ndarray:
+    """(S, N) marginal probabilities that segment s is object o, from ``probs``
+    (S, N + 1), the last column ``none`` (see module doc).
+
+    The distribution is over one-to-one partial assignments, weighted by the product of
+    ``probs[s, o]`` over matched pairs, ``probs[s, none]`` over unmatched segments and
+    ``miss_weight`` over unseen objects. Its marginals (a permanent, #P-hard) are
+    approximated by sum-product belief propagation on the matching's factor graph, the
+    Bethe approximation (Huang & Jebara, 2009, "Approximating the Permanent with Belief
+    Propagation"; Watanabe & Chertkov, 2010), in message-ratio form: segment ``s`` tells
+    object ``o`` ``mu = p[s, o] / (p[s, none] + sum_{o' != o} p[s, o'] lam[s, o'])``,
+    object ``o`` tells segment ``s`` ``lam = 1 / (miss_weight + sum_{s' != s} mu[s', o])``,
+    and ``Q = mu lam / (1 + mu lam)``. Rows and columns are then scaled to sum to at
+    most 1 (the rest: ``none`` / unseen).
+    """
     p = np.asarray(probs, dtype=np.float64)
     s, n = p.shape[0], p.shape[1] - 1
-    if s == 0:
-        return np.zeros((0, n))
-    a = np.zeros((s + n, n + s))
-    a[:s, :n] = p[:, :n]
-    a[:s, n:] = np.diag(p[:, n])
-    a[s:, :n] = np.eye(n) * miss_weight
-    a[s:, n:] = 1.0  # slack against slack: free
+    if s == 0 or n == 0:
+        return np.zeros((s, n))
+    p = np.maximum(p, 1e-9)  # no hypothesis impossible: keeps every ratio finite
+    w, none = p[:, :n], p[:, n:]
+    others_n = 1.0 - np.eye(n)  # sums over the others, without cancellation
+    others_s = 1.0 - np.eye(s)
+    lam = np.ones((s, n))
     for _ in range(iterations):
-        a /= a.sum(axis=1, keepdims=True)
-        a /= a.sum(axis=0, keepdims=True)
-    return a[:s, :n]
+        mu = w / (none + (w * lam) @ others_n)
+        new = 1.0 / (miss_weight + others_s @ mu)
+        lam = damping * lam + (1.0 - damping) * new
+    b = mu * lam
+    q = b / (1.0 + b)
+    q /= np.maximum(q.sum(axis=1, keepdims=True), 1.0)
+    q /= np.maximum(q.sum(axis=0, keepdims=True), 1.0)
+    return q

@@ -46,7 +46,7 @@ class RGBDConfig:
     cloud: CloudConfig = field(default_factory=CloudConfig)
     segments: SegmentConfig = field(default_factory=SegmentConfig)
     identity_path: str = str(DEFAULT_PATH)
-    miss_weight: float = 0.05
+    miss_weight: float = 0.1
     seen_mass: float = 0.5
     snap_tol: float = 0.03
     bottom_occluded_share: float = 0.3
