@@ -6,7 +6,8 @@ world's up axis (the camera calibration says where up is), refined by least squa
 its inliers. Heights are measured from that plane. A pixel is a candidate object point
 when it lies above the plane by a margin that grows with the measured depth noise, and
 is farther than ``robot_radius`` from the robot's own surface points (posed by its
-forward kinematics, what a real robot knows of itself).
+forward kinematics, what a real robot knows of itself), and is no flying pixel (fewer
+than ``min_neighbours`` of its 8 neighbours at a similar depth).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ class CloudConfig:
     noise_margin: float = 3.0
     max_height: float = 0.6
     robot_radius_spacings: float = 2.0
+    min_neighbours: int = 3
 
     def __post_init__(self) -> None:
         for name in ("ransac_samples", "ransac_iterations"):
@@ -49,12 +51,14 @@ class Cloud:
     """One frame's pixels in the world: ``points`` (H, W, 3) world points (NaN without
     depth), ``height`` (H, W) above the table plane (NaN without depth), ``candidate``
     (H, W) pixels that may belong to an object, ``sigma_depth`` the measured per-pixel
-    depth noise, ``plane`` (normal (3,), offset) with ``height = normal . p + offset``."""
+    depth noise, ``margin`` the height above the plane from which pixels are candidates,
+    ``plane`` (normal (3,), offset) with ``height = normal . p + offset``."""
 
     points: np.ndarray
     height: np.ndarray
     candidate: np.ndarray
     sigma_depth: float
+    margin: float
     normal: np.ndarray
     offset: float
 
@@ -68,7 +72,7 @@ def fit_table_plane(
     points: np.ndarray, config: CloudConfig, rng: np.random.Generator
 ) -> tuple[np.ndarray, float]:
     """Unit upward normal and offset of the dominant near-horizontal plane in ``points``
-    (M, 3), fitted on a subsample of ``config.ransac_samples`` points."""
+    (M, 3) (at most ``config.ransac_samples`` of them are used)."""
     if len(points) < 3:
         raise ValueError(f"need at least 3 depth points to find the table, got {len(points)}")
     sample = points[rng.choice(len(points), min(len(points), config.ransac_samples), replace=False)]
@@ -94,22 +98,38 @@ def fit_table_plane(
     return normal, float(-normal @ centroid)
 
 
+def _supported(depth: np.ndarray, valid: np.ndarray, tol: float, need: int) -> np.ndarray:
+    """Pixels with at least ``need`` of their 8 neighbours within ``tol`` in depth: drops
+    the "flying pixels" a depth sensor leaves between a foreground edge and the
+    background, which belong to neither surface."""
+    d = np.pad(np.where(valid, depth, np.nan), 1, constant_values=np.nan)
+    h, w = depth.shape
+    count = np.zeros((h, w), dtype=np.int8)
+    with np.errstate(invalid="ignore"):
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                if dr or dc:
+                    nb = d[1 + dr:1 + dr + h, 1 + dc:1 + dc + w]
+                    count += np.abs(nb - depth) < tol
+    return count >= need
+
+
 def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Cloud:
     """The frame's points, table plane, and candidate object pixels (see module doc)."""
     depth = frame.depth
     valid = np.isfinite(depth) & (depth > 0)
-    points = backproject(np.where(valid, depth, 0.0), frame.intrinsics, frame.cam2world)
-    flat = points[valid]
+    points = backproject(np.where(valid, depth, np.nan), frame.intrinsics, frame.cam2world)
+    rows, cols = np.nonzero(valid)
     rng = np.random.default_rng(0)  # the same frame always gives the same plane
-    normal, offset = fit_table_plane(flat, config, rng)
-    height = np.full(depth.shape, np.nan)
-    height[valid] = flat @ normal + offset
-    table = np.zeros(depth.shape, dtype=np.int32)
-    table[valid] = np.abs(height[valid]) < config.inlier_tol
+    pick = rng.choice(len(rows), min(len(rows), config.ransac_samples), replace=False)
+    normal, offset = fit_table_plane(points[rows[pick], cols[pick]], config, rng)
+    height = points @ normal + offset  # NaN without depth
+    table = (np.abs(np.nan_to_num(height, nan=np.inf)) < config.inlier_tol).astype(np.int32)
     sigma = depth_noise_std(depth, table, np.array([1]))
     margin = config.base_margin + config.noise_margin * sigma
     with np.errstate(invalid="ignore"):
         candidate = valid & (height > margin) & (height < config.max_height)
+    candidate &= _supported(depth, valid, max(config.base_margin, config.noise_margin * sigma), config.min_neighbours)
     radius = config.robot_radius_spacings * frame.robot.spacing
     robot = frame.robot.points
     if candidate.any() and len(robot):
@@ -121,4 +141,4 @@ def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Clou
         keep = candidate.copy()
         keep[candidate] = ~np.isfinite(d)
         candidate = keep
-    return Cloud(points, height, candidate, float(sigma), normal, offset)
+    return Cloud(points, height, candidate, float(sigma), float(margin), normal, offset)

@@ -26,6 +26,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from nesy_maniskill.perception.geometry import oriented_footprint
 from nesy_maniskill.perception.rgbd.cloud import Cloud
 
 
@@ -158,9 +159,7 @@ def split_levels(
 def _implausible(pts: np.ndarray, footprints: np.ndarray, heights: np.ndarray,
                  support: float, config: SegmentConfig) -> bool:
     """True when no single episode object can be this segment (see module doc)."""
-    from nesy_maniskill.perception.geometry import oriented_footprint
-
-    _, ext, _ = oriented_footprint(pts[:, :2], 2.0, 98.0)
+    _, ext, _ = oriented_footprint(pts[:, :2], 2.0, 98.0)  # robust to flying pixels
     fits = np.any(np.all(ext[None, :] <= footprints + config.footprint_margin, axis=1))
     top = float(np.percentile(pts[:, 2], 98.0)) - support
     single = np.min(np.abs(top - heights)) < config.height_tol
@@ -211,7 +210,8 @@ def segment(
             # what the part stands on: the level below it, else the table when its
             # lowest points reach down to it, else (held, or on an unseen object) itself
             low = float(np.percentile(pts[m, 2], 2.0))
-            support = levels[j - 1] if j > 0 else (0.0 if low < 0.5 * heights.min() else low)
+            on_table = low < cloud.margin + 0.5 * heights.min()
+            support = levels[j - 1] if j > 0 else (0.0 if on_table else low)
             if _implausible(pts[m], footprints, heights, support, config):
                 cand = split_colour(rgb[rows[m], cols[m]], pts[m], config)
                 if min(np.bincount(cand, minlength=2)) >= config.min_pixels:
