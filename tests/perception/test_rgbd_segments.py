@@ -146,6 +146,19 @@ def test_a_stack_of_two_is_split_by_height(yaw_top):
     assert_matches(labels, owner, 2)
 
 
+def test_a_stack_whose_lower_top_is_hidden_is_split_at_the_catalogue_height():
+    # the brick covers the cube's top: only the pair's total height says it is a stack
+    cube, brick = SPECS["077_rubiks_cube"].size, SPECS["061_foam_brick"].size
+    boxes = [
+        _on_table("077_rubiks_cube", 0.0, 0.0, 0.0, (60, 140, 60)),
+        Box((0.0, 0.0, cube[2] + brick[2] / 2), brick, 0.0, (60, 140, 60)),
+    ]
+    frame, owner = frame_of(boxes, ["077_rubiks_cube", "061_foam_brick", "003_cracker_box"])
+    # the cut lies a noise tolerance above the cube's height: the brick's lowest
+    # millimetres go with the cube
+    assert_matches(segments_of(frame), owner, 2, purity=0.85)
+
+
 def test_a_stack_whose_heights_match_no_catalogue_pair_is_not_split():
     # the layer heights say "one object with a step" when the catalogue has no such pair
     boxes = [
@@ -164,7 +177,8 @@ def test_split_levels_cuts_between_layers_on_points():
     side = np.column_stack([np.full(100, 0.03), rng.uniform(-0.03, 0.03, 100), rng.uniform(0.075, 0.125, 100)])
     pts = np.vstack([low, high, side])
     up = np.r_[np.ones(600), np.zeros(100)]
-    sub, levels = split_levels(pts, up, np.array([0.07, 0.06]), 0.003, SegmentConfig())
+    footprints = np.array([[0.2, 0.16], [0.06, 0.06]])
+    sub, levels = split_levels(pts, up, np.array([0.07, 0.06]), footprints, 0.003, SegmentConfig())
     assert np.allclose(levels, [0.07, 0.13], atol=1e-9)
     assert (sub[:400] == 0).all() and (sub[400:] == 1).all()
 

@@ -53,6 +53,13 @@ class SegmentMeasure:
         return self.top - self.support
 
 
+def lowest(heights: np.ndarray, rank: int = 5) -> float:
+    """The ``rank``-th lowest height: a segment's bottom, robust to a few stray points.
+    (A percentile is not: a box seen mostly from above has few points low down.)"""
+    k = min(rank, len(heights)) - 1
+    return float(np.partition(heights, k)[k])
+
+
 def _top_fill(xy: np.ndarray) -> float:
     if len(xy) < 5:
         return 1.0
@@ -115,7 +122,7 @@ def measure_segments(
         xy = cloud.points[rows, cols, :2]
         h = cloud.height[rows, cols]
         is_up = up[rows, cols] >= up_cos
-        low, hi = np.percentile(h, [2.0, 98.0])
+        low, hi = lowest(h), float(np.percentile(h, 98.0))
         top_pts = is_up & (h >= hi - max(band, 4 * cloud.sigma_depth) - 0.01)
         top = float(np.median(h[top_pts])) if top_pts.sum() >= 5 else float(hi)
         centre, ext, yaw = oriented_footprint(xy, 1.0, 99.0)

@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 
 from nesy_maniskill.perception.geometry import oriented_footprint
 from nesy_maniskill.perception.rgbd.cloud import Cloud
+from nesy_maniskill.perception.rgbd.measures import lowest
 
 
 @dataclass(frozen=True)
@@ -100,28 +101,52 @@ def components(cloud: Cloud, fx: float, depth: np.ndarray, config: SegmentConfig
     return labels
 
 
-def _levels(z_up: np.ndarray, heights: np.ndarray, config: SegmentConfig) -> list[tuple[float, float]]:
-    """Accepted top-surface levels (ascending) among upward-facing point heights, each
-    with the height it stands on: the lower accepted level or the table (0) above which
-    it rises by the catalogue height it matches best."""
-    if len(z_up) == 0:
+def _levels(
+    tops: np.ndarray, heights: np.ndarray, footprints: np.ndarray, config: SegmentConfig
+) -> list[tuple[float, float]]:
+    """Accepted top-surface levels (ascending) among upward-facing points ``tops``
+    (M, 3), each with the height it stands on: the lower accepted level or the table
+    (0) above which it rises by the catalogue height it matches best.
+
+    When the highest level matches no object from any base but a pair of objects does
+    (a stack whose lower top is hidden under the upper object), the hidden level is
+    added at the lower object's height; of the two orders, the one whose upper object's
+    footprint is closer to the top surface's is taken."""
+    if len(tops) == 0:
         return []
-    z = np.sort(z_up)
-    groups = np.split(z, np.flatnonzero(np.diff(z) > config.level_gap) + 1)
+    order = np.argsort(tops[:, 2])
+    z = tops[order, 2]
+    cuts = np.flatnonzero(np.diff(z) > config.level_gap) + 1
     need = max(config.min_level_points, int(0.03 * len(z)))
-    found = [float(np.median(g)) for g in groups if len(g) >= need]
+    groups = [g for g in np.split(np.arange(len(z)), cuts) if len(g) >= need]
     accepted: list[tuple[float, float]] = []
-    for level in found:
+    for g in groups:
+        level = float(np.median(z[g]))
         bases = np.array([0.0, *(a for a, _ in accepted)])
         miss = np.min(np.abs(level - bases[:, None] - heights[None, :]), axis=1)
         if miss.min() < config.height_tol:
             accepted.append((level, float(bases[int(np.argmin(miss))])))
-    return accepted
+    if not groups:
+        return accepted
+    top = float(np.median(z[groups[-1]]))
+    if accepted and accepted[-1][0] == top:
+        return accepted
+    base = accepted[-1][0] if accepted else 0.0
+    pair = np.abs(top - base - heights[:, None] - heights[None, :])  # [lower, upper]
+    np.fill_diagonal(pair, np.inf)
+    if pair.min() >= config.height_tol:
+        return accepted
+    _, ext, _ = oriented_footprint(tops[order[groups[-1]], :2], 2.0, 98.0)
+    fit = np.abs(footprints - ext[None, :]).sum(axis=1)  # upper footprint vs top surface
+    score = np.where(pair < config.height_tol, fit[None, :], np.inf)
+    lower, _ = np.unravel_index(int(np.argmin(score)), score.shape)
+    hidden = base + float(heights[lower])
+    return [*accepted, (hidden, base), (top, hidden)]
 
 
 def split_levels(
-    pts: np.ndarray, up: np.ndarray, heights: np.ndarray, px: float, config: SegmentConfig,
-    noise: float = 0.0,
+    pts: np.ndarray, up: np.ndarray, heights: np.ndarray, footprints: np.ndarray, px: float,
+    config: SegmentConfig, noise: float = 0.0,
 ) -> tuple[np.ndarray, list[float]]:
     """Sub-segment index (M,) of each point (x, y, height) of one component, by level;
     with fewer than two accepted levels, all zeros. Also returns the accepted levels.
@@ -132,7 +157,7 @@ def split_levels(
     are compared with the tolerance ``max(level_gap / 2, 3 * noise)``, ``noise`` the
     depth noise std."""
     is_up = up >= config.up_cos
-    found = _levels(pts[is_up, 2], heights, config)
+    found = _levels(pts[is_up], heights, footprints, config)
     levels = [lv for lv, _ in found]
     if len(levels) < 2:
         return np.zeros(len(pts), dtype=np.intp), levels
@@ -152,7 +177,9 @@ def split_levels(
     allowed[~allowed.any(axis=1), -1] = True  # above every level: rims, noise
     under = allowed & (dists < config.under_radius + 1.5 * px)
     first = np.where(under.any(axis=1), np.argmax(under, axis=1), -1)
-    nearest = np.argmin(np.where(allowed, dists, np.inf), axis=1)
+    masked = np.where(allowed, dists, np.inf)
+    # nearest allowed level in plan; the lowest allowed one where no level has a surface
+    nearest = np.where(np.isfinite(masked).any(axis=1), np.argmin(masked, axis=1), np.argmax(allowed, axis=1))
     return np.where(first >= 0, first, nearest), levels
 
 
@@ -201,7 +228,7 @@ def segment(
         rows, cols = np.nonzero(comps == k)
         pts = np.column_stack([cloud.points[rows, cols, :2], cloud.height[rows, cols]])
         px = float(np.median(depth[rows, cols])) / fx
-        sub, levels = split_levels(pts, up[rows, cols], heights, px, config, cloud.sigma_depth)
+        sub, levels = split_levels(pts, up[rows, cols], heights, footprints, px, config, cloud.sigma_depth)
         for j in range(int(sub.max()) + 1):
             m = sub == j
             if m.sum() < config.min_pixels:
@@ -209,7 +236,7 @@ def segment(
             parts = np.zeros(int(m.sum()), dtype=np.intp)
             # what the part stands on: the level below it, else the table when its
             # lowest points reach down to it, else (held, or on an unseen object) itself
-            low = float(np.percentile(pts[m, 2], 2.0))
+            low = lowest(pts[m, 2])
             on_table = low < cloud.margin + 0.5 * heights.min()
             support = levels[j - 1] if j > 0 else (0.0 if on_table else low)
             if _implausible(pts[m], footprints, heights, support, config):
