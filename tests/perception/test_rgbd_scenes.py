@@ -187,3 +187,19 @@ def test_soft_assignment_approximates_the_assignment_marginals():
     sharp = np.array([[1.0, 1e-40, 1e-40], [1e-40, 1.0, 1e-40], [1e-40, 1e-40, 1.0]])
     q = assign(sharp)
     assert np.all(np.isfinite(q)) and q[0, 0] > 0.99 and q[1, 1] > 0.99 and q[2].sum() < 1e-6
+
+
+@pytest.mark.ycb
+def test_rgbd_inside_the_wrapper(scenes):
+    from nesy_maniskill.perception import SymbolicPerceptionWrapper
+
+    env, _ = scenes
+    wrapped = SymbolicPerceptionWrapper(env, translator="rgbd", seed=0)
+    obs, info = wrapped.reset(seed=7005)
+    belief = obs["symbolic"]
+    assert belief.objects == env.unwrapped.object_names
+    assert info["perception"]["translator"] == "rgbd"
+    assert isinstance(wrapped.percept.frame, SensorFrame)
+    assert len(belief.estimates) >= len(belief.objects) - 1
+    obs, *_ = wrapped.step(np.zeros(wrapped.action_space.shape, dtype=np.float32))
+    assert obs["symbolic"].objects == belief.objects

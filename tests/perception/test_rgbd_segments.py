@@ -215,3 +215,16 @@ def test_robot_surface_points_mask_the_robot_out():
     labels = segments_of(masked)
     owner_of = {int(np.bincount(owner[labels == k]).argmax()) for k in np.unique(labels[labels > 0])}
     assert owner_of == {1}
+
+
+def test_nothing_in_view_gives_an_uninformative_belief():
+    from nesy_maniskill.perception.registry import make_translator
+
+    frame, _ = frame_of([_on_table("004_sugar_box", 0.0, 0.0)], ["004_sugar_box", "077_rubiks_cube"])
+    blind = frame.with_images(depth=np.zeros_like(frame.depth))  # the sensor gave nothing
+    belief = make_translator("rgbd").translate(blind)
+    assert belief.estimates == {}
+    for rel, p in belief.probs.items():
+        p = np.asarray(p)
+        off = p if rel.arity == 1 else p[~np.eye(len(p), dtype=bool)]
+        np.testing.assert_allclose(off, 0.5)

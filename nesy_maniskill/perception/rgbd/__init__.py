@@ -7,9 +7,14 @@ The pipeline, one module per stage:
   robot masked out with its own forward-kinematics surface;
 * :mod:`.segments`: connected components of the remaining pixels, split into objects by
   the table-parallel surface levels the catalogue heights allow, and by colour;
+* :mod:`.measures`: each segment's top, bottom, support, footprint and occlusion;
 * :mod:`.features` / :mod:`.identity`: a calibrated appearance classifier over the
   catalogue models (trained offline by :mod:`.train_identity` on rendered crops) and a
   soft segment-to-object assignment;
 * :mod:`.translator`: boxes with stds per segment, relation probabilities marginalised
   over the identity assignment.
+
+Only :mod:`.train_identity` (offline, making training data) reads the simulator's
+segmentation; the run-time modules see a
+:class:`~nesy_maniskill.perception.sensing.SensorFrame` and nothing else.
 """

@@ -68,13 +68,17 @@ class Cloud:
         return -(self.offset + xy[..., 0] * n[0] + xy[..., 1] * n[1]) / n[2]
 
 
+class NoTableInView(ValueError):
+    """The depth image holds no near-horizontal plane to read the scene against."""
+
+
 def fit_table_plane(
     points: np.ndarray, config: CloudConfig, rng: np.random.Generator
 ) -> tuple[np.ndarray, float]:
     """Unit upward normal and offset of the dominant near-horizontal plane in ``points``
     (M, 3) (at most ``config.ransac_samples`` of them are used)."""
     if len(points) < 3:
-        raise ValueError(f"need at least 3 depth points to find the table, got {len(points)}")
+        raise NoTableInView(f"need at least 3 depth points to find the table, got {len(points)}")
     sample = points[rng.choice(len(points), min(len(points), config.ransac_samples), replace=False)]
     tri = sample[rng.integers(0, len(sample), size=(config.ransac_iterations, 3))]
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -84,7 +88,7 @@ def fit_table_plane(
     normals *= np.sign(normals[:, 2:3] + 1e-12)
     upright = normals[:, 2] >= np.cos(config.max_tilt)
     if not upright.any():
-        raise ValueError("no near-horizontal plane in the depth image: is the table in view?")
+        raise NoTableInView("no near-horizontal plane in the depth image: is the table in view?")
     normals, anchors = normals[upright], tri[ok][upright, 0]
     offsets = -np.einsum("kd,kd->k", normals, anchors)
     dist = np.abs(sample @ normals.T + offsets)  # (samples, hypotheses)

@@ -10,7 +10,8 @@ segmentation, ``none`` when no object owns more than ``1 - purity`` (arm remnant
 table edges), and is skipped otherwise. Scenes are split 70/15/15: the logistic
 regression is fitted on the first part, its temperature on the second (minimum NLL),
 and accuracy is reported on the third, over all classes and restricted to each
-scene's own models (what the translator uses)::
+scene's own models (what the translator uses). ``--save-crops`` keeps the labelled
+crops, ``--from-crops`` refits on them without rendering::
 
     python -m nesy_maniskill.perception.rgbd.train_identity --scenes 400 --out nesy_maniskill/assets/rgbd_identity.npz
 """
@@ -26,7 +27,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy.optimize import brentq, minimize_scalar
 from scipy.special import log_softmax
 
 from nesy_maniskill.perception.rgbd.identity import CLASSES, DEFAULT_PATH, NONE, IdentityModel
@@ -45,6 +46,18 @@ class Crops:
     scene: np.ndarray
     models: list[tuple[str, ...]]
     sensor: list[str]
+
+
+def save_crops(crops: Crops, path: str) -> None:
+    width = max(len(m) for m in crops.models)
+    models = np.array([list(m) + [""] * (width - len(m)) for m in crops.models])
+    np.savez(path, x=crops.x, y=crops.y, scene=crops.scene, models=models, sensor=np.array(crops.sensor))
+
+
+def load_crops(path: str) -> Crops:
+    with np.load(path, allow_pickle=False) as d:
+        models = [tuple(str(m) for m in row if m) for row in d["models"]]
+        return Crops(d["x"], d["y"], d["scene"], models, [str(v) for v in d["sensor"]])
 
 
 def label_segments(obs, segmentation: np.ndarray, ids: dict[str, int], specs: dict, purity: float) -> list[int | None]:
@@ -124,6 +137,41 @@ def restricted_accuracy(model: IdentityModel, crops: Crops, mask: np.ndarray) ->
     return float(np.mean(hits)) if hits else float("nan")
 
 
+def _restricted(model: IdentityModel, crops: Crops, mask: np.ndarray) -> list[tuple[np.ndarray, int]]:
+    """Per crop: raw logits over its scene's models and ``none``, and its label's index."""
+    out = []
+    z = model.logits(crops.x[mask])
+    for zi, y, s in zip(z, crops.y[mask], crops.scene[mask], strict=True):
+        names = (*crops.models[s], NONE)
+        out.append((zi[[CLASSES.index(m) for m in names]], names.index(CLASSES[y])))
+    return out
+
+
+def fit_temperature(raw: IdentityModel, crops: Crops, mask: np.ndarray) -> tuple[float, float, float]:
+    """The temperature of the run-time probabilities (over each scene's models and
+    ``none``): the one of least NLL on the held-out crops, but no smaller than the one
+    whose mean confidence equals Laplace's estimate of the accuracy, ``(k + 1) / (n + 2)``
+    for ``k`` of ``n`` right. With few or no errors among the crops, least NLL alone
+    drives the temperature to 0 (certainty that ``n`` crops cannot support)."""
+    rows = _restricted(raw, crops, mask)
+
+    def nll(t: float) -> float:
+        return float(-np.mean([log_softmax(z / t)[y] for z, y in rows]))
+
+    def confidence(t: float) -> float:
+        return float(np.mean([np.exp(log_softmax(z / t).max()) for z, _ in rows]))
+
+    t_nll = float(minimize_scalar(nll, bounds=(1e-3, 100.0), method="bounded").x)
+    hits = sum(int(np.argmax(z) == y) for z, y in rows)
+    target = (hits + 1) / (len(rows) + 2)
+    lo, hi = 1e-3, 100.0
+    if confidence(lo) <= target:
+        t_floor = lo
+    else:
+        t_floor = float(brentq(lambda t: confidence(t) - target, lo, hi))
+    return max(t_nll, t_floor), t_nll, t_floor
+
+
 def fit(crops: Crops, seed: int = 0, c: float = 1.0) -> tuple[IdentityModel, dict]:
     """Fit on 70 % of the scenes, the temperature on 15 %, report on the last 15 %."""
     from sklearn.linear_model import LogisticRegression
@@ -143,18 +191,14 @@ def fit(crops: Crops, seed: int = 0, c: float = 1.0) -> tuple[IdentityModel, dic
     coef[lr.classes_] = lr.coef_
     intercept[lr.classes_] = lr.intercept_
     raw = IdentityModel(scaler.mean_, scale, coef, intercept, 1.0)
-    z = raw.logits(crops.x[calib])
-    yc = crops.y[calib]
-
-    def nll(t: float) -> float:
-        return float(-np.mean(log_softmax(z / t, axis=1)[np.arange(len(yc)), yc]))
-
-    t = float(minimize_scalar(nll, bounds=(0.05, 20.0), method="bounded").x)
+    t, t_nll, t_floor = fit_temperature(raw, crops, calib)
     model = IdentityModel(scaler.mean_, scale, coef, intercept, t)
     pred = np.argmax(model.logits(crops.x[test]), axis=1)
     report = {
         "crops": {"train": int(train.sum()), "calibration": int(calib.sum()), "test": int(test.sum())},
         "temperature": t,
+        "temperature_min_nll": t_nll,
+        "temperature_laplace_floor": t_floor,
         "test_accuracy_all_classes": float(np.mean(pred == crops.y[test])),
         "test_accuracy_episode_models": restricted_accuracy(model, crops, test),
     }
@@ -173,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--purity", type=float, default=0.8)
     parser.add_argument("--C", type=float, default=1.0, help="inverse L2 strength of the regression")
     parser.add_argument("--out", default=str(DEFAULT_PATH))
+    parser.add_argument("--save-crops", help="also write the labelled crops here (.npz)")
+    parser.add_argument("--from-crops", help="refit on crops saved by --save-crops instead of rendering")
     args = parser.parse_args(argv)
     if args.scenes < 20:
         parser.error(f"--scenes must be >= 20 (70/15/15 split by scene), got {args.scenes}")
@@ -180,7 +226,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--purity must lie in (0.5, 1], got {args.purity}")
     t0 = time.perf_counter()
     sensors = tuple(s.strip() for s in args.sensors.split(",") if s.strip())
-    crops = render_crops(args.scenes, sensors, args.seed, args.domain_randomization, args.purity)
+    if args.from_crops:
+        crops = load_crops(args.from_crops)
+    else:
+        crops = render_crops(args.scenes, sensors, args.seed, args.domain_randomization, args.purity)
+    if args.save_crops:
+        save_crops(crops, args.save_crops)
     model, report = fit(crops, args.seed, args.C)
     model.save(args.out)
     report.update(scenes=args.scenes, sensors=list(sensors), seconds=time.perf_counter() - t0, out=args.out)

@@ -28,8 +28,8 @@ import numpy as np
 from nesy_maniskill.perception.base import Translator
 from nesy_maniskill.perception.geometry import box_corners, convex_silhouette, project
 from nesy_maniskill.perception.registry import register_translator
-from nesy_maniskill.perception.rgbd.cloud import Cloud, CloudConfig, build_cloud
-from nesy_maniskill.perception.rgbd.features import segment_features
+from nesy_maniskill.perception.rgbd.cloud import Cloud, CloudConfig, NoTableInView, build_cloud
+from nesy_maniskill.perception.rgbd.features import N_FEATURES, segment_features
 from nesy_maniskill.perception.rgbd.identity import DEFAULT_PATH, IdentityModel, assign
 from nesy_maniskill.perception.rgbd.measures import SegmentMeasure, measure_segments
 from nesy_maniskill.perception.rgbd.segments import SegmentConfig, segment
@@ -71,9 +71,10 @@ class RGBDConfig:
 
 @dataclass(frozen=True, eq=False)
 class Observation:
-    """Everything the translator found in one frame (for inspection and training)."""
+    """Everything the translator found in one frame (for inspection and training);
+    ``cloud`` is None when no table was in view (then nothing was found)."""
 
-    cloud: Cloud
+    cloud: Cloud | None
     labels: np.ndarray  # (H, W) segment labels, 0: none
     segments: list[SegmentMeasure]
     features: np.ndarray  # (S, F)
@@ -89,7 +90,10 @@ def catalogue_sizes(frame: SensorFrame) -> tuple[np.ndarray, np.ndarray]:
 def observe(frame: SensorFrame, config: RGBDConfig) -> Observation:
     """Cloud, segments, their measures and identity features of one frame."""
     fx = float(frame.intrinsics[0, 0])
-    cloud = build_cloud(frame, config.cloud)
+    try:
+        cloud = build_cloud(frame, config.cloud)
+    except NoTableInView:  # e.g. a wrist view of the sky: nothing can be read
+        return Observation(None, np.zeros(frame.shape, dtype=np.int32), [], np.zeros((0, N_FEATURES)))
     heights, footprints = catalogue_sizes(frame)
     labels, up = segment(cloud, frame.rgb, frame.depth, fx, heights, footprints, config.segments)
     segs = measure_segments(labels, up, cloud, frame.depth, fx, config.segments.up_cos)
