@@ -102,20 +102,23 @@ def fit_table_plane(
     return normal, float(-normal @ centroid)
 
 
-def _supported(depth: np.ndarray, valid: np.ndarray, tol: float, need: int) -> np.ndarray:
-    """Pixels with at least ``need`` of their 8 neighbours within ``tol`` in depth: drops
-    the "flying pixels" a depth sensor leaves between a foreground edge and the
-    background, which belong to neither surface."""
-    d = np.pad(np.where(valid, depth, np.nan), 1, constant_values=np.nan)
+def _supported(depth: np.ndarray, mask: np.ndarray, tol: float, need: int) -> np.ndarray:
+    """``mask`` less the pixels with fewer than ``need`` of their 8 neighbours within
+    ``tol`` in depth: drops the "flying pixels" a depth sensor leaves between a
+    foreground edge and the background, which belong to neither surface."""
     h, w = depth.shape
-    count = np.zeros((h, w), dtype=np.int8)
+    d = np.pad(np.where(depth > 0, depth, np.nan), 1, constant_values=np.nan)
+    rows, cols = np.nonzero(mask)
+    here = depth[rows, cols]
+    count = np.zeros(len(rows), dtype=np.int8)
     with np.errstate(invalid="ignore"):
         for dr in (-1, 0, 1):
             for dc in (-1, 0, 1):
                 if dr or dc:
-                    nb = d[1 + dr:1 + dr + h, 1 + dc:1 + dc + w]
-                    count += np.abs(nb - depth) < tol
-    return count >= need
+                    count += np.abs(d[rows + 1 + dr, cols + 1 + dc] - here) < tol
+    out = np.zeros((h, w), dtype=bool)
+    out[rows, cols] = count >= need
+    return out
 
 
 def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Cloud:
@@ -133,7 +136,7 @@ def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Clou
     margin = config.base_margin + config.noise_margin * sigma
     with np.errstate(invalid="ignore"):
         candidate = valid & (height > margin) & (height < config.max_height)
-    candidate &= _supported(depth, valid, max(config.base_margin, config.noise_margin * sigma), config.min_neighbours)
+    candidate = _supported(depth, candidate, max(config.base_margin, config.noise_margin * sigma), config.min_neighbours)
     radius = config.robot_radius_spacings * frame.robot.spacing
     robot = frame.robot.points
     if candidate.any() and len(robot):

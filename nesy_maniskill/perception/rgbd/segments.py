@@ -56,21 +56,22 @@ class SegmentConfig:
 
 def _normals_up(cloud: Cloud, labels: np.ndarray) -> np.ndarray:
     """(H, W) |cos| of each pixel's surface normal with the table normal; 0 where its
-    two-pixel neighbours lie outside its own segment."""
-    p = cloud.points
-    up = np.zeros(labels.shape)
-    dx = p[1:-1, 2:] - p[1:-1, :-2]
-    dy = p[2:, 1:-1] - p[:-2, 1:-1]
-    n = np.cross(dx, dy)
-    norm = np.linalg.norm(n, axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        c = np.abs(n @ cloud.normal) / norm
-    lab = labels[1:-1, 1:-1]
+    neighbours lie outside its own segment (computed at labelled pixels only)."""
+    h, w = labels.shape
+    up = np.zeros((h, w))
+    rows, cols = np.nonzero(labels[1:-1, 1:-1])
+    rows, cols = rows + 1, cols + 1
+    lab = labels[rows, cols]
     same = (
-        (labels[1:-1, 2:] == lab) & (labels[1:-1, :-2] == lab)
-        & (labels[2:, 1:-1] == lab) & (labels[:-2, 1:-1] == lab) & (lab > 0)
+        (labels[rows, cols + 1] == lab) & (labels[rows, cols - 1] == lab)
+        & (labels[rows + 1, cols] == lab) & (labels[rows - 1, cols] == lab)
     )
-    up[1:-1, 1:-1] = np.where(same & np.isfinite(c), c, 0.0)
+    rows, cols = rows[same], cols[same]
+    p = cloud.points
+    n = np.cross(p[rows, cols + 1] - p[rows, cols - 1], p[rows + 1, cols] - p[rows - 1, cols])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.abs(n @ cloud.normal) / np.linalg.norm(n, axis=-1)
+    up[rows, cols] = np.where(np.isfinite(c), c, 0.0)
     return up
 
 
@@ -78,26 +79,33 @@ def components(cloud: Cloud, fx: float, depth: np.ndarray, config: SegmentConfig
     """(H, W) labels 1..K of connected candidate pixels (0: none), small ones dropped."""
     cand = cloud.candidate
     h, w = cand.shape
-    idx = np.arange(h * w).reshape(h, w)
-    rows, cols = [], []
-    for a, b in (((slice(None), slice(0, -1)), (slice(None), slice(1, None))),
-                 ((slice(0, -1), slice(None)), (slice(1, None), slice(None)))):
-        both = cand[a] & cand[b]
-        gap = np.linalg.norm(cloud.points[a] - cloud.points[b], axis=-1)
-        tol = config.join_dist + config.join_pixels * np.maximum(depth[a], depth[b]) / fx
-        ok = both & (gap < tol)
-        rows.append(idx[a][ok])
-        cols.append(idx[b][ok])
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    graph = coo_matrix((np.ones(len(r), dtype=np.int8), (r, c)), shape=(h * w, h * w))
-    _, comp = connected_components(graph, directed=False)
-    comp = comp.reshape(h, w)
     labels = np.zeros((h, w), dtype=np.int32)
-    ids, counts = np.unique(comp[cand], return_counts=True)
+    n = int(cand.sum())
+    if n == 0:
+        return labels
+    node = np.full((h, w), -1, dtype=np.int64)
+    node[cand] = np.arange(n)
+    rows, cols = np.nonzero(cand)
+    ends_a, ends_b = [], []
+    for dr, dc in ((0, 1), (1, 0)):
+        inside = (rows + dr < h) & (cols + dc < w)
+        r, c = rows[inside], cols[inside]
+        nr, nc = r + dr, c + dc
+        both = cand[nr, nc]
+        r, c, nr, nc = r[both], c[both], nr[both], nc[both]
+        gap = np.linalg.norm(cloud.points[r, c] - cloud.points[nr, nc], axis=-1)
+        tol = config.join_dist + config.join_pixels * np.maximum(depth[r, c], depth[nr, nc]) / fx
+        ok = gap < tol
+        ends_a.append(node[r[ok], c[ok]])
+        ends_b.append(node[nr[ok], nc[ok]])
+    a, b = np.concatenate(ends_a), np.concatenate(ends_b)
+    graph = coo_matrix((np.ones(len(a), dtype=np.int8), (a, b)), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    ids, counts = np.unique(comp, return_counts=True)
     keep = ids[counts >= config.min_pixels]
     lut = np.zeros(comp.max() + 1, dtype=np.int32)
     lut[keep] = np.arange(1, len(keep) + 1)
-    labels[cand] = lut[comp[cand]]
+    labels[rows, cols] = lut[comp]
     return labels
 
 
