@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
@@ -194,7 +195,8 @@ def split_levels(
 def _implausible(pts: np.ndarray, footprints: np.ndarray, heights: np.ndarray,
                  support: float, config: SegmentConfig) -> bool:
     """True when no single episode object can be this segment (see module doc)."""
-    _, ext, _ = oriented_footprint(pts[:, :2], 2.0, 98.0)  # robust to flying pixels
+    (_, _), (w, h), _ = cv2.minAreaRect(pts[:, :2].astype(np.float32))  # no flying pixels left
+    ext = np.array([max(w, h), min(w, h)])
     fits = np.any(np.all(ext[None, :] <= footprints + config.footprint_margin, axis=1))
     top = float(np.percentile(pts[:, 2], 98.0)) - support
     single = np.min(np.abs(top - heights)) < config.height_tol
@@ -232,8 +234,11 @@ def segment(
     up = _normals_up(cloud, comps)
     out = np.zeros_like(comps)
     n_out = 0
-    for k in range(1, int(comps.max()) + 1):
-        rows, cols = np.nonzero(comps == k)
+    for k, box in enumerate(ndimage.find_objects(comps), start=1):
+        if box is None:
+            continue
+        rr, cc = np.nonzero(comps[box] == k)
+        rows, cols = rr + box[0].start, cc + box[1].start
         pts = np.column_stack([cloud.points[rows, cols, :2], cloud.height[rows, cols]])
         px = float(np.median(depth[rows, cols])) / fx
         sub, levels = split_levels(pts, up[rows, cols], heights, footprints, px, config, cloud.sigma_depth)
