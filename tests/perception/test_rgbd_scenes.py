@@ -78,6 +78,22 @@ def test_relations_against_the_simulators_truth(scenes):
 
 
 @pytest.mark.ycb
+def test_found_objects_are_identified_with_their_own_pixels(scenes):
+    _, data = scenes
+    tr = make_translator("rgbd")
+    right, found, total = 0, 0, 0
+    for frame, cap, _, ids, _ in data:
+        masks = tr.identified(frame)
+        assert set(masks) == set(tr.translate(frame).estimates)
+        total += len(frame.object_names)
+        for name, mask in masks.items():
+            found += 1
+            owner = np.bincount(cap.segmentation[mask].ravel()).argmax()
+            right += owner == ids[name]
+    assert found >= 0.9 * total and right >= 0.95 * found, (right, found, total)
+
+
+@pytest.mark.ycb
 def test_output_ignores_segmentation_and_never_touches_the_env(scenes, monkeypatch):
     env, data = scenes
     frame, cap, *_ = data[0]

@@ -116,10 +116,7 @@ class RGBDTranslator(Translator):
             raise TypeError(f"rgbd is sensor-only and reads a SensorFrame, got {type(frame).__name__}")
         names = frame.object_names
         n = len(names)
-        obs = observe(frame, self.config)
-        models = tuple(s.model_id for s in frame.catalogue)
-        probs_id = self.identity.probabilities(obs.features, models) if obs.segments else np.zeros((0, n + 1))
-        q = assign(probs_id, self.config.miss_weight)
+        obs, q = self._identify(frame)
         boxes, extras = self._boxes(frame, obs, q)
         probs = {
             rel: np.full(n, 0.5) if rel.arity == 1 else np.where(np.eye(n, dtype=bool), 0.0, 0.5)
@@ -143,6 +140,25 @@ class RGBDTranslator(Translator):
             centre, size, yaw, vis = extras[s]
             estimates[name] = ObjectEstimate(name, centre, size, yaw, vis)
         return ProbabilisticSymbolicState(names, probs, estimates)
+
+    def identified(self, frame: SensorFrame) -> dict[str, np.ndarray]:
+        """The (H, W) pixel mask of the segment each found object was identified with
+        (its most probable segment, for objects given an estimate): what an identity
+        accuracy is scored on."""
+        obs, q = self._identify(frame)
+        out = {}
+        for j, name in enumerate(frame.object_names):
+            if q.shape[0] and q[:, j].sum() >= self.config.seen_mass:
+                out[name] = obs.labels == obs.segments[int(np.argmax(q[:, j]))].label
+        return out
+
+    def _identify(self, frame: SensorFrame) -> tuple[Observation, np.ndarray]:
+        """The frame's segments and their soft assignment Q (segments x objects)."""
+        obs = observe(frame, self.config)
+        models = tuple(s.model_id for s in frame.catalogue)
+        if not obs.segments:
+            return obs, np.zeros((0, len(models)))
+        return obs, assign(self.identity.probabilities(obs.features, models), self.config.miss_weight)
 
     def _boxes(self, frame: SensorFrame, obs: Observation, q: np.ndarray):
         """Segment boxes with stds (or None without segments) and, per segment, the
