@@ -4,7 +4,8 @@ The table is found, not assumed: a RANSAC plane fit (Fischler & Bolles, 1981) ov
 subsample of the back-projected pixels, restricted to planes within ``max_tilt`` of the
 world's up axis (the camera calibration says where up is), refined by least squares on
 its inliers. Heights are measured from that plane. A pixel is a candidate object point
-when it lies above the plane by a margin that grows with the measured depth noise, and
+when it lies above the plane by a margin that grows with the measured depth noise (at
+its depth: the table's own height spread, depth bin by depth bin), and
 is farther than ``robot_radius`` from the robot's own surface points (posed by its
 forward kinematics, what a real robot knows of itself), and is no flying pixel (fewer
 than ``min_neighbours`` of its 8 neighbours at a similar depth).
@@ -51,14 +52,15 @@ class Cloud:
     """One frame's pixels in the world: ``points`` (H, W, 3) world points (NaN without
     depth), ``height`` (H, W) above the table plane (NaN without depth), ``candidate``
     (H, W) pixels that may belong to an object, ``sigma_depth`` the measured per-pixel
-    depth noise, ``margin`` the height above the plane from which pixels are candidates,
+    depth noise, ``margin`` (H, W) the height above the plane from which each pixel is a
+    candidate,
     ``plane`` (normal (3,), offset) with ``height = normal . p + offset``."""
 
     points: np.ndarray
     height: np.ndarray
     candidate: np.ndarray
     sigma_depth: float
-    margin: float
+    margin: np.ndarray
     normal: np.ndarray
     offset: float
 
@@ -121,6 +123,29 @@ def _supported(depth: np.ndarray, mask: np.ndarray, tol: float, need: int) -> np
     return out
 
 
+def _table_spread(depth: np.ndarray, height: np.ndarray, valid: np.ndarray, bins: int = 8) -> np.ndarray:
+    """(H, W) robust std of the table's heights at each pixel's depth.
+
+    Depth error grows with distance (quadratically for stereo and structured light:
+    disparity steps), and second differences miss the steps of a piecewise-flat
+    stereo surface. So the spread (1.4826 MAD) of the heights of points near the plane
+    is measured in depth bins and interpolated; objects there are few and MAD ignores them."""
+    with np.errstate(invalid="ignore"):
+        near = valid & (np.abs(height) < 0.03)
+    if near.sum() < 10 * bins:
+        return np.zeros(depth.shape)
+    d, h = depth[near], height[near]
+    edges = np.quantile(d, np.linspace(0.0, 1.0, bins + 1))
+    which = np.clip(np.searchsorted(edges, d, side="right") - 1, 0, bins - 1)
+    centres, spread = [], []
+    for b in range(bins):
+        hb = h[which == b]
+        if len(hb) >= 10:
+            centres.append(float(np.median(d[which == b])))
+            spread.append(1.4826 * float(np.median(np.abs(hb - np.median(hb)))))
+    return np.interp(depth, centres, spread)
+
+
 def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Cloud:
     """The frame's points, table plane, and candidate object pixels (see module doc)."""
     depth = frame.depth
@@ -133,7 +158,7 @@ def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Clou
     height = points @ normal + offset  # NaN without depth
     table = (np.abs(np.nan_to_num(height, nan=np.inf)) < config.inlier_tol).astype(np.int32)
     sigma = depth_noise_std(depth, table, np.array([1]))
-    margin = config.base_margin + config.noise_margin * sigma
+    margin = config.base_margin + config.noise_margin * np.maximum(sigma, _table_spread(depth, height, valid))
     with np.errstate(invalid="ignore"):
         candidate = valid & (height > margin) & (height < config.max_height)
     candidate = _supported(depth, candidate, max(config.base_margin, config.noise_margin * sigma), config.min_neighbours)
@@ -148,4 +173,4 @@ def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Clou
         keep = candidate.copy()
         keep[candidate] = ~np.isfinite(d)
         candidate = keep
-    return Cloud(points, height, candidate, float(sigma), float(margin), normal, offset)
+    return Cloud(points, height, candidate, float(sigma), margin, normal, offset)

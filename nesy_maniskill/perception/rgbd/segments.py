@@ -250,7 +250,10 @@ def segment(
             # what the part stands on: the level below it, else the table when its
             # lowest points reach down to it, else (held, or on an unseen object) itself
             low = lowest(pts[m, 2])
-            on_table = low < cloud.margin + 0.5 * heights.min()
+            margin = float(np.median(cloud.margin[rows[m], cols[m]]))
+            if float(np.percentile(pts[m, 2], 98.0)) < margin + 0.5 * heights.min():
+                continue  # lower than half of any object above the noise: table noise
+            on_table = low < margin + 0.5 * heights.min()
             support = levels[j - 1] if j > 0 else (0.0 if on_table else low)
             if _implausible(pts[m], footprints, heights, support, config):
                 cand = split_colour(rgb[rows[m], cols[m]], pts[m], config)
