@@ -159,6 +159,8 @@ def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Clou
     table = (np.abs(np.nan_to_num(height, nan=np.inf)) < config.inlier_tol).astype(np.int32)
     sigma = depth_noise_std(depth, table, np.array([1]))
     margin = config.base_margin + config.noise_margin * np.maximum(sigma, _table_spread(depth, height, valid))
+    if frame.catalogue:  # never so high that the lowest object could not show above it
+        margin = np.minimum(margin, 0.5 * min(spec.size[2] for spec in frame.catalogue))
     with np.errstate(invalid="ignore"):
         candidate = valid & (height > margin) & (height < config.max_height)
     candidate = _supported(depth, candidate, max(config.base_margin, config.noise_margin * sigma), config.min_neighbours)
