@@ -122,6 +122,12 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
         action="store_true",
         help="per-episode lighting and scene-camera pose jitter",
     )
+    p.add_argument(
+        "--camera-size",
+        type=int,
+        default=224,
+        help="scene camera resolution in pixels (default 224; smaller: fewer pixels per object, as farther away)",
+    )
     p.add_argument("--rgb-noise", type=float, default=2.0, help="RGB noise std (levels), ideal only")
     p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std (m), ideal only")
     p.add_argument(
@@ -130,6 +136,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--no-mrf", action="store_true", help="score translator output without the MRF")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON")
     args = p.parse_args(argv)
+    if args.camera_size < 32:
+        p.error(f"--camera-size must be at least 32 pixels, got {args.camera_size}")
     if args.scenes < 2:
         p.error("--scenes must be at least 2 (one validation and one test scene per band)")
     if not 0.0 < args.calibration_split < 1.0:
@@ -142,7 +150,11 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def _make_envs(
-    task: str, object_set: str, sensor: str = "ideal", domain_randomization: bool = False
+    task: str,
+    object_set: str,
+    sensor: str = "ideal",
+    domain_randomization: bool = False,
+    camera_size: int = 224,
 ) -> dict[str, object]:
     os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
     import gymnasium as gym
@@ -163,6 +175,7 @@ def _make_envs(
             num_objects=(max(3, n_vars), MAX_OBJECTS),
             sensor=sensor,
             domain_randomization=domain_randomization,
+            camera_size=camera_size,
         )
     return envs
 
@@ -212,7 +225,9 @@ def collect(
     t_start = time.perf_counter()
     owned = envs is None
     envs = (
-        _make_envs(args.task, args.object_set, args.sensor, args.domain_randomization)
+        _make_envs(
+            args.task, args.object_set, args.sensor, args.domain_randomization, args.camera_size
+        )
         if envs is None
         else envs
     )

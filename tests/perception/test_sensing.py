@@ -8,6 +8,7 @@ from scipy.spatial import cKDTree
 
 from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame, Translator
 from nesy_maniskill.perception.geometry import backproject_pixels
+from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.perceiver import Perceiver
 from nesy_maniskill.perception.sensing import SensorFrame, sensor_frame
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, SymbolicState
@@ -78,3 +79,21 @@ def test_the_perceiver_hands_sensor_only_translators_a_sensor_frame(primitive_en
     assert isinstance(recorder.frames[-1], SensorFrame) and percept.frame is recorder.frames[-1]
     privileged = Perceiver(primitive_env, "geometric", seed=0).perceive()
     assert isinstance(privileged.frame, PerceptionFrame) and privileged.frame.env is None
+
+
+@pytest.mark.ycb
+def test_look_closer_runs_the_sensor_only_pipeline_on_the_wrist_view(ycb_rgbd_env):
+    from nesy_maniskill.perception.base import WRIST_CAMERA
+    from nesy_maniskill.perception.perceiver import fuse_view
+
+    ycb_rgbd_env.reset(seed=5)
+    perceiver = Perceiver(ycb_rgbd_env, "rgbd", noise=SensorNoise(), seed=0)  # deterministic views
+    before = perceiver.perceive().belief
+    capture = ycb_rgbd_env.unwrapped.capture((WRIST_CAMERA,))[WRIST_CAMERA]
+    closer = perceiver.look_closer(before, capture)
+    assert isinstance(closer.frame, SensorFrame) and closer.frame.camera == WRIST_CAMERA
+    assert closer.frame.robot is capture.robot  # masked with the body as it was at the view
+    view = perceiver.view(WRIST_CAMERA, capture)
+    assert view.belief.estimates, "the wrist view at the observe pose sees the objects"
+    for rel, p in fuse_view(before, view.belief).probs.items():
+        np.testing.assert_allclose(closer.belief.probs[rel], p)
