@@ -39,9 +39,11 @@ BUILTIN_MODULES = (
     "nesy_maniskill.perception.geometric",
     "nesy_maniskill.perception.oracle",
     "nesy_maniskill.perception.learned.translator",
+    "nesy_maniskill.perception.rgbd.translator",
     "nesy_maniskill.perception.learned.sensor_translator",
 )
-"""The modules whose decorators register ``geometric``, ``oracle``, ``noisy`` and ``learned``."""
+"""The modules whose decorators register ``geometric``, ``oracle``, ``noisy``, ``learned``,
+``rgbd`` and ``learned-rgbd``."""
 
 _REGISTRY: Registry[TranslatorEntry] = Registry(
     "translator", ENTRY_POINT_GROUP, "register_translator", builtins=BUILTIN_MODULES
@@ -81,6 +83,14 @@ def available_translators() -> list[str]:
 def translator_description(name: str) -> str:
     """The one-line description ``name`` was registered with."""
     return _REGISTRY.get(name).description
+
+
+def translator_privileged(name: str) -> bool:
+    """Whether ``name`` reads anything of the simulator beyond a real robot's sensors
+    (:attr:`Translator.privileged`); factories that are not Translator classes count as
+    privileged, since nothing says they are not."""
+    factory = _REGISTRY.get(name).factory
+    return bool(getattr(factory, "privileged", True))
 
 
 def translator_settings(name: str) -> list[str]:
