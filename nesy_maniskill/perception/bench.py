@@ -1,15 +1,15 @@
 """Benchmark: how well each translator reads rendered scenes, and how honest it is.
 
 Fresh scenes are rendered from the stacking tasks (one env per task, ``obs_mode="none"``,
-scene camera via ``capture``), through the env's sensor model (``--sensor ideal|noisy|stereo``,
-``--domain-randomization``; at ``ideal`` the wrapper's default sensor noise is added, as the
-perceiver does), ``--scenes``
-per object-count band (3-4, 5-6, 7-10 objects; each reset draws its object count in the
-band that lacks the most scenes, its reset seed derived from ``--seed`` and the reset's
-number by :func:`scene_seed`, away from the small seeds the tests and the translator's
-tuning used). Each
-translator reads the same noisy frames: a privileged one (``privileged``, printed beside its
-numbers) the frame with the simulator's segmentation, a sensor-only one the
+scene camera via ``capture``) through the env's sensor model (``--sensor
+ideal|noisy|stereo``, ``--domain-randomization``, ``--camera-size``; at ``ideal`` the
+wrapper's default sensor noise is added, as the perceiver does), ``--scenes`` per
+object-count band (3-4, 5-6, 7-10 objects; each reset draws its object count in the band
+that lacks the most scenes, its reset seed derived from ``--seed`` and the reset's number
+by :func:`~nesy_maniskill.perception.bench_scenes.scene_seed`, away from the small seeds
+the tests and the translators' tuning used). Each translator reads the same frames: a
+privileged one (``privileged``, printed beside its numbers) the frame with the
+simulator's segmentation, a sensor-only one the
 :class:`~nesy_maniskill.perception.sensing.SensorFrame` of the same capture. The scenes are split per band into a validation part
 (``--calibration-split``) and a test part; on validation a per-relation temperature
 calibrator is fitted to the raw translator output and F1-maximising thresholds to the
@@ -35,47 +35,31 @@ per run; every run prints its own estimate for the default ``--scenes 1000``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import os
-import sys
 import time
 from collections.abc import Sequence
 
 import numpy as np
 
 from nesy_maniskill.cli import plain
-from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame, Translator
-from nesy_maniskill.perception.noise import SensorNoise
+from nesy_maniskill.perception.bench_scenes import BANDS, Scene, collect
 from nesy_maniskill.perception.registry import (
     available_translators,
     make_translator,
     translator_description,
     translator_settings,
 )
-from nesy_maniskill.perception.sensing import SensorFrame
-from nesy_maniskill.seeding import derive_rng, derive_seed
-from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, SymbolicState
+from nesy_maniskill.seeding import derive_rng
+from nesy_maniskill.symbolic.atoms import RELATIONS
 from nesy_maniskill.symbolic.calibration import brier, ece, fit_calibrator, mce
 from nesy_maniskill.symbolic.labels import paired_arrays
 from nesy_maniskill.symbolic.mrf import refine
 from nesy_maniskill.symbolic.thresholds import Thresholds, fit_thresholds, precision_recall_f1
 from nesy_maniskill.tasks.sensors import SENSORS
 
-BANDS: dict[str, tuple[int, int]] = {"3-4": (3, 4), "5-6": (5, 6), "7-10": (7, 10)}
 PAPER = {"overall": 0.68, "On": 0.52, "LeftOf": 0.68, "CloseTo": 0.58, "Clear": 0.75, "ece": 0.073}
 """The paper's learned translator (F1 per relation, overall F1, ECE), printed for comparison."""
 PAPER_RELATIONS = ("On", "LeftOf", "CloseTo", "Clear")
-
-
-@dataclasses.dataclass
-class Scene:
-    band: str
-    truth: SymbolicState
-    raw: dict[str, ProbabilisticSymbolicState]
-    ms: dict[str, float]
-    errors: dict[str, list[tuple[float, float]]]  # translator -> (error m, true visibility)
-    identities: dict[str, tuple[int, int]]  # translator -> (correctly named, reported)
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -147,179 +131,6 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     if unknown or not args.translators:
         p.error(f"unknown translator(s) {unknown}; valid choices: {available_translators()}")
     return args
-
-
-def _make_envs(
-    task: str,
-    object_set: str,
-    sensor: str = "ideal",
-    domain_randomization: bool = False,
-    camera_size: int = 224,
-) -> dict[str, object]:
-    os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
-    import gymnasium as gym
-    from mani_skill.utils.registration import REGISTERED_ENVS
-
-    import nesy_maniskill  # noqa: F401  (registers the envs)
-    from nesy_maniskill.tasks.scenes import MAX_OBJECTS, GoalTemplate
-    from nesy_maniskill.tasks.stacking import TASKS
-
-    envs = {}
-    for name in TASKS if task == "mix" else [task]:
-        env_cls = REGISTERED_ENVS[TASKS[name]].cls
-        n_vars = len(GoalTemplate.parse(env_cls.DEFAULT_GOAL).variables)
-        envs[name] = gym.make(
-            TASKS[name],
-            obs_mode="none",
-            object_set=object_set,
-            num_objects=(max(3, n_vars), MAX_OBJECTS),
-            sensor=sensor,
-            domain_randomization=domain_randomization,
-            camera_size=camera_size,
-        )
-    return envs
-
-
-def _band_of(n: int) -> str | None:
-    for name, (lo, hi) in BANDS.items():
-        if lo <= n <= hi:
-            return name
-    return None
-
-
-def _position_errors(
-    belief: ProbabilisticSymbolicState, env, vis: dict[str, float]
-) -> list[tuple[float, float]]:
-    lo, hi = env.object_boxes()
-    centres = dict(zip(env.object_names, (lo + hi) / 2, strict=True))
-    return [
-        (float(np.linalg.norm(np.asarray(est.position) - centres[name])), vis[name])
-        for name, est in belief.estimates.items()
-    ]
-
-
-def _identities(belief: ProbabilisticSymbolicState, env) -> tuple[int, int]:
-    """(correctly named, reported): an estimate names its object correctly when the
-    object's true centre is the nearest of all the scene's objects' to the estimate."""
-    lo, hi = env.object_boxes()
-    centres = (lo + hi) / 2
-    names = env.object_names
-    reported = [(n, e) for n, e in belief.estimates.items() if n in names]
-    correct = sum(
-        names[int(np.argmin(np.linalg.norm(centres - np.asarray(e.position), axis=1)))] == n
-        for n, e in reported
-    )
-    return int(correct), len(reported)
-
-
-def collect(
-    args: argparse.Namespace, translators: dict[str, Translator], envs: dict | None = None
-) -> tuple[list[Scene], dict]:
-    """Render and translate the scenes; returns them and timing totals.
-
-    ``envs`` (task name -> env, e.g. one already built) replaces building them; they
-    are then left open. Envs must allow 3-10 objects to fill every band.
-    """
-    from nesy_maniskill.perception.truth import true_visibility
-
-    t_start = time.perf_counter()
-    owned = envs is None
-    envs = (
-        _make_envs(
-            args.task, args.object_set, args.sensor, args.domain_randomization, args.camera_size
-        )
-        if envs is None
-        else envs
-    )
-    t_built = time.perf_counter()
-    # at ideal the wrapper's noise stands in for a sensor; a sensor model brings its own
-    noise = (
-        SensorNoise(args.rgb_noise, args.depth_noise, args.depth_dropout)
-        if args.sensor == "ideal"
-        else SensorNoise()
-    )
-    rng = derive_rng(args.seed)  # the sensor noise: the same stream as default_rng(seed)
-    need = {band: args.scenes for band in BANDS}
-    scenes: list[Scene] = []
-    counter, resets, ms_reset = 0, 0, 0.0
-    warm: set[str] = set()  # envs whose renderer has compiled its shaders (first capture)
-    warmup: list[float] = []
-    captures: list[float] = []
-    names = list(envs)
-    fewest = {t: len(e.unwrapped.goal_template.variables) for t, e in envs.items()}
-    unfillable = [b for b, (_, hi) in BANDS.items() if hi < min(fewest.values())]
-    if unfillable:
-        raise ValueError(f"bands {unfillable} need fewer objects than the goals of {names} allow ({fewest})")
-    while any(need.values()):
-        task = names[counter % len(names)]
-        counter += 1
-        env = envs[task]
-        base = env.unwrapped
-        # Each reset asks for a count in the band that lacks the most scenes (among those
-        # the task's goal has enough objects for), so no render is wasted on a full band.
-        open_bands = [b for b in BANDS if need[b] and BANDS[b][1] >= fewest[task]]
-        if not open_bands:
-            continue
-        band = max(open_bands, key=lambda b: need[b])
-        t0 = time.perf_counter()
-        env.reset(seed=scene_seed(args.seed, counter), options={"num_objects": BANDS[band]})
-        ms_reset += 1000 * (time.perf_counter() - t0)
-        resets += 1
-        if _band_of(len(base.object_names)) != band:
-            raise RuntimeError(f"{task}: asked for {BANDS[band]} objects, got {len(base.object_names)}")
-        need[band] -= 1
-        first_capture = task not in warm
-        warm.add(task)
-        t0 = time.perf_counter()
-        capture = base.capture((SCENE_CAMERA,))[SCENE_CAMERA]
-        (warmup if first_capture else captures).append(time.perf_counter() - t0)
-        frame = noise.apply(
-            PerceptionFrame.from_capture(
-                capture, base.object_names, base.object_segmentation_ids(), env=base
-            ),
-            rng,
-        )
-        blind = dataclasses.replace(frame, env=None)
-        sensed = SensorFrame.from_capture(capture, base.object_names, base.catalogue())
-        sensed = sensed.with_images(rgb=frame.rgb, depth=frame.depth)  # the same noise
-        truth = base.symbolic_state()
-        vis = true_visibility(base, frame)
-        raw, ms, errors, identities = {}, {}, {}, {}
-        for name, tr in translators.items():
-            f = (frame if tr.reads_simulator else blind) if tr.privileged else sensed
-            t0 = time.perf_counter()
-            raw[name] = tr.translate(f)
-            ms[name] = 1000 * (time.perf_counter() - t0)
-            errors[name] = _position_errors(raw[name], base, vis)
-            identities[name] = _identities(raw[name], base)
-        scenes.append(Scene(band, truth, raw, ms, errors, identities))
-        done = len(scenes)
-        if done % 50 == 0:
-            print(f"  {done}/{3 * args.scenes} scenes", file=sys.stderr, flush=True)
-    if owned:
-        for env in envs.values():
-            env.close()
-    t_end = time.perf_counter()
-    # steady state per kept scene: everything after building, less the one-off first
-    # captures (shader compilation), spread over the kept scenes
-    steady = (t_end - t_built - sum(warmup)) / len(scenes)
-    ms_capture = 1000 * float(np.mean(captures)) if captures else float("nan")
-    timing = {
-        "seconds_total": t_end - t_start,
-        "seconds_building_envs": t_built - t_start,
-        "seconds_first_captures": sum(warmup),
-        "seconds_per_scene": steady,
-        "ms_capture": ms_capture,
-        "ms_reset": ms_reset / resets,
-        "resets": resets,
-        "estimated_seconds_for_1000_per_band": (t_built - t_start) + sum(warmup) + 3000 * steady,
-    }
-    return scenes, timing
-
-
-def scene_seed(seed: int, counter: int) -> int:
-    """The reset seed of the ``counter``-th scene of a run with ``--seed seed`` (any seed >= 0)."""
-    return derive_seed(seed, "perception-bench-scene", counter)
 
 
 def _split(scenes: list[Scene], fraction: float, seed: int) -> tuple[list[Scene], list[Scene]]:
