@@ -34,7 +34,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "report": ("nesy_maniskill.eval.report", "rebuild a run folder's report from its stored results"),
     "theory": ("nesy_maniskill.eval.theory", "measure the paper's theoretical claims on a run folder's episodes"),
     "generate-data": ("nesy_maniskill.perception.learned.generate", "render a scene dataset for the learned translator"),
-    "train": ("nesy_maniskill.perception.learned.train", "train the learned translator on a generated dataset"),
+    "train": ("nesy_maniskill.perception.learned.train", "train the learned translator, or a baseline (--model ltn|predinet), on a generated dataset"),
     "train-rgbd": ("nesy_maniskill.perception.learned.sensor_train", "fine-tune the sensor-only learned-rgbd translator"),
 }
 """Top-level sub-commands -> (module with ``main(argv) -> int``, help line)."""

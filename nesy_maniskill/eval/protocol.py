@@ -289,11 +289,20 @@ class Protocol:
 
     # ------------------------------------------------------------------ run-time checks
     def check_runnable(self) -> None:
-        """Fail before any episode runs if the translator's settings are invalid (they would
-        otherwise fail every episode; building a translator is too slow for loading)."""
+        """Fail before any episode runs if a translator cannot be built: the protocol's with
+        its settings, and those baseline policies bring (``Policy.translator``, default
+        settings, e.g. a missing checkpoint). They would otherwise fail every episode;
+        building a translator is too slow for loading."""
         from nesy_maniskill.perception.registry import make_translator
+        from nesy_maniskill.policies import policy_class
 
-        try:
-            make_translator(self.translator.name, **thaw_settings(self.translator.settings))
-        except (ValueError, TypeError, OSError) as e:
-            raise ProtocolError(f"protocol {self.name!r}: translator {self.translator.name!r}: {e}") from None
+        wanted = {self.translator.name: thaw_settings(self.translator.settings)}
+        for entry in self.policies:
+            own = policy_class(entry.name).translator
+            if own is not None and own not in wanted:
+                wanted[own] = {}
+        for name, settings in wanted.items():
+            try:
+                make_translator(name, **settings)
+            except (ValueError, TypeError, OSError) as e:
+                raise ProtocolError(f"protocol {self.name!r}: translator {name!r}: {e}") from None

@@ -35,6 +35,14 @@ if TYPE_CHECKING:
 ORACLE_TRANSLATOR = "oracle"
 
 
+def perception_of(policy: Any, protocol_translator: str) -> str:
+    """The translator an episode of ``policy`` perceives with: the oracle for upper-bound
+    policies, a baseline's own (``Policy.translator``), else the protocol's."""
+    if policy.needs_oracle_perception:
+        return ORACLE_TRANSLATOR
+    return policy.translator or protocol_translator
+
+
 def _env_key(spec: EpisodeSpec) -> tuple:
     return (
         spec.registered_task, spec.robot, spec.object_set, spec.num_objects, spec.goal_template,
@@ -42,9 +50,10 @@ def _env_key(spec: EpisodeSpec) -> tuple:
     )
 
 
-def _world(spec: EpisodeSpec, translator: str, cache: dict) -> tuple[Any, Perceiver]:
+def _world(spec: EpisodeSpec, translator: str, cache: dict, mrf: bool = True) -> tuple[Any, Perceiver]:
     """(env, perceiver) for the spec, built once per worker and reused: the cache holds
-    built worlds only (one env, and a perceiver per translator setting on it)."""
+    built worlds only (one env, and a perceiver per translator setting and MRF choice on it).
+    The protocol's translator settings apply when ``translator`` is the protocol's."""
     import gymnasium as gym
 
     import nesy_maniskill  # noqa: F401  (registers envs and robots)
@@ -66,9 +75,10 @@ def _world(spec: EpisodeSpec, translator: str, cache: dict) -> tuple[Any, Percei
         cache.clear()
         cache.update(env_key=key, env=env, perceivers={})
     settings = spec.translator_settings() if translator == spec.translator else {}
-    pkey = (translator, tuple(sorted(settings.items())))
+    pkey = (translator, tuple(sorted(settings.items())), mrf)
     if pkey not in cache["perceivers"]:
-        cache["perceivers"][pkey] = Perceiver(cache["env"], make_translator(translator, **settings))
+        cache["perceivers"][pkey] = Perceiver(cache["env"], make_translator(translator, **settings),
+                                              refine_with_mrf=mrf)
     return cache["env"], cache["perceivers"][pkey]
 
 
@@ -80,8 +90,8 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     cache = {} if cache is None else cache
     t_start = time.perf_counter()
     policy = make_policy(spec.policy, **spec.policy_settings())
-    translator = ORACLE_TRANSLATOR if policy.needs_oracle_perception else spec.translator
-    env, perceiver = _world(spec, translator, cache)
+    translator = perception_of(policy, spec.translator)
+    env, perceiver = _world(spec, translator, cache, policy.refine_with_mrf)
     base = env.unwrapped
     skills, recorder = _skills(env, spec.robot, request.video_dir)
 

@@ -41,9 +41,11 @@ BUILTIN_MODULES = (
     "nesy_maniskill.perception.learned.translator",
     "nesy_maniskill.perception.rgbd.translator",
     "nesy_maniskill.perception.learned.sensor_translator",
+    "nesy_maniskill.perception.baselines.translator",
+    "nesy_maniskill.perception.baselines.nsvqa",
 )
 """The modules whose decorators register ``geometric``, ``oracle``, ``noisy``, ``learned``,
-``rgbd`` and ``learned-rgbd``."""
+``rgbd``, ``learned-rgbd`` and the baselines ``ltn``, ``predinet``, ``ns-vqa``."""
 
 _REGISTRY: Registry[TranslatorEntry] = Registry(
     "translator", ENTRY_POINT_GROUP, "register_translator", builtins=BUILTIN_MODULES

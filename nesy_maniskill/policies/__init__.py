@@ -2,10 +2,11 @@
 
 Importing the package imports the modules of the built-in policies, which register
 themselves (``nesy``, ``nesy-noinfo``, ``symbolic-threshold``, ``oracle`` in :mod:`.nesy`;
-``pomcp``, ``despot`` in :mod:`.pomdp`); see :mod:`.registry` for adding one.
+``pomcp``, ``despot`` in :mod:`.pomdp`; the baselines ``ltn``, ``predinet``, ``ns-vqa`` in
+:mod:`.baselines`); see :mod:`.registry` for adding one.
 """
 
-from nesy_maniskill.policies import nesy, pomdp  # noqa: F401  (register the built-in policies)
+from nesy_maniskill.policies import baselines, nesy, pomdp  # noqa: F401  (register the built-in policies)
 from nesy_maniskill.policies.base import Decision, Policy
 from nesy_maniskill.policies.nesy import NesyConfig
 from nesy_maniskill.policies.registry import (

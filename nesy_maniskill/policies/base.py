@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState
@@ -51,6 +52,12 @@ class Policy(ABC):
     name: str = "policy"
     #: True only for upper-bound policies that are handed the oracle translator.
     needs_oracle_perception: bool = False
+    #: The translator a baseline's method includes (its perception is part of what is
+    #: compared, e.g. ``ltn``); ``None``: the protocol's translator. The runner honours it.
+    translator: ClassVar[str | None] = None
+    #: Whether the perceiver refines this policy's beliefs with the atom MRF; baselines
+    #: that plan on their own translator's state as it is set it False.
+    refine_with_mrf: ClassVar[bool] = True
 
     @abstractmethod
     def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:

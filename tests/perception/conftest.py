@@ -88,3 +88,20 @@ def build_stack_scene(env, seed: int, far_xy=(0.05, -0.25), steps: int = 30) -> 
 @pytest.fixture(scope="session")
 def stack_scene_builder():
     return build_stack_scene
+
+
+@pytest.fixture(scope="session")
+def baseline_data(tmp_path_factory):
+    """A tiny ``generate-data`` set (8 YCB scenes through the noisy sensor with domain
+    randomization) and all of it through the ``rgbd`` detector, for the baselines' tests."""
+    from nesy_maniskill.perception.baselines.data import detector_arrays
+    from nesy_maniskill.perception.learned.dataset import GenerationConfig, generate
+    from nesy_maniskill.perception.learned.reading import SceneDataset
+    from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
+
+    out = tmp_path_factory.mktemp("baseline_data")
+    config = GenerationConfig(scenes=8, shard_size=8, seed=3, val_fraction=0.25, test_fraction=0.25,
+                              sensor="noisy", domain_randomization=True)
+    generate(config, out, progress=False)
+    dataset = SceneDataset(out)
+    return out, detector_arrays(dataset, range(len(dataset)), RGBDTranslator())

@@ -4,6 +4,14 @@ Example (the ``cpu`` preset: about an hour on two cores for ~2,000 scenes)::
 
     nesy-maniskill train --data runs/data/cpu2k --out runs/ckpt/cpu2k.pt --config cpu --threads 1
 
+``--model ltn`` / ``--model predinet`` train the baselines instead
+(:mod:`nesy_maniskill.perception.baselines.training`) on the same kind of data set, with
+``--epochs``, ``--batch-size``, ``--lr``, ``--max-train-scenes``, ``--time-limit-min``,
+``--seed``; the network options (``--config``, ``--image-size``, ``--device``,
+``--no-posthoc``) are the learned translator's only::
+
+    nesy-maniskill train --model ltn --data runs/data/noisy1200 --out runs/ckpt/ltn.pt --threads 1
+
 The options and presets are :mod:`.config`'s settings; the training itself
 (:mod:`.training`) imports torch, so it is imported only once the options are checked.
 """
@@ -18,16 +26,21 @@ from typing import Any
 from nesy_maniskill.errors import UserError
 from nesy_maniskill.perception.learned.config import PRESETS, TrainConfig, scaled_milestones
 
+MODELS = ("relation-net", "ltn", "predinet")
+"""``--model``: the learned translator's network, or a baseline's."""
+
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="nesy-maniskill train",
-        description="Train the learned translator on a generated dataset.",
+        description="Train the learned translator (or, with --model, the ltn / predinet baseline) on a generated dataset.",
     )
+    p.add_argument("--model", choices=MODELS, default=MODELS[0],
+                   help="what to train: the learned translator's network (default) or a baseline")
     p.add_argument("--data", required=True, help="dataset directory (from generate-data)")
     p.add_argument("--out", required=True, help="checkpoint file to write")
-    p.add_argument("--config", choices=sorted(PRESETS), default="cpu",
-                   help="preset: 'cpu' (about an hour on 2 cores) or 'paper' (GPU)")
+    p.add_argument("--config", choices=sorted(PRESETS),
+                   help="preset: 'cpu' (about an hour on 2 cores, the default) or 'paper' (GPU)")
     p.add_argument("--epochs", type=int, help="override the preset's epochs (milestones scale)")
     p.add_argument("--image-size", type=int)
     p.add_argument("--batch-size", type=int)
@@ -44,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    config = PRESETS[args.config]
+    config = PRESETS[args.config or "cpu"]
     changes: dict[str, Any] = {}
     for name in ("image_size", "batch_size", "lr", "max_train_scenes", "time_limit_min", "seed"):
         if getattr(args, name) is not None:
@@ -55,12 +68,54 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     return dataclasses.replace(config, **changes)
 
 
+def baseline_config(args: argparse.Namespace):
+    """The baseline training settings of ``--model ltn|predinet``."""
+    from nesy_maniskill.perception.baselines.training import BaselineTrainConfig
+
+    foreign = [f"--{name.replace('_', '-')}" for name in ("config", "image_size")
+               if getattr(args, name) is not None]
+    foreign += ["--no-posthoc"] if args.no_posthoc else []
+    foreign += ["--device"] if args.device != "cpu" else []
+    if foreign:
+        raise ValueError(f"{foreign} apply to the learned translator only, not --model {args.model}")
+    changes = {name: getattr(args, name) for name in
+               ("epochs", "batch_size", "lr", "max_train_scenes", "time_limit_min", "seed")
+               if getattr(args, name) is not None}
+    return BaselineTrainConfig(model=args.model, **changes)
+
+
+def train_baseline_main(args: argparse.Namespace) -> int:
+    import torch
+
+    from nesy_maniskill.perception.baselines.training import train_baseline
+
+    config = baseline_config(args)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    meta = train_baseline(config, args.data, args.out, progress=not args.no_progress)
+    print(f"{args.out}: {args.model}, best epoch {meta['best_epoch']} of {meta['epochs_run']} "
+          f"({meta['stopped']}), {meta['features_seconds']:.0f} s detector features, "
+          f"{meta['train_seconds']:.0f} s training")
+    if "test" in meta:
+        test = meta["test"]
+        print(f"  test macro F1 {test['macro_f1_all']:.3f} (all atoms), {test['macro_f1_seen']:.3f} (seen objects)")
+        for rel, s in test["relations"].items():
+            a = s["all"]
+            print(f"  test {rel:9s} P {a['precision']:.3f} R {a['recall']:.3f} F1 {a['f1']:.3f}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.threads < 0:
+        raise UserError(f"train: --threads must be >= 0, got {args.threads}")
+    if args.model != MODELS[0]:
+        try:
+            return train_baseline_main(args)
+        except ValueError as e:  # bad settings, or a dataset that is missing or incomplete
+            raise UserError(f"train: {e}") from None
     try:
         config = config_from_args(args)
-        if args.threads < 0:
-            raise ValueError(f"--threads must be >= 0, got {args.threads}")
         import torch  # (here, not at the top: --help and bad options answer without it)
 
         from nesy_maniskill.perception.learned.training import train

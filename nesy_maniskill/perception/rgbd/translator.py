@@ -116,8 +116,7 @@ class RGBDTranslator(Translator):
             raise TypeError(f"rgbd is sensor-only and reads a SensorFrame, got {type(frame).__name__}")
         names = frame.object_names
         n = len(names)
-        obs, q = self._identify(frame)
-        boxes, extras = self._boxes(frame, obs, q)
+        obs, q, boxes, extras = self.evidence(frame)
         probs = {
             rel: np.full(n, 0.5) if rel.arity == 1 else np.where(np.eye(n, dtype=bool), 0.0, 0.5)
             for rel in RELATIONS
@@ -151,6 +150,15 @@ class RGBDTranslator(Translator):
             if q.shape[0] and q[:, j].sum() >= self.config.seen_mass:
                 out[name] = obs.labels == obs.segments[int(np.argmax(q[:, j]))].label
         return out
+
+    def evidence(self, frame: SensorFrame) -> tuple[Observation, np.ndarray, BoxEstimates | None, list]:
+        """What the relations are computed from: the observation, the soft assignment Q
+        (segments x objects), the segment boxes (None without segments) and per segment
+        the estimate's (centre, size, yaw, visibility). The learned baselines
+        (:mod:`nesy_maniskill.perception.baselines`) read their object proposals here."""
+        obs, q = self._identify(frame)
+        boxes, extras = self._boxes(frame, obs, q)
+        return obs, q, boxes, extras
 
     def _identify(self, frame: SensorFrame) -> tuple[Observation, np.ndarray]:
         """The frame's segments and their soft assignment Q (segments x objects)."""

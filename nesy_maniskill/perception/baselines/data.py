@@ -1,0 +1,91 @@
+"""Training arrays of the learned baselines from a ``generate-data`` set.
+
+Each stored scene is rebuilt as the robot's :class:`SensorFrame`
+(:func:`~nesy_maniskill.perception.learned.sensor_reading.sensor_scene`) and run through
+the ``rgbd`` detector by :func:`.features.object_features`, the function the translators
+run; the stored ground truth only gives the labels. Objects are padded to
+``MAX_OBJECTS``; unseen objects are in the arrays (``seen`` False) but no loss or axiom
+is about them, since at run time their atoms are 0.5 whatever the model says.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+
+import numpy as np
+import torch
+
+from nesy_maniskill.perception.baselines.features import N_OBJECT, object_features
+from nesy_maniskill.perception.learned.reading import SceneDataset
+from nesy_maniskill.perception.learned.sensor_reading import sensor_scene
+from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
+from nesy_maniskill.symbolic.atoms import Relation
+from nesy_maniskill.symbolic.labels import truth_arrays
+from nesy_maniskill.tasks.scenes import MAX_OBJECTS
+
+PAIR_RELATIONS: tuple[Relation, ...] = (Relation.ON, Relation.LEFT_OF, Relation.CLOSE_TO, Relation.TOUCHING)
+"""The binary relations, in the order of the models' pair outputs."""
+
+
+@dataclass(frozen=True, eq=False)
+class DetectorArrays:
+    """K scenes (M = MAX_OBJECTS objects, padded)."""
+
+    indices: np.ndarray  # (K,) scene indices
+    features: np.ndarray  # (K, M, N_OBJECT) float32
+    seen: np.ndarray  # (K, M) bool
+    pairs: np.ndarray  # (K, M, M, 4) bool, PAIR_RELATIONS order
+    clear: np.ndarray  # (K, M) bool
+    num_objects: np.ndarray  # (K,)
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def take(self, rows: np.ndarray) -> DetectorArrays:
+        return DetectorArrays(**{f.name: getattr(self, f.name)[rows] for f in fields(self)})
+
+
+def detector_arrays(dataset: SceneDataset, indices: Sequence[int], detector: RGBDTranslator,
+                    progress: bool = False) -> DetectorArrays:
+    """The scenes ``indices`` through the detector, with their labels."""
+    from tqdm import tqdm
+
+    idx = [int(i) for i in indices]
+    if not idx:
+        raise ValueError("no scenes to read")
+    k, m = len(idx), MAX_OBJECTS
+    feats = np.zeros((k, m, N_OBJECT), dtype=np.float32)
+    seen = np.zeros((k, m), dtype=bool)
+    pairs = np.zeros((k, m, m, len(PAIR_RELATIONS)), dtype=bool)
+    clear = np.zeros((k, m), dtype=bool)
+    counts = np.zeros(k, dtype=np.int64)
+    t0 = time.perf_counter()
+    for r, i in enumerate(tqdm(idx, disable=not progress, unit="scene", desc="rgbd features")):
+        frame, truth = sensor_scene(dataset, i)
+        n = counts[r] = len(frame.object_names)
+        obj = object_features(frame, detector)
+        feats[r, :n], seen[r, :n] = obj.features, obj.seen
+        labels = truth_arrays(truth.state)
+        for c, rel in enumerate(PAIR_RELATIONS):
+            pairs[r, :n, :n, c] = labels[rel]
+        clear[r, :n] = labels[Relation.CLEAR]
+    if progress:
+        print(f"rgbd features of {k} scenes in {time.perf_counter() - t0:.0f} s")
+    return DetectorArrays(np.array(idx), feats, seen, pairs, clear, counts)
+
+
+@dataclass(frozen=True, eq=False)
+class Batch:
+    """Training scenes as tensors (B scenes, M objects): raw features, seen mask, labels."""
+
+    features: torch.Tensor  # (B, M, N_OBJECT)
+    seen: torch.Tensor  # (B, M) bool
+    pairs: torch.Tensor  # (B, M, M, 4) bool
+    clear: torch.Tensor  # (B, M) bool
+
+    @classmethod
+    def of(cls, arrays: DetectorArrays, rows: np.ndarray | None = None, device: str | torch.device = "cpu") -> Batch:
+        a = arrays if rows is None else arrays.take(rows)
+        return cls(*(torch.as_tensor(v, device=device) for v in (a.features, a.seen, a.pairs, a.clear)))

@@ -1,0 +1,133 @@
+"""The ``ltn`` baseline: LTN predicates over the rgbd detector's objects, its knowledge
+base, training, checkpoints and the translator, on a tiny generated set."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+
+import numpy as np
+import pytest
+import torch
+
+from nesy_maniskill.perception import make_translator
+from nesy_maniskill.perception.baselines import features, translator
+from nesy_maniskill.perception.baselines.checkpoint import build_model, load_baseline, save_baseline
+from nesy_maniskill.perception.baselines.data import Batch
+from nesy_maniskill.perception.baselines.features import N_OBJECT
+from nesy_maniskill.perception.baselines.training import train_step
+from nesy_maniskill.perception.learned.checkpoint import CheckpointError
+from nesy_maniskill.perception.learned.reading import SceneDataset
+from nesy_maniskill.perception.learned.sensor_reading import sensor_scene
+from nesy_maniskill.perception.learned.sensor_translator import DEFAULT_CHECKPOINT as LEARNED_RGBD
+from nesy_maniskill.perception.sensing import SensorFrame
+from nesy_maniskill.symbolic.atoms import RELATIONS
+from nesy_maniskill.tasks.scenes import MAX_OBJECTS
+
+pytestmark = [pytest.mark.slow, pytest.mark.ycb]
+
+
+def _model(arrays, seed: int = 0):
+    torch.manual_seed(seed)
+    model = build_model("ltn")
+    model.norm.fit(torch.as_tensor(arrays.features[arrays.seen]))
+    return model
+
+
+def test_detector_features_cover_the_scene(baseline_data):
+    _, arrays = baseline_data
+    assert arrays.features.shape == (8, MAX_OBJECTS, N_OBJECT) and arrays.features.dtype == np.float32
+    n = arrays.num_objects
+    present = np.arange(MAX_OBJECTS)[None] < n[:, None]
+    assert not (arrays.seen & ~present).any()  # padding is never seen
+    assert arrays.seen.sum() >= 0.5 * present.sum()  # rgbd finds most objects
+    assert np.isfinite(arrays.features).all() and not arrays.features[~arrays.seen].any()
+    assert arrays.pairs.any() and arrays.clear.any()
+
+
+def test_forward_shapes_and_truth_range(baseline_data):
+    _, arrays = baseline_data
+    batch = Batch.of(arrays)
+    pair, clear = _model(arrays).truths(batch.features, batch.seen)
+    assert pair.shape == (8, MAX_OBJECTS, MAX_OBJECTS, 4) and clear.shape == (8, MAX_OBJECTS)
+    assert ((pair >= 0) & (pair <= 1)).all() and ((clear >= 0) & (clear <= 1)).all()
+
+
+def test_one_training_step_lowers_the_loss(baseline_data):
+    _, arrays = baseline_data
+    model = _model(arrays)
+    batch = Batch.of(arrays)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    before = train_step(model, batch, opt)
+    assert 0 < before < 1
+    with torch.no_grad():
+        assert float(model.loss(batch)) < before
+
+
+def test_axiom_satisfaction_rises_with_training(baseline_data):
+    _, arrays = baseline_data
+    model = _model(arrays)
+    batch = Batch.of(arrays)
+    labels, axioms = model.formulas(batch)
+    assert len(labels) == 10 and len(axioms) == 12
+    before = model.axiom_satisfaction(batch)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    for _ in range(25):
+        train_step(model, batch, opt)
+    after = model.axiom_satisfaction(batch)
+    assert after > before + 0.02, (before, after)
+
+
+def test_checkpoint_round_trip_and_clear_errors(baseline_data, tmp_path):
+    _, arrays = baseline_data
+    model = _model(arrays).eval()
+    path = save_baseline(tmp_path / "ltn.pt", model, {"note": "test"})
+    assert path.stat().st_size < 25_000_000
+    data = torch.load(path, weights_only=True)
+    assert data["format"] == "nesy-maniskill-baseline" and data["model"] == "ltn"
+    loaded, meta = load_baseline(path, expect="ltn")
+    batch = Batch.of(arrays)
+    with torch.no_grad():
+        for a, b in zip(model.truths(batch.features, batch.seen), loaded.truths(batch.features, batch.seen),
+                        strict=True):
+            assert torch.allclose(a, b)
+    assert meta == {"note": "test"}
+    with pytest.raises(CheckpointError, match="is a 'ltn' checkpoint, not 'predinet'"):
+        load_baseline(path, expect="predinet")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(CheckpointError, match="not a readable torch checkpoint"):
+        load_baseline(bad)
+    with pytest.raises(CheckpointError, match="is not a nesy-maniskill-baseline checkpoint"):
+        load_baseline(LEARNED_RGBD)
+    with pytest.raises(FileNotFoundError, match="train --model ltn"):
+        make_translator("ltn", checkpoint=str(tmp_path / "missing.pt"))
+
+
+def test_translator_gives_a_thresholded_belief_from_the_sensors(baseline_data, tmp_path):
+    root, arrays = baseline_data
+    path = save_baseline(tmp_path / "ltn.pt", _model(arrays).eval(), {})
+    frame, _ = sensor_scene(SceneDataset(root), 0)
+    assert isinstance(frame, SensorFrame)
+    tr = make_translator("ltn", checkpoint=str(path))
+    assert tr.privileged is False
+    belief = tr.translate(frame)
+    assert belief.objects == frame.object_names
+    seen = np.array([name in belief.estimates for name in frame.object_names])
+    assert seen.any()
+    for rel in RELATIONS:
+        p = np.asarray(belief.probs[rel])
+        mask = seen if rel.arity == 1 else seen[:, None] & seen[None] & ~np.eye(len(seen), dtype=bool)
+        assert set(np.unique(p[mask])) <= {0.0, 1.0}  # deterministic: a symbolic state
+        rest = ~mask if rel.arity == 1 else ~mask & ~np.eye(len(seen), dtype=bool)
+        assert np.all(p[rest] == 0.5)  # atoms about unseen objects
+    fuzzy = make_translator("ltn", checkpoint=str(path), deterministic=False).translate(frame)
+    on = np.asarray(fuzzy.probs[RELATIONS[0]])
+    assert ((on > 0) & (on < 1)).any()
+
+
+def test_nothing_of_the_simulator_is_read():
+    for module in (features, translator):
+        names = {n.attr if isinstance(n, ast.Attribute) else getattr(n, "id", "")
+                 for n in ast.walk(ast.parse(inspect.getsource(module)))}
+        assert not names & {"segmentation", "instance", "symbolic_state", "env", "aabb_lo", "poses"}
