@@ -30,7 +30,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.ycb]
 def _model(arrays, seed: int = 0):
     torch.manual_seed(seed)
     model = build_model("ltn")
-    model.norm.fit(torch.as_tensor(arrays.features[arrays.seen]))
+    model.norm.fit(torch.as_tensor(arrays.features), torch.as_tensor(arrays.seen))
     return model
 
 
@@ -131,3 +131,18 @@ def test_nothing_of_the_simulator_is_read():
         names = {n.attr if isinstance(n, ast.Attribute) else getattr(n, "id", "")
                  for n in ast.walk(ast.parse(inspect.getsource(module)))}
         assert not names & {"segmentation", "instance", "symbolic_state", "env", "aabb_lo", "poses"}
+
+
+def test_the_train_command_trains_a_baseline(baseline_data, tmp_path):
+    from nesy_maniskill.errors import UserError
+    from nesy_maniskill.perception.learned.train import main
+
+    root, _ = baseline_data
+    out = tmp_path / "cli.pt"
+    assert main(["--model", "ltn", "--data", str(root), "--out", str(out), "--epochs", "1",
+                 "--batch-size", "4", "--no-progress"]) == 0
+    model, meta = load_baseline(out, expect="ltn")
+    assert meta["epochs_run"] == 1 and meta["dataset"]["scenes"] == {"train": 4, "val": 2, "test": 2}
+    assert 0 <= meta["test"]["macro_f1_all"] <= 1 and 0 < meta["test"]["axiom_satisfaction"] <= 1
+    with pytest.raises(UserError, match=r"\['--image-size'\] apply to the learned translator only"):
+        main(["--model", "predinet", "--data", str(root), "--out", str(out), "--image-size", "64"])

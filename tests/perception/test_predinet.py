@@ -23,7 +23,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.ycb]
 def _model(arrays, seed: int = 0):
     torch.manual_seed(seed)
     model = build_model("predinet")
-    model.norm.fit(torch.as_tensor(arrays.features[arrays.seen]))
+    model.norm.fit(torch.as_tensor(arrays.features), torch.as_tensor(arrays.seen))
     return model
 
 

@@ -33,16 +33,20 @@ class Standardiser(nn.Module):
         self.register_buffer("pair_std", torch.ones(N_PAIR))
 
     @torch.no_grad()
-    def fit(self, objects: torch.Tensor) -> None:
-        """Fit on seen object rows (K, N_OBJECT) and all their ordered pairs within the
-        rows given (the pair statistics need only be roughly right)."""
+    def fit(self, features: torch.Tensor, seen: torch.Tensor) -> None:
+        """Fit on the seen objects of scenes (features (K, M, N_OBJECT), seen (K, M)) and
+        the ordered pairs of distinct seen objects within each scene."""
+        objects = features[seen]
         if objects.shape[0] < 2:
             raise ValueError(f"need at least 2 seen objects to standardise, got {objects.shape[0]}")
         self.obj_mean.copy_(objects.mean(0))
         self.obj_std.copy_(objects.std(0).clamp_min(1e-3))
-        pairs = pair_geometry(objects[:, None], objects[None, :]).reshape(-1, N_PAIR)
-        self.pair_mean.copy_(pairs.mean(0))
-        self.pair_std.copy_(pairs.std(0).clamp_min(1e-3))
+        m = seen.shape[1]
+        both = seen[:, :, None] & seen[:, None, :] & ~torch.eye(m, dtype=torch.bool, device=seen.device)
+        pairs = pair_geometry(features[:, :, None], features[:, None, :])[both]
+        if pairs.shape[0] >= 2:
+            self.pair_mean.copy_(pairs.mean(0))
+            self.pair_std.copy_(pairs.std(0).clamp_min(1e-3))
 
     def objects(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.obj_mean) / self.obj_std

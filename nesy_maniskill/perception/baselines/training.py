@@ -38,6 +38,9 @@ from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
 from nesy_maniskill.symbolic.atoms import Relation
 from nesy_maniskill.symbolic.thresholds import precision_recall_f1
 
+AXIOM_CHUNK = 16
+"""Scenes per chunk when scoring the LTN axioms' satisfaction (the training batch size)."""
+
 
 @dataclass(frozen=True)
 class BaselineTrainConfig:
@@ -98,8 +101,11 @@ def scores(model: nn.Module, arrays: DetectorArrays) -> dict[str, Any]:
                                                            "positives": int(lab.sum()), "atoms": int(lab.size)}
         out[f"macro_f1_{scope}"] = float(np.mean([out["relations"][n][scope]["f1"] for n in rels]))
     out["seen_share"] = float(seen.sum() / max(present.sum(), 1))
-    if model.kind == "ltn":
-        out["axiom_satisfaction"] = model.axiom_satisfaction(batch)
+    if model.kind == "ltn":  # in chunks: the support axiom's triples grow as the cube of the objects
+        chunks = [Batch.of(arrays, np.arange(s, min(s + AXIOM_CHUNK, len(arrays))))
+                  for s in range(0, len(arrays), AXIOM_CHUNK)]
+        sats = [(model.axiom_satisfaction(b), len(b.seen)) for b in chunks if int(b.seen.sum()) >= 2]
+        out["axiom_satisfaction"] = float(np.average([v for v, _ in sats], weights=[w for _, w in sats]))
     return out
 
 
@@ -123,15 +129,15 @@ def train_baseline(config: BaselineTrainConfig, data: str | Path, out: str | Pat
     if train is None:
         raise ValueError(f"{data} has no training scenes")
     model = build_model(config.model)
-    model.norm.fit(torch.as_tensor(train.features[train.seen]))
+    model.norm.fit(torch.as_tensor(train.features), torch.as_tensor(train.seen))
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     history, best, best_state, best_epoch = [], -1.0, None, 0
     t_train = time.perf_counter()
     stopped = "epochs"
     for epoch in range(1, config.epochs + 1):
         order = rng.permutation(len(train))
-        losses = [train_step(model, Batch.of(train, order[s:s + config.batch_size]), optimiser)
-                  for s in range(0, len(order), config.batch_size)]
+        batches = (Batch.of(train, order[s:s + config.batch_size]) for s in range(0, len(order), config.batch_size))
+        losses = [train_step(model, b, optimiser) for b in batches if int(b.seen.sum()) >= 2]
         val = scores(model, splits["val"]) if splits["val"] is not None else None
         f1 = val["macro_f1_seen"] if val is not None else -float(np.mean(losses))
         history.append({"epoch": epoch, "loss": float(np.mean(losses)), "val_macro_f1_seen": f1 if val else None,
