@@ -138,11 +138,32 @@ def test_the_train_command_trains_a_baseline(baseline_data, tmp_path):
     from nesy_maniskill.perception.learned.train import main
 
     root, _ = baseline_data
-    out = tmp_path / "cli.pt"
-    assert main(["--model", "ltn", "--data", str(root), "--out", str(out), "--epochs", "1",
-                 "--batch-size", "4", "--no-progress"]) == 0
+    out, cache = tmp_path / "cli.pt", tmp_path / "features.npz"
+    args = ["--data", str(root), "--epochs", "1", "--batch-size", "4", "--no-progress",
+            "--features-cache", str(cache)]
+    assert main(["--model", "ltn", "--out", str(out), *args]) == 0
     model, meta = load_baseline(out, expect="ltn")
     assert meta["epochs_run"] == 1 and meta["dataset"]["scenes"] == {"train": 4, "val": 2, "test": 2}
     assert 0 <= meta["test"]["macro_f1_all"] <= 1 and 0 < meta["test"]["axiom_satisfaction"] <= 1
+    assert cache.is_file()
+    assert main(["--model", "predinet", "--out", str(tmp_path / "p.pt"), *args]) == 0  # reads the cache
+    _, meta2 = load_baseline(tmp_path / "p.pt", expect="predinet")
+    assert meta2["features_seconds"] < meta["features_seconds"]
+    assert meta2["test"]["relations"]["On"]["all"]["atoms"] == meta["test"]["relations"]["On"]["all"]["atoms"]
     with pytest.raises(UserError, match=r"\['--image-size'\] apply to the learned translator only"):
         main(["--model", "predinet", "--data", str(root), "--out", str(out), "--image-size", "64"])
+
+
+def test_the_features_cache_is_refused_for_another_data_set(baseline_data, tmp_path):
+    from nesy_maniskill.perception.baselines.data import split_arrays
+    from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
+
+    root, arrays = baseline_data
+    dataset, detector = SceneDataset(root), RGBDTranslator()
+    cache = tmp_path / "f.npz"
+    first = split_arrays(dataset, {"train": [0, 1], "val": []}, detector, cache)
+    assert first["val"] is None and np.array_equal(first["train"].features, arrays.features[:2])
+    again = split_arrays(dataset, {"train": [0, 1], "val": []}, detector, cache)
+    assert np.array_equal(again["train"].pairs, first["train"].pairs)
+    other = split_arrays(dataset, {"train": [2, 3], "val": []}, detector, cache)  # other scenes: recomputed
+    assert np.array_equal(other["train"].features, arrays.features[2:4])

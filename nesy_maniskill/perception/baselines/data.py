@@ -10,14 +10,17 @@ is about them, since at run time their atoms are 0.5 whatever the model says.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from pathlib import Path
 
 import numpy as np
 import torch
 
 from nesy_maniskill.perception.baselines.features import N_OBJECT, object_features
+from nesy_maniskill.perception.learned.dataset import MANIFEST
 from nesy_maniskill.perception.learned.reading import SceneDataset
 from nesy_maniskill.perception.learned.sensor_reading import sensor_scene
 from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
@@ -74,6 +77,42 @@ def detector_arrays(dataset: SceneDataset, indices: Sequence[int], detector: RGB
     if progress:
         print(f"rgbd features of {k} scenes in {time.perf_counter() - t0:.0f} s")
     return DetectorArrays(np.array(idx), feats, seen, pairs, clear, counts)
+
+
+def cache_key(dataset: SceneDataset, detector: RGBDTranslator) -> str:
+    """What the arrays of a data set depend on: its manifest, the detector's settings and
+    its identity model's bytes (a digest)."""
+    h = hashlib.sha256((dataset.root / MANIFEST).read_bytes())
+    h.update(repr(detector.config).encode())
+    h.update(Path(detector.config.identity_path).read_bytes())
+    return h.hexdigest()
+
+
+def split_arrays(dataset: SceneDataset, splits: dict[str, Sequence[int]], detector: RGBDTranslator,
+                 cache: str | Path | None = None, progress: bool = False) -> dict[str, DetectorArrays | None]:
+    """``detector_arrays`` of each named split (None for an empty one), read from the
+    ``.npz`` ``cache`` when it holds the same scenes of the same data set through the same
+    detector, else computed (and written there): the LTN and PrediNet runs on one data set
+    share the detector's pass."""
+    key = cache_key(dataset, detector)
+    names = [f.name for f in fields(DetectorArrays)]
+    path = None if cache is None else Path(cache)
+    if path is not None and path.is_file():
+        with np.load(path, allow_pickle=False) as data:
+            same = str(data["key"]) == key and all(
+                np.array_equal(data[f"{split}.indices"], np.asarray(idx)) if idx else f"{split}.indices" not in data
+                for split, idx in splits.items())
+            if same:
+                return {split: DetectorArrays(**{n: data[f"{split}.{n}"] for n in names}) if idx else None
+                        for split, idx in splits.items()}
+    out = {split: detector_arrays(dataset, idx, detector, progress) if idx else None for split, idx in splits.items()}
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        flat = {f"{split}.{n}": getattr(a, n) for split, a in out.items() if a is not None for n in names}
+        tmp = path.with_name(path.name + ".partial.npz")
+        np.savez_compressed(tmp, key=np.array(key), **flat)
+        tmp.replace(path)
+    return out
 
 
 @dataclass(frozen=True, eq=False)

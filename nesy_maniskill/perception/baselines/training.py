@@ -31,7 +31,7 @@ from nesy_maniskill.perception.baselines.data import (
     PAIR_RELATIONS,
     Batch,
     DetectorArrays,
-    detector_arrays,
+    split_arrays,
 )
 from nesy_maniskill.perception.learned.reading import SceneDataset
 from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
@@ -110,9 +110,10 @@ def scores(model: nn.Module, arrays: DetectorArrays) -> dict[str, Any]:
 
 
 def train_baseline(config: BaselineTrainConfig, data: str | Path, out: str | Path,
-                   progress: bool = True) -> dict[str, Any]:
+                   progress: bool = True, features_cache: str | Path | None = None) -> dict[str, Any]:
     """Train ``config.model`` on the data set at ``data``, write the checkpoint to
-    ``out`` and return its metadata."""
+    ``out`` and return its metadata; ``features_cache``: an ``.npz`` the detector's arrays
+    are read from or written to (:func:`.data.split_arrays`)."""
     t_start = time.perf_counter()
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
@@ -122,8 +123,8 @@ def train_baseline(config: BaselineTrainConfig, data: str | Path, out: str | Pat
     if config.max_train_scenes:
         train_idx = train_idx[:config.max_train_scenes]
     t0 = time.perf_counter()
-    splits = {name: detector_arrays(dataset, idx, detector, progress) if idx else None
-              for name, idx in (("train", train_idx), ("val", dataset.split("val")), ("test", dataset.split("test")))}
+    splits = split_arrays(dataset, {"train": train_idx, "val": dataset.split("val"), "test": dataset.split("test")},
+                          detector, features_cache, progress)
     features_s = time.perf_counter() - t0
     train = splits["train"]
     if train is None:
@@ -155,7 +156,7 @@ def train_baseline(config: BaselineTrainConfig, data: str | Path, out: str | Pat
         "dataset": {"path": str(data), "generation": dataset.config.to_dict(),
                     "scenes": {name: 0 if a is None else len(a) for name, a in splits.items()}},
         "detector": "rgbd (default RGBDConfig, shipped identity model)",
-        "features_seconds": features_s,
+        "features_seconds": features_s,  # ~0 when read from the cache
         "train_seconds": time.perf_counter() - t_train,
         "epochs_run": len(history), "best_epoch": best_epoch, "stopped": stopped, "history": history,
     }

@@ -52,11 +52,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     p.add_argument("--no-posthoc", action="store_true",
                    help="skip the threshold/calibration fit and the test scores")
+    p.add_argument("--features-cache", metavar="NPZ",
+                   help="baselines only: keep the rgbd detector's arrays of the data set here (shared by ltn and predinet runs)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    if args.features_cache is not None:
+        raise ValueError("--features-cache applies to --model ltn|predinet only")
     config = PRESETS[args.config or "cpu"]
     changes: dict[str, Any] = {}
     for name in ("image_size", "batch_size", "lr", "max_train_scenes", "time_limit_min", "seed"):
@@ -92,7 +96,8 @@ def train_baseline_main(args: argparse.Namespace) -> int:
     config = baseline_config(args)
     if args.threads:
         torch.set_num_threads(args.threads)
-    meta = train_baseline(config, args.data, args.out, progress=not args.no_progress)
+    meta = train_baseline(config, args.data, args.out, progress=not args.no_progress,
+                          features_cache=args.features_cache)
     print(f"{args.out}: {args.model}, best epoch {meta['best_epoch']} of {meta['epochs_run']} "
           f"({meta['stopped']}), {meta['features_seconds']:.0f} s detector features, "
           f"{meta['train_seconds']:.0f} s training")
