@@ -86,6 +86,24 @@ def _perception_kind(protocol: Mapping[str, Any]) -> str:
     return "privileged: reads the simulator" if privileged else "sensor-only, not privileged"
 
 
+def _own_translators(protocol: Mapping[str, Any]) -> str:
+    """The policies that perceive with a translator of their own (the baselines'
+    ``Policy.translator``), with its kind, as a clause for the report's header."""
+    from nesy_maniskill.perception.registry import translator_privileged
+    from nesy_maniskill.policies import policy_class
+
+    parts = []
+    for entry in protocol["policies"]:
+        try:
+            own = policy_class(entry["name"]).translator
+        except ValueError:  # a plug-in not installed here
+            continue
+        if own is not None:
+            kind = "privileged" if translator_privileged(own) else "sensor-only"
+            parts.append(f"{entry['label']} on {own} ({kind})")
+    return f"; own translators: {', '.join(parts)}" if parts else ""
+
+
 def summary_json(
     cells: Sequence[CellSummary], comparisons: Sequence[ComparisonRow],
     protocol: Mapping[str, Any] | None, versions: Mapping[str, Any],
@@ -288,7 +306,8 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
             f"Tasks {', '.join(protocol['tasks'])}; robots {', '.join(protocol['robots'])}; policies "
             f"{', '.join(e['label'] for e in protocol['policies'])}; {protocol['trials']} trials per cell on "
             f"seeds {protocol['seed_base']}..{protocol['seed_base'] + protocol['trials'] - 1} (common to all "
-            f"policies); translator {protocol['translator']['name']} ({_perception_kind(protocol)}); "
+            f"policies); translator {protocol['translator']['name']} ({_perception_kind(protocol)})"
+            f"{_own_translators(protocol)}; "
             f"sensor {protocol.get('sensor', 'ideal')}"
             f"{' with domain randomization' if protocol.get('domain_randomization') else ''}; "
             f"object set {protocol['object_set']}"

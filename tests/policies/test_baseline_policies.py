@@ -72,3 +72,12 @@ def test_a_protocol_lists_them_and_fails_early_without_a_checkpoint(tmp_path, mo
     assert protocol.labels() == ["ltn", "symbolic-threshold"]
     with pytest.raises(ProtocolError, match=r"translator 'ltn'.*train --model ltn"):
         protocol.check_runnable()
+
+
+def test_the_report_header_names_their_own_translators():
+    from nesy_maniskill.eval.report import _own_translators
+
+    protocol = {"policies": [{"name": "nesy", "label": "nesy"}, {"name": "ltn", "label": "ltn"},
+                             {"name": "ns-vqa", "label": "nsvqa-b"}]}
+    assert _own_translators(protocol) == "; own translators: ltn on ltn (sensor-only), nsvqa-b on ns-vqa (sensor-only)"
+    assert _own_translators({"policies": [{"name": "nesy", "label": "nesy"}]}) == ""
