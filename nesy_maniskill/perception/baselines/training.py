@@ -38,7 +38,7 @@ from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
 from nesy_maniskill.symbolic.atoms import Relation
 from nesy_maniskill.symbolic.thresholds import precision_recall_f1
 
-AXIOM_CHUNK = 16
+AXIOM_CHUNK = 8
 """Scenes per chunk when scoring the LTN axioms' satisfaction (the training batch size)."""
 
 
@@ -48,7 +48,7 @@ class BaselineTrainConfig:
 
     model: str = "ltn"
     epochs: int = 30
-    batch_size: int = 16
+    batch_size: int = 8
     lr: float = 1e-3
     seed: int = 0
     time_limit_min: float = 0.0
