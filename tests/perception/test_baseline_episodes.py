@@ -1,7 +1,7 @@
 """One closed-loop episode per baseline policy on sensor-only perception (noisy sensor,
-domain randomization, real skills). No ltn / predinet checkpoint is shipped yet, so theirs
-are trained here for a few epochs on the tiny set: the test is about the loop, not the
-figures; ns-vqa runs on the shipped learned-rgbd checkpoint."""
+domain randomization, real skills). The ltn and predinet networks are trained here for a
+few epochs on the tiny set (predinet has no shipped checkpoint yet, and the test is about
+the loop, not the figures); ns-vqa runs on the shipped learned-rgbd checkpoint."""
 
 from __future__ import annotations
 
