@@ -86,3 +86,18 @@ def test_translator_reads_a_sensor_frame(baseline_data, tmp_path):
         assert set(np.unique(p)) <= {0.0, 0.5, 1.0}
         if rel.arity == 2:
             assert np.all(np.diag(p) == 0.0)
+
+
+def test_slot_permutation_moves_labels_with_their_objects(baseline_data):
+    _, arrays = baseline_data
+    batch = Batch.of(arrays)
+    p = batch.permuted(torch.Generator().manual_seed(1))
+    for k in range(len(arrays)):
+        order = [int(torch.nonzero((batch.features[k] == row).all(1) & (batch.seen[k] == s))[0])
+                 if s else -1 for row, s in zip(p.features[k], p.seen[k], strict=True)]
+        seen = [i for i, o in enumerate(order) if o >= 0]
+        assert sorted(order[i] for i in seen) == sorted(torch.nonzero(batch.seen[k]).flatten().tolist())
+        for i in seen:
+            assert p.clear[k, i] == batch.clear[k, order[i]]
+            for j in seen:
+                assert torch.equal(p.pairs[k, i, j], batch.pairs[k, order[i], order[j]])

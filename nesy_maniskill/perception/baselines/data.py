@@ -124,6 +124,16 @@ class Batch:
     pairs: torch.Tensor  # (B, M, M, 4) bool
     clear: torch.Tensor  # (B, M) bool
 
+    def permuted(self, generator: torch.Generator) -> Batch:
+        """The same scenes with each scene's object slots in a random order (labels moved
+        with them): an augmentation for models that read the slots in order, as PrediNet's
+        flattened queries do; the atoms are the same."""
+        b, m = self.seen.shape
+        perm = torch.argsort(torch.rand(b, m, generator=generator), dim=1)
+        rows = torch.arange(b)[:, None]
+        pairs = self.pairs[rows[:, :, None], perm[:, :, None], perm[:, None, :]]
+        return Batch(self.features[rows, perm], self.seen[rows, perm], pairs, self.clear[rows, perm])
+
     @classmethod
     def of(cls, arrays: DetectorArrays, rows: np.ndarray | None = None, device: str | torch.device = "cpu") -> Batch:
         a = arrays if rows is None else arrays.take(rows)

@@ -44,7 +44,9 @@ AXIOM_CHUNK = 8
 
 @dataclass(frozen=True)
 class BaselineTrainConfig:
-    """``model``: ``ltn`` or ``predinet``; ``time_limit_min`` 0 and ``max_train_scenes`` 0: none."""
+    """``model``: ``ltn`` or ``predinet``; ``time_limit_min`` 0 and ``max_train_scenes`` 0: none;
+    ``permute_objects``: the slot-order augmentation (for PrediNet, whose queries read the
+    flattened slots; LTN's groundings do not depend on the order)."""
 
     model: str = "ltn"
     epochs: int = 30
@@ -53,6 +55,7 @@ class BaselineTrainConfig:
     seed: int = 0
     time_limit_min: float = 0.0
     max_train_scenes: int = 0
+    permute_objects: bool = False  # shuffle each scene's object slots per batch (Batch.permuted)
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -117,6 +120,7 @@ def train_baseline(config: BaselineTrainConfig, data: str | Path, out: str | Pat
     t_start = time.perf_counter()
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)
     dataset = SceneDataset(data)
     detector = RGBDTranslator()
     train_idx = dataset.split("train")
@@ -138,6 +142,8 @@ def train_baseline(config: BaselineTrainConfig, data: str | Path, out: str | Pat
     for epoch in range(1, config.epochs + 1):
         order = rng.permutation(len(train))
         batches = (Batch.of(train, order[s:s + config.batch_size]) for s in range(0, len(order), config.batch_size))
+        if config.permute_objects:
+            batches = (b.permuted(generator) for b in batches)
         losses = [train_step(model, b, optimiser) for b in batches if int(b.seen.sum()) >= 2]
         val = scores(model, splits["val"]) if splits["val"] is not None else None
         f1 = val["macro_f1_seen"] if val is not None else -float(np.mean(losses))

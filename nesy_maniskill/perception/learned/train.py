@@ -54,13 +54,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the threshold/calibration fit and the test scores")
     p.add_argument("--features-cache", metavar="NPZ",
                    help="baselines only: keep the rgbd detector's arrays of the data set here (shared by ltn and predinet runs)")
+    p.add_argument("--permute-objects", action="store_true",
+                   help="baselines only: shuffle each scene's object slots per batch (for predinet)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    if args.features_cache is not None:
-        raise ValueError("--features-cache applies to --model ltn|predinet only")
+    if args.features_cache is not None or args.permute_objects:
+        raise ValueError("--features-cache and --permute-objects apply to --model ltn|predinet only")
     config = PRESETS[args.config or "cpu"]
     changes: dict[str, Any] = {}
     for name in ("image_size", "batch_size", "lr", "max_train_scenes", "time_limit_min", "seed"):
@@ -85,7 +87,7 @@ def baseline_config(args: argparse.Namespace):
     changes = {name: getattr(args, name) for name in
                ("epochs", "batch_size", "lr", "max_train_scenes", "time_limit_min", "seed")
                if getattr(args, name) is not None}
-    return BaselineTrainConfig(model=args.model, **changes)
+    return BaselineTrainConfig(model=args.model, permute_objects=args.permute_objects, **changes)
 
 
 def train_baseline_main(args: argparse.Namespace) -> int:
