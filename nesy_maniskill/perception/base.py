@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -80,20 +80,10 @@ class PerceptionFrame:
     def world2cam(self) -> np.ndarray:
         return np.linalg.inv(self.cam2world)
 
-    def with_images(
-        self, rgb: np.ndarray | None = None, depth: np.ndarray | None = None
-    ) -> PerceptionFrame:
+    def with_images(self, rgb: np.ndarray | None = None, depth: np.ndarray | None = None) -> PerceptionFrame:
         """A copy with replaced images (how sensor noise is applied)."""
-        return PerceptionFrame(
-            rgb=self.rgb if rgb is None else rgb,
-            depth=self.depth if depth is None else depth,
-            segmentation=self.segmentation,
-            intrinsics=self.intrinsics,
-            cam2world=self.cam2world,
-            object_names=self.object_names,
-            seg_ids=self.seg_ids,
-            camera=self.camera,
-            env=self.env,
+        return replace(
+            self, rgb=self.rgb if rgb is None else rgb, depth=self.depth if depth is None else depth
         )
 
     @classmethod

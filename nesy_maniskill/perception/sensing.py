@@ -15,7 +15,7 @@ which of them is the translator's to find out.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -80,16 +80,9 @@ class SensorFrame:
         return self.catalogue[self.object_names.index(name)]
 
     def with_images(self, rgb: np.ndarray | None = None, depth: np.ndarray | None = None) -> SensorFrame:
-        """A copy with replaced images."""
-        return SensorFrame(
-            rgb=self.rgb if rgb is None else rgb,
-            depth=self.depth if depth is None else depth,
-            intrinsics=self.intrinsics,
-            cam2world=self.cam2world,
-            object_names=self.object_names,
-            catalogue=self.catalogue,
-            robot=self.robot,
-            camera=self.camera,
+        """A copy with replaced images (how sensor noise is applied)."""
+        return replace(
+            self, rgb=self.rgb if rgb is None else rgb, depth=self.depth if depth is None else depth
         )
 
     @classmethod
