@@ -301,7 +301,7 @@ def pipeline(
                                        ys.max() - ys.min() + 1, fill=False, ec="black", lw=1))
             ax.text(xs.min(), ys.min() - 2, name, color="white", fontsize=7, va="bottom",
                     bbox={"facecolor": "black", "alpha": 0.5, "pad": 1, "lw": 0})
-    ax.set_title("segmentation: detected objects")
+    ax.set_title("simulator segmentation" if inst.any() else "no segmentation (sensor-only translator)")
     for a in fig.axes:
         a.set_xticks([])
         a.set_yticks([])

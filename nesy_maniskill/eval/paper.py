@@ -8,12 +8,23 @@ from __future__ import annotations
 
 PAPER_SOURCE = (
     "the paper's main results table (success rate in %, Simple / Deep / Clear+Stack), "
-    "as quoted in the project's evaluation issue (#8)"
+    "as quoted in the project's evaluation issue (#8), and its YCB Complex Stack table, "
+    "as quoted in the neural-symbolic baselines issue (#17)"
 )
 
 PAPER_SUCCESS: dict[str, dict[str, float]] = {
-    "nesy": {"simple_stack": 94.0, "deep_stack": 90.0, "clear_stack": 88.0},
+    "nesy": {"simple_stack": 94.0, "deep_stack": 90.0, "clear_stack": 88.0, "complex_stack": 88.0},
     "despot": {"simple_stack": 86.0, "deep_stack": 78.0, "clear_stack": 76.0},
     "pomcp": {"simple_stack": 82.0, "deep_stack": 76.0, "clear_stack": 74.0},
+    # the Complex Stack table's other rows: "no information gathering", "perfect
+    # perception", "traditional planner" (plan once on thresholded perception) and the
+    # neural-symbolic baselines; NS-CL is not built here, so its row reads "not run"
+    "nesy-noinfo": {"complex_stack": 78.0},
+    "oracle": {"complex_stack": 94.0},
+    "symbolic-threshold": {"complex_stack": 86.0},
+    "ltn": {"complex_stack": 75.0},
+    "predinet": {"complex_stack": 78.0},
+    "ns-cl": {"complex_stack": 72.0},
+    "ns-vqa": {"complex_stack": 70.0},
 }
 """policy -> task -> success rate (%) reported by the paper."""

@@ -109,12 +109,15 @@ def belief_pairs(
 
 
 def save_frame(frame: Any, path: str | Path) -> Path:
-    """Write a :class:`~nesy_maniskill.perception.base.PerceptionFrame`'s images, compactly:
-    RGB, depth in float16 metres, and an instance map (0: none, k + 1: ``names[k]``)."""
+    """Write the images a translator saw, compactly: RGB, depth in float16 metres, and an
+    instance map (0: none, k + 1: ``names[k]``). A sensor-only translator's
+    :class:`~nesy_maniskill.perception.sensing.SensorFrame` has no segmentation, so its
+    instance map is all 0 (the figure says so) rather than one taken from the simulator
+    behind the translator's back."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    instance = np.zeros(frame.segmentation.shape, dtype=np.uint8)
-    for k, seg_id in enumerate(frame.seg_ids):
+    instance = np.zeros(np.asarray(frame.depth).shape, dtype=np.uint8)
+    for k, seg_id in enumerate(getattr(frame, "seg_ids", ())):
         instance[frame.segmentation == seg_id] = k + 1
     tmp = path.with_suffix(".tmp.npz")
     np.savez_compressed(tmp, rgb=frame.rgb, depth=frame.depth.astype(np.float16), instance=instance,

@@ -141,6 +141,11 @@ class Translator(ABC):
     #: Sensor-only translators say ``False`` and are handed a
     #: :class:`~nesy_maniskill.perception.sensing.SensorFrame` instead.
     privileged: ClassVar[bool] = True
+    #: True where the translator's output is already one symbolic state (truths 0 or 1,
+    #: 0.5 for what it did not see), as the neural-symbolic baselines' executors give:
+    #: ``bench perception`` then scores it as it is, without fitting a calibration or
+    #: running the MRF, which that pipeline does not have.
+    thresholded: bool = False
 
     @abstractmethod
     def translate(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:

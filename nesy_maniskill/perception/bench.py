@@ -167,9 +167,13 @@ def _identity_accuracy(counts: list[tuple[int, int]]) -> float:
 
 
 def evaluate(
-    name: str, val: list[Scene], test: list[Scene], use_mrf: bool, privileged: bool = True
+    name: str, val: list[Scene], test: list[Scene], use_mrf: bool, privileged: bool = True,
+    thresholded: bool = False,
 ) -> tuple[dict, dict]:
-    """The JSON entry of one translator, and extras outside the fixed layout."""
+    """The JSON entry of one translator, and extras outside the fixed layout. A
+    ``thresholded`` translator's states are scored as they are, at 0.5: no calibration,
+    MRF or fitted thresholds (:attr:`~nesy_maniskill.perception.base.Translator.thresholded`)."""
+    use_mrf = use_mrf and not thresholded
 
     def refined(beliefs):
         if not use_mrf:
@@ -180,10 +184,14 @@ def evaluate(
     val_truth = [s.truth for s in val]
     test_truth = [s.truth for s in test]
     before, _ = refined([s.raw[name] for s in test])
-    calibrator = fit_calibrator([s.raw[name] for s in val], val_truth, "temperature")
-    final_val, _ = refined([calibrator.apply(s.raw[name]) for s in val])
-    final_test, reports = refined([calibrator.apply(s.raw[name]) for s in test])
-    thresholds: Thresholds = fit_thresholds(final_val, val_truth)
+    if thresholded:
+        final_val, final_test, reports = [s.raw[name] for s in val], before, []
+        thresholds = Thresholds()  # 0.5 each
+    else:
+        calibrator = fit_calibrator([s.raw[name] for s in val], val_truth, "temperature")
+        final_val, _ = refined([calibrator.apply(s.raw[name]) for s in val])
+        final_test, reports = refined([calibrator.apply(s.raw[name]) for s in test])
+        thresholds = fit_thresholds(final_val, val_truth)
 
     data = paired_arrays(final_test, test_truth)
     per_relation = {}
@@ -311,7 +319,8 @@ def main(argv: list[str] | None = None, envs: dict | None = None) -> int:
     t0 = time.perf_counter()
     for name in translators:
         results[name], extras[name] = evaluate(
-            name, val, test, not args.no_mrf, translators[name].privileged
+            name, val, test, not args.no_mrf, translators[name].privileged,
+            translators[name].thresholded,
         )
     timing["seconds_evaluating"] = time.perf_counter() - t0
     timing["estimated_seconds_for_1000_per_band"] += (

@@ -1,5 +1,5 @@
-"""The shipped ltn checkpoint (predinet's is not shipped yet; add it here when it is):
-small, weights-only, trained on the noisy sensor's data set, loaded by default."""
+"""The shipped ltn and predinet checkpoints: small, weights-only, trained on the noisy
+sensor's data set, loaded by default."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from nesy_maniskill.perception.baselines.translator import CHECKPOINTS
 from nesy_maniskill.perception.learned.sensor_checkpoint import MAX_BYTES
 
 
-@pytest.mark.parametrize("kind", ["ltn"])
+@pytest.mark.parametrize("kind", ["ltn", "predinet"])
 def test_shipped_checkpoint_is_small_weights_only_and_trained(kind):
     path = CHECKPOINTS / f"{kind}.pt"
     assert path.stat().st_size <= MAX_BYTES

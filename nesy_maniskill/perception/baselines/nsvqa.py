@@ -74,6 +74,7 @@ class NSVQATranslator(LearnedRGBDTranslator):
         super().__init__(LearnedRGBDConfig(checkpoint=config.checkpoint, device=config.device,
                                            calibrate=False, validate_on=False))
         self.nsvqa = config
+        self.thresholded = config.deterministic
 
     def translate(self, frame: SensorFrame) -> ProbabilisticSymbolicState:
         if not isinstance(frame, SensorFrame):

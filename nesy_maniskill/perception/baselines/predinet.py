@@ -3,7 +3,7 @@ Creswell, Kaplanis, Barrett & Garnelo, 2020, "An Explicitly Relational Neural Ne
 Architecture", ICML).
 
 PrediNet's module, as the paper defines it: the input is a set of entities ``L`` (here
-the scene's seen objects, standardised features, padded to ``MAX_OBJECTS`` and masked),
+the scene's seen objects, encoded as below, padded to ``MAX_OBJECTS`` and masked),
 keys ``K = L W_k`` shared by all heads; each head ``h`` forms two queries from the
 *flattened* input, ``q1_h = flatten(L) W_q1``, ``q2_h = flatten(L) W_q2``, and attends
 with a softmax over the entities to pick two of them, ``E1_h = softmax(q1_h K^T) L``,
@@ -12,6 +12,13 @@ with a softmax over the entities to pick two of them, ``E1_h = softmax(q1_h K^T)
 ``[D_h, pos(E1_h), pos(E2_h)]`` are concatenated and read by an output MLP. (Our
 reading of the public PyTorch port in taylorwwebb/emergent_symbols, ``models/PrediNet.py``,
 agrees; this is our own implementation.)
+
+The paper's entities are the cells of a convolutional feature map, i.e. a learnt
+embedding of the pixels; ours are the detector's objects, so a shared entity encoder
+(an MLP, ``embed`` wide) plays the CNN's part before the module. Queries over the
+flattened raw 70-feature rows overfit the order of the slots on a thousand scenes
+(test macro F1 0.485, validation flat from epoch 20 while the loss kept falling); over
+the narrow embedding they do not.
 
 The paper's tasks ask one question of a whole image. Ours asks one per atom, so the
 question is put as the paper's tags are: every entity carries two flags, "is a" and
@@ -49,9 +56,10 @@ class PrediNetConfig:
     relations: int = 16
     key_size: int = 16
     hidden: int = 64
+    embed: int = 16
 
     def __post_init__(self) -> None:
-        for name in ("heads", "relations", "key_size", "hidden"):
+        for name in ("heads", "relations", "key_size", "hidden", "embed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
@@ -69,8 +77,9 @@ class PrediNetRelations(nn.Module):
         super().__init__()
         self.config = config
         c = config
-        width = N_OBJECT + N_TAGS
+        width = c.embed + len(POSITION) + N_TAGS
         self.norm = Standardiser()
+        self.encode = mlp(N_OBJECT, c.hidden, c.embed, 1)
         self.w_k = nn.Linear(width, c.key_size, bias=False)
         self.w_q1 = nn.Linear(MAX_OBJECTS * width, c.heads * c.key_size, bias=False)
         self.w_q2 = nn.Linear(MAX_OBJECTS * width, c.heads * c.key_size, bias=False)
@@ -92,7 +101,8 @@ class PrediNetRelations(nn.Module):
             outs.append(torch.einsum("rhm,rmf->rhf", torch.softmax(scores, -1), entities))
         e1, e2 = outs
         d = self.w_s(e1) - self.w_s(e2)
-        r = torch.cat([d, e1[..., POSITION], e2[..., POSITION]], -1).flatten(1)
+        pos = slice(c.embed, c.embed + len(POSITION))
+        r = torch.cat([d, e1[..., pos], e2[..., pos]], -1).flatten(1)
         return self.out(r)
 
     def logits(self, features: torch.Tensor, seen: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -100,7 +110,8 @@ class PrediNetRelations(nn.Module):
         scenes (raw features (B, M, N_OBJECT), seen (B, M)); rows about unseen objects
         are computed but meaningless."""
         b, m, _ = features.shape
-        x = self.norm.objects(features)
+        raw = self.norm.objects(features)
+        x = torch.cat([self.encode(raw), raw[..., list(POSITION)]], -1)
         eye = torch.eye(m, dtype=x.dtype, device=x.device)
         # pair questions (a, b): tags [is a, is b] per entity
         tag_a = eye[:, None, :].expand(m, m, m)  # [a, b, entity]

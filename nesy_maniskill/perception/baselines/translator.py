@@ -76,6 +76,7 @@ class RelationalBaseline(Translator):
                 f"`nesy-maniskill train --model {self.kind} --data DIR --out PATH` and pass checkpoint=PATH"
             )
         self.config = config
+        self.thresholded = config.deterministic
         self.model, self.metadata = load_baseline(path, expect=self.kind)
         self.detector = RGBDTranslator()
 
