@@ -186,12 +186,13 @@ def evaluate(
     before, _ = refined([s.raw[name] for s in test])
     if thresholded:
         final_val, final_test, reports = [s.raw[name] for s in val], before, []
-        thresholds = Thresholds()  # 0.5 each
+        thresholds, calibration = Thresholds(), None  # 0.5 each; scored uncalibrated
     else:
         calibrator = fit_calibrator([s.raw[name] for s in val], val_truth, "temperature")
         final_val, _ = refined([calibrator.apply(s.raw[name]) for s in val])
         final_test, reports = refined([calibrator.apply(s.raw[name]) for s in test])
         thresholds = fit_thresholds(final_val, val_truth)
+        calibration = calibrator.to_dict()
 
     data = paired_arrays(final_test, test_truth)
     per_relation = {}
@@ -243,7 +244,7 @@ def evaluate(
             for rel, (p, y) in data.items()
         },
         "thresholds": thresholds.to_dict(),
-        "calibrator": calibrator.to_dict(),
+        "calibrator": calibration,
         "position_error_m": _error_summary(errors[:, 0]),
         "position_error_visible_m": _error_summary(visible),
         "estimated_objects": int(len(errors)),

@@ -85,3 +85,47 @@ def test_scene_seeds_work_for_any_root_seed():
         assert all(0 <= s < RESET_SEED_LIMIT for s in seeds)
         assert len(set(seeds)) == len(seeds)
     assert scene_seed(777000, 1) != scene_seed(777001, 1)
+
+
+def _thresholded_scenes(count: int, seed: int):
+    """Scenes whose translator output is one symbolic state (0/1) with a few atoms flipped."""
+    import numpy as np
+
+    from nesy_maniskill.perception.bench_scenes import Scene
+    from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation, SymbolicState
+    from nesy_maniskill.symbolic.labels import truth_arrays
+
+    rng = np.random.default_rng(seed)
+    objects = ("o0", "o1", "o2", "o3")
+    scenes = []
+    for k in range(count):
+        truth = SymbolicState.from_atoms(objects, [GroundAtom(Relation.ON, ("o0", "o1")), GroundAtom(Relation.CLEAR, ("o0",)),
+                                                   GroundAtom(Relation.CLEAR, ("o2",)), GroundAtom(Relation.CLEAR, ("o3",))])
+        probs = {}
+        for rel, arr in truth_arrays(truth).items():
+            flip = rng.random(arr.shape) < 0.1
+            if arr.ndim == 2:
+                np.fill_diagonal(flip, False)
+            probs[rel] = np.where(flip, ~arr, arr).astype(np.float64)
+        belief = ProbabilisticSymbolicState(objects, probs)
+        scenes.append(Scene("3-4", truth, {"t": belief}, {"t": 1.0}, {"t": []}, {"t": (0, 0)}))
+    return scenes
+
+
+def test_a_thresholded_translator_is_scored_as_it_is():
+    """A baseline's symbolic state gets no fitted calibration, thresholds or MRF in the
+    bench: its ECE is that of its 0/1 truths, and the MRF did nothing."""
+    import numpy as np
+
+    from nesy_maniskill.symbolic.calibration import ece
+    from nesy_maniskill.symbolic.labels import paired_arrays
+
+    val, test = _thresholded_scenes(20, 0), _thresholded_scenes(30, 1)
+    entry, extras = bench.evaluate("t", val, test, use_mrf=True, privileged=False, thresholded=True)
+    data = paired_arrays([s.raw["t"] for s in test], [s.truth for s in test])
+    p = np.concatenate([p for p, _ in data.values()])
+    y = np.concatenate([y for _, y in data.values()])
+    assert entry["ece"] == pytest.approx(ece(p, y)) and entry["ece"] == entry["ece_before_calibration"]
+    assert entry["mrf_energy_decrease"] == 0.0 and extras["thresholds"] == {r: 0.5 for r in extras["thresholds"]}
+    calibrated, _ = bench.evaluate("t", val, test, use_mrf=True, privileged=False, thresholded=False)
+    assert calibrated["ece"] != pytest.approx(entry["ece"])  # the default path does fit a calibration
