@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from nesy_maniskill.perception import bench
+from nesy_maniskill.perception.bench_scenes import Scene
+from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation, SymbolicState
+from nesy_maniskill.symbolic.calibration import ece
+from nesy_maniskill.symbolic.labels import paired_arrays, truth_arrays
 
 ENTRY_KEYS = {
     "overall",
@@ -89,12 +94,6 @@ def test_scene_seeds_work_for_any_root_seed():
 
 def _thresholded_scenes(count: int, seed: int):
     """Scenes whose translator output is one symbolic state (0/1) with a few atoms flipped."""
-    import numpy as np
-
-    from nesy_maniskill.perception.bench_scenes import Scene
-    from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation, SymbolicState
-    from nesy_maniskill.symbolic.labels import truth_arrays
-
     rng = np.random.default_rng(seed)
     objects = ("o0", "o1", "o2", "o3")
     scenes = []
@@ -115,11 +114,6 @@ def _thresholded_scenes(count: int, seed: int):
 def test_a_thresholded_translator_is_scored_as_it_is():
     """A baseline's symbolic state gets no fitted calibration, thresholds or MRF in the
     bench: its ECE is that of its 0/1 truths, and the MRF did nothing."""
-    import numpy as np
-
-    from nesy_maniskill.symbolic.calibration import ece
-    from nesy_maniskill.symbolic.labels import paired_arrays
-
     val, test = _thresholded_scenes(20, 0), _thresholded_scenes(30, 1)
     entry, extras = bench.evaluate("t", val, test, use_mrf=True, privileged=False, thresholded=True)
     data = paired_arrays([s.raw["t"] for s in test], [s.truth for s in test])
