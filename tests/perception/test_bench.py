@@ -9,7 +9,12 @@ import pytest
 
 from nesy_maniskill.perception import bench
 from nesy_maniskill.perception.bench_scenes import Scene
-from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation, SymbolicState
+from nesy_maniskill.symbolic.atoms import (
+    GroundAtom,
+    ProbabilisticSymbolicState,
+    Relation,
+    SymbolicState,
+)
 from nesy_maniskill.symbolic.calibration import ece
 from nesy_maniskill.symbolic.labels import paired_arrays, truth_arrays
 
