@@ -102,7 +102,7 @@ def _thresholded_scenes(count: int, seed: int):
     rng = np.random.default_rng(seed)
     objects = ("o0", "o1", "o2", "o3")
     scenes = []
-    for k in range(count):
+    for _ in range(count):
         truth = SymbolicState.from_atoms(objects, [GroundAtom(Relation.ON, ("o0", "o1")), GroundAtom(Relation.CLEAR, ("o0",)),
                                                    GroundAtom(Relation.CLEAR, ("o2",)), GroundAtom(Relation.CLEAR, ("o3",))])
         probs = {}
