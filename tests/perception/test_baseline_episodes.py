@@ -8,6 +8,7 @@ from __future__ import annotations
 import pytest
 
 from nesy_maniskill.eval.episode import EpisodeRequest, EpisodeSpec
+from nesy_maniskill.eval.records import load_frame
 from nesy_maniskill.eval.runner import run_episode
 from nesy_maniskill.perception.baselines.training import BaselineTrainConfig, train_baseline
 
@@ -35,7 +36,7 @@ def test_an_episode_runs_on_each_baseline(policy, baseline_data, tmp_path, cache
         translator=policy if settings else "rgbd", translator_config=settings,
         object_set="ycb", num_objects=3, max_actions=4, sensor="noisy", domain_randomization=True,
     )
-    result = run_episode(EpisodeRequest(spec), cache)
+    result = run_episode(EpisodeRequest(spec, frame_path=tmp_path / "first.npz"), cache)
     assert result.failure is None or not result.failure.startswith("error"), result.failure
     assert len(result.decisions) >= 1 and len(result.perception_ms) >= 1 and result.info_actions == 0
     assert result.verdict is not None and result.verdict.goal_total >= 1
@@ -44,3 +45,5 @@ def test_an_episode_runs_on_each_baseline(policy, baseline_data, tmp_path, cache
     (perceiver,) = perceivers
     assert perceiver.translator.name == policy and not perceiver.translator.privileged
     assert perceiver.refine_with_mrf is False
+    first = load_frame(tmp_path / "first.npz")  # what the translator saw: no segmentation
+    assert first["rgb"].ndim == 3 and not first["instance"].any()
