@@ -233,6 +233,9 @@ class OnGeometry:
                     f"{name}={v!r} must be finite and {'> 0' if name == 'decay' else '>= 0'}"
                 )
 
+    def to_dict(self) -> dict[str, float]:
+        return {"min_z_gap": self.min_z_gap, "max_xy_dist": self.max_xy_dist, "decay": self.decay}
+
 
 def on_violation(positions: np.ndarray, geometry: OnGeometry = OnGeometry()) -> np.ndarray:
     """(N, N) violation sizes in metres of ``On(row, column)`` for (N, 3) centre positions."""

@@ -11,17 +11,19 @@ not fit the architecture, raises :class:`CheckpointError` saying what is wrong.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
-import torch
 from torch import nn
 
 from nesy_maniskill.perception.baselines.ltn_model import LTNConfig, LTNRelations
 from nesy_maniskill.perception.baselines.predinet import PrediNetConfig, PrediNetRelations
-from nesy_maniskill.perception.learned.checkpoint import CheckpointError, _load_weights
-from nesy_maniskill.perception.learned.sensor_checkpoint import MAX_BYTES
+from nesy_maniskill.perception.learned.checkpoint import (
+    CheckpointError,
+    load_weights,
+    read_checkpoint,
+    write_checkpoint,
+)
 
 FORMAT = "nesy-maniskill-baseline"
 VERSION = 1
@@ -43,48 +45,20 @@ def build_model(kind: str, **settings: Any) -> nn.Module:
 
 def save_baseline(path: str | Path, model: nn.Module, metadata: dict[str, Any]) -> Path:
     """Write ``model`` (an LTNRelations or PrediNetRelations) and ``metadata`` to ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    data = {
+    return write_checkpoint(path, {
         "format": FORMAT,
         "version": VERSION,
         "model": model.kind,
         "model_config": model.config.to_dict(),
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
-        # through JSON, so only plain types reach the file (weights_only loading needs that)
-        "metadata": json.loads(json.dumps(metadata)),
-    }
-    tmp = path.with_suffix(path.suffix + ".partial")
-    torch.save(data, tmp)
-    size = tmp.stat().st_size
-    if size > MAX_BYTES:
-        tmp.unlink()
-        raise ValueError(f"checkpoint would be {size / 1e6:.1f} MB, over the {MAX_BYTES / 1e6:.0f} MB limit")
-    tmp.replace(path)
-    return path
+        "metadata": metadata,
+    })
 
 
 def load_baseline(path: str | Path, expect: str | None = None) -> tuple[nn.Module, dict[str, Any]]:
     """(network in eval mode, metadata) from a :func:`save_baseline` file; ``expect``:
     the model kind the caller needs (another raises :class:`CheckpointError`)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001  (the unpickler fails on garbage in many ways)
-        raise CheckpointError(
-            f"{path} is not a readable torch checkpoint (corrupted or truncated? another kind "
-            f"of file?): {type(e).__name__}: {e}"
-        ) from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        got = data.get("format") if isinstance(data, dict) else type(data).__name__
-        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint (format: {got!r})")
-    if data.get("version") != VERSION:
-        raise CheckpointError(f"{path} has checkpoint version {data.get('version')!r}; this code reads {VERSION}")
-    missing = [k for k in _KEYS if k not in data]
-    if missing:
-        raise CheckpointError(f"{path} lacks {missing}")
+    data = read_checkpoint(path, FORMAT, VERSION, _KEYS)
     kind = data["model"]
     if expect is not None and kind != expect:
         raise CheckpointError(f"{path} is a {kind!r} checkpoint, not {expect!r}")
@@ -92,5 +66,5 @@ def load_baseline(path: str | Path, expect: str | None = None) -> tuple[nn.Modul
         model = build_model(kind, **dict(data["model_config"]))
     except (TypeError, ValueError) as e:
         raise CheckpointError(f"{path} has invalid settings: {e}") from None
-    _load_weights(model, data["state_dict"], path)
+    load_weights(model, data["state_dict"], path)
     return model.eval(), dict(data["metadata"])

@@ -8,6 +8,12 @@ calibrator, the On geometry check) and JSON-like metadata (training settings, da
 history, test metrics). Anything else (a truncated file, another kind of checkpoint, a
 state dict that does not fit the architecture) raises :class:`CheckpointError` saying
 what is wrong.
+
+The parts every checkpoint kind of the project shares live here too: writing a dict
+atomically within the shipping limit (:func:`write_checkpoint`), reading one back with its
+format, version and keys checked (:func:`read_checkpoint`), fp16 weights
+(:func:`half_weights`) and loading weights with a message that names what does not fit
+(:func:`load_weights`). ``learned-rgbd`` and the baselines use them with their own tags.
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ from nesy_maniskill.perception.learned.model import RelationNet
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds
 
+MAX_BYTES = 25_000_000
+"""The shipping limit of a checkpoint (issues 15, 17, 18)."""
 FORMAT = "nesy-maniskill-learned-translator"
 VERSION = 1
 _KEYS = ("format", "version", "model_config", "image_size", "state_dict", "thresholds",
@@ -47,36 +55,36 @@ class Checkpoint:
     metadata: dict[str, Any] = field(default_factory=dict)
 
 
-def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> Path:
-    """Write ``checkpoint`` to ``path`` (parents created); returns the path."""
+def half_weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """``model``'s state dict on the CPU, floating-point tensors in fp16 (half the file)."""
+    return {k: v.detach().to("cpu", torch.float16) if v.is_floating_point() else v.detach().cpu()
+            for k, v in model.state_dict().items()}
+
+
+def write_checkpoint(path: str | Path, data: dict[str, Any], max_bytes: int = MAX_BYTES) -> Path:
+    """Write the checkpoint dict ``data`` to ``path`` (parents created) through a
+    ``.partial`` file renamed into place, so a crash never leaves half a checkpoint; its
+    ``metadata`` goes through JSON first, so only plain types reach the file (weights-only
+    loading refuses anything else, e.g. torch's own version string class). A file over
+    ``max_bytes`` is not written: a ``ValueError`` says by how much."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    state = {
-        k: v.detach().to("cpu", torch.float16) if v.is_floating_point() else v.detach().cpu()
-        for k, v in checkpoint.model.state_dict().items()
-    }
-    g = checkpoint.on_geometry
-    data = {
-        "format": FORMAT,
-        "version": VERSION,
-        "model_config": checkpoint.model.config.to_dict(),
-        "image_size": int(checkpoint.image_size),
-        "state_dict": state,
-        "thresholds": None if checkpoint.thresholds is None else checkpoint.thresholds.to_dict(),
-        "calibrator": None if checkpoint.calibrator is None else checkpoint.calibrator.to_dict(),
-        "on_geometry": {"min_z_gap": g.min_z_gap, "max_xy_dist": g.max_xy_dist, "decay": g.decay},
-        # through JSON, so that only plain types reach the file (weights_only loading
-        # refuses anything else, e.g. torch's own version string class)
-        "metadata": json.loads(json.dumps(checkpoint.metadata)),
-    }
+    if "metadata" in data:
+        data = {**data, "metadata": json.loads(json.dumps(data["metadata"]))}
     tmp = path.with_suffix(path.suffix + ".partial")
     torch.save(data, tmp)
+    size = tmp.stat().st_size
+    if size > max_bytes:
+        tmp.unlink()
+        raise ValueError(f"checkpoint would be {size / 1e6:.1f} MB, over the {max_bytes / 1e6:.0f} MB limit")
     tmp.replace(path)
     return path
 
 
-def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Checkpoint:
-    """Read a checkpoint written by :func:`save_checkpoint` (see the module docstring)."""
+def read_checkpoint(path: str | Path, fmt: str, version: int, keys: tuple[str, ...]) -> dict[str, Any]:
+    """The dict a :func:`write_checkpoint` file holds, read weights-only; a missing file
+    raises ``FileNotFoundError``, anything unreadable, of another format or version, or
+    lacking one of ``keys`` raises :class:`CheckpointError` saying which."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
@@ -87,16 +95,35 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Che
             f"{path} is not a readable torch checkpoint (corrupted or truncated? another kind "
             f"of file?): {type(e).__name__}: {e}"
         ) from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
+    if not isinstance(data, dict) or data.get("format") != fmt:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__
-        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint (format: {got!r})")
-    if data.get("version") != VERSION:
-        raise CheckpointError(
-            f"{path} has checkpoint version {data.get('version')!r}; this code reads {VERSION}"
-        )
-    missing = [k for k in _KEYS if k not in data]
+        raise CheckpointError(f"{path} is not a {fmt} checkpoint (format: {got!r})")
+    if data.get("version") != version:
+        raise CheckpointError(f"{path} has checkpoint version {data.get('version')!r}; this code reads {version}")
+    missing = [k for k in keys if k not in data]
     if missing:
         raise CheckpointError(f"{path} lacks {missing}")
+    return data
+
+
+def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> Path:
+    """Write ``checkpoint`` to ``path`` (parents created); returns the path."""
+    return write_checkpoint(path, {
+        "format": FORMAT,
+        "version": VERSION,
+        "model_config": checkpoint.model.config.to_dict(),
+        "image_size": int(checkpoint.image_size),
+        "state_dict": half_weights(checkpoint.model),
+        "thresholds": None if checkpoint.thresholds is None else checkpoint.thresholds.to_dict(),
+        "calibrator": None if checkpoint.calibrator is None else checkpoint.calibrator.to_dict(),
+        "on_geometry": checkpoint.on_geometry.to_dict(),
+        "metadata": checkpoint.metadata,
+    })
+
+
+def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Checkpoint:
+    """Read a checkpoint written by :func:`save_checkpoint` (see the module docstring)."""
+    data = read_checkpoint(path, FORMAT, VERSION, _KEYS)
     try:
         config = ModelConfig.from_dict(dict(data["model_config"]))
         thresholds = None if data["thresholds"] is None else Thresholds.from_dict(data["thresholds"])
@@ -106,12 +133,15 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Che
     except (TypeError, ValueError, KeyError) as e:
         raise CheckpointError(f"{path} has invalid settings: {e}") from None
     model = RelationNet(config)
-    _load_weights(model, data["state_dict"], path)
+    load_weights(model, data["state_dict"], path)
     model.to(device).eval()
     return Checkpoint(model, image_size, thresholds, calibrator, on_geometry, dict(data["metadata"]))
 
 
-def _load_weights(model: RelationNet, state: Any, path: Path) -> None:
+def load_weights(model: torch.nn.Module, state: Any, path: str | Path) -> None:
+    """Load ``state`` into ``model``, cast to its dtypes; weights that do not fit its
+    architecture raise :class:`CheckpointError` naming the missing, unexpected and
+    misshapen tensors."""
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise CheckpointError(f"{path}: state_dict is not a mapping of names to tensors")
     own = model.state_dict()
@@ -121,9 +151,14 @@ def _load_weights(model: RelationNet, state: Any, path: Path) -> None:
               for k, v in own.items() if k in state and state[k].shape != v.shape]
     if missing or unexpected or shapes:
         raise CheckpointError(
-            f"{path}: weights do not fit the architecture {model.config.to_dict()}: "
+            f"{path}: weights do not fit the architecture {_architecture(model)}: "
             f"missing {missing[:5]}{'...' if len(missing) > 5 else ''}, "
             f"unexpected {unexpected[:5]}{'...' if len(unexpected) > 5 else ''}, "
             f"shape mismatches {shapes[:5]}{'...' if len(shapes) > 5 else ''}"
         )
     model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
+
+
+def _architecture(model: torch.nn.Module) -> Any:
+    config = getattr(model, "config", None)
+    return config.to_dict() if hasattr(config, "to_dict") else type(model).__name__

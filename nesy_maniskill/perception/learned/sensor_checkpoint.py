@@ -8,14 +8,19 @@ format tag, so neither translator can load the other's file by mistake.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from nesy_maniskill.perception.learned.checkpoint import CheckpointError, _load_weights
+from nesy_maniskill.perception.learned.checkpoint import (
+    CheckpointError,
+    half_weights,
+    load_weights,
+    read_checkpoint,
+    write_checkpoint,
+)
 from nesy_maniskill.perception.learned.config import ModelConfig
 from nesy_maniskill.perception.learned.sensor_model import SensorRelationNet
 from nesy_maniskill.symbolic.calibration import Calibrator
@@ -23,8 +28,6 @@ from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds
 
 FORMAT = "nesy-maniskill-learned-rgbd"
 VERSION = 1
-MAX_BYTES = 25_000_000
-"""The shipping limit of a checkpoint (issue 15)."""
 _KEYS = ("format", "version", "model_config", "image_size", "state_dict", "thresholds",
          "calibrator", "identity", "on_geometry", "metadata")
 
@@ -70,49 +73,24 @@ class SensorCheckpoint:
 
 def save_sensor_checkpoint(path: str | Path, checkpoint: SensorCheckpoint) -> Path:
     """Write ``checkpoint`` to ``path`` (atomically, parents created)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    state = {
-        k: v.detach().to("cpu", torch.float16) if v.is_floating_point() else v.detach().cpu()
-        for k, v in checkpoint.model.state_dict().items()
-    }
-    g = checkpoint.on_geometry
-    data = {
+    return write_checkpoint(path, {
         "format": FORMAT,
         "version": VERSION,
         "model_config": checkpoint.model.config.to_dict(),
         "image_size": int(checkpoint.image_size),
-        "state_dict": state,
+        "state_dict": half_weights(checkpoint.model),
         "thresholds": None if checkpoint.thresholds is None else checkpoint.thresholds.to_dict(),
         "calibrator": None if checkpoint.calibrator is None else checkpoint.calibrator.to_dict(),
         "identity": checkpoint.identity.to_dict(),
-        "on_geometry": {"min_z_gap": g.min_z_gap, "max_xy_dist": g.max_xy_dist, "decay": g.decay},
-        "metadata": json.loads(json.dumps(checkpoint.metadata)),  # plain types only
-    }
-    tmp = path.with_suffix(path.suffix + ".partial")
-    torch.save(data, tmp)
-    tmp.replace(path)
-    return path
+        "on_geometry": checkpoint.on_geometry.to_dict(),
+        "metadata": checkpoint.metadata,
+    })
 
 
 def load_sensor_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> SensorCheckpoint:
     """Read a file written by :func:`save_sensor_checkpoint`; anything else raises
     :class:`~nesy_maniskill.perception.learned.checkpoint.CheckpointError`."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001  (the unpickler fails on garbage in many ways)
-        raise CheckpointError(f"{path} is not a readable torch checkpoint: {type(e).__name__}: {e}") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        got = data.get("format") if isinstance(data, dict) else type(data).__name__
-        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint (format: {got!r})")
-    if data.get("version") != VERSION:
-        raise CheckpointError(f"{path} has version {data.get('version')!r}; this code reads {VERSION}")
-    missing = [k for k in _KEYS if k not in data]
-    if missing:
-        raise CheckpointError(f"{path} lacks {missing}")
+    data = read_checkpoint(path, FORMAT, VERSION, _KEYS)
     try:
         config = ModelConfig.from_dict(dict(data["model_config"]))
         thresholds = None if data["thresholds"] is None else Thresholds.from_dict(data["thresholds"])
@@ -123,7 +101,7 @@ def load_sensor_checkpoint(path: str | Path, device: str | torch.device = "cpu")
     except (TypeError, ValueError, KeyError) as e:
         raise CheckpointError(f"{path} has invalid settings: {e}") from None
     model = SensorRelationNet(config)
-    _load_weights(model, data["state_dict"], path)
+    load_weights(model, data["state_dict"], path)
     model.to(device).eval()
     return SensorCheckpoint(model, image_size, thresholds, calibrator, identity, on_geometry,
                             dict(data["metadata"]))

@@ -42,7 +42,6 @@ from nesy_maniskill.perception.learned.losses import Targets, detection_loss, re
 from nesy_maniskill.perception.learned.model import PAIR_RELATIONS, count_parameters
 from nesy_maniskill.perception.learned.reading import DatasetError, SceneDataset, training_indices
 from nesy_maniskill.perception.learned.sensor_checkpoint import (
-    MAX_BYTES,
     IdentityCalibration,
     SensorCheckpoint,
     load_sensor_checkpoint,
@@ -228,10 +227,7 @@ def train_rgbd(config: SensorTrainConfig, data: str | Path, out: str | Path, pro
     meta.update(epochs_run=len(meta["history"]), train_wall_seconds=time.perf_counter() - t0)
     checkpoint = fit_and_score(SensorCheckpoint(model, size, metadata=meta), ds, relation_priors(train_arr),
                                progress)
-    save_sensor_checkpoint(out, checkpoint)
-    nbytes = Path(out).stat().st_size
-    if nbytes > MAX_BYTES:
-        raise ValueError(f"{out} is {nbytes} bytes, over the {MAX_BYTES}-byte shipping limit")
+    save_sensor_checkpoint(out, checkpoint)  # refused over the shipping limit
     return checkpoint
 
 
