@@ -42,7 +42,11 @@ from nesy_maniskill.perception.geometry import (
 )
 from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.soft_relations import BoxEstimates, soft_relations
-from nesy_maniskill.symbolic.atoms import RELATIONS, ObjectEstimate, ProbabilisticSymbolicState
+from nesy_maniskill.symbolic.atoms import (
+    ObjectEstimate,
+    ProbabilisticSymbolicState,
+    uninformative_probs,
+)
 
 _SHIFTS = ((0, 1), (0, -1), (1, 0), (-1, 0))  # 4-neighbourhood, (row, column)
 
@@ -146,10 +150,7 @@ class GeometricTranslator(Translator):
         names = frame.object_names
         n = len(names)
         seen = np.array([o in observations for o in names], dtype=bool)
-        probs = {
-            rel: np.full(n, 0.5) if rel.arity == 1 else np.where(np.eye(n, dtype=bool), 0.0, 0.5)
-            for rel in RELATIONS
-        }
+        probs = uninformative_probs(n)
         if seen.any():
             obs = [observations[o] for o in names if o in observations]
             boxes = BoxEstimates(

@@ -259,6 +259,14 @@ class ProbabilisticSymbolicState:
         return "\n".join(lines) or "(all atoms below 0.05)"
 
 
+def uninformative_probs(n: int) -> dict[Relation, np.ndarray]:
+    """Belief arrays over ``n`` objects that say nothing: 0.5 for every atom (what a
+    translator reports about an object it did not see), 0 on the diagonal (no object
+    stands in a relation to itself). Translators start from these and fill in what they saw."""
+    return {rel: np.full(n, 0.5) if rel.arity == 1 else np.where(np.eye(n, dtype=bool), 0.0, 0.5)
+            for rel in RELATIONS}
+
+
 def _check_tau(tau: float) -> None:
     if not 0.5 <= tau <= 1.0:
         raise ValueError(f"tau must lie in [0.5, 1.0], got {tau}")

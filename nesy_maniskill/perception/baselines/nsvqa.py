@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from nesy_maniskill.perception.baselines.translator import threshold_belief
-from nesy_maniskill.perception.learned.model import PAIR_RELATIONS
+from nesy_maniskill.perception.learned.model import put_pair_probs
 from nesy_maniskill.perception.learned.sensor_model import (
     assign_queries,
     catalogue_indices,
@@ -45,7 +45,11 @@ from nesy_maniskill.perception.learned.sensor_translator import (
 )
 from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.sensing import SensorFrame
-from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, Relation
+from nesy_maniskill.symbolic.atoms import (
+    ProbabilisticSymbolicState,
+    Relation,
+    uninformative_probs,
+)
 
 
 @dataclass(frozen=True)
@@ -86,10 +90,7 @@ class NSVQATranslator(LearnedRGBDTranslator):
         """The scene's structural representation from the network's detections."""
         names = frame.object_names
         n = len(names)
-        probs = {
-            rel: np.full(n, 0.5) if rel.arity == 1 else np.where(np.eye(n, dtype=bool), 0.0, 0.5)
-            for rel in RELATIONS
-        }
+        probs = uninformative_probs(n)
         assignment = assign_queries(det.objectness, det.id_prob,
                                     catalogue_indices([s.model_id for s in frame.catalogue]))
         chosen = np.maximum(assignment.query, 0)
@@ -102,13 +103,7 @@ class NSVQATranslator(LearnedRGBDTranslator):
                 self.model, det.slot_feats, det.boxes, det.stats.points[None], slots,
                 torch.ones(1, len(idx), dtype=torch.bool, device=self.device),
             )
-            pair = torch.sigmoid(pair[0]).double().cpu().numpy()
-            for k, rel in enumerate(PAIR_RELATIONS):
-                p = pair[..., k]
-                if rel.symmetric:
-                    p = (p + p.T) / 2
-                np.fill_diagonal(p, 0.0)
-                probs[rel][np.ix_(idx, idx)] = p
+            put_pair_probs(probs, idx, torch.sigmoid(pair[0]).double().cpu().numpy())
             probs[Relation.CLEAR][idx] = torch.sigmoid(clear[0]).double().cpu().numpy()
         if self.nsvqa.deterministic:
             probs = threshold_belief(probs, seen)

@@ -47,6 +47,19 @@ PAIR_RELATIONS: tuple[Relation, ...] = (
     Relation.ON, Relation.LEFT_OF, Relation.CLOSE_TO, Relation.TOUCHING
 )
 """The binary relations, in the order of the pair classifier's outputs."""
+
+
+def put_pair_probs(probs: dict[Relation, np.ndarray], idx: np.ndarray, pair: np.ndarray) -> None:
+    """Write the pair classifier's probabilities ``pair`` (k, k, len(PAIR_RELATIONS)) about
+    the objects ``idx`` into the belief arrays ``probs``: a symmetric relation's two
+    directions are averaged (the network scores them separately), the diagonal is 0."""
+    for k, rel in enumerate(PAIR_RELATIONS):
+        p = pair[..., k]
+        if rel.symmetric:
+            p = (p + p.T) / 2
+        p = p.copy()
+        np.fill_diagonal(p, 0.0)
+        probs[rel][np.ix_(idx, idx)] = p
 IMAGE_MEAN = (0.485, 0.456, 0.406)
 IMAGE_STD = (0.229, 0.224, 0.225)
 

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from nesy_maniskill.perception.base import Translator
-from nesy_maniskill.perception.learned.model import PAIR_RELATIONS
+from nesy_maniskill.perception.learned.model import PAIR_RELATIONS, put_pair_probs
 from nesy_maniskill.perception.learned.sensor_checkpoint import (
     IdentityCalibration,
     SensorCheckpoint,
@@ -60,10 +60,10 @@ from nesy_maniskill.perception.learned.translator import postprocess
 from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.symbolic.atoms import (
-    RELATIONS,
     ObjectEstimate,
     ProbabilisticSymbolicState,
     Relation,
+    uninformative_probs,
 )
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "assets" / "checkpoints" / "learned_rgbd.pt"
@@ -212,10 +212,7 @@ class LearnedRGBDTranslator(Translator):
         """Name the queries, relate the accepted ones, mix in the identity confidence."""
         names = frame.object_names
         n = len(names)
-        probs = {
-            rel: np.full(n, 0.5) if rel.arity == 1 else np.where(np.eye(n, dtype=bool), 0.0, 0.5)
-            for rel in RELATIONS
-        }
+        probs = uninformative_probs(n)
         assignment = assign_queries(det.objectness, det.id_prob,
                                     catalogue_indices([s.model_id for s in frame.catalogue]))
         q = np.where(assignment.query >= 0, platt(assignment.score, self.identity), 0.0)
@@ -232,15 +229,9 @@ class LearnedRGBDTranslator(Translator):
             pair = torch.sigmoid(pair[0]).double().cpu().numpy()
             clear = torch.sigmoid(clear[0]).double().cpu().numpy()
             qa = q[idx]
-            qq = qa[:, None] * qa[None, :]
-            for k, rel in enumerate(PAIR_RELATIONS):
-                p = pair[..., k]
-                if rel.symmetric:
-                    p = (p + p.T) / 2
-                prior = self.identity.prior(rel.value)
-                p = qq * p + (1 - qq) * prior
-                np.fill_diagonal(p, 0.0)
-                probs[rel][np.ix_(idx, idx)] = p
+            qq = (qa[:, None] * qa[None, :])[..., None]
+            priors = np.array([self.identity.prior(rel.value) for rel in PAIR_RELATIONS])
+            put_pair_probs(probs, idx, qq * pair + (1 - qq) * priors)  # doubtful names: towards the priors
             prior = self.identity.prior(Relation.CLEAR.value)
             probs[Relation.CLEAR][idx] = qa * clear + (1 - qa) * prior
         estimates = {

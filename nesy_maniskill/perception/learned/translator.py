@@ -31,13 +31,13 @@ from nesy_maniskill.perception.base import PerceptionFrame, Translator
 from nesy_maniskill.perception.geometric import GeometricConfig, GeometricTranslator
 from nesy_maniskill.perception.learned.checkpoint import Checkpoint, load_checkpoint
 from nesy_maniskill.perception.learned.features import mask_points, segmentation_boxes
-from nesy_maniskill.perception.learned.model import PAIR_RELATIONS, forward_matched
+from nesy_maniskill.perception.learned.model import forward_matched, put_pair_probs
 from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.symbolic.atoms import (
-    RELATIONS,
     ObjectEstimate,
     ProbabilisticSymbolicState,
     Relation,
+    uninformative_probs,
 )
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds, validate_on
@@ -144,10 +144,7 @@ class LearnedTranslator(Translator):
         """The network's belief with estimates, before calibration and the On check."""
         names = frame.object_names
         n = len(names)
-        probs = {
-            rel: np.full(n, 0.5) if rel.arity == 1 else np.where(np.eye(n, dtype=bool), 0.0, 0.5)
-            for rel in RELATIONS
-        }
+        probs = uninformative_probs(n)
         ids = np.asarray(frame.seg_ids)
         mp = self.config.min_pixels
         boxes, counts = segmentation_boxes(frame.segmentation, ids, mp)
@@ -156,12 +153,7 @@ class LearnedTranslator(Translator):
         idx = np.flatnonzero(seen)
         if len(idx):
             pair, clear = self._relate(frame.rgb, boxes[idx], points[idx])
-            for k, rel in enumerate(PAIR_RELATIONS):
-                p = pair[..., k]
-                if rel.symmetric:
-                    p = (p + p.T) / 2
-                np.fill_diagonal(p, 0.0)
-                probs[rel][np.ix_(idx, idx)] = p
+            put_pair_probs(probs, idx, pair)
             probs[Relation.CLEAR][idx] = clear
         observed = self.geometric.observe(frame)
         estimates = {

@@ -35,7 +35,11 @@ from nesy_maniskill.perception.rgbd.measures import SegmentMeasure, measure_segm
 from nesy_maniskill.perception.rgbd.segments import SegmentConfig, segment
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.perception.soft_relations import BoxEstimates, soft_relations
-from nesy_maniskill.symbolic.atoms import RELATIONS, ObjectEstimate, ProbabilisticSymbolicState
+from nesy_maniskill.symbolic.atoms import (
+    ObjectEstimate,
+    ProbabilisticSymbolicState,
+    uninformative_probs,
+)
 
 
 @dataclass(frozen=True)
@@ -117,10 +121,7 @@ class RGBDTranslator(Translator):
         names = frame.object_names
         n = len(names)
         obs, q, boxes, extras = self.evidence(frame)
-        probs = {
-            rel: np.full(n, 0.5) if rel.arity == 1 else np.where(np.eye(n, dtype=bool), 0.0, 0.5)
-            for rel in RELATIONS
-        }
+        probs = uninformative_probs(n)
         mass = q.sum(axis=0)
         if boxes is not None:
             pair_mass = np.outer(mass, mass) - q.T @ q
