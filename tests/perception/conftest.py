@@ -105,3 +105,22 @@ def baseline_data(tmp_path_factory):
     generate(config, out, progress=False)
     dataset = SceneDataset(out)
     return out, detector_arrays(dataset, range(len(dataset)), RGBDTranslator())
+
+
+def fitted_baseline(kind: str, arrays, seed: int = 0):
+    """A fresh ``ltn`` or ``predinet`` network with its input standardisation fitted on
+    ``arrays`` (a ``baseline_data`` set's detector arrays), as training starts."""
+    import torch
+
+    from nesy_maniskill.perception.baselines.checkpoint import build_model
+
+    torch.manual_seed(seed)
+    model = build_model(kind)
+    model.norm.fit(torch.as_tensor(arrays.features), torch.as_tensor(arrays.seen))
+    return model
+
+
+@pytest.fixture(scope="session")
+def baseline_model():
+    """:func:`fitted_baseline`, for the baselines' tests."""
+    return fitted_baseline

@@ -12,7 +12,7 @@ import torch
 
 from nesy_maniskill.perception import make_translator
 from nesy_maniskill.perception.baselines import features, translator
-from nesy_maniskill.perception.baselines.checkpoint import build_model, load_baseline, save_baseline
+from nesy_maniskill.perception.baselines.checkpoint import load_baseline, save_baseline
 from nesy_maniskill.perception.baselines.data import Batch
 from nesy_maniskill.perception.baselines.features import N_OBJECT
 from nesy_maniskill.perception.baselines.training import train_step
@@ -27,13 +27,6 @@ from nesy_maniskill.tasks.scenes import MAX_OBJECTS
 pytestmark = [pytest.mark.slow, pytest.mark.ycb]
 
 
-def _model(arrays, seed: int = 0):
-    torch.manual_seed(seed)
-    model = build_model("ltn")
-    model.norm.fit(torch.as_tensor(arrays.features), torch.as_tensor(arrays.seen))
-    return model
-
-
 def test_detector_features_cover_the_scene(baseline_data):
     _, arrays = baseline_data
     assert arrays.features.shape == (8, MAX_OBJECTS, N_OBJECT) and arrays.features.dtype == np.float32
@@ -45,17 +38,17 @@ def test_detector_features_cover_the_scene(baseline_data):
     assert arrays.pairs.any() and arrays.clear.any()
 
 
-def test_forward_shapes_and_truth_range(baseline_data):
+def test_forward_shapes_and_truth_range(baseline_data, baseline_model):
     _, arrays = baseline_data
     batch = Batch.of(arrays)
-    pair, clear = _model(arrays).truths(batch.features, batch.seen)
+    pair, clear = baseline_model("ltn", arrays).truths(batch.features, batch.seen)
     assert pair.shape == (8, MAX_OBJECTS, MAX_OBJECTS, 4) and clear.shape == (8, MAX_OBJECTS)
     assert ((pair >= 0) & (pair <= 1)).all() and ((clear >= 0) & (clear <= 1)).all()
 
 
-def test_one_training_step_lowers_the_loss(baseline_data):
+def test_one_training_step_lowers_the_loss(baseline_data, baseline_model):
     _, arrays = baseline_data
-    model = _model(arrays)
+    model = baseline_model("ltn", arrays)
     batch = Batch.of(arrays)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     before = train_step(model, batch, opt)
@@ -64,9 +57,9 @@ def test_one_training_step_lowers_the_loss(baseline_data):
         assert float(model.loss(batch)) < before
 
 
-def test_axiom_satisfaction_rises_with_training(baseline_data):
+def test_axiom_satisfaction_rises_with_training(baseline_data, baseline_model):
     _, arrays = baseline_data
-    model = _model(arrays)
+    model = baseline_model("ltn", arrays)
     batch = Batch.of(arrays)
     labels, axioms = model.formulas(batch)
     assert len(labels) == 10 and len(axioms) == 12
@@ -78,9 +71,9 @@ def test_axiom_satisfaction_rises_with_training(baseline_data):
     assert after > before + 0.02, (before, after)
 
 
-def test_checkpoint_round_trip_and_clear_errors(baseline_data, tmp_path):
+def test_checkpoint_round_trip_and_clear_errors(baseline_data, tmp_path, baseline_model):
     _, arrays = baseline_data
-    model = _model(arrays).eval()
+    model = baseline_model("ltn", arrays).eval()
     path = save_baseline(tmp_path / "ltn.pt", model, {"note": "test"})
     assert path.stat().st_size < 25_000_000
     data = torch.load(path, weights_only=True)
@@ -104,9 +97,9 @@ def test_checkpoint_round_trip_and_clear_errors(baseline_data, tmp_path):
         make_translator("ltn", checkpoint=str(tmp_path / "missing.pt"))
 
 
-def test_translator_gives_a_thresholded_belief_from_the_sensors(baseline_data, tmp_path):
+def test_translator_gives_a_thresholded_belief_from_the_sensors(baseline_data, tmp_path, baseline_model):
     root, arrays = baseline_data
-    path = save_baseline(tmp_path / "ltn.pt", _model(arrays).eval(), {})
+    path = save_baseline(tmp_path / "ltn.pt", baseline_model("ltn", arrays).eval(), {})
     frame, _ = sensor_scene(SceneDataset(root), 0)
     assert isinstance(frame, SensorFrame)
     tr = make_translator("ltn", checkpoint=str(path))

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from nesy_maniskill.perception import make_translator
-from nesy_maniskill.perception.baselines.checkpoint import build_model, load_baseline, save_baseline
+from nesy_maniskill.perception.baselines.checkpoint import load_baseline, save_baseline
 from nesy_maniskill.perception.baselines.data import Batch
 from nesy_maniskill.perception.baselines.training import train_step
 from nesy_maniskill.perception.learned.checkpoint import CheckpointError
@@ -20,16 +20,9 @@ from nesy_maniskill.tasks.scenes import MAX_OBJECTS
 pytestmark = [pytest.mark.slow, pytest.mark.ycb]
 
 
-def _model(arrays, seed: int = 0):
-    torch.manual_seed(seed)
-    model = build_model("predinet")
-    model.norm.fit(torch.as_tensor(arrays.features), torch.as_tensor(arrays.seen))
-    return model
-
-
-def test_forward_shapes_and_attention_ignores_unseen_objects(baseline_data):
+def test_forward_shapes_and_attention_ignores_unseen_objects(baseline_data, baseline_model):
     _, arrays = baseline_data
-    model = _model(arrays).eval()
+    model = baseline_model("predinet", arrays).eval()
     batch = Batch.of(arrays)
     pair, clear = model.truths(batch.features, batch.seen)
     assert pair.shape == (8, MAX_OBJECTS, MAX_OBJECTS, 4) and clear.shape == (8, MAX_OBJECTS)
@@ -43,9 +36,9 @@ def test_forward_shapes_and_attention_ignores_unseen_objects(baseline_data):
     assert torch.allclose(clear[batch.seen], clear2[batch.seen], atol=1e-6)
 
 
-def test_one_training_step_lowers_the_loss(baseline_data):
+def test_one_training_step_lowers_the_loss(baseline_data, baseline_model):
     _, arrays = baseline_data
-    model = _model(arrays)
+    model = baseline_model("predinet", arrays)
     batch = Batch.of(arrays)
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
     before = train_step(model, batch, opt)
@@ -53,9 +46,9 @@ def test_one_training_step_lowers_the_loss(baseline_data):
         assert float(model.loss(batch)) < before
 
 
-def test_checkpoint_round_trip_and_corrupted_file(baseline_data, tmp_path):
+def test_checkpoint_round_trip_and_corrupted_file(baseline_data, tmp_path, baseline_model):
     _, arrays = baseline_data
-    model = _model(arrays).eval()
+    model = baseline_model("predinet", arrays).eval()
     path = save_baseline(tmp_path / "predinet.pt", model, {"epochs": 0})
     loaded, meta = load_baseline(path, expect="predinet")
     assert loaded.config == model.config and meta == {"epochs": 0}
@@ -75,9 +68,9 @@ def test_checkpoint_round_trip_and_corrupted_file(baseline_data, tmp_path):
         make_translator("ltn", checkpoint=str(path))
 
 
-def test_translator_reads_a_sensor_frame(baseline_data, tmp_path):
+def test_translator_reads_a_sensor_frame(baseline_data, tmp_path, baseline_model):
     root, arrays = baseline_data
-    path = save_baseline(tmp_path / "predinet.pt", _model(arrays).eval(), {})
+    path = save_baseline(tmp_path / "predinet.pt", baseline_model("predinet", arrays).eval(), {})
     frame, _ = sensor_scene(SceneDataset(root), 1)
     belief = make_translator("predinet", checkpoint=str(path)).translate(frame)
     assert belief.objects == frame.object_names and belief.estimates
