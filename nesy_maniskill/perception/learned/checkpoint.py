@@ -19,6 +19,7 @@ format, version and keys checked (:func:`read_checkpoint`), fp16 weights
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -106,11 +107,11 @@ def read_checkpoint(path: str | Path, fmt: str, version: int, keys: tuple[str, .
     return data
 
 
-def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> Path:
-    """Write ``checkpoint`` to ``path`` (parents created); returns the path."""
-    return write_checkpoint(path, {
-        "format": FORMAT,
-        "version": VERSION,
+def translator_fields(checkpoint: Any) -> dict[str, Any]:
+    """What the ``learned`` and ``learned-rgbd`` checkpoints share, from either loaded
+    form: architecture, input size, fp16 weights, thresholds, calibrator, On geometry and
+    metadata."""
+    return {
         "model_config": checkpoint.model.config.to_dict(),
         "image_size": int(checkpoint.image_size),
         "state_dict": half_weights(checkpoint.model),
@@ -118,20 +119,35 @@ def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> Path:
         "calibrator": None if checkpoint.calibrator is None else checkpoint.calibrator.to_dict(),
         "on_geometry": checkpoint.on_geometry.to_dict(),
         "metadata": checkpoint.metadata,
-    })
+    }
+
+
+def read_translator_fields(data: dict[str, Any], path: str | Path, extra: Callable[[], Any] = lambda: None) -> tuple:
+    """The shared fields of a read checkpoint dict as values: (model config, image size,
+    thresholds, calibrator, On geometry, ``extra()``), any invalid one raising
+    :class:`CheckpointError`; ``extra`` parses a kind's own fields under the same check."""
+    try:
+        return (
+            ModelConfig.from_dict(dict(data["model_config"])),
+            int(data["image_size"]),
+            None if data["thresholds"] is None else Thresholds.from_dict(data["thresholds"]),
+            None if data["calibrator"] is None else Calibrator.from_dict(data["calibrator"]),
+            OnGeometry(**data["on_geometry"]),
+            extra(),
+        )
+    except (TypeError, ValueError, KeyError) as e:
+        raise CheckpointError(f"{path} has invalid settings: {e}") from None
+
+
+def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> Path:
+    """Write ``checkpoint`` to ``path`` (parents created); returns the path."""
+    return write_checkpoint(path, {"format": FORMAT, "version": VERSION, **translator_fields(checkpoint)})
 
 
 def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Checkpoint:
     """Read a checkpoint written by :func:`save_checkpoint` (see the module docstring)."""
     data = read_checkpoint(path, FORMAT, VERSION, _KEYS)
-    try:
-        config = ModelConfig.from_dict(dict(data["model_config"]))
-        thresholds = None if data["thresholds"] is None else Thresholds.from_dict(data["thresholds"])
-        calibrator = None if data["calibrator"] is None else Calibrator.from_dict(data["calibrator"])
-        on_geometry = OnGeometry(**data["on_geometry"])
-        image_size = int(data["image_size"])
-    except (TypeError, ValueError, KeyError) as e:
-        raise CheckpointError(f"{path} has invalid settings: {e}") from None
+    config, image_size, thresholds, calibrator, on_geometry, _ = read_translator_fields(data, path)
     model = RelationNet(config)
     load_weights(model, data["state_dict"], path)
     model.to(device).eval()

@@ -15,13 +15,12 @@ from typing import Any
 import torch
 
 from nesy_maniskill.perception.learned.checkpoint import (
-    CheckpointError,
-    half_weights,
     load_weights,
     read_checkpoint,
+    read_translator_fields,
+    translator_fields,
     write_checkpoint,
 )
-from nesy_maniskill.perception.learned.config import ModelConfig
 from nesy_maniskill.perception.learned.sensor_model import SensorRelationNet
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds
@@ -73,33 +72,16 @@ class SensorCheckpoint:
 
 def save_sensor_checkpoint(path: str | Path, checkpoint: SensorCheckpoint) -> Path:
     """Write ``checkpoint`` to ``path`` (atomically, parents created)."""
-    return write_checkpoint(path, {
-        "format": FORMAT,
-        "version": VERSION,
-        "model_config": checkpoint.model.config.to_dict(),
-        "image_size": int(checkpoint.image_size),
-        "state_dict": half_weights(checkpoint.model),
-        "thresholds": None if checkpoint.thresholds is None else checkpoint.thresholds.to_dict(),
-        "calibrator": None if checkpoint.calibrator is None else checkpoint.calibrator.to_dict(),
-        "identity": checkpoint.identity.to_dict(),
-        "on_geometry": checkpoint.on_geometry.to_dict(),
-        "metadata": checkpoint.metadata,
-    })
+    return write_checkpoint(path, {"format": FORMAT, "version": VERSION, **translator_fields(checkpoint),
+                                   "identity": checkpoint.identity.to_dict()})
 
 
 def load_sensor_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> SensorCheckpoint:
     """Read a file written by :func:`save_sensor_checkpoint`; anything else raises
     :class:`~nesy_maniskill.perception.learned.checkpoint.CheckpointError`."""
     data = read_checkpoint(path, FORMAT, VERSION, _KEYS)
-    try:
-        config = ModelConfig.from_dict(dict(data["model_config"]))
-        thresholds = None if data["thresholds"] is None else Thresholds.from_dict(data["thresholds"])
-        calibrator = None if data["calibrator"] is None else Calibrator.from_dict(data["calibrator"])
-        identity = IdentityCalibration(**data["identity"])
-        on_geometry = OnGeometry(**data["on_geometry"])
-        image_size = int(data["image_size"])
-    except (TypeError, ValueError, KeyError) as e:
-        raise CheckpointError(f"{path} has invalid settings: {e}") from None
+    config, image_size, thresholds, calibrator, on_geometry, identity = read_translator_fields(
+        data, path, lambda: IdentityCalibration(**data["identity"]))
     model = SensorRelationNet(config)
     load_weights(model, data["state_dict"], path)
     model.to(device).eval()
