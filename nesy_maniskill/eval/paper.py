@@ -9,16 +9,19 @@ from __future__ import annotations
 PAPER_SOURCE = (
     "the paper's main results table (success rate in %, Simple / Deep / Clear+Stack), "
     "as quoted in the project's evaluation issue (#8), and its YCB Complex Stack table, "
-    "as quoted in the neural-symbolic baselines issue (#17)"
+    "as quoted in the neural-symbolic baselines issue (#17); the SAC and end-to-end rows as "
+    "quoted in the learning baselines issue (#18)"
 )
 
 PAPER_SUCCESS: dict[str, dict[str, float]] = {
     "nesy": {"simple_stack": 94.0, "deep_stack": 90.0, "clear_stack": 88.0, "complex_stack": 88.0},
     "despot": {"simple_stack": 86.0, "deep_stack": 78.0, "clear_stack": 76.0},
     "pomcp": {"simple_stack": 82.0, "deep_stack": 76.0, "clear_stack": 74.0},
+    "sac": {"simple_stack": 68.0, "deep_stack": 66.0, "clear_stack": 62.0},  # quoted in issue 18
     # the Complex Stack table's other rows: "no information gathering", "perfect
-    # perception", "traditional planner" (plan once on thresholded perception) and the
-    # neural-symbolic baselines; NS-CL is not built here, so its row reads "not run"
+    # perception", "traditional planner" (plan once on thresholded perception), the
+    # neural-symbolic baselines and the neural end-to-end policy (issue 18's, quoted
+    # there); NS-CL is not built here, so its row reads "not built"
     "nesy-noinfo": {"complex_stack": 78.0},
     "oracle": {"complex_stack": 94.0},
     "symbolic-threshold": {"complex_stack": 86.0},
@@ -26,5 +29,6 @@ PAPER_SUCCESS: dict[str, dict[str, float]] = {
     "predinet": {"complex_stack": 78.0},
     "ns-cl": {"complex_stack": 72.0},
     "ns-vqa": {"complex_stack": 70.0},
+    "end-to-end": {"complex_stack": 58.0},
 }
 """policy -> task -> success rate (%) reported by the paper."""

@@ -186,7 +186,11 @@ def comparison_table(comparisons: Sequence[ComparisonRow]) -> tuple[list[str], l
 
 
 def paper_table(cells: Sequence[CellSummary]) -> tuple[list[str], list[list[str]]]:
-    """Our success rates next to the paper's, per task and policy (one column per robot)."""
+    """Our success rates next to the paper's, per task and policy (one column per robot);
+    a policy the paper reports that this project does not have reads "not built"."""
+    from nesy_maniskill.policies import available_policies
+
+    built = set(available_policies())
     robots = list(dict.fromkeys(c.robot for c in cells))
     header = ["task", "policy", "paper", *[f"ours ({r})" for r in robots]]
     body = []
@@ -198,7 +202,8 @@ def paper_table(cells: Sequence[CellSummary]) -> tuple[list[str], list[list[str]
             ours = []
             for robot in robots:
                 cell = next((c for c in cells if (c.task, c.robot, c.policy) == (task, robot, policy)), None)
-                ours.append("not run" if cell is None else f"{_pct(cell.success_rate)} {_ci(cell.ci95)} (n={cell.trials})")
+                missing = "not run" if policy in built else "not built"
+                ours.append(missing if cell is None else f"{_pct(cell.success_rate)} {_ci(cell.ci95)} (n={cell.trials})")
             body.append([task, policy, f"{per_task[task]:.0f} %", *ours])
     return header, body
 

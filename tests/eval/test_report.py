@@ -146,6 +146,17 @@ def test_paper_table_lists_only_published_numbers():
     assert ["simple_stack", "nesy", "94 %"] in body and ["clear_stack", "pomcp", "74 %"] in body
 
 
+def test_paper_table_says_which_rows_are_not_built_and_which_not_run():
+    """The Complex Stack table's nine rows: ours beside the paper's, NS-CL not built here."""
+    cell = tables.CellSummary("complex_stack", "panda", "nesy", 50, 0.9, (0.79, 0.96), 4.0, 1.0, 0.1, 2.0, 5.0, 0)
+    _, body = tables.paper_table([cell])
+    complex_rows = {r[1]: r for r in body if r[0] == "complex_stack"}
+    assert set(complex_rows) == {"nesy", "nesy-noinfo", "oracle", "symbolic-threshold", "ltn", "predinet",
+                                 "ns-cl", "ns-vqa", "end-to-end"}
+    assert complex_rows["nesy"] == ["complex_stack", "nesy", "88 %", "90 % [79, 96] (n=50)"]
+    assert complex_rows["ns-cl"][-1] == "not built" and complex_rows["ltn"][-1] == "not run"
+
+
 def test_failure_kinds_group_reasons_with_the_envs_verdict(run_dir):
     from nesy_maniskill.eval.episode import Verdict
     from nesy_maniskill.eval.tables import failure_kind
