@@ -111,6 +111,8 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     scoring = {"belief": percept.belief, "truth": base.symbolic_state()}  # stored, never shown to the policy
     for _ in range(spec.max_actions):
         success_once = success_once or bool(base.evaluate()["success"][0])  # scoring only
+        if policy.reads_frames:  # a policy that acts from pixels sees the sensor frame
+            policy.see(percept.frame)
         decision = policy.act(percept.belief, last)
         info = to_jsonable({**decision.info, **scoring, **_mrf_energies(percept)})
         scoring = {}

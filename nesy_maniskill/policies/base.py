@@ -10,10 +10,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState
+
+if TYPE_CHECKING:
+    from nesy_maniskill.perception.sensing import SensorFrame
 
 
 def held_after(holding: str | None, last: ActionOutcome) -> str | None:
@@ -58,6 +61,9 @@ class Policy(ABC):
     #: Whether the perceiver refines this policy's beliefs with the atom MRF; baselines
     #: that plan on their own translator's state as it is set it False.
     refine_with_mrf: ClassVar[bool] = True
+    #: Whether the policy acts from pixels: the runner then hands it each percept's
+    #: sensor frame through :meth:`see` before :meth:`act` (e.g. ``end-to-end``).
+    reads_frames: ClassVar[bool] = False
 
     @abstractmethod
     def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:
@@ -68,3 +74,9 @@ class Policy(ABC):
         self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None
     ) -> Decision:
         """Choose the next action from the current belief and the last action's outcome."""
+
+    def see(self, frame: SensorFrame) -> None:
+        """Take the sensor frame the next :meth:`act` decides on; called by the runner
+        before every :meth:`act` of a policy with :attr:`reads_frames` (the percept's
+        ``SensorFrame``: images, calibration, catalogue, never privileged data)."""
+        raise NotImplementedError(f"policy {self.name!r} does not read frames (reads_frames is False)")

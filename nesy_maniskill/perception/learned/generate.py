@@ -6,6 +6,10 @@ Example (the paper's size; about 0.3 s a scene on one CPU core)::
     nesy-maniskill generate-data --scenes 1200 --out runs/data/noisy --sensor noisy --domain-randomization
 
 Rerunning the same command resumes: finished shards are kept, the rest rendered.
+``--demos`` renders the scripted oracle's demonstrations for the ``end-to-end`` policy
+instead (:mod:`nesy_maniskill.policies.end_to_end.demos`, its own options)::
+
+    nesy-maniskill generate-data --demos --episodes 150 --out runs/data/demos
 ``--backend ray [--address auto|HOST:PORT] [--actors N]`` renders the shards on Ray
 actors into the same folder (:mod:`nesy_maniskill.distributed.data_ray`).
 """
@@ -14,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from collections.abc import Sequence
 
 from nesy_maniskill.distributed.cluster import add_arguments as add_backend_arguments
@@ -44,11 +49,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain-randomization", action="store_true",
                    help="per-episode lighting and camera-pose jitter (the env's option)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--demos", action="store_true",
+                   help="the end-to-end policy's oracle demonstrations instead (see --demos --help)")
     add_backend_arguments(p, actors_default="one per CPU here; a cluster's CPUs")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--demos" in argv:
+        from nesy_maniskill.policies.end_to_end.demos import main as demos_main
+
+        return demos_main([a for a in argv if a != "--demos"])
     args = build_parser().parse_args(argv)
     os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
     try:

@@ -4,6 +4,9 @@ Example (the ``cpu`` preset: about an hour on two cores for ~2,000 scenes)::
 
     nesy-maniskill train --data runs/data/cpu2k --out runs/ckpt/cpu2k.pt --config cpu --threads 1
 
+``--model end-to-end`` trains the ``end-to-end`` policy on ``generate-data --demos``
+data (:mod:`nesy_maniskill.policies.end_to_end.training`; ``--epochs``, ``--batch-size``
+(episodes), ``--lr``, ``--max-train-scenes`` (episodes), ``--time-limit-min``, ``--seed``).
 ``--model ltn`` / ``--model predinet`` train the baselines instead
 (:mod:`nesy_maniskill.perception.baselines.training`) on the same kind of data set, with
 ``--epochs``, ``--batch-size``, ``--lr``, ``--max-train-scenes``, ``--time-limit-min``,
@@ -26,8 +29,9 @@ from typing import Any
 from nesy_maniskill.errors import UserError
 from nesy_maniskill.perception.learned.config import PRESETS, TrainConfig, scaled_milestones
 
-MODELS = ("relation-net", "ltn", "predinet")
-"""``--model``: the learned translator's network, or a baseline's."""
+MODELS = ("relation-net", "ltn", "predinet", "end-to-end")
+"""``--model``: the learned translator's network, or a baseline's (``end-to-end``: the
+policy network of :mod:`nesy_maniskill.policies.end_to_end`, on ``generate-data --demos`` data)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,13 +60,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="baselines only: keep the rgbd detector's arrays of the data set here (shared by ltn and predinet runs)")
     p.add_argument("--permute-objects", action="store_true",
                    help="baselines only: shuffle each scene's object slots per batch (for predinet)")
+    p.add_argument("--freeze-encoder", action="store_true",
+                   help="end-to-end only: keep the whole ResNet-18 frozen (default: layer4 is fine-tuned)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    if args.features_cache is not None or args.permute_objects:
-        raise ValueError("--features-cache and --permute-objects apply to --model ltn|predinet only")
+    if args.features_cache is not None or args.permute_objects or args.freeze_encoder:
+        raise ValueError("--features-cache and --permute-objects apply to --model ltn|predinet only, "
+                         "--freeze-encoder to --model end-to-end only")
     config = PRESETS[args.config or "cpu"]
     changes: dict[str, Any] = {}
     for name in ("image_size", "batch_size", "lr", "max_train_scenes", "time_limit_min", "seed"):
@@ -116,6 +123,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.threads < 0:
         raise UserError(f"train: --threads must be >= 0, got {args.threads}")
+    if args.model == "end-to-end":
+        from nesy_maniskill.policies.end_to_end.training import main_from_args
+
+        try:
+            return main_from_args(args)
+        except ValueError as e:  # bad settings, or a demo set that is missing or incomplete
+            raise UserError(f"train: {e}") from None
     if args.model != MODELS[0]:
         try:
             return train_baseline_main(args)

@@ -1,0 +1,399 @@
+"""``generate-data --demos``: the scripted oracle's demonstrations for the ``end-to-end`` policy.
+
+The paper's neural end-to-end baseline ("ResNet + LSTM imitation") learns to map images
+to skill calls by imitating an expert. Our expert is the skills benchmark's scripted
+oracle executor (:mod:`nesy_maniskill.skills.oracle`): the next move is recomputed from
+the *true* symbolic state after every call and the skills run on the *true* estimates.
+Ground truth is allowed here because it only makes labels; nothing of it is stored as a
+network input.
+
+An episode is one reset of a stacking task (``simple_stack``, ``deep_stack``,
+``clear_stack`` in turn) on the ``noisy`` sensor with domain randomization and YCB
+objects. At every decision we store what the policy will see at run time, the scene
+camera's RGB as the sensor delivers it (resized to ``image_size``: 128 px, the resolution the shipped ``learned-rgbd``
+backbone was trained at, and a quarter of the 224-px cost per image on this CPU), the
+outcome of the previous call (what the runner hands every policy) and the oracle's
+action as catalogue identities: kind (pick / place / stop), object, target (an identity
+or the table). Per episode: its catalogue identities in ``object_names`` order and the
+goal in identities. Depth is not stored: the network reads RGB only (its backbone's input).
+
+Decisions follow the benchmark's executor: with an empty hand the oracle names the next
+move and the decision is ``pick(x)``; holding x the decision is ``place(x, dest)``, or
+``place(x, table)`` after a failed place (the benchmark's recovery); ``stop`` when the goal holds.
+Data are HDF5 shards of ``shard_size`` episodes with a manifest, resumable like the scene
+data set (:mod:`nesy_maniskill.perception.learned.dataset`): finished shards are kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import cv2
+import h5py
+import numpy as np
+
+from nesy_maniskill.errors import UserError
+from nesy_maniskill.seeding import derive_seed
+from nesy_maniskill.skills.bench import ROBOT_NAMES, TASK_NAMES
+from nesy_maniskill.skills.oracle import next_move, true_estimates
+from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.atoms import GroundAtom, Relation
+from nesy_maniskill.tasks.capture import SCENE_CAMERA
+from nesy_maniskill.tasks.objects import CATALOGUE
+from nesy_maniskill.tasks.scenes import MAX_OBJECTS
+
+FORMAT = "nesy-maniskill-e2e-demos"
+VERSION = 1
+MANIFEST = "manifest.json"
+MODEL_IDS: tuple[str, ...] = tuple(s.model_id for s in CATALOGUE)
+TABLE_ID = len(MODEL_IDS)
+"""The target index of the table (after the catalogue's identities)."""
+NONE = -1
+KINDS: tuple[str, ...] = ("pick", "place", "stop")
+GOAL_RELATIONS: tuple[Relation, ...] = (Relation.ON, Relation.CLEAR)
+MAX_GOAL_ATOMS = 4
+_LIBC = ctypes.CDLL(None)
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """Everything that changes the demonstrations (compared when resuming)."""
+
+    episodes: int = 150
+    seed: int = 0
+    shard_size: int = 10
+    image_size: int = 128
+    tasks: tuple[str, ...] = TASK_NAMES
+    robot: str = "panda"
+    max_decisions: int = 16
+    max_failures: int = 3
+    val_every: int = 7
+    """Every ``val_every``-th episode is held out for validation."""
+    sensor: str = "noisy"
+    domain_randomization: bool = True
+    object_set: str = "ycb"
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "shard_size", "image_size", "max_decisions", "max_failures", "val_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        bad = [t for t in self.tasks if t not in TASK_NAMES]
+        if bad or not self.tasks:
+            raise ValueError(f"unknown task(s) {bad or list(self.tasks)}; valid choices: {list(TASK_NAMES)}")
+        if self.robot not in ROBOT_NAMES:
+            raise ValueError(f"unknown robot {self.robot!r}; valid choices: {list(ROBOT_NAMES)}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "tasks": list(self.tasks)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> DemoConfig:
+        valid = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - valid)
+        if unknown:
+            raise ValueError(f"unknown demo settings {unknown}; valid: {sorted(valid)}")
+        return cls(**{**data, "tasks": tuple(data.get("tasks", TASK_NAMES))})
+
+    @property
+    def num_shards(self) -> int:
+        return -(-self.episodes // self.shard_size)
+
+    def task_of(self, index: int) -> str:
+        return self.tasks[index % len(self.tasks)]
+
+    def reset_seed(self, index: int) -> int:
+        """Episode ``index``'s reset seed, derived (far from the evaluation's seeds 0, 1, ...)."""
+        return derive_seed(self.seed, "e2e-demo", index)
+
+    def is_val(self, index: int) -> bool:
+        return index % self.val_every == self.val_every - 1
+
+
+def image_input(rgb: np.ndarray, size: int) -> np.ndarray:
+    """The network's view of a sensor RGB image: (size, size, 3) uint8, area-resampled
+    (the same function at data time and at run time, so both see the same pixels)."""
+    rgb = np.asarray(rgb, dtype=np.uint8)
+    if rgb.shape[:2] == (size, size):
+        return rgb
+    return cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def goal_codes(goal: Sequence[GroundAtom], identities: dict[str, int]) -> np.ndarray:
+    """(MAX_GOAL_ATOMS, 3) int: (relation index, first identity, second identity or -1) per atom."""
+    out = np.full((MAX_GOAL_ATOMS, 3), NONE, dtype=np.int16)
+    if len(goal) > MAX_GOAL_ATOMS:
+        raise ValueError(f"goals of at most {MAX_GOAL_ATOMS} atoms are encoded, got {len(goal)}")
+    for i, atom in enumerate(goal):
+        if atom.relation not in GOAL_RELATIONS:
+            raise ValueError(f"goal relation {atom.relation} is not one of {GOAL_RELATIONS}")
+        args = [identities[a] for a in atom.args]
+        out[i] = (GOAL_RELATIONS.index(atom.relation), args[0], args[1] if len(args) > 1 else NONE)
+    return out
+
+
+def action_codes(action: SymbolicAction | None, identities: dict[str, int]) -> tuple[int, int, int]:
+    """(kind, object, target) of an action: stop is (2, -1, -1), pick (0, x, -1)."""
+    if action is None:
+        return KINDS.index("stop"), NONE, NONE
+    obj = identities[action.args[0]]
+    if action.kind is ActionKind.PICK:
+        return KINDS.index("pick"), obj, NONE
+    if action.kind is ActionKind.PLACE:
+        dest = action.args[1]
+        return KINDS.index("place"), obj, TABLE_ID if dest == TABLE else identities[dest]
+    raise ValueError(f"demonstrations hold pick, place and stop only, got {action.kind}")
+
+
+def outcome_codes(last: ActionOutcome | None, identities: dict[str, int]) -> tuple[int, int, int, int]:
+    """The previous call as the network's history input: its codes and success (-1: none yet)."""
+    if last is None:
+        return NONE, NONE, NONE, NONE
+    return (*action_codes(last.action, identities), int(bool(last.success)))
+
+
+def action_of(codes: Sequence[int], names: Sequence[str], models: Sequence[int]) -> SymbolicAction | None:
+    """The symbolic action of (kind, object, target) codes in an episode whose objects
+    ``names`` have catalogue indices ``models``: identities are mapped back to names."""
+    kind, obj, target = (int(c) for c in codes)
+    if KINDS[kind] == "stop":
+        return None
+    name = {int(m): n for n, m in zip(names, models, strict=True)}
+    if KINDS[kind] == "pick":
+        return SymbolicAction(ActionKind.PICK, (name[obj],))
+    return SymbolicAction(ActionKind.PLACE, (name[obj], TABLE if target == TABLE_ID else name[target]))
+
+
+@dataclass
+class DemoEpisode:
+    """One demonstration: per-episode fields, then one row per decision."""
+
+    index: int
+    task: str
+    reset_seed: int
+    models: np.ndarray  # (n,) catalogue indices in object_names order
+    goal: np.ndarray  # (MAX_GOAL_ATOMS, 3)
+    images: list[np.ndarray] = field(default_factory=list)
+    actions: list[tuple[int, int, int]] = field(default_factory=list)
+    previous: list[tuple[int, int, int, int]] = field(default_factory=list)
+    success: bool = False
+    seconds: float = 0.0
+
+
+def record_episode(env: Any, config: DemoConfig, index: int) -> DemoEpisode:
+    """Run the oracle executor on episode ``index`` and record every decision."""
+    from nesy_maniskill.skills import SkillLibrary
+
+    seed = config.reset_seed(index)
+    t0 = time.perf_counter()
+    _LIBC.srand(seed)  # mplib's IK restarts draw from rand(): repeatable, as the skills benchmark
+    env.reset(seed=seed)
+    u = env.unwrapped
+    ids = {n: MODEL_IDS.index(s.model_id) for n, s in zip(u.object_names, u.catalogue(), strict=True)}
+    ep = DemoEpisode(index, config.task_of(index), seed, np.array([ids[n] for n in u.object_names], np.int16),
+                     goal_codes(u.goal, ids))
+    lib = SkillLibrary(env, robot=config.robot)
+    last: ActionOutcome | None = None
+    dest: str | None = None
+    failures = 0
+    for _ in range(config.max_decisions):
+        held = lib.held
+        if held is None:
+            move = next_move(u.symbolic_state(), u.goal)
+            action = None if move is None else SymbolicAction(ActionKind.PICK, (move[0],))
+            dest = None if move is None else move[1]
+        else:
+            action = SymbolicAction(ActionKind.PLACE, (held.name, dest or TABLE))
+        rgb = u.capture((SCENE_CAMERA,))[SCENE_CAMERA].rgb
+        ep.images.append(image_input(rgb, config.image_size))
+        ep.actions.append(action_codes(action, ids))
+        ep.previous.append(outcome_codes(last, ids))
+        if action is None:
+            break
+        last = lib.execute(action, true_estimates(env)).outcome
+        if not last.success:
+            failures += 1
+            dest = TABLE  # a failed place puts the object down anywhere next
+            if failures >= config.max_failures:
+                break
+    ep.success = bool(lib.settle_and_evaluate()["success"][0])
+    ep.seconds = time.perf_counter() - t0
+    return ep
+
+
+def make_env(config: DemoConfig, task: str) -> Any:
+    """The env of ``task`` as the runner builds it for a sensor-only episode."""
+    import gymnasium as gym
+
+    import nesy_maniskill  # noqa: F401  (registers envs and robots)
+    from nesy_maniskill.skills import SkillLibrary
+    from nesy_maniskill.tasks import env_id
+
+    return gym.make(
+        env_id(task), robot_uids=config.robot, obs_mode="none", render_mode="rgb_array",
+        control_mode=SkillLibrary.CONTROL_MODE, object_set=config.object_set,
+        sensor=config.sensor, domain_randomization=config.domain_randomization,
+    )
+
+
+# ---------------------------------------------------------------------- shards
+def shard_name(k: int) -> str:
+    return f"demos_{k:05d}.h5"
+
+
+def shard_range(config: DemoConfig, k: int) -> range:
+    return range(k * config.shard_size, min((k + 1) * config.shard_size, config.episodes))
+
+
+def write_shard(path: Path, episodes: Sequence[DemoEpisode], config: DemoConfig, k: int) -> None:
+    """Write ``episodes`` atomically: per-episode arrays (``ep_*``) and per-decision rows."""
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.partial")
+    lengths = np.array([len(e.actions) for e in episodes], dtype=np.int32)
+    with h5py.File(tmp, "w") as f:
+        f.attrs.update(format=FORMAT, version=VERSION, shard=k, count=len(episodes),
+                       config=json.dumps(config.to_dict(), sort_keys=True))
+        models = np.full((len(episodes), MAX_OBJECTS), NONE, dtype=np.int16)
+        for i, e in enumerate(episodes):
+            models[i, : len(e.models)] = e.models
+        f["ep_index"] = np.array([e.index for e in episodes], dtype=np.int64)
+        f["ep_task"] = np.array([e.task for e in episodes], dtype="S16")
+        f["ep_reset_seed"] = np.array([e.reset_seed for e in episodes], dtype=np.int64)
+        f["ep_models"] = models
+        f["ep_goal"] = np.stack([e.goal for e in episodes])
+        f["ep_success"] = np.array([e.success for e in episodes])
+        f["ep_seconds"] = np.array([e.seconds for e in episodes], dtype=np.float32)
+        f["ep_start"] = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int32)
+        f["ep_length"] = lengths
+        f.create_dataset("rgb", data=np.stack([im for e in episodes for im in e.images]),
+                         compression="gzip", compression_opts=4,
+                         chunks=(1, config.image_size, config.image_size, 3))
+        f["action"] = np.array([a for e in episodes for a in e.actions], dtype=np.int16)
+        f["previous"] = np.array([p for e in episodes for p in e.previous], dtype=np.int16)
+    os.replace(tmp, path)
+
+
+def shard_is_complete(path: Path, config: DemoConfig, k: int) -> bool:
+    """A finished shard of this very config (a different or broken file is not)."""
+    if not path.is_file():
+        return False
+    try:
+        with h5py.File(path, "r") as f:
+            same = json.loads(f.attrs["config"]) == config.to_dict()
+            count = int(f.attrs["count"])
+    except (OSError, KeyError, ValueError):
+        return False
+    return same and count == len(shard_range(config, k))
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".partial")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def _manifest(config: DemoConfig, complete: bool, stats: dict | None = None) -> dict:
+    return {
+        "format": FORMAT, "version": VERSION, "complete": complete, "config": config.to_dict(),
+        "model_ids": list(MODEL_IDS), "kinds": list(KINDS),
+        "shards": [shard_name(k) for k in range(config.num_shards)], "stats": stats or {},
+    }
+
+
+def read_manifest(out: Path) -> dict:
+    """The manifest of a demo set, or a one-line error saying what is wrong with it."""
+    path = Path(out) / MANIFEST
+    if not path.is_file():
+        raise ValueError(f"{out} holds no demo set (no {MANIFEST}); make one with generate-data --demos")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path} is not valid JSON ({e})") from None
+    if data.get("format") != FORMAT:
+        raise ValueError(f"{out} is not a demo set (format {data.get('format')!r}, expected {FORMAT!r})")
+    return data
+
+
+def generate_demos(config: DemoConfig, out: str | Path, progress: bool = True) -> dict[str, Any]:
+    """Render every missing shard of ``config`` into ``out``; returns the manifest's stats."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if (out / MANIFEST).is_file() and read_manifest(out)["config"] != config.to_dict():
+        raise ValueError(f"{out} holds demos made with other settings; resuming needs the same ones (or another --out)")
+    _write_json(out / MANIFEST, _manifest(config, complete=False))
+    todo = [k for k in range(config.num_shards) if not shard_is_complete(out / shard_name(k), config, k)]
+    envs: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    try:
+        with tqdm(total=sum(len(shard_range(config, k)) for k in todo), unit="episode",
+                  disable=not progress, desc="generate-data --demos") as bar:
+            for k in todo:
+                episodes = []
+                for i in shard_range(config, k):
+                    task = config.task_of(i)
+                    if task not in envs:
+                        envs[task] = make_env(config, task)
+                    episodes.append(record_episode(envs[task], config, i))
+                    bar.update(1)
+                write_shard(out / shard_name(k), episodes, config, k)
+    finally:
+        for env in envs.values():
+            env.close()
+    stats = demo_stats(out, config)
+    stats["last_run_seconds"] = time.perf_counter() - t0
+    _write_json(out / MANIFEST, _manifest(config, complete=True, stats=stats))
+    return stats
+
+
+def demo_stats(out: Path, config: DemoConfig) -> dict[str, Any]:
+    """Episodes, decisions, oracle success and rendering seconds over all shards."""
+    n = decisions = successes = 0
+    seconds = 0.0
+    for k in range(config.num_shards):
+        with h5py.File(out / shard_name(k), "r") as f:
+            n += int(f.attrs["count"])
+            decisions += int(f["action"].shape[0])
+            successes += int(np.sum(f["ep_success"][()]))
+            seconds += float(np.sum(f["ep_seconds"][()]))
+    return {"episodes": n, "decisions": decisions, "oracle_success": successes / max(1, n),
+            "episode_seconds": seconds}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    d = DemoConfig()
+    p = argparse.ArgumentParser(prog="nesy-maniskill generate-data --demos",
+                                description="Render the scripted oracle's demonstrations for the end-to-end policy.")
+    p.add_argument("--out", required=True, help="demo directory (created; resumed if it exists)")
+    p.add_argument("--episodes", type=int, default=d.episodes)
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--shard-size", type=int, default=d.shard_size, help="episodes per HDF5 shard")
+    p.add_argument("--image-size", type=int, default=d.image_size)
+    p.add_argument("--tasks", default=",".join(d.tasks), help="comma-separated, in turn")
+    p.add_argument("--robot", default=d.robot, choices=ROBOT_NAMES)
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
+    try:
+        config = DemoConfig(episodes=args.episodes, seed=args.seed, shard_size=args.shard_size,
+                            image_size=args.image_size, robot=args.robot,
+                            tasks=tuple(t.strip() for t in args.tasks.split(",") if t.strip()))
+        stats = generate_demos(config, args.out, progress=not args.no_progress)
+    except ValueError as e:
+        raise UserError(f"generate-data --demos: {e}") from None
+    print(f"{args.out}: {stats['episodes']} episodes, {stats['decisions']} decisions, oracle success "
+          f"{stats['oracle_success']:.1%}, {stats['episode_seconds']:.0f} s of episodes "
+          f"({stats['last_run_seconds']:.0f} s this run)")
+    return 0
