@@ -21,7 +21,9 @@ Decisions follow the benchmark's executor: with an empty hand the oracle names t
 move and the decision is ``pick(x)``; holding x the decision is ``place(x, dest)``, or
 ``place(x, table)`` after a failed place (the benchmark's recovery); ``stop`` when the goal holds.
 Data are HDF5 shards of ``shard_size`` episodes with a manifest, resumable like the scene
-data set (:mod:`nesy_maniskill.perception.learned.dataset`): finished shards are kept.
+data set (:mod:`nesy_maniskill.perception.learned.dataset`): finished shards are kept,
+and rerunning with another ``--episodes`` grows or cuts the set (episode i depends on
+the seed and i alone).
 """
 
 from __future__ import annotations
@@ -94,6 +96,11 @@ class DemoConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "tasks": list(self.tasks)}
+
+    def identity(self) -> dict[str, Any]:
+        """What makes two demo sets the same, ``episodes`` aside: episode i depends on
+        ``(seed, i)`` only, so a set grows (or is cut) by rerunning with another count."""
+        return {k: v for k, v in self.to_dict().items() if k != "episodes"}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> DemoConfig:
@@ -286,9 +293,10 @@ def shard_is_complete(path: Path, config: DemoConfig, k: int) -> bool:
         return False
     try:
         with h5py.File(path, "r") as f:
-            same = json.loads(f.attrs["config"]) == config.to_dict()
+            stored = DemoConfig.from_dict(json.loads(f.attrs["config"]))
+            same = stored.identity() == config.identity()
             count = int(f.attrs["count"])
-    except (OSError, KeyError, ValueError):
+    except (OSError, KeyError, ValueError, TypeError):
         return False
     return same and count == len(shard_range(config, k))
 
@@ -327,8 +335,11 @@ def generate_demos(config: DemoConfig, out: str | Path, progress: bool = True) -
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    if (out / MANIFEST).is_file() and read_manifest(out)["config"] != config.to_dict():
-        raise ValueError(f"{out} holds demos made with other settings; resuming needs the same ones (or another --out)")
+    if (out / MANIFEST).is_file():
+        old = DemoConfig.from_dict(read_manifest(out)["config"])
+        if old.identity() != config.identity():
+            raise ValueError(f"{out} holds demos made with other settings {old.identity()}; resuming "
+                             f"needs the same ones {config.identity()} (or another --out)")
     _write_json(out / MANIFEST, _manifest(config, complete=False))
     todo = [k for k in range(config.num_shards) if not shard_is_complete(out / shard_name(k), config, k)]
     envs: dict[str, Any] = {}

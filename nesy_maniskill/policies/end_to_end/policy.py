@@ -17,6 +17,7 @@ whatever translator the protocol names. No MRF: nothing here reads the belief's 
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -53,6 +54,13 @@ def _load(path: str) -> tuple[E2ENet, dict[str, Any]]:
     return load_e2e_checkpoint(path)
 
 
+@dataclass(frozen=True)
+class EndToEndConfig:
+    """``checkpoint``: a file of ``train --model end-to-end``; None: the shipped one."""
+
+    checkpoint: str | None = None
+
+
 @register_policy("end-to-end")
 class EndToEndPolicy(Policy):
     """ResNet-18 + LSTM imitation of the scripted oracle (see module docstring)."""
@@ -61,9 +69,11 @@ class EndToEndPolicy(Policy):
     translator: ClassVar[str | None] = "rgbd"
     refine_with_mrf: ClassVar[bool] = False
 
-    def __init__(self, checkpoint: str | None = None) -> None:
-        self.checkpoint = str(DEFAULT_CHECKPOINT if checkpoint is None else checkpoint)
-        self.model, self.metadata = _load(self.checkpoint)
+    def __init__(self, config: EndToEndConfig | None = None, **settings: Any) -> None:
+        self.config = replace(config or EndToEndConfig(), **settings)
+        self.checkpoint = str(DEFAULT_CHECKPOINT if self.config.checkpoint is None else self.config.checkpoint)
+        self.model: E2ENet | None = None  # loaded at the first reset (building a policy reads no file)
+        self.metadata: dict[str, Any] = {}
         self._objects: tuple[str, ...] = ()
         self._goal: tuple[GroundAtom, ...] = ()
         self._ids: dict[str, int] = {}
@@ -71,6 +81,8 @@ class EndToEndPolicy(Policy):
         self._state: Any = None
 
     def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:
+        if self.model is None:
+            self.model, self.metadata = _load(self.checkpoint)
         self._objects, self._goal = tuple(objects), tuple(goal)
         self._ids, self._image, self._state = {}, None, None
 
@@ -78,6 +90,8 @@ class EndToEndPolicy(Policy):
         """Take the scene camera's sensor frame the next decision acts on (sensor data
         only: a privileged frame is refused). The first frame names the episode's
         objects by catalogue identity."""
+        if self.model is None:
+            raise ValueError("end-to-end: call reset before see")
         if not isinstance(frame, SensorFrame):
             raise TypeError(f"end-to-end reads sensor frames only, got {type(frame).__name__}")
         if frame.camera != SCENE_CAMERA:
@@ -93,8 +107,8 @@ class EndToEndPolicy(Policy):
 
         from nesy_maniskill.policies.end_to_end.model import Steps
 
-        if self._image is None:
-            raise ValueError("end-to-end acts from pixels: call see(frame) before every act")
+        if self._image is None or self.model is None:
+            raise ValueError("end-to-end acts from pixels: reset, then call see(frame) before every act")
         models = np.full((1, len(self._objects)), NONE, dtype=np.int64)
         models[0] = [self._ids[n] for n in self._objects]
         steps = Steps(

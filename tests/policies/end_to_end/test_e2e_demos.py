@@ -98,7 +98,12 @@ def test_rerunning_resumes_and_keeps_finished_shards(demos):
     stats = generate_demos(CONFIG, out, progress=False)
     assert (out / shard_name(1)).stat().st_mtime_ns == before and stats["episodes"] == 2
     with pytest.raises(ValueError, match="other settings"):
-        generate_demos(DemoConfig(episodes=3, shard_size=1, image_size=64, tasks=("simple_stack",)), out)
+        generate_demos(DemoConfig(episodes=2, shard_size=1, image_size=96, tasks=("simple_stack",)), out)
+    cut = generate_demos(DemoConfig(episodes=1, shard_size=1, image_size=64, tasks=("simple_stack",),
+                                    val_every=2), out, progress=False)
+    assert cut["episodes"] == 1 and (out / shard_name(1)).stat().st_mtime_ns == before  # the set is cut, not redone
+    generate_demos(CONFIG, out, progress=False)  # and grows back from the shards it kept
+    assert (out / shard_name(1)).stat().st_mtime_ns == before
 
 
 @pytest.mark.slow

@@ -61,6 +61,9 @@ def test_the_policy_reads_frames_and_its_own_sensor_only_translator():
     with pytest.raises(NotImplementedError, match="does not read frames"):
         make_policy("symbolic-threshold").see(frame_of(0))
     assert load_policy_config("policies/end-to-end.yaml") == {"checkpoint": None}
+    assert make_policy("end-to-end").model is None  # building reads no file; the first reset does
+    with pytest.raises(FileNotFoundError, match="no end-to-end checkpoint"):
+        make_policy("end-to-end", checkpoint="/nonexistent/e2e.pt").reset(NAMES, GOAL)
 
 
 def test_it_acts_on_hand_made_frames_naming_the_episodes_objects(checkpoint):
@@ -97,6 +100,8 @@ def test_the_history_changes_the_next_decision(checkpoint):
 
 def test_it_refuses_to_act_blind_or_on_privileged_frames(checkpoint):
     policy = make_policy("end-to-end", checkpoint=checkpoint)
+    with pytest.raises(ValueError, match="call reset before see"):
+        policy.see(frame_of(0))
     policy.reset(NAMES, GOAL)
     with pytest.raises(ValueError, match="call see"):
         policy.act(None, None)
