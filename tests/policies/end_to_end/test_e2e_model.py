@@ -125,3 +125,15 @@ def test_corrupted_or_foreign_files_raise_one_clear_error(tmp_path):
 def test_reading_a_folder_without_demos_says_so(tmp_path):
     with pytest.raises(ValueError, match="holds no demo set"):
         read_demos(tmp_path)
+
+
+def test_the_train_command_checks_its_options_and_data(tmp_path, capsys):
+    from nesy_maniskill.cli import main as cli_main
+
+    base = ["train", "--model", "end-to-end", "--data", str(tmp_path), "--out", str(tmp_path / "e2e.pt")]
+    assert cli_main([*base, "--config", "cpu"]) != 0
+    assert "['--config'] do not apply to --model end-to-end" in capsys.readouterr().err
+    assert cli_main(base) != 0
+    assert "holds no demo set" in capsys.readouterr().err
+    assert cli_main(["train", "--data", str(tmp_path), "--out", "x.pt", "--freeze-encoder"]) != 0
+    assert "--freeze-encoder to --model end-to-end only" in capsys.readouterr().err
