@@ -261,13 +261,14 @@ def train_e2e(config: E2ETrainConfig, data_dir: str | Path, out: str | Path,
             break
     model.load_state_dict(best["state"])
     metadata = {
-        "train_config": asdict(config), "demo_config": data.config.to_dict(),
+        "train_config": {**asdict(config), "backbone": Path(config.backbone).name if config.backbone else None},
+        "demo_config": data.config.to_dict(),
         "train_episodes": len(train_eps), "val_episodes": len(val_eps),
         "train_decisions": int(data.length[train_eps].sum()), "val_decisions": int(data.length[val_eps].sum()),
         "oracle_success": float(data.success.mean()), "best_epoch": best["epoch"], "val": best["val"],
         "epochs_run": len(history), "stopped": stopped, "features_seconds": features_s,
         "train_seconds": time.perf_counter() - t_train, "total_seconds": time.perf_counter() - t_start,
-        "history": history, "backbone": Path(config.backbone).name if config.backbone else None,
+        "history": history,
     }
     save_e2e_checkpoint(out, model, metadata)
     return metadata
