@@ -3,10 +3,10 @@
 Importing the package imports the modules of the built-in policies, which register
 themselves (``nesy``, ``nesy-noinfo``, ``symbolic-threshold``, ``oracle`` in :mod:`.nesy`;
 ``pomcp``, ``despot`` in :mod:`.pomdp`; the baselines ``ltn``, ``predinet``, ``ns-vqa`` in
-:mod:`.baselines`); see :mod:`.registry` for adding one.
+:mod:`.baselines`; ``sac`` in :mod:`.sac`); see :mod:`.registry` for adding one.
 """
 
-from nesy_maniskill.policies import baselines, nesy, pomdp  # noqa: F401  (register the built-in policies)
+from nesy_maniskill.policies import baselines, nesy, pomdp, sac  # noqa: F401  (register the built-in policies)
 from nesy_maniskill.policies.base import Decision, Policy
 from nesy_maniskill.policies.nesy import NesyConfig
 from nesy_maniskill.policies.registry import (

@@ -20,14 +20,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from collections.abc import Sequence
 from typing import Any
 
 from nesy_maniskill.errors import UserError
 from nesy_maniskill.perception.learned.config import PRESETS, TrainConfig, scaled_milestones
 
-MODELS = ("relation-net", "ltn", "predinet")
-"""``--model``: the learned translator's network, or a baseline's."""
+MODELS = ("relation-net", "ltn", "predinet", "sac")
+"""``--model``: the learned translator's network, or a baseline's (``sac``: the policy,
+:mod:`nesy_maniskill.policies.sac.cli`, with options of its own)."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -113,6 +115,13 @@ def train_baseline_main(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    model = argparse.ArgumentParser(add_help=False)
+    model.add_argument("--model")
+    if model.parse_known_args(argv)[0].model == "sac":  # a policy, trained without a data set
+        from nesy_maniskill.policies.sac.cli import main as train_sac
+
+        return train_sac(argv)
     args = build_parser().parse_args(argv)
     if args.threads < 0:
         raise UserError(f"train: --threads must be >= 0, got {args.threads}")
