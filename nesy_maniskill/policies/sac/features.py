@@ -156,7 +156,8 @@ def valid_actions(b: BeliefArrays, goal_objects: np.ndarray, held: np.ndarray) -
     not_held[np.nonzero(held >= 0)[0], held[held >= 0]] = False
     mask[:, PLACE0 + 1:PLACE0 + 1 + N] = present & holding & not_held
     on = b.pairs[:, 0]
-    free = (on.max(axis=1) < 0.5) & (on.max(axis=2) < 0.5) & present & ~goal_objects
+    # free: no On atom about it above 0.5 (an occluded neighbour's atoms read 0.5 and say nothing)
+    free = (on.max(axis=1) <= 0.5) & (on.max(axis=2) <= 0.5) & present & ~goal_objects
     occluded = (b.visibility < OCCLUDED_BELOW) & present
     close = b.pairs[:, 2]
     o, x = _PUSH_O, _PUSH_X

@@ -38,8 +38,9 @@ come from a layout: stacks stand at random table positions (``CloseTo`` within 0
 ``LeftOf`` by the y coordinate, as :mod:`~nesy_maniskill.symbolic.predicates` defines
 them), ``Touching`` is stacking contact. An object is occluded at reset with
 ``occlusion_prob`` when a free non-goal block can stand in front of it (close to it):
-its visibility drops below ``occluded_below`` and every atom about it reads 0.5, as the
-perception reports what it cannot see. **Information actions** follow the POMDP's
+its visibility drops below ``occluded_below`` and its On, Touching and Clear atoms read
+0.5, as the perception reports what it cannot see; where it stands (CloseTo, LeftOf) stays
+perceived, since the visible part locates it (and the POMDP's push needs CloseTo). **Information actions** follow the POMDP's
 observation model: look_closer(x) on a visible x redraws x's atoms with both confusion
 rates scaled by ``closer_factor``, and on an occluded x reveals nothing; a successful
 push_obstacle(o, x) moves o away and, o being x's occluder, leaves x in plain view
@@ -266,7 +267,8 @@ class ModelEnv:
         pairs = expit(lo + 2 * d * (sign * d + self.eps[:, :4]))
         occ = self.vis < F.OCCLUDED_BELOW
         occ_pair = occ[:, :, None] | occ[:, None, :]
-        pairs = np.where(occ_pair[:, None], 0.5, pairs) * pair_present[:, None]
+        support = np.array([True, False, False, True])[None, :, None, None]  # On, Touching
+        pairs = np.where(occ_pair[:, None] & support, 0.5, pairs) * pair_present[:, None]
         s1 = self.sharp.astype(np.int64)
         d1, lo1 = self._d[s1, 4], self._lo[s1, 4]
         clear = expit(lo1 + 2 * d1 * (np.where(clear_t, 1.0, -1.0) * d1 + self.eps[:, 4, :, 0]))
