@@ -28,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, help="model-step budget (default: the config's 5,000,000)")
     p.add_argument("--envs", type=int, help="parallel model episodes")
     p.add_argument("--seed", type=int)
+    p.add_argument("--eval-episodes", type=int, help="greedy model episodes per family at the end (default 500)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--curve-dir", help="write curve.json and curve.png here")
     p.add_argument("--no-progress", action="store_true")
@@ -43,7 +44,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from nesy_maniskill.policies.sac.training import SACConfig, save_checkpoint, train
 
     changes = {k: v for k, v in (("time_limit_min", args.minutes), ("total_steps", args.steps),
-                                 ("envs", args.envs), ("seed", args.seed)) if v is not None}
+                                 ("envs", args.envs), ("seed", args.seed),
+                                 ("eval_episodes", args.eval_episodes)) if v is not None}
     try:
         config = dataclasses.replace(SACConfig(), **changes)
     except ValueError as e:

@@ -21,7 +21,7 @@ as for ``nesy`` and ``pomcp``).
 target) with target the table or a slot (the held object is known, so place needs only
 its target); look_closer(slot); push_obstacle(obstacle slot, target slot); stop. The
 structure of the task masks it (:func:`valid_actions`): absent slots, placing with an
-empty hand, picking, looking or pushing while holding, and pushes the stacking POMDP
+empty hand, picking, looking, pushing or stopping while holding, and pushes the stacking POMDP
 would not consider (:class:`~nesy_maniskill.policies.pomdp.stacking_models.Sensing`:
 the target occluded, the obstacle a free non-goal block close to it).
 """
@@ -162,7 +162,7 @@ def valid_actions(b: BeliefArrays, goal_objects: np.ndarray, held: np.ndarray) -
     close = b.pairs[:, 2]
     o, x = _PUSH_O, _PUSH_X
     mask[:, PUSH0:STOP] = empty & free[:, o] & occluded[:, x] & (close[:, x, o] > 0.5)
-    mask[:, STOP] = True
+    mask[:, STOP] = empty[:, 0]  # stopping while holding fails the task (it asks for an empty hand)
     return mask
 
 

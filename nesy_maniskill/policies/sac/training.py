@@ -65,7 +65,8 @@ class SACConfig:
     env: ModelEnvConfig = field(default_factory=ModelEnvConfig)
 
     def __post_init__(self) -> None:
-        for name in ("envs", "total_steps", "buffer", "batch_size", "updates_per_iter", "log_every"):
+        for name in ("envs", "total_steps", "buffer", "batch_size", "updates_per_iter", "log_every",
+                     "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not 0 < self.gamma < 1 or not 0 < self.tau <= 1:
@@ -133,7 +134,7 @@ class Learner:
             for p, tp in zip(self.critic.parameters(), self.target.parameters(), strict=True):
                 tp.lerp_(p, c.tau)
         return {"critic": float(losses.critic.detach()), "actor": float(losses.actor.detach()),
-                "alpha": float(self.log_alpha.exp()), "entropy": float(losses.entropy)}
+                "alpha": float(self.log_alpha.detach().exp()), "entropy": float(losses.entropy)}
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, mask: np.ndarray, greedy: bool = False) -> np.ndarray:

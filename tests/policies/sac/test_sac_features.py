@@ -77,7 +77,7 @@ def test_masks_follow_the_hand_and_the_push_conditions():
     assert pushes.tolist() == [F.push_index(3, 2)]  # push mug away from the hidden ball, nothing else
     held = F.valid_actions(b, objs, np.array([1]))[0]
     assert held[F.PLACE0] and held[F.PLACE0 + 1 + np.array([0, 2, 3])].all() and not held[F.PLACE0 + 2]
-    assert not held[F.PICK0:F.PLACE0].any() and not held[F.LOOK0:F.STOP].any()
+    assert not held[F.PICK0:F.PLACE0].any() and not held[F.LOOK0:].any()  # nor stop: the hand must empty
 
 
 def test_believed_goal_needs_every_goal_atom_and_an_empty_hand():

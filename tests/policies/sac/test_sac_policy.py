@@ -1,0 +1,96 @@
+"""The deployed ``sac`` policy: hand-written beliefs, no simulator; and one real episode."""
+
+import pytest
+
+from nesy_maniskill.eval.episode import EpisodeRequest, EpisodeSpec
+from nesy_maniskill.eval.runner import run_episode
+from nesy_maniskill.policies import load_policy_config, make_policy
+from nesy_maniskill.policies.sac import features as F
+from nesy_maniskill.policies.sac.networks import NetConfig
+from nesy_maniskill.policies.sac.training import Learner, SACConfig, save_checkpoint
+from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.atoms import (
+    ObjectEstimate,
+    On,
+    ProbabilisticSymbolicState,
+    SymbolicState,
+)
+
+OBJECTS = ("o0", "o1", "o2", "o3")
+GOAL = (On("o1", "o2"), On("o2", "o3"))  # Simple Stack: o1 on o2 on o3
+
+
+def _belief(atoms, p=0.97):
+    est = {o: ObjectEstimate(o, (0.0, 0.1 * i, 0.02), (0.05, 0.05, 0.05)) for i, o in enumerate(OBJECTS)}
+    return ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJECTS, atoms), p, 0.01, est)
+
+
+@pytest.fixture(scope="module")
+def untrained(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sac") / "untrained.pt"
+    save_checkpoint(path, Learner(SACConfig(net=NetConfig((16,)))), {"steps": 0, "curve": []})
+    return str(path)
+
+
+def test_it_acts_on_a_hand_written_belief_and_tracks_the_hand(untrained):
+    policy = make_policy("sac", checkpoint=untrained)
+    policy.reset(OBJECTS, GOAL)
+    for _ in range(5):  # the untrained actor's choices, all within the empty hand's actions
+        d = policy.act(_belief([]))
+        assert d.action is None or d.action.kind in (ActionKind.PICK, ActionKind.LOOK_CLOSER)
+        assert d.action is None or set(d.action.args) <= set(OBJECTS)
+        assert d.plan_ms > 0 and d.info["valid_actions"] == 4 + 4 + 1  # picks, looks, stop
+    picked = SymbolicAction(ActionKind.PICK, ("o2",))
+    d = policy.act(_belief([]), ActionOutcome(picked, True))
+    assert d.action.kind is ActionKind.PLACE and d.action.args[0] == "o2"  # holding: only places
+    assert d.info["valid_actions"] == 1 + 3  # the table and the other three objects
+    d = policy.act(_belief([]), ActionOutcome(SymbolicAction(ActionKind.PLACE, ("o2", "o3")), True))
+    assert d.action is None or d.action.kind is not ActionKind.PLACE
+
+
+def test_it_stops_when_the_belief_says_the_goal_holds(untrained):
+    policy = make_policy("sac", checkpoint=untrained)
+    policy.reset(OBJECTS, GOAL)
+    d = policy.act(_belief(list(GOAL)))
+    assert d.action is None and "believed goal" in d.reason and d.info["stop"] == "believed_goal"
+    policy.reset(OBJECTS, GOAL)
+    assert policy.act(_belief(list(GOAL), p=0.8)).info.get("stop") != "believed_goal"
+
+
+def test_bad_settings_and_missing_checkpoints_are_named(tmp_path, untrained):
+    with pytest.raises(ValueError, match="stop_at"):
+        make_policy("sac", stop_at=0.0)
+    with pytest.raises(FileNotFoundError, match="train --model sac"):
+        make_policy("sac", checkpoint=str(tmp_path / "none.pt"))
+    with pytest.raises(RuntimeError, match="reset"):
+        make_policy("sac", checkpoint=untrained).act(_belief([]))
+
+
+def test_the_trained_policy_builds_the_tower_from_the_bottom():
+    """On a certain belief with all four on the table, o2 must go on o3 before o1 on o2."""
+    policy = make_policy("sac", **load_policy_config("policies/sac.yaml"))
+    policy.reset(OBJECTS, GOAL)
+    d = policy.act(_belief([]))
+    assert d.action == SymbolicAction(ActionKind.PICK, ("o2",)), d.reason
+    d = policy.act(_belief([]), ActionOutcome(d.action, True))
+    assert d.action == SymbolicAction(ActionKind.PLACE, ("o2", "o3")), d.reason
+
+
+def test_the_table_covers_the_episode_objects_only(untrained):
+    policy = make_policy("sac", checkpoint=untrained)
+    policy.reset(OBJECTS, GOAL)
+    assert policy.slots == ("o1", "o2", "o3", "o0")
+    with pytest.raises(ValueError, match="differ"):
+        policy.act(ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJECTS[:3], [])))
+    assert F.NUM_ACTIONS == 122
+
+
+@pytest.mark.slow
+@pytest.mark.ycb
+def test_a_smoke_episode_runs_end_to_end_on_sensor_only_perception():
+    spec = EpisodeSpec(task="simple_stack", robot="panda", policy="sac", seed=3, translator="rgbd",
+                       object_set="ycb", num_objects=3, max_actions=3, sensor="noisy", domain_randomization=True)
+    result = run_episode(EpisodeRequest(spec))
+    assert result.failure is None or not result.failure.startswith("error"), result.failure
+    assert result.actions >= 1 and result.verdict is not None and result.verdict.goal_total == 2
+    assert all(d.reason for d in result.decisions)
