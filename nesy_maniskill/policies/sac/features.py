@@ -133,6 +133,14 @@ def flatten(b: BeliefArrays, goal_below: np.ndarray, goal_clear: np.ndarray, hel
     ], axis=1).astype(np.float32, copy=False)
 
 
+def goal_objects(goal_below: np.ndarray, goal_clear: np.ndarray) -> np.ndarray:
+    """(B, N) bool: the slots a goal names (moved, supporting or to be cleared)."""
+    g = (goal_below >= -1) | goal_clear
+    rows, cols = np.nonzero(goal_below >= 0)
+    g[rows, goal_below[rows, cols]] = True
+    return g
+
+
 def push_index(o: int | np.ndarray, x: int | np.ndarray) -> int | np.ndarray:
     """The action index of push_obstacle(o, x) (o != x)."""
     return PUSH0 + o * (N - 1) + np.where(x < o, x, x - 1)

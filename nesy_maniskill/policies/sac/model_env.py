@@ -167,10 +167,7 @@ class ModelEnv:
 
     @property
     def goal_objects(self) -> np.ndarray:
-        g = (self.goal_below >= -1) | self.goal_clear
-        rows, cols = np.nonzero(self.goal_below >= 0)
-        g[rows, self.goal_below[rows, cols]] = True
-        return g
+        return F.goal_objects(self.goal_below, self.goal_clear)
 
     def _table_pos(self, k: int) -> np.ndarray:
         (x0, x1), (y0, y1) = TABLE_REGION

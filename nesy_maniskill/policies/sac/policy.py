@@ -75,9 +75,7 @@ class SACPolicy(Policy):
         self.slots = F.slot_order(objects, goal)
         g = F.Goal.of(self.slots, goal)
         self.goal_below, self.goal_clear = g.below[None], g.clear[None]
-        objs = (g.below >= -1) | g.clear
-        objs[g.below[g.below >= 0]] = True
-        self.goal_objects = objs[None]
+        self.goal_objects = F.goal_objects(self.goal_below, self.goal_clear)
         self.holding: str | None = None
         self.generator = self.torch.Generator().manual_seed(self.config.seed)
 

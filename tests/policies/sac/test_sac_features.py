@@ -90,3 +90,36 @@ def test_believed_goal_needs_every_goal_atom_and_an_empty_hand():
     assert not F.believed_goal(done, *args, np.array([3]), 0.9)[0]
     assert not F.believed_goal(half, *args, np.array([F.EMPTY]), 0.9)[0]
     assert not F.believed_goal(done, *args, np.array([F.EMPTY]), 0.96)[0]
+
+
+
+def test_a_perceived_belief_flattens_as_the_training_world_does():
+    """One model-env scene rebuilt as a ProbabilisticSymbolicState (what the runner hands the
+    policy, objects in another order) gives the very observation and mask the network trained on."""
+    from nesy_maniskill.policies.sac.model_env import ModelEnv
+    from nesy_maniskill.symbolic.atoms import GroundAtom, Relation
+
+    for seed in range(4):
+        env = ModelEnv(1, seed=seed)
+        obs, mask, b = env.observe()
+        n = int(b.present.sum())
+        names = [f"s{i}" for i in range(n)]
+        template = env._templates[env.family[0]]
+        var = {v: names[i] for i, v in enumerate(template.variables)}
+        goal = [GroundAtom(a.relation, tuple(var[x] for x in a.args)) for a in template.atoms]
+        k = len(var)
+        order = list(np.random.default_rng(seed).permutation(k)) + list(range(k, n))  # goal objects shuffled
+        idx = np.array(order)
+        probs = {rel: np.asarray(b.pairs[0, r, :n, :n], dtype=np.float64)[np.ix_(idx, idx)]
+                 for r, rel in enumerate(F.PAIR_RELATIONS)}
+        probs[Relation.CLEAR] = np.asarray(b.clear[0, :n], dtype=np.float64)[idx]
+        est = {names[i]: ObjectEstimate(names[i], (0, 0, 0), (0.05,) * 3, visibility=float(b.visibility[0, i]))
+               for i in range(n)}
+        belief = ProbabilisticSymbolicState(tuple(names[i] for i in order), probs, est)
+        slots = F.slot_order(belief.objects, goal)
+        assert slots == tuple(names)
+        g = F.Goal.of(slots, goal)
+        mine = F.BeliefArrays.of(belief, slots)
+        held = np.array([F.EMPTY])
+        assert np.allclose(F.flatten(mine, g.below[None], g.clear[None], held), obs, atol=1e-6)
+        assert np.array_equal(F.valid_actions(mine, F.goal_objects(g.below[None], g.clear[None]), held), mask)
