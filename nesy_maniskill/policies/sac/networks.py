@@ -18,7 +18,7 @@ from nesy_maniskill.policies.sac.features import FEATURE_SIZE, NUM_ACTIONS
 
 @dataclass(frozen=True)
 class NetConfig:
-    hidden: tuple[int, ...] = (256, 256)
+    hidden: tuple[int, ...] = (128, 128)
 
     def __post_init__(self) -> None:
         if not self.hidden or min(self.hidden) < 1:

@@ -153,24 +153,22 @@ def _random_valid(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def evaluate(learner: Learner, env_config: ModelEnvConfig, episodes: int, seed: int) -> dict[str, Any]:
-    """Greedy policy, ``episodes`` fresh model episodes per family: success and mean return."""
+    """Greedy policy on ``episodes`` fresh model episodes per family (one per parallel env, so
+    long episodes count as often as short ones): success and mean return."""
     out: dict[str, Any] = {}
     for fam in env_config.families:
-        env = ModelEnv(min(episodes, 256), dataclasses.replace(env_config, families=(fam,)), seed)
-        ret = np.zeros(env.B)
-        done_ret: list[float] = []
-        done_succ: list[bool] = []
-        while len(done_ret) < episodes:
+        env = ModelEnv(episodes, dataclasses.replace(env_config, families=(fam,)), seed)
+        ret, live = np.zeros(episodes), np.ones(episodes, dtype=bool)
+        success = np.zeros(episodes, dtype=bool)
+        while live.any():
             obs, mask, _ = env.observe()
             st = env.step(learner.act(obs, mask, greedy=True))
+            ret += st.reward * live
+            ended = live & (st.terminated | st.truncated)
+            success |= ended & st.success
+            live &= ~ended
             env.reset_ended(st.terminated | st.truncated)
-            ret += st.reward
-            for i in np.nonzero(st.terminated | st.truncated)[0]:
-                done_ret.append(float(ret[i]))
-                done_succ.append(bool(st.success[i]))
-                ret[i] = 0.0
-        out[fam] = {"success": float(np.mean(done_succ[:episodes])),
-                    "return": float(np.mean(done_ret[:episodes])), "episodes": episodes}
+        out[fam] = {"success": float(success.mean()), "return": float(ret.mean()), "episodes": episodes}
     return out
 
 
