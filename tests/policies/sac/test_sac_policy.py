@@ -10,6 +10,7 @@ from nesy_maniskill.policies.sac.networks import NetConfig
 from nesy_maniskill.policies.sac.training import Learner, SACConfig, save_checkpoint
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import (
+    Clear,
     ObjectEstimate,
     On,
     ProbabilisticSymbolicState,
@@ -67,13 +68,27 @@ def test_bad_settings_and_missing_checkpoints_are_named(tmp_path, untrained):
 
 
 def test_the_trained_policy_builds_the_tower_from_the_bottom():
-    """On a certain belief with all four on the table, o2 must go on o3 before o1 on o2."""
+    """Closed loop on hand-written certain beliefs (the test applies pick / place itself): the
+    shipped policy puts o2 on o3 before o1 on o2, and stops once the goal is believed."""
     policy = make_policy("sac", **load_policy_config("policies/sac.yaml"))
     policy.reset(OBJECTS, GOAL)
-    d = policy.act(_belief([]))
-    assert d.action == SymbolicAction(ActionKind.PICK, ("o2",)), d.reason
-    d = policy.act(_belief([]), ActionOutcome(d.action, True))
-    assert d.action == SymbolicAction(ActionKind.PLACE, ("o2", "o3")), d.reason
+    below: dict[str, str] = {}
+    last, places = None, []
+    for _ in range(12):
+        atoms = [On(x, y) for x, y in below.items()] + [Clear(o) for o in OBJECTS if o not in below.values()]
+        d = policy.act(_belief(atoms, p=0.99), last)
+        if d.action is None:
+            break
+        kind, args = d.action.kind, d.action.args
+        if kind is ActionKind.PICK:
+            below.pop(args[0], None)
+        elif kind is ActionKind.PLACE:
+            places.append(args)
+            if args[1] != "table":
+                below[args[0]] = args[1]
+        last = ActionOutcome(d.action, True)
+    assert d.action is None and d.info["stop"] == "believed_goal", d.reason
+    assert below == {"o1": "o2", "o2": "o3"} and places[0] == ("o2", "o3") and len(places) == 2
 
 
 def test_the_table_covers_the_episode_objects_only(untrained):
