@@ -33,13 +33,18 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from nesy_maniskill.perception.learned.checkpoint import CheckpointError, _load_weights
+from nesy_maniskill.perception.learned.checkpoint import (
+    CheckpointError,
+    half_weights,
+    load_weights,
+    read_checkpoint,
+    write_checkpoint,
+)
 from nesy_maniskill.policies.end_to_end.demos import KINDS, DemoConfig, read_manifest, shard_name
 from nesy_maniskill.policies.end_to_end.model import E2EConfig, E2ENet, Steps, init_encoder_from
 
 FORMAT = "nesy-maniskill-end-to-end"
 VERSION = 1
-MAX_BYTES = 25_000_000
 DEFAULT_BACKBONE = Path(__file__).resolve().parents[2] / "assets" / "checkpoints" / "learned_rgbd.pt"
 STOP, PLACE = KINDS.index("stop"), KINDS.index("place")
 
@@ -276,41 +281,25 @@ def train_e2e(config: E2ETrainConfig, data_dir: str | Path, out: str | Path,
 
 # ---------------------------------------------------------------------- checkpoints
 def save_e2e_checkpoint(path: str | Path, model: E2ENet, metadata: dict[str, Any]) -> Path:
-    """Write plain tensors and dicts (fp16 weights, loadable with ``weights_only=True``), atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().to("cpu", torch.float16) if v.is_floating_point() else v.detach().cpu()
-             for k, v in model.state_dict().items()}
-    data = {"format": FORMAT, "version": VERSION, "model_config": model.config.to_dict(),
-            "state_dict": state, "metadata": json.loads(json.dumps(metadata))}
-    tmp = path.with_suffix(path.suffix + ".partial")
-    torch.save(data, tmp)
-    tmp.replace(path)
-    return path
+    """Write plain tensors and dicts (fp16 weights, loadable with ``weights_only=True``),
+    atomically and within the shipping limit."""
+    return write_checkpoint(path, {"format": FORMAT, "version": VERSION, "model_config": model.config.to_dict(),
+                                   "state_dict": half_weights(model), "metadata": metadata})
 
 
 def load_e2e_checkpoint(path: str | Path) -> tuple[E2ENet, dict[str, Any]]:
     """The network (fp32, eval mode) and metadata of a file written by
     :func:`save_e2e_checkpoint`; anything else raises one :class:`CheckpointError`."""
-    path = Path(path)
-    if not path.is_file():
+    if not Path(path).is_file():
         raise FileNotFoundError(f"no end-to-end checkpoint at {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001  (the unpickler fails on garbage in many ways)
-        raise CheckpointError(f"{path} is not a readable torch checkpoint: {type(e).__name__}: {e}") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        got = data.get("format") if isinstance(data, dict) else type(data).__name__
-        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint (format: {got!r})")
-    if data.get("version") != VERSION:
-        raise CheckpointError(f"{path} has version {data.get('version')!r}; this code reads {VERSION}")
+    data = read_checkpoint(path, FORMAT, VERSION, ("model_config", "state_dict", "metadata"))
     try:
         config = E2EConfig.from_dict(dict(data["model_config"]))
         metadata = dict(data["metadata"])
     except (TypeError, ValueError, KeyError) as e:
         raise CheckpointError(f"{path} has invalid settings: {e}") from None
     model = E2ENet(config)
-    _load_weights(model, data.get("state_dict"), path)
+    load_weights(model, data["state_dict"], path)
     return model.eval(), metadata
 
 
