@@ -22,7 +22,6 @@ else), the configs, and the metadata (steps, seconds, curve, evaluation).
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +30,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from nesy_maniskill.perception.learned.checkpoint import (
+    CheckpointError,
+    load_weights,
+    read_checkpoint,
+    write_checkpoint,
+)
 from nesy_maniskill.policies.pomdp.stacking_world import StackingModelConfig
 from nesy_maniskill.policies.sac import features as F
 from nesy_maniskill.policies.sac.loss import Batch, sac_losses
@@ -252,34 +257,26 @@ def config_from_dict(d: dict[str, Any]) -> SACConfig:
 
 
 def save_checkpoint(path: str | Path, learner: Learner, meta: dict[str, Any]) -> None:
-    """Write the actor, the config and the metadata (module doc); JSON-safe metadata only."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"kind": KIND, "version": VERSION, "features": F.FEATURE_SIZE, "actions": F.NUM_ACTIONS,
-                "actor": {k: v.detach().clone() for k, v in learner.actor.state_dict().items()},
-                "config": _config_dict(learner.cfg), "meta": json.loads(json.dumps(meta))}, path)
+    """Write the actor, the config and the metadata (module doc), atomically; JSON-safe
+    metadata only."""
+    write_checkpoint(path, {"format": KIND, "version": VERSION, "features": F.FEATURE_SIZE, "actions": F.NUM_ACTIONS,
+                            "actor": {k: v.detach().clone() for k, v in learner.actor.state_dict().items()},
+                            "config": _config_dict(learner.cfg), "metadata": meta})
 
 
 def load_checkpoint(path: str | Path) -> tuple[Actor, SACConfig, dict[str, Any]]:
-    """The actor (eval mode), config and metadata of a SAC checkpoint; a missing, corrupted or
-    foreign file raises ``ValueError`` naming the problem."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"SAC checkpoint {path} does not exist")
+    """The actor (eval mode), config and metadata of a SAC checkpoint; a missing file raises
+    ``FileNotFoundError``, a corrupted or foreign one :class:`CheckpointError` naming the problem."""
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"SAC checkpoint {path} does not exist")
+    ck = read_checkpoint(path, KIND, VERSION, ("features", "actions", "actor", "config", "metadata"))
+    if ck["features"] != F.FEATURE_SIZE or ck["actions"] != F.NUM_ACTIONS:
+        raise CheckpointError(f"SAC checkpoint {path} was made for {ck['features']} features / {ck['actions']} "
+                              f"actions, this code has {F.FEATURE_SIZE} / {F.NUM_ACTIONS}")
     try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises many kinds for a damaged or non-torch file
-        raise ValueError(f"SAC checkpoint {path} cannot be read ({type(e).__name__}): corrupted or not a torch file") from None
-    if not isinstance(ck, dict) or ck.get("kind") != KIND:
-        got = ck.get("kind") if isinstance(ck, dict) else type(ck).__name__
-        raise ValueError(f"{path} is not a SAC checkpoint (kind {got!r}, want {KIND!r})")
-    if ck.get("features") != F.FEATURE_SIZE or ck.get("actions") != F.NUM_ACTIONS:
-        raise ValueError(f"SAC checkpoint {path} was made for {ck.get('features')} features / {ck.get('actions')} "
-                         f"actions, this code has {F.FEATURE_SIZE} / {F.NUM_ACTIONS}")
-    config = config_from_dict(ck["config"])
+        config = config_from_dict(ck["config"])
+    except (TypeError, ValueError, KeyError) as e:
+        raise CheckpointError(f"{path} has invalid settings: {e}") from None
     actor = Actor(config.net)
-    try:
-        actor.load_state_dict(ck["actor"])
-    except RuntimeError as e:
-        raise ValueError(f"SAC checkpoint {path}: actor weights do not fit its config: {e}") from None
-    return actor.eval(), config, ck["meta"]
+    load_weights(actor, ck["actor"], path)
+    return actor.eval(), config, dict(ck["metadata"])

@@ -10,15 +10,12 @@ import torch
 from nesy_maniskill.eval.episode import EpisodeRequest, EpisodeSpec
 from nesy_maniskill.eval.runner import run_episode
 from nesy_maniskill.perception.base import PerceptionFrame
+from nesy_maniskill.perception.learned.checkpoint import MAX_BYTES
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.policies import load_policy_config, make_policy, policy_class
 from nesy_maniskill.policies.end_to_end.model import E2EConfig, E2ENet
 from nesy_maniskill.policies.end_to_end.policy import DEFAULT_CHECKPOINT, EndToEndPolicy
-from nesy_maniskill.policies.end_to_end.training import (
-    MAX_BYTES,
-    load_e2e_checkpoint,
-    save_e2e_checkpoint,
-)
+from nesy_maniskill.policies.end_to_end.training import load_e2e_checkpoint, save_e2e_checkpoint
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import On
 from nesy_maniskill.tasks.capture import RobotBody

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from nesy_maniskill.perception.learned.checkpoint import CheckpointError
 from nesy_maniskill.perception.learned.train import main as train_main
 from nesy_maniskill.policies.sac import features as F
 from nesy_maniskill.policies.sac.loss import sac_losses
@@ -71,7 +72,7 @@ def test_a_tiny_run_logs_the_curve_and_the_checkpoint_round_trips(tmp_path):
     path = tmp_path / "sac.pt"
     save_checkpoint(path, learner, meta)
     raw = torch.load(path, weights_only=True)  # plain tensors and dicts only
-    assert raw["kind"] == "nesy_maniskill.sac"
+    assert raw["format"] == "nesy_maniskill.sac"
     actor, config, meta2 = load_checkpoint(path)
     assert config == TINY and meta2["steps"] == meta["steps"]
     obs = torch.rand(3, F.FEATURE_SIZE)
@@ -82,13 +83,13 @@ def test_a_tiny_run_logs_the_curve_and_the_checkpoint_round_trips(tmp_path):
 def test_broken_and_foreign_checkpoints_are_refused_by_name(tmp_path):
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"\x00not a checkpoint" * 10)
-    with pytest.raises(ValueError, match="corrupted or not a torch file"):
+    with pytest.raises(CheckpointError, match="not a readable torch checkpoint"):
         load_checkpoint(bad)
     other = tmp_path / "other.pt"
-    torch.save({"kind": "nesy_maniskill.ltn", "state": {}}, other)
-    with pytest.raises(ValueError, match="not a SAC checkpoint"):
+    torch.save({"format": "nesy-maniskill-baseline", "state": {}}, other)
+    with pytest.raises(CheckpointError, match="is not a nesy_maniskill.sac checkpoint"):
         load_checkpoint(other)
-    with pytest.raises(ValueError, match="does not exist"):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
         load_checkpoint(tmp_path / "missing.pt")
 
 
