@@ -47,6 +47,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from nesy_maniskill.policies.pomdp import despot_jit
 from nesy_maniskill.policies.pomdp.framework import (
     POMDP,
     Action,
@@ -57,6 +58,9 @@ from nesy_maniskill.policies.pomdp.framework import (
     State,
     paused_gc,
 )
+from nesy_maniskill.policies.pomdp.stacking_jit import MAX_OBJECTS, world_arrays
+from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
+from nesy_maniskill.policies.pomdp.stacking_world import StackingUpperBound
 
 UpperBound = Callable[[State, int], float]
 """``upper_bound(state, steps_left)``: no policy earns more (discounted, from now) from
@@ -133,6 +137,15 @@ class _Step:
                 for i, f in enumerate(first.tolist())]
 
 
+class _Root:
+    """What the compiled search leaves of its tree: the root's bounds and its actions'."""
+
+    __slots__ = ("bounds", "lower", "upper")
+
+    def __init__(self, lower: float, upper: float, bounds: dict[Action, tuple[float, float]]) -> None:
+        self.lower, self.upper, self.bounds = lower, upper, bounds
+
+
 class DESPOT:
     """The planner: ``plan(agent)`` builds a DESPOT and answers; ``update`` filters the belief.
 
@@ -175,7 +188,7 @@ class DESPOT:
         self.trials, self.time_budget_s = trials, time_budget_s
         self.rng = random.Random(seed)
         self._scale = [discount**d / scenarios for d in range(max_depth + 1)]
-        self.root: _Node | None = None
+        self.root: _Node | _Root | None = None
         self.last_num_sims = 0  # trials
         self.last_planning_time = 0.0  # seconds
         self.last_steps = 0  # scenario steps simulated (K per batched step)
@@ -190,6 +203,8 @@ class DESPOT:
         gen = np.random.default_rng(self.rng.getrandbits(63))
         # every depth's numbers up front: [depth, scenario, i]; steps first, then the policy's
         self._step_u = gen.random((self.max_depth, self.k, STEP_DRAWS))
+        if self._compiled():
+            return self._plan_compiled(agent, t0, deadline)
         self._policy_u = gen.random((self.max_depth, self.k, POLICY_DRAWS)).tolist()
         self.last_steps, self.last_nodes = 0, 0
         # A step is a function of (scenario, state, depth, action) only: one batch per
@@ -221,6 +236,32 @@ class DESPOT:
         self.last_planning_time = time.perf_counter() - t0
         return self._answer(root)
 
+    def _compiled(self) -> bool:
+        """Whether the compiled stacking search (:mod:`.despot_jit`) can run this plan."""
+        ub = self.upper_bound
+        return (isinstance(self.model, StackingPOMDP) and isinstance(ub, StackingUpperBound)
+                and self.model.transition.w is ub.world and ub.discount == self.discount
+                and ub.world.n <= MAX_OBJECTS)
+
+    def _plan_compiled(self, agent: Agent, t0: float, deadline: float | None) -> Action:
+        starts = agent.belief.draw(self.k, self.rng)
+        live = [(k, st) for k, st in enumerate(starts) if not self.model.reward.terminal(st)]
+        if not live:
+            raise ValueError("every sampled scenario is already terminal: nothing to plan")
+        (action, used_default, trials, nodes, steps, lower, upper, acts, lows,
+         ups) = despot_jit.search(
+            world_arrays(self.model), np.array([st for _, st in live], dtype=np.int64),  # type: ignore[arg-type]
+            np.array([k for k, _ in live], dtype=np.int64), self._step_u, np.array(self._scale),
+            self.upper_bound.table(self.max_depth), self.xi, self.lam,  # type: ignore[attr-defined]
+            self.gap_tolerance, -1 if self.trials is None else self.trials,
+            math.inf if deadline is None else deadline)
+        self.root = _Root(lower, upper, {int(a): (lo, hi) for a, lo, hi in
+                                         zip(acts.tolist(), lows.tolist(), ups.tolist(), strict=True)})
+        self.last_num_sims, self.last_nodes, self.last_steps = trials, nodes, steps
+        self.last_used_default = bool(used_default)
+        self.last_planning_time = time.perf_counter() - t0
+        return int(action)
+
     def _answer(self, root: _Node) -> Action:
         best, best_lower = None, -math.inf
         for a, br in (root.branches or {}).items():
@@ -234,6 +275,8 @@ class DESPOT:
 
     def action_bounds(self) -> dict[Action, tuple[float, float]]:
         """``(lower, upper)`` of every root action after the last plan (values, not weights)."""
+        if isinstance(self.root, _Root):
+            return dict(self.root.bounds)
         if self.root is None or self.root.branches is None:
             return {}
         return {a: (br.lower(), br.upper()) for a, br in self.root.branches.items()}

@@ -43,7 +43,11 @@ from nesy_maniskill.policies.pomdp.despot import DESPOT
 from nesy_maniskill.policies.pomdp.framework import Agent, ParticleBelief
 from nesy_maniskill.policies.pomdp.pomcp import POMCP
 from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
-from nesy_maniskill.policies.pomdp.stacking_world import StackingModelConfig, StackingWorld
+from nesy_maniskill.policies.pomdp.stacking_world import (
+    StackingModelConfig,
+    StackingUpperBound,
+    StackingWorld,
+)
 from nesy_maniskill.policies.registry import register_policy
 from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation
@@ -182,7 +186,7 @@ class DESPOTPolicy(_SearchPolicy):
 
     def _planner(self) -> DESPOT:
         c, world = self.config, self.world
-        return DESPOT(lambda s, steps: world.upper_bound(s, steps, c.discount),
+        return DESPOT(StackingUpperBound(world, c.discount),
                       scenarios=c.scenarios, discount=c.discount, max_depth=c.max_depth, xi=c.xi,
                       pruning_constant=c.pruning_constant, trials=c.sims,
                       time_budget_s=c.time_budget_s, seed=c.seed)

@@ -279,8 +279,11 @@ class StackingWorld:
 
     def upper_bound(self, s: Config, steps_left: int, discount: float) -> float:
         """No policy earns more: reach the goal in :meth:`actions_needed` steps, none failing."""
+        return self.bound_of_needed(self.actions_needed(s), steps_left, discount)
+
+    def bound_of_needed(self, h: int, steps_left: int, discount: float) -> float:
+        """:meth:`upper_bound` of a configuration that needs ``h`` actions."""
         cfg = self.config
-        h = self.actions_needed(s)
         if h == 0:
             return 0.0
         if h > steps_left:
@@ -335,3 +338,23 @@ class StackingWorld:
             below[:, held] = HELD
         weights = np.exp(log_w - log_w.max())
         return ParticleBelief([tuple(r) for r in below.tolist()], weights.tolist())
+
+
+@dataclass(frozen=True)
+class StackingUpperBound:
+    """:meth:`StackingWorld.upper_bound` at one discount, as DESPOT's ``upper_bound(state,
+    steps_left)``. It depends on the state only through :meth:`~StackingWorld.actions_needed`,
+    so the compiled search reads it from :meth:`table`."""
+
+    world: StackingWorld
+    discount: float
+
+    def __call__(self, s: Config, steps_left: int) -> float:
+        return self.world.upper_bound(s, steps_left, self.discount)
+
+    def table(self, max_steps: int) -> np.ndarray:
+        """``[h, steps]``: the bound of a state needing ``h`` actions (0 to 2n + 1) with
+        ``steps`` (0 to ``max_steps``) left."""
+        w = self.world
+        return np.array([[w.bound_of_needed(h, k, self.discount) for k in range(max_steps + 1)]
+                         for h in range(2 * w.n + 2)])

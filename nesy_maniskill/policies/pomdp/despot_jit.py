@@ -1,0 +1,435 @@
+"""AR-DESPOT on the stacking POMDP, compiled with numba: :class:`~.despot.DESPOT`'s search.
+
+The algorithm is :mod:`.despot`'s, step for step (trials along the highest upper bound
+and the highest weighted excess uncertainty, ``PRUNE`` with lambda, backups, the
+answer), with the same tie-breaking (the first best action in the model's order, the
+first best child in order of its first scenario) and the same random numbers. What
+changes is the storage: the tree lives in arrays, one row per belief node (depth,
+parent, size, branches, observation, bounds) and per action branch (action, first
+child, children, reward), a node's children in consecutive rows; the states in the
+table of :mod:`.stacking_jit`.
+
+A node's scenarios (ids ascending, each with its state id) are kept only for the
+nodes the search expands: a leaf's are made again from its parent's when it is
+expanded (stepping the parent's scenarios under the branch's action and keeping
+those that saw the leaf's observation), so memory grows with expansions, not with
+the ~90 children each one makes. The default policy's value per scenario alone
+(greedy from a known state draws nothing) is memoised per (state, depth) in a
+``slots x K`` table, computed lazily per scenario along its path like the scalar
+search's ``_scenario_value``.
+
+Every array that grows sits in a one-element typed list (``h[0]``), which any function
+may replace by a larger copy; the search returns plain arrays. The time budget is read
+through ``objmode`` (``time.perf_counter``), once per trial and before every
+expansion, as the Python search does. Compiled functions are cached on disk
+(``cache=True``, numba's ``__pycache__`` next to this file or ``NUMBA_CACHE_DIR``);
+:func:`warm_up` compiles or loads them before the first decision.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit, objmode
+from numba.typed import List
+
+from nesy_maniskill.policies.pomdp.stacking_jit import (
+    CFG,
+    GOAL,
+    GREEDY,
+    HELD_OBJ,
+    NEEDED,
+    UNKNOWN,
+    intern,
+    new_states,
+    step,
+)
+
+# node int columns / float columns; branch int columns / float columns
+DEPTH, PARENT, SIZE, FIRST_BR, N_BR, PRUNED, OBS, BRANCH, POOL = range(9)
+LOWER, UPPER, UPPER_RAW, DEFAULT, DEFAULT_RAW = range(5)
+ACT, FIRST_CHILD, N_CHILD = range(3)
+REWARD, RAW = range(2)
+# counters
+N_STATES, N_SLOTS, N_STEPS, N_NODES, N_BRANCHES, N_POOL = range(6)
+
+
+@njit(cache=True)
+def _now():
+    with objmode(t="float64"):
+        t = time.perf_counter()
+    return t
+
+
+@njit(cache=True)
+def _fit(h, need):
+    """Grow the array in holder ``h`` to at least ``need`` rows."""
+    a = h[0]
+    if a.shape[0] < need:
+        bigger = np.empty((max(need, 2 * a.shape[0]), a.shape[1]), dtype=a.dtype)
+        bigger[:a.shape[0]] = a
+        h[0] = bigger
+
+
+@njit(cache=True)
+def _step(c, sid, a, d, k):
+    w, st, index, counts, u = c[0], c[1], c[2], c[3], c[5]
+    counts[N_STEPS] += 1
+    return step(w, st, index, counts, sid, a, u[d, k])
+
+
+@njit(cache=True)
+def _slot(c, sid, d):
+    """The row of (state, depth) in the default-value table, made (all NaN) on first use."""
+    st, counts, al = c[1], c[3], c[4]
+    n = len(c[0][3])
+    col = CFG + 3 * n + d
+    s = st[0][sid, col]
+    if s == UNKNOWN:
+        s = counts[N_SLOTS]
+        _fit(al, s + 1)
+        al[0][s, :] = np.nan
+        counts[N_SLOTS] = s + 1
+        st[0][sid, col] = s
+    return s
+
+
+@njit(cache=True)
+def _alone(c, sid, d, k):
+    """Scenario ``k``'s weighted value of the greedy policy from state ``sid`` at depth ``d``."""
+    al, scale, depth, path, path_r = c[4], c[6], c[8], c[12], c[13]
+    value, n_path = 0.0, 0
+    while d < depth:
+        slot = _slot(c, sid, d)
+        known = al[0][slot, k]
+        if not math.isnan(known):
+            value = known
+            break
+        a = c[1][0][sid, GREEDY]
+        if a < 0:
+            raise RuntimeError("greedy stacking policy found no move")
+        nxt, _, r, done = _step(c, sid, a, d, k)
+        path[n_path], path_r[n_path] = slot, scale[d] * r
+        n_path += 1
+        if done:
+            break
+        sid, d = nxt, d + 1
+    for i in range(n_path - 1, -1, -1):
+        value += path_r[i]
+        al[0][path[i], k] = value
+    return value
+
+
+@njit(cache=True)
+def _mode(sts, m):
+    """The most common state (the first to occur among equally common ones)."""
+    distinct = np.empty(m, dtype=np.int64)
+    count = np.zeros(m, dtype=np.int64)
+    nd = 0
+    for i in range(m):
+        j = 0
+        while j < nd and distinct[j] != sts[i]:
+            j += 1
+        if j == nd:
+            distinct[nd] = sts[i]
+            nd += 1
+        count[j] += 1
+    return distinct[np.argmax(count[:nd])]
+
+
+@njit(cache=True)
+def _split(c, ids, sts, m, a, d, out_ids, out_sts, out_obs, starts):
+    """Step ``ids`` (states ``sts``) under ``a`` at depth ``d``; the non-terminal ones grouped by
+    observation in order of first scenario go to ``out_ids``/``out_sts``, group ``g`` at
+    ``starts[g]:starts[g + 1]`` with observation ``out_obs[g]``. Returns (groups, summed reward)."""
+    nxt = np.empty(m, dtype=np.int64)
+    obs = np.empty(m, dtype=np.int64)
+    grp = np.empty(m, dtype=np.int64)
+    count = np.zeros(m + 1, dtype=np.int64)
+    total, ng = 0.0, 0
+    for i in range(m):
+        ns, o, r, done = _step(c, sts[i], a, d, ids[i])
+        total += r
+        nxt[i], obs[i] = ns, o
+        if done:
+            grp[i] = -1
+            continue
+        g = 0
+        while g < ng and out_obs[g] != o:
+            g += 1
+        if g == ng:
+            out_obs[ng] = o
+            ng += 1
+        grp[i] = g
+        count[g + 1] += 1
+    for g in range(ng):
+        count[g + 1] += count[g]
+    starts[:ng + 1] = count[:ng + 1]
+    for i in range(m):
+        g = grp[i]
+        if g >= 0:
+            out_ids[count[g]], out_sts[count[g]] = ids[i], nxt[i]
+            count[g] += 1
+    return ng, total
+
+
+@njit(cache=True)
+def _default_value(c, ids, sts, m, d):
+    """The weighted value of the history-based default policy (greedy on the mode state)."""
+    if d >= c[8]:
+        return 0.0
+    same = True
+    for i in range(1, m):
+        if sts[i] != sts[0]:
+            same = False
+            break
+    if same:
+        total = 0.0
+        slot = _slot(c, sts[0], d)
+        for i in range(m):
+            v = c[4][0][slot, ids[i]]
+            total += v if not math.isnan(v) else _alone(c, sts[0], d, ids[i])
+        return total
+    a = c[1][0][_mode(sts, m), GREEDY]
+    sub_ids, sub_sts = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    obs, starts = np.empty(m, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
+    ng, reward = _split(c, ids, sts, m, a, d, sub_ids, sub_sts, obs, starts)
+    value = 0.0
+    for g in range(ng):
+        lo, hi = starts[g], starts[g + 1]
+        value += _default_value(c, sub_ids[lo:hi], sub_sts[lo:hi], hi - lo, d + 1)
+    return c[6][d] * reward + value
+
+
+@njit(cache=True)
+def _set_bounds(c, t, node, ids, sts, m, d):
+    """A new node's default value and bounds (DESPOT._new_node)."""
+    depth, lam, ub, nf = c[8], c[11], c[7], t[1][0]
+    steps = depth - d
+    raw = up = 0.0
+    if steps > 0:
+        raw = _default_value(c, ids, sts, m, d)
+        for i in range(m):
+            up += ub[c[1][0][sts[i], NEEDED], steps]
+        up = c[6][d] * up
+    nf[node, DEFAULT_RAW], nf[node, DEFAULT] = raw, raw - lam
+    nf[node, LOWER] = raw - lam
+    nf[node, UPPER_RAW] = max(up, raw)
+    nf[node, UPPER] = max(up - lam, raw - lam)
+
+
+@njit(cache=True)
+def _scenarios(c, t, b):
+    """Node ``b``'s scenario ids and states, made from its (expanded) parent's on first use."""
+    ni, pool, counts = t[0][0], t[4], c[3]
+    if ni[b, POOL] < 0:
+        p, m = ni[b, PARENT], ni[b, SIZE]
+        ps, pm = ni[p, POOL], ni[p, SIZE]
+        parent = pool[0][ps:ps + pm].copy()
+        a = t[2][0][ni[b, BRANCH], ACT]
+        start = counts[N_POOL]
+        _fit(pool, start + m)
+        rows, kept = pool[0], 0
+        for i in range(pm):
+            ns, o, _, done = _step(c, parent[i, 1], a, ni[p, DEPTH], parent[i, 0])
+            if not done and o == ni[b, OBS]:
+                rows[start + kept, 0] = parent[i, 0]
+                rows[start + kept, 1] = ns
+                kept += 1
+        if kept != m:
+            raise RuntimeError("a node's scenarios did not replay")
+        ni[b, POOL] = start
+        counts[N_POOL] = start + m
+    s = ni[b, POOL]
+    rows = pool[0][s:s + ni[b, SIZE]]
+    return rows[:, 0].copy(), rows[:, 1].copy()
+
+
+@njit(cache=True)
+def _expand(c, t, b):
+    ids, sts = _scenarios(c, t, b)
+    w, counts, m = c[0], c[3], len(ids)
+    held = c[1][0][sts[0], HELD_OBJ]
+    actions = w[6][held] if held >= 0 else w[8]
+    na = len(actions)
+    _fit(t[0], counts[N_NODES] + na * m)
+    _fit(t[1], counts[N_NODES] + na * m)
+    _fit(t[2], counts[N_BRANCHES] + na)
+    _fit(t[3], counts[N_BRANCHES] + na)
+    ni, bi, bf = t[0][0], t[2][0], t[3][0]
+    d, scale, lam = ni[b, DEPTH], c[6][ni[b, DEPTH]], c[11]
+    ni[b, FIRST_BR], ni[b, N_BR] = counts[N_BRANCHES], na
+    sub_ids, sub_sts = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    obs, starts = np.empty(m, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
+    for a in actions:
+        br = counts[N_BRANCHES]
+        counts[N_BRANCHES] = br + 1
+        ng, total = _split(c, ids, sts, m, a, d, sub_ids, sub_sts, obs, starts)
+        first = counts[N_NODES]
+        counts[N_NODES] = first + ng
+        bi[br, ACT], bi[br, FIRST_CHILD], bi[br, N_CHILD] = a, first, ng
+        bf[br, REWARD], bf[br, RAW] = scale * total - lam, scale * total
+        for g in range(ng):
+            node, lo, hi = first + g, starts[g], starts[g + 1]
+            ni[node, DEPTH], ni[node, PARENT], ni[node, SIZE] = d + 1, b, hi - lo
+            ni[node, FIRST_BR], ni[node, N_BR], ni[node, PRUNED] = -1, 0, 0
+            ni[node, OBS], ni[node, BRANCH], ni[node, POOL] = obs[g], br, -1
+            _set_bounds(c, t, node, sub_ids[lo:hi], sub_sts[lo:hi], hi - lo, d + 1)
+
+
+@njit(cache=True)
+def _branch_sum(t, br, col, base):
+    nf, bi = t[1][0], t[2][0]
+    s = 0.0
+    for ch in range(bi[br, FIRST_CHILD], bi[br, FIRST_CHILD] + bi[br, N_CHILD]):
+        s += nf[ch, col]
+    return t[3][0][br, base] + s
+
+
+@njit(cache=True)
+def _backup(t, b):
+    ni, nf = t[0][0], t[1][0]
+    node = b if ni[b, FIRST_BR] >= 0 else ni[b, PARENT]
+    while node >= 0:
+        if ni[node, FIRST_BR] >= 0:
+            f, nb = ni[node, FIRST_BR], ni[node, N_BR]
+            lo, up, upr = _branch_sum(t, f, LOWER, REWARD), _branch_sum(t, f, UPPER, REWARD), \
+                _branch_sum(t, f, UPPER_RAW, RAW)
+            for br in range(f + 1, f + nb):
+                lo = max(lo, _branch_sum(t, br, LOWER, REWARD))
+                up = max(up, _branch_sum(t, br, UPPER, REWARD))
+                upr = max(upr, _branch_sum(t, br, UPPER_RAW, RAW))
+            nf[node, LOWER] = max(nf[node, DEFAULT], lo)
+            nf[node, UPPER] = max(nf[node, DEFAULT], up)
+            nf[node, UPPER_RAW] = max(nf[node, DEFAULT_RAW], upr)
+        node = ni[node, PARENT]
+
+
+@njit(cache=True)
+def _excess(c, t, b):
+    nf = t[1][0]
+    weight = t[0][0][b, SIZE] / c[9]
+    return nf[b, UPPER] - nf[b, LOWER] - weight * c[10] * (nf[0, UPPER] - nf[0, LOWER])
+
+
+@njit(cache=True)
+def _blocked(c, t, x):
+    ni, nf = t[0][0], t[1][0]
+    y = ni[x, PARENT]
+    while y >= 0:
+        if nf[y, UPPER_RAW] - nf[y, DEFAULT_RAW] <= c[11] * (ni[x, DEPTH] - ni[y, DEPTH]):
+            return True
+        y = ni[y, PARENT]
+    return False
+
+
+@njit(cache=True)
+def _prune(c, t, b):
+    if c[11] == 0:
+        return False
+    blocked, x = False, b
+    while x >= 0 and _blocked(c, t, x):
+        ni, nf = t[0][0], t[1][0]
+        ni[x, FIRST_BR], ni[x, PRUNED] = -1, 1
+        nf[x, LOWER] = nf[x, UPPER] = nf[x, DEFAULT]
+        nf[x, UPPER_RAW] = nf[x, DEFAULT_RAW]
+        _backup(t, x)
+        blocked = True
+        x = ni[x, PARENT]
+    return blocked
+
+
+@njit(cache=True)
+def _explore(c, t, b, deadline):
+    changed = False
+    while (t[0][0][b, DEPTH] < c[8] and not t[0][0][b, PRUNED] and _excess(c, t, b) > 0):
+        if _prune(c, t, b):
+            return b, True
+        if t[0][0][b, FIRST_BR] < 0:
+            if deadline < math.inf and _now() >= deadline:
+                break
+            _expand(c, t, b)
+            changed = True
+        ni, bi = t[0][0], t[2][0]
+        best, best_up = -1, -math.inf
+        for br in range(ni[b, FIRST_BR], ni[b, FIRST_BR] + ni[b, N_BR]):
+            up = _branch_sum(t, br, UPPER, REWARD)
+            if best < 0 or up > best_up:
+                best, best_up = br, up
+        if bi[best, N_CHILD] == 0:
+            break
+        child, child_ex = -1, -math.inf
+        for ch in range(bi[best, FIRST_CHILD], bi[best, FIRST_CHILD] + bi[best, N_CHILD]):
+            ex = _excess(c, t, ch)
+            if child < 0 or ex > child_ex:
+                child, child_ex = ch, ex
+        b = child
+    return b, changed
+
+
+@njit(cache=True)
+def search(w, root_cfgs, root_ids, u, scale, ub, xi, lam, tol, max_trials, deadline):
+    """The search from scenarios ``root_ids`` (ascending) in configurations ``root_cfgs``.
+
+    ``u``: (depth, K, draws) uniforms; ``scale[d] = discount ** d / K``; ``ub[h, steps]``:
+    the upper bound of a state needing ``h`` actions with ``steps`` left; ``max_trials``
+    < 0 and ``deadline`` = inf for no cap. Returns (answer, used default, trials, nodes,
+    steps, root lower, root upper, root actions, their lower and upper bounds)."""
+    depth, k = u.shape[0], u.shape[1]
+    m, n = root_cfgs.shape[0], root_cfgs.shape[1]
+    st, index = new_states(n, depth, 1024)
+    counts = np.zeros(6, dtype=np.int64)
+    al = List()
+    al.append(np.empty((256, k)))
+    c = (w, st, index, counts, al, u, scale, ub, depth, k, xi, lam,
+         np.empty(depth + 1, dtype=np.int64), np.empty(depth + 1))
+    ni = List()
+    ni.append(np.empty((4096, 9), dtype=np.int64))
+    nf = List()
+    nf.append(np.empty((4096, 5)))
+    bi = List()
+    bi.append(np.empty((256, 3), dtype=np.int64))
+    bf = List()
+    bf.append(np.empty((256, 2)))
+    pool = List()
+    pool.append(np.empty((max(m, 1024), 2), dtype=np.int64))
+    t = (ni, nf, bi, bf, pool)
+    sts = np.empty(m, dtype=np.int64)
+    for i in range(m):
+        key = 0
+        for j in range(n - 1, -1, -1):
+            key = key * (n + 2) + root_cfgs[i, j] + 2
+        sts[i] = intern(w, st, index, counts, root_cfgs[i].copy(), key)
+        if st[0][sts[i], GOAL]:
+            raise ValueError("a root scenario is terminal")
+    r = ni[0][0]
+    r[DEPTH], r[PARENT], r[SIZE], r[FIRST_BR], r[N_BR], r[PRUNED] = 0, -1, m, -1, 0, 0
+    r[OBS], r[BRANCH], r[POOL] = 0, -1, 0
+    pool[0][:m, 0] = root_ids
+    pool[0][:m, 1] = sts
+    counts[N_POOL], counts[N_NODES] = m, 1
+    _set_bounds(c, t, 0, root_ids, sts, m, 0)
+    trials = 0
+    while (max_trials < 0 or trials < max_trials) and (
+            deadline == math.inf or _now() < deadline) and nf[0][0, UPPER] - nf[0][0, LOWER] > tol:
+        leaf, changed = _explore(c, t, 0, deadline)
+        trials += 1
+        if not changed:
+            break
+        _backup(t, leaf)
+    f, nb = ni[0][0, FIRST_BR], max(ni[0][0, N_BR], 0)
+    acts = np.empty(nb, dtype=np.int64)
+    lows, ups = np.empty(nb), np.empty(nb)
+    best, best_lower = -1, -math.inf
+    for i in range(nb):
+        acts[i] = bi[0][f + i, ACT]
+        lows[i], ups[i] = _branch_sum(t, f + i, LOWER, REWARD), _branch_sum(t, f + i, UPPER, REWARD)
+        if lows[i] > best_lower:
+            best, best_lower = acts[i], lows[i]
+    used_default = best < 0 or nf[0][0, DEFAULT] > best_lower
+    if used_default:
+        best = st[0][_mode(sts, m), GREEDY]
+    return (best, used_default, trials, counts[N_NODES], counts[N_STEPS], nf[0][0, LOWER],
+            nf[0][0, UPPER], acts, lows, ups)

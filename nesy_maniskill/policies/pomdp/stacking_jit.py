@@ -1,0 +1,263 @@
+"""The stacking POMDP compiled with numba: state table, default policy, bound, one step.
+
+The compiled DESPOT (:mod:`.despot_jit`) needs the stacking models at a few
+nanoseconds a call, so this module restates them over int arrays. They are the same
+functions as :class:`~.stacking_world.StackingWorld` (``goal_holds``, ``greedy``,
+``actions_needed``) and :meth:`StackingPOMDP.step <.stacking_models.StackingPOMDP.step>`
+(same random numbers, drawn in the same order, same results); the tests check them
+against the Python ones on random configurations.
+
+**States** live in a growing table (a one-element typed list holding an int64 array,
+so that any function can enlarge it): one row per configuration met, with its key
+(the configuration as a base-``n + 2`` number, :func:`config_key`), its derived facts
+(goal holds, actions needed, the greedy action, the held object), the configuration,
+``top`` (what stands on each object, ``-1`` for nothing), the successor of each pick
+(hand empty) or place (hand full), found on first use, and the slot of its memoised
+default-policy values per depth (see :mod:`.despot_jit`). A row is never moved but
+by growth, which copies it, so callers re-read ``states[0]`` after any call that may
+add a state (:func:`step`).
+
+**The world** is the tuple :func:`world_arrays` makes from one decision's model.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numba.typed import Dict, List
+from numba import types
+
+from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
+from nesy_maniskill.policies.pomdp.stacking_world import HELD, LOOK, PICK, PLACE, PUSH, TABLE_ID
+
+MAX_OBJECTS = 15  # keys are base-(n + 2) int64 numbers: 17 ** 15 < 2 ** 63
+NO_GOAL = -3  # goal_below / reserved of an object without one
+FAILED = -1  # a push that revealed nothing (stacking_models.FAILED)
+UNKNOWN = -1  # a successor or memo slot not computed yet
+
+# columns of the state table; CFG starts the n-wide blocks cfg, top, successor, then D slots
+KEY, GOAL, NEEDED, GREEDY, HELD_OBJ, CFG = range(6)
+
+
+def world_arrays(model: StackingPOMDP) -> tuple:
+    """The compiled functions' view of one decision's stacking model (see :func:`step`)."""
+    w = model.transition.w  # type: ignore[attr-defined]
+    n, cfg, sensing = w.n, w.config, model.observation.sensing  # type: ignore[attr-defined]
+    if n > MAX_OBJECTS:
+        raise ValueError(f"the compiled stacking model handles at most {MAX_OBJECTS} objects, got {n}")
+    goal_below = np.full(n, NO_GOAL, dtype=np.int64)
+    for x, y in w.goal_below.items():
+        goal_below[x] = y
+    clear = np.zeros(n, dtype=np.int64)
+    clear[list(w.goal_clear)] = 1
+    reserved = np.full(n, NO_GOAL, dtype=np.int64)
+    for y, x in w._reserved.items():
+        reserved[y] = x
+    places = np.array(w.places, dtype=np.int64).reshape(n, n)
+    # the successor column of each pick / place action: x for pick(x), y's place in places[x]
+    succ_col = np.full(len(w.actions), -1, dtype=np.int64)
+    succ_col[list(w.picks)] = np.arange(n)
+    for x in range(n):
+        succ_col[places[x]] = np.arange(n)
+    ints = (np.array(w.kind, dtype=np.int64), np.array(w.arg0, dtype=np.int64),
+            np.array(w.arg1, dtype=np.int64), goal_below, clear, reserved, places, succ_col,
+            np.array(model.policy.empty_hand, dtype=np.int64),  # type: ignore[attr-defined]
+            (n + 2) ** np.arange(n, dtype=np.int64))
+    floats = (np.array(sensing.look_noise, dtype=np.float64).reshape(n, 2),
+              np.array(sensing.push_noise, dtype=np.float64),
+              np.array([cfg.pick_fail, cfg.place_fail, cfg.push_fail, cfg.step_cost,
+                        cfg.step_cost + cfg.failure_penalty, cfg.goal_reward]))
+    return ints + floats
+
+
+def config_key(s: tuple[int, ...]) -> int:
+    """A configuration as one int: ``sum((s[i] + 2) * (n + 2) ** i)``."""
+    base = len(s) + 2
+    return sum((v + 2) * base**i for i, v in enumerate(s))
+
+
+@njit(cache=True)
+def _well_placed(w, cfg, x):
+    goal_below, clear, reserved = w[3], w[4], w[5]
+    while True:
+        b, want = cfg[x], goal_below[x]
+        if b == HELD or (want != NO_GOAL and b != want):
+            return False
+        if b == TABLE_ID:
+            return True
+        r = reserved[b]
+        if (r != NO_GOAL and r != x) or clear[b]:
+            return False
+        x = b
+
+
+@njit(cache=True)
+def _goal_holds(w, cfg, top):
+    goal_below, clear = w[3], w[4]
+    for x in range(len(cfg)):
+        if cfg[x] == HELD or (goal_below[x] != NO_GOAL and cfg[x] != goal_below[x]):
+            return False
+        if clear[x] and top[x] != -1:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _greedy(w, cfg, top, held):
+    """StackingWorld.greedy; -1 when it finds no move (only where the goal holds)."""
+    n, goal_below, places = len(cfg), w[3], w[6]
+    wp = np.empty(n, dtype=np.bool_)
+    for x in range(n):
+        wp[x] = _well_placed(w, cfg, x)
+    if held >= 0:
+        y = goal_below[held]
+        if y == NO_GOAL:
+            y = TABLE_ID
+        if not (y == TABLE_ID or (top[y] == -1 and wp[y])):
+            y = TABLE_ID
+        return places[held, y + 1 if y < held else y]
+    for x in range(n):  # a clear misplaced block whose goal support is ready
+        y = goal_below[x]
+        if not wp[x] and top[x] == -1 and y != NO_GOAL and (
+                y == TABLE_ID or (top[y] == -1 and wp[y])):
+            return x
+    for x in range(n):  # else a clear misplaced block standing on another
+        if not wp[x] and top[x] == -1 and cfg[x] != TABLE_ID:
+            return x
+    return -1
+
+
+@njit(cache=True)
+def _needed(w, cfg, top, held):
+    """StackingWorld.actions_needed for a configuration where the goal does not hold."""
+    n, goal_below, clear, reserved = len(cfg), w[3], w[4], w[5]
+    must = np.zeros(n, dtype=np.bool_)
+    for x in range(n):
+        if goal_below[x] != NO_GOAL and cfg[x] != HELD and cfg[x] != goal_below[x]:
+            must[x] = True
+        if clear[x] and top[x] != -1:
+            must[top[x]] = True
+        if reserved[x] != NO_GOAL and top[x] != -1 and top[x] != reserved[x]:
+            must[top[x]] = True
+    for x in range(n):  # and everything above a block that must move
+        if must[x]:
+            t = top[x]
+            while t != -1 and not must[t]:
+                must[t] = True
+                t = top[t]
+    count = must.sum()
+    if count == 0:
+        return 1
+    return 2 * count - 1 + (1 if held >= 0 else 0)
+
+
+@njit(cache=True)
+def new_states(n, depth, capacity):
+    """An empty state table for ``n`` objects and ``depth`` memo slots, and its key index."""
+    table = List()
+    table.append(np.empty((capacity, CFG + 3 * n + depth), dtype=np.int64))
+    return table, Dict.empty(key_type=types.int64, value_type=types.int64)
+
+
+@njit(cache=True)
+def intern(w, states, index, counts, cfg, key):
+    """The id of configuration ``cfg`` (key ``key``), adding its row on first sight.
+
+    ``counts[0]`` is the number of states."""
+    if key in index:
+        return index[key]
+    n, sid = len(cfg), counts[0]
+    tab = states[0]
+    if sid == tab.shape[0]:
+        bigger = np.empty((2 * sid, tab.shape[1]), dtype=np.int64)
+        bigger[:sid] = tab
+        states[0] = tab = bigger
+    row = tab[sid]
+    row[CFG:CFG + n] = cfg
+    top = row[CFG + n:CFG + 2 * n]
+    top[:] = -1
+    held = -1
+    for i in range(n):
+        if cfg[i] >= 0:
+            if top[cfg[i]] == -1:
+                top[cfg[i]] = i
+        elif cfg[i] == HELD and held == -1:
+            held = i
+    row[CFG + 2 * n:] = UNKNOWN
+    goal = _goal_holds(w, cfg, top)
+    row[KEY], row[GOAL], row[HELD_OBJ] = key, goal, held
+    row[NEEDED] = 0 if goal else _needed(w, cfg, top, held)
+    row[GREEDY] = -1 if goal else _greedy(w, cfg, top, held)
+    index[key] = sid
+    counts[0] = sid + 1
+    return sid
+
+
+@njit(cache=True)
+def _successor(w, states, index, counts, sid, a, x, value):
+    """The state ``sid`` becomes when pick / place ``a`` sets object ``x``'s support to ``value``."""
+    n = len(w[3])
+    col = CFG + 2 * n + w[7][a]
+    nxt = states[0][sid, col]
+    if nxt != UNKNOWN:
+        return nxt
+    tab = states[0]
+    cfg = tab[sid, CFG:CFG + n].copy()
+    key = tab[sid, KEY] + (value - cfg[x]) * w[9][x]
+    cfg[x] = value
+    nxt = intern(w, states, index, counts, cfg, key)
+    states[0][sid, col] = nxt
+    return nxt
+
+
+@njit(cache=True)
+def _noisy(truth, x, n, err_fp, err_fn, u, pos):
+    """StackingObservation._noisy: a reported support/top and the next unused number."""
+    err = err_fn if truth >= 0 else err_fp
+    if u[pos] >= err:
+        return truth, pos + 1
+    k = 0 if truth == TABLE_ID else (truth + 1 if truth < x else truth)  # its index in the values
+    m = int(u[pos + 1] * (n - 1))
+    i = m if m < k else m + 1
+    return (TABLE_ID if i == 0 else (i - 1 if i - 1 < x else i)), pos + 2
+
+
+@njit(cache=True)
+def step(w, states, index, counts, sid, a, u):
+    """StackingPOMDP.step from state ``sid`` under action ``a`` with the uniforms ``u``:
+    ``(next state id, observation, reward, terminal)``. May add the next state."""
+    kind, arg0, arg1 = w[0], w[1], w[2]
+    look_noise, push_noise, p = w[10], w[11], w[12]
+    n = len(w[3])
+    tab = states[0]
+    k, x = kind[a], arg0[a]
+    top = CFG + n
+    if k == PICK or k == PLACE:
+        if k == PICK:
+            blocked, fail, value = tab[sid, top + x] != -1, p[0], HELD
+        else:
+            value = arg1[a]
+            blocked, fail = value >= 0 and tab[sid, top + value] != -1, p[1]
+        if blocked or u[0] < fail:
+            return sid, 0, -p[4], False
+        nxt = _successor(w, states, index, counts, sid, a, x, value)
+        if states[0][nxt, GOAL]:
+            return nxt, 1, p[5] - p[3], True
+        return nxt, 1, -p[3], False
+    pos = 0
+    if k == PUSH:
+        if tab[sid, CFG + x] != TABLE_ID or tab[sid, top + x] != -1:  # not a free block on the table
+            return sid, FAILED, -p[4], False
+        if u[0] < p[2]:
+            return sid, FAILED, -p[3], False
+        pos, x = 1, arg1[a]
+        fp, fn = push_noise[0], push_noise[1]
+    elif k == LOOK:
+        fp, fn = look_noise[x, 0], look_noise[x, 1]
+    else:
+        raise ValueError("unknown action kind")
+    if n == 1:
+        return sid, 0, -p[3], False
+    r_sup, pos = _noisy(tab[sid, CFG + x], x, n, fp, fn, u, pos)
+    r_top, pos = _noisy(tab[sid, top + x], x, n, fp, fn, u, pos)
+    return sid, (r_sup + 1) * (n + 1) + (r_top + 1), -p[3], False
