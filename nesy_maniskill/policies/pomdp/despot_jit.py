@@ -177,30 +177,49 @@ def _split(c, ids, sts, m, a, d, out_ids, out_sts, out_obs, starts):
 
 @njit(cache=True)
 def _default_value(c, ids, sts, m, d):
-    """The weighted value of the history-based default policy (greedy on the mode state)."""
-    if d >= c[8]:
-        return 0.0
-    same = True
-    for i in range(1, m):
-        if sts[i] != sts[0]:
-            same = False
-            break
-    if same:
-        total = 0.0
-        slot = _slot(c, sts[0], d)
-        for i in range(m):
-            v = c[4][0][slot, ids[i]]
-            total += v if not math.isnan(v) else _alone(c, sts[0], d, ids[i])
-        return total
-    a = c[1][0][_mode(sts, m), GREEDY]
-    sub_ids, sub_sts = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    """The weighted value of the history-based default policy (greedy on the mode state).
+
+    Breadth-first over depths, as the scalar search's ``_default_value``: the groups of
+    one depth lie side by side in ``cur`` (bounds in ``cut``), a group in one state adds
+    its scenarios' memoised values alone, any other acts on its mode state and splits by
+    observation into the next depth's groups. (Iterative: numba's on-disk cache
+    crashes on recursive functions, numba issue #6061.)"""
+    cur_ids, cur_sts = ids.copy(), sts.copy()
+    nxt_ids, nxt_sts = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    cut, nxt_cut = np.empty(m + 1, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
     obs, starts = np.empty(m, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
-    ng, reward = _split(c, ids, sts, m, a, d, sub_ids, sub_sts, obs, starts)
-    value = 0.0
-    for g in range(ng):
-        lo, hi = starts[g], starts[g + 1]
-        value += _default_value(c, sub_ids[lo:hi], sub_sts[lo:hi], hi - lo, d + 1)
-    return c[6][d] * reward + value
+    cut[0], cut[1], ng = 0, m, 1
+    total = 0.0
+    while ng > 0 and d < c[8]:
+        nn, off = 0, 0
+        nxt_cut[0] = 0
+        for g in range(ng):
+            lo, hi = cut[g], cut[g + 1]
+            s0, same = cur_sts[lo], True
+            for i in range(lo + 1, hi):
+                if cur_sts[i] != s0:
+                    same = False
+                    break
+            if same:
+                slot, alone = _slot(c, s0, d), 0.0
+                for i in range(lo, hi):
+                    v = c[4][0][slot, cur_ids[i]]
+                    alone += v if not math.isnan(v) else _alone(c, s0, d, cur_ids[i])
+                total += alone
+                continue
+            a = c[1][0][_mode(cur_sts[lo:hi], hi - lo), GREEDY]
+            k, reward = _split(c, cur_ids[lo:hi], cur_sts[lo:hi], hi - lo, a, d,
+                               nxt_ids[off:], nxt_sts[off:], obs, starts)
+            total += c[6][d] * reward
+            for j in range(k):
+                nxt_cut[nn + j + 1] = off + starts[j + 1]
+            nn += k
+            off += starts[k]
+        cur_ids, nxt_ids = nxt_ids, cur_ids
+        cur_sts, nxt_sts = nxt_sts, cur_sts
+        cut, nxt_cut = nxt_cut, cut
+        ng, d = nn, d + 1
+    return total
 
 
 @njit(cache=True)
