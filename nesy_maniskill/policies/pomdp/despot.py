@@ -248,13 +248,13 @@ class DESPOT:
         live = [(k, st) for k, st in enumerate(starts) if not self.model.reward.terminal(st)]
         if not live:
             raise ValueError("every sampled scenario is already terminal: nothing to plan")
-        (action, used_default, trials, nodes, steps, lower, upper, acts, lows,
-         ups) = despot_jit.search(
-            world_arrays(self.model), np.array([st for _, st in live], dtype=np.int64),  # type: ignore[arg-type]
-            np.array([k for k, _ in live], dtype=np.int64), self._step_u, np.array(self._scale),
-            self.upper_bound.table(self.max_depth), self.xi, self.lam,  # type: ignore[attr-defined]
-            self.gap_tolerance, -1 if self.trials is None else self.trials,
-            math.inf if deadline is None else deadline)
+        search = despot_jit.Search(world_arrays(self.model), self._step_u,  # type: ignore[arg-type]
+                                   np.array(self._scale), self.upper_bound.table(self.max_depth),  # type: ignore[attr-defined]
+                                   self.xi, self.lam, len(live[0][1]))
+        (action, used_default, trials, nodes, steps, lower, upper, acts, lows, ups) = search.run(
+            np.array([st for _, st in live], dtype=np.int64), np.array([k for k, _ in live], dtype=np.int64),
+            -1 if self.trials is None else self.trials, math.inf if deadline is None else deadline,
+            self.gap_tolerance)
         self.root = _Root(lower, upper, {int(a): (lo, hi) for a, lo, hi in
                                          zip(acts.tolist(), lows.tolist(), ups.tolist(), strict=True)})
         self.last_num_sims, self.last_nodes, self.last_steps = trials, nodes, steps

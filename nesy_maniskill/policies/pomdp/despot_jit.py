@@ -18,12 +18,16 @@ the ~90 children each one makes. The default policy's value per scenario alone
 ``slots x K`` table, computed lazily per scenario along its path like the scalar
 search's ``_scenario_value``.
 
-Every array that grows sits in a one-element typed list (``h[0]``), which any function
-may replace by a larger copy; the search returns plain arrays. The time budget is read
-through ``objmode`` (``time.perf_counter``), once per trial and before every
-expansion, as the Python search does. Compiled functions are cached on disk
-(``cache=True``, numba's ``__pycache__`` next to this file or ``NUMBA_CACHE_DIR``);
-:func:`warm_up` compiles or loads them before the first decision.
+**Tables do not grow in compiled code** (a numba container that could hold a growing
+array costs ~100 ns an access, more than a step). When one is full the expansion in
+progress sets ``OVERFLOW``, finishes harmlessly, is undone, and :func:`run` returns
+``FULL`` with the trial's place (``CUR``, ``CHANGED``); :class:`Search` doubles the
+tables and calls it again, which redoes that expansion: the search is the one an
+unbounded table would give. The time budget is read through ``objmode``
+(``time.perf_counter``) once per trial and before every expansion, as the Python
+search does. Compiled functions are cached on disk (``cache=True``: numba's
+``__pycache__`` next to this file, or ``NUMBA_CACHE_DIR``); :func:`warm_up` compiles
+or loads them before the first decision.
 """
 
 from __future__ import annotations
@@ -33,7 +37,6 @@ import time
 
 import numpy as np
 from numba import njit, objmode
-from numba.typed import List
 
 from nesy_maniskill.policies.pomdp.stacking_jit import (
     CFG,
@@ -41,9 +44,12 @@ from nesy_maniskill.policies.pomdp.stacking_jit import (
     GREEDY,
     HELD_OBJ,
     NEEDED,
+    OVERFLOW,
+    STATES_FULL,
     UNKNOWN,
     intern,
-    new_states,
+    new_index,
+    state_width,
     step,
 )
 
@@ -52,8 +58,10 @@ DEPTH, PARENT, SIZE, FIRST_BR, N_BR, PRUNED, OBS, BRANCH, POOL = range(9)
 LOWER, UPPER, UPPER_RAW, DEFAULT, DEFAULT_RAW = range(5)
 ACT, FIRST_CHILD, N_CHILD = range(3)
 REWARD, RAW = range(2)
-# counters
-N_STATES, N_SLOTS, N_STEPS, N_NODES, N_BRANCHES, N_POOL = range(6)
+# counters after stacking_jit's N_STATES and OVERFLOW; CUR / CHANGED: a trial cut short
+N_SLOTS, N_STEPS, N_NODES, N_BRANCHES, N_POOL, TRIALS, CUR, CHANGED, N_COUNTS = range(2, 11)
+DONE, FULL = 0, 1  # what run() returns
+SLOTS_FULL, NODES_FULL, POOL_FULL = 2, 4, 8  # OVERFLOW bits, with stacking_jit's STATES_FULL
 
 
 @njit(cache=True)
@@ -61,16 +69,6 @@ def _now():
     with objmode(t="float64"):
         t = time.perf_counter()
     return t
-
-
-@njit(cache=True)
-def _fit(h, need):
-    """Grow the array in holder ``h`` to at least ``need`` rows."""
-    a = h[0]
-    if a.shape[0] < need:
-        bigger = np.empty((max(need, 2 * a.shape[0]), a.shape[1]), dtype=a.dtype)
-        bigger[:a.shape[0]] = a
-        h[0] = bigger
 
 
 @njit(cache=True)
@@ -82,17 +80,19 @@ def _step(c, sid, a, d, k):
 
 @njit(cache=True)
 def _slot(c, sid, d):
-    """The row of (state, depth) in the default-value table, made (all NaN) on first use."""
+    """The row of (state, depth) in the default-value table, made (all NaN) on first use; the
+    table's last row is scratch, answered (with OVERFLOW set) when the table is full."""
     st, counts, al = c[1], c[3], c[4]
-    n = len(c[0][3])
-    col = CFG + 3 * n + d
-    s = st[0][sid, col]
+    col = CFG + 3 * len(c[0][3]) + d
+    s = st[sid, col]
     if s == UNKNOWN:
         s = counts[N_SLOTS]
-        _fit(al, s + 1)
-        al[0][s, :] = np.nan
+        if s >= al.shape[0] - 1:
+            counts[OVERFLOW] |= SLOTS_FULL
+            return al.shape[0] - 1
+        al[s, :] = np.nan
         counts[N_SLOTS] = s + 1
-        st[0][sid, col] = s
+        st[sid, col] = s
     return s
 
 
@@ -103,11 +103,11 @@ def _alone(c, sid, d, k):
     value, n_path = 0.0, 0
     while d < depth:
         slot = _slot(c, sid, d)
-        known = al[0][slot, k]
+        known = al[slot, k]
         if not math.isnan(known):
             value = known
             break
-        a = c[1][0][sid, GREEDY]
+        a = c[1][sid, GREEDY]
         if a < 0:
             raise RuntimeError("greedy stacking policy found no move")
         nxt, _, r, done = _step(c, sid, a, d, k)
@@ -118,7 +118,8 @@ def _alone(c, sid, d, k):
         sid, d = nxt, d + 1
     for i in range(n_path - 1, -1, -1):
         value += path_r[i]
-        al[0][path[i], k] = value
+        if not c[3][OVERFLOW]:  # a full table may have answered a wrong state on the way
+            al[path[i], k] = value
     return value
 
 
@@ -145,14 +146,13 @@ def _split(c, ids, sts, m, a, d, out_ids, out_sts, out_obs, starts):
     observation in order of first scenario go to ``out_ids``/``out_sts``, group ``g`` at
     ``starts[g]:starts[g + 1]`` with observation ``out_obs[g]``. Returns (groups, summed reward)."""
     nxt = np.empty(m, dtype=np.int64)
-    obs = np.empty(m, dtype=np.int64)
     grp = np.empty(m, dtype=np.int64)
     count = np.zeros(m + 1, dtype=np.int64)
     total, ng = 0.0, 0
     for i in range(m):
         ns, o, r, done = _step(c, sts[i], a, d, ids[i])
         total += r
-        nxt[i], obs[i] = ns, o
+        nxt[i] = ns
         if done:
             grp[i] = -1
             continue
@@ -203,11 +203,11 @@ def _default_value(c, ids, sts, m, d):
             if same:
                 slot, alone = _slot(c, s0, d), 0.0
                 for i in range(lo, hi):
-                    v = c[4][0][slot, cur_ids[i]]
+                    v = c[4][slot, cur_ids[i]]
                     alone += v if not math.isnan(v) else _alone(c, s0, d, cur_ids[i])
                 total += alone
                 continue
-            a = c[1][0][_mode(cur_sts[lo:hi], hi - lo), GREEDY]
+            a = c[1][_mode(cur_sts[lo:hi], hi - lo), GREEDY]
             k, reward = _split(c, cur_ids[lo:hi], cur_sts[lo:hi], hi - lo, a, d,
                                nxt_ids[off:], nxt_sts[off:], obs, starts)
             total += c[6][d] * reward
@@ -225,13 +225,13 @@ def _default_value(c, ids, sts, m, d):
 @njit(cache=True)
 def _set_bounds(c, t, node, ids, sts, m, d):
     """A new node's default value and bounds (DESPOT._new_node)."""
-    depth, lam, ub, nf = c[8], c[11], c[7], t[1][0]
+    depth, lam, ub, nf = c[8], c[11], c[7], t[1]
     steps = depth - d
     raw = up = 0.0
     if steps > 0:
         raw = _default_value(c, ids, sts, m, d)
         for i in range(m):
-            up += ub[c[1][0][sts[i], NEEDED], steps]
+            up += ub[c[1][sts[i], NEEDED], steps]
         up = c[6][d] * up
     nf[node, DEFAULT_RAW], nf[node, DEFAULT] = raw, raw - lam
     nf[node, LOWER] = raw - lam
@@ -241,45 +241,47 @@ def _set_bounds(c, t, node, ids, sts, m, d):
 
 @njit(cache=True)
 def _scenarios(c, t, b):
-    """Node ``b``'s scenario ids and states, made from its (expanded) parent's on first use."""
-    ni, pool, counts = t[0][0], t[4], c[3]
+    """Node ``b``'s scenario ids and states, made from its (expanded) parent's on first use;
+    empty (OVERFLOW set) when the pool is full."""
+    ni, pool, counts = t[0], t[4], c[3]
     if ni[b, POOL] < 0:
         p, m = ni[b, PARENT], ni[b, SIZE]
-        ps, pm = ni[p, POOL], ni[p, SIZE]
-        parent = pool[0][ps:ps + pm].copy()
-        a = t[2][0][ni[b, BRANCH], ACT]
         start = counts[N_POOL]
-        _fit(pool, start + m)
-        rows, kept = pool[0], 0
-        for i in range(pm):
-            ns, o, _, done = _step(c, parent[i, 1], a, ni[p, DEPTH], parent[i, 0])
+        if start + m > pool.shape[0]:
+            counts[OVERFLOW] |= POOL_FULL
+            return pool[:0, 0].copy(), pool[:0, 1].copy()
+        a, kept = t[2][ni[b, BRANCH], ACT], 0
+        for i in range(ni[p, POOL], ni[p, POOL] + ni[p, SIZE]):
+            ns, o, _, done = _step(c, pool[i, 1], a, ni[p, DEPTH], pool[i, 0])
             if not done and o == ni[b, OBS]:
-                rows[start + kept, 0] = parent[i, 0]
-                rows[start + kept, 1] = ns
+                pool[start + kept, 0], pool[start + kept, 1] = pool[i, 0], ns
                 kept += 1
         if kept != m:
             raise RuntimeError("a node's scenarios did not replay")
         ni[b, POOL] = start
         counts[N_POOL] = start + m
     s = ni[b, POOL]
-    rows = pool[0][s:s + ni[b, SIZE]]
+    rows = pool[s:s + ni[b, SIZE]]
     return rows[:, 0].copy(), rows[:, 1].copy()
 
 
 @njit(cache=True)
 def _expand(c, t, b):
+    """Expand leaf ``b``; when a table is full, undo it (OVERFLOW stays set for the caller)."""
     ids, sts = _scenarios(c, t, b)
+    if c[3][OVERFLOW]:
+        return
     w, counts, m = c[0], c[3], len(ids)
-    held = c[1][0][sts[0], HELD_OBJ]
+    held = c[1][sts[0], HELD_OBJ]
     actions = w[6][held] if held >= 0 else w[8]
     na = len(actions)
-    _fit(t[0], counts[N_NODES] + na * m)
-    _fit(t[1], counts[N_NODES] + na * m)
-    _fit(t[2], counts[N_BRANCHES] + na)
-    _fit(t[3], counts[N_BRANCHES] + na)
-    ni, bi, bf = t[0][0], t[2][0], t[3][0]
+    ni, bi, bf = t[0], t[2], t[3]
+    nodes, branches = counts[N_NODES], counts[N_BRANCHES]
+    if nodes + na * m > ni.shape[0] or branches + na > bi.shape[0]:
+        counts[OVERFLOW] |= NODES_FULL
+        return
     d, scale, lam = ni[b, DEPTH], c[6][ni[b, DEPTH]], c[11]
-    ni[b, FIRST_BR], ni[b, N_BR] = counts[N_BRANCHES], na
+    ni[b, FIRST_BR], ni[b, N_BR] = branches, na
     sub_ids, sub_sts = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
     obs, starts = np.empty(m, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
     for a in actions:
@@ -296,26 +298,30 @@ def _expand(c, t, b):
             ni[node, FIRST_BR], ni[node, N_BR], ni[node, PRUNED] = -1, 0, 0
             ni[node, OBS], ni[node, BRANCH], ni[node, POOL] = obs[g], br, -1
             _set_bounds(c, t, node, sub_ids[lo:hi], sub_sts[lo:hi], hi - lo, d + 1)
+    if counts[OVERFLOW]:
+        counts[N_NODES], counts[N_BRANCHES] = nodes, branches
+        ni[b, FIRST_BR], ni[b, N_BR] = -1, 0
 
 
 @njit(cache=True)
 def _branch_sum(t, br, col, base):
-    nf, bi = t[1][0], t[2][0]
+    """A branch's reward (``base`` column) plus its children's ``col`` (_Branch.lower etc.)."""
+    nf, bi = t[1], t[2]
     s = 0.0
     for ch in range(bi[br, FIRST_CHILD], bi[br, FIRST_CHILD] + bi[br, N_CHILD]):
         s += nf[ch, col]
-    return t[3][0][br, base] + s
+    return t[3][br, base] + s
 
 
 @njit(cache=True)
 def _backup(t, b):
-    ni, nf = t[0][0], t[1][0]
+    ni, nf = t[0], t[1]
     node = b if ni[b, FIRST_BR] >= 0 else ni[b, PARENT]
     while node >= 0:
         if ni[node, FIRST_BR] >= 0:
             f, nb = ni[node, FIRST_BR], ni[node, N_BR]
-            lo, up, upr = _branch_sum(t, f, LOWER, REWARD), _branch_sum(t, f, UPPER, REWARD), \
-                _branch_sum(t, f, UPPER_RAW, RAW)
+            lo, up = _branch_sum(t, f, LOWER, REWARD), _branch_sum(t, f, UPPER, REWARD)
+            upr = _branch_sum(t, f, UPPER_RAW, RAW)
             for br in range(f + 1, f + nb):
                 lo = max(lo, _branch_sum(t, br, LOWER, REWARD))
                 up = max(up, _branch_sum(t, br, UPPER, REWARD))
@@ -328,14 +334,14 @@ def _backup(t, b):
 
 @njit(cache=True)
 def _excess(c, t, b):
-    nf = t[1][0]
-    weight = t[0][0][b, SIZE] / c[9]
+    nf = t[1]
+    weight = t[0][b, SIZE] / c[9]
     return nf[b, UPPER] - nf[b, LOWER] - weight * c[10] * (nf[0, UPPER] - nf[0, LOWER])
 
 
 @njit(cache=True)
 def _blocked(c, t, x):
-    ni, nf = t[0][0], t[1][0]
+    ni, nf = t[0], t[1]
     y = ni[x, PARENT]
     while y >= 0:
         if nf[y, UPPER_RAW] - nf[y, DEFAULT_RAW] <= c[11] * (ni[x, DEPTH] - ni[y, DEPTH]):
@@ -348,9 +354,9 @@ def _blocked(c, t, x):
 def _prune(c, t, b):
     if c[11] == 0:
         return False
+    ni, nf = t[0], t[1]
     blocked, x = False, b
     while x >= 0 and _blocked(c, t, x):
-        ni, nf = t[0][0], t[1][0]
         ni[x, FIRST_BR], ni[x, PRUNED] = -1, 1
         nf[x, LOWER] = nf[x, UPPER] = nf[x, DEFAULT]
         nf[x, UPPER_RAW] = nf[x, DEFAULT_RAW]
@@ -361,17 +367,19 @@ def _prune(c, t, b):
 
 
 @njit(cache=True)
-def _explore(c, t, b, deadline):
-    changed = False
-    while (t[0][0][b, DEPTH] < c[8] and not t[0][0][b, PRUNED] and _excess(c, t, b) > 0):
+def _explore(c, t, b, changed, deadline):
+    """One trial's descent from ``b``: (leaf, changed, cut short by a full table)."""
+    ni, bi = t[0], t[2]
+    while ni[b, DEPTH] < c[8] and not ni[b, PRUNED] and _excess(c, t, b) > 0:
         if _prune(c, t, b):
-            return b, True
-        if t[0][0][b, FIRST_BR] < 0:
+            return b, True, False
+        if ni[b, FIRST_BR] < 0:
             if deadline < math.inf and _now() >= deadline:
                 break
             _expand(c, t, b)
+            if c[3][OVERFLOW]:
+                return b, changed, True
             changed = True
-        ni, bi = t[0][0], t[2][0]
         best, best_up = -1, -math.inf
         for br in range(ni[b, FIRST_BR], ni[b, FIRST_BR] + ni[b, N_BR]):
             up = _branch_sum(t, br, UPPER, REWARD)
@@ -385,70 +393,132 @@ def _explore(c, t, b, deadline):
             if child < 0 or ex > child_ex:
                 child, child_ex = ch, ex
         b = child
-    return b, changed
+    return b, changed, False
 
 
 @njit(cache=True)
-def search(w, root_cfgs, root_ids, u, scale, ub, xi, lam, tol, max_trials, deadline):
-    """The search from scenarios ``root_ids`` (ascending) in configurations ``root_cfgs``.
-
-    ``u``: (depth, K, draws) uniforms; ``scale[d] = discount ** d / K``; ``ub[h, steps]``:
-    the upper bound of a state needing ``h`` actions with ``steps`` left; ``max_trials``
-    < 0 and ``deadline`` = inf for no cap. Returns (answer, used default, trials, nodes,
-    steps, root lower, root upper, root actions, their lower and upper bounds)."""
-    depth, k = u.shape[0], u.shape[1]
+def start(c, t, root_cfgs, root_ids):
+    """Make the root from scenarios ``root_ids`` (ascending) in configurations ``root_cfgs``;
+    returns its state ids (check OVERFLOW: then start again with larger tables)."""
+    w, st, index, counts = c[0], c[1], c[2], c[3]
     m, n = root_cfgs.shape[0], root_cfgs.shape[1]
-    st, index = new_states(n, depth, 1024)
-    counts = np.zeros(6, dtype=np.int64)
-    al = List()
-    al.append(np.empty((256, k)))
-    c = (w, st, index, counts, al, u, scale, ub, depth, k, xi, lam,
-         np.empty(depth + 1, dtype=np.int64), np.empty(depth + 1))
-    ni = List()
-    ni.append(np.empty((4096, 9), dtype=np.int64))
-    nf = List()
-    nf.append(np.empty((4096, 5)))
-    bi = List()
-    bi.append(np.empty((256, 3), dtype=np.int64))
-    bf = List()
-    bf.append(np.empty((256, 2)))
-    pool = List()
-    pool.append(np.empty((max(m, 1024), 2), dtype=np.int64))
-    t = (ni, nf, bi, bf, pool)
     sts = np.empty(m, dtype=np.int64)
     for i in range(m):
         key = 0
         for j in range(n - 1, -1, -1):
             key = key * (n + 2) + root_cfgs[i, j] + 2
         sts[i] = intern(w, st, index, counts, root_cfgs[i].copy(), key)
-        if st[0][sts[i], GOAL]:
+        if st[sts[i], GOAL]:
             raise ValueError("a root scenario is terminal")
-    r = ni[0][0]
-    r[DEPTH], r[PARENT], r[SIZE], r[FIRST_BR], r[N_BR], r[PRUNED] = 0, -1, m, -1, 0, 0
-    r[OBS], r[BRANCH], r[POOL] = 0, -1, 0
-    pool[0][:m, 0] = root_ids
-    pool[0][:m, 1] = sts
-    counts[N_POOL], counts[N_NODES] = m, 1
+    ni, pool = t[0], t[4]
+    ni[0, DEPTH], ni[0, PARENT], ni[0, SIZE], ni[0, FIRST_BR], ni[0, N_BR] = 0, -1, m, -1, 0
+    ni[0, PRUNED], ni[0, OBS], ni[0, BRANCH], ni[0, POOL] = 0, 0, -1, 0
+    pool[:m, 0] = root_ids
+    pool[:m, 1] = sts
+    counts[N_POOL], counts[N_NODES], counts[CUR] = m, 1, -1
     _set_bounds(c, t, 0, root_ids, sts, m, 0)
-    trials = 0
-    while (max_trials < 0 or trials < max_trials) and (
-            deadline == math.inf or _now() < deadline) and nf[0][0, UPPER] - nf[0][0, LOWER] > tol:
-        leaf, changed = _explore(c, t, 0, deadline)
-        trials += 1
+    return sts
+
+
+@njit(cache=True)
+def run(c, t, max_trials, deadline, tol):
+    """Trials until the budget, the gap or a stuck walk ends them (DONE), or a table is full
+    (FULL: grow the tables, clear OVERFLOW, call again to redo the cut expansion)."""
+    counts, nf = c[3], t[1]
+    while True:
+        b = counts[CUR]
+        changed = counts[CHANGED] == 1
+        if b < 0:
+            if not ((max_trials < 0 or counts[TRIALS] < max_trials)
+                    and (deadline == math.inf or _now() < deadline)
+                    and nf[0, UPPER] - nf[0, LOWER] > tol):
+                return DONE
+            b, changed = 0, False
+        leaf, changed, cut = _explore(c, t, b, changed, deadline)
+        if cut:
+            counts[CUR], counts[CHANGED] = leaf, changed
+            return FULL
+        counts[CUR] = -1
+        counts[TRIALS] += 1
         if not changed:
-            break
+            return DONE  # the excess-uncertainty walk is stuck: no trial can improve the tree
         _backup(t, leaf)
-    f, nb = ni[0][0, FIRST_BR], max(ni[0][0, N_BR], 0)
+
+
+@njit(cache=True)
+def answer(c, t, root_sts):
+    """(action, used the default policy, root actions, their lower and upper bounds)."""
+    ni, nf = t[0], t[1]
+    f, nb = ni[0, FIRST_BR], ni[0, N_BR] if ni[0, FIRST_BR] >= 0 else 0
     acts = np.empty(nb, dtype=np.int64)
     lows, ups = np.empty(nb), np.empty(nb)
     best, best_lower = -1, -math.inf
     for i in range(nb):
-        acts[i] = bi[0][f + i, ACT]
+        acts[i] = t[2][f + i, ACT]
         lows[i], ups[i] = _branch_sum(t, f + i, LOWER, REWARD), _branch_sum(t, f + i, UPPER, REWARD)
         if lows[i] > best_lower:
             best, best_lower = acts[i], lows[i]
-    used_default = best < 0 or nf[0][0, DEFAULT] > best_lower
+    used_default = best < 0 or nf[0, DEFAULT] > best_lower
     if used_default:
-        best = st[0][_mode(sts, m), GREEDY]
-    return (best, used_default, trials, counts[N_NODES], counts[N_STEPS], nf[0][0, LOWER],
-            nf[0][0, UPPER], acts, lows, ups)
+        best = c[1][_mode(root_sts, len(root_sts)), GREEDY]
+    return best, used_default, acts, lows, ups
+
+
+class Search:
+    """One decision's compiled search: the tables, grown as :func:`run` asks."""
+
+    def __init__(self, w: tuple, u: np.ndarray, scale: np.ndarray, ub: np.ndarray, xi: float,
+                 lam: float, n: int) -> None:
+        self.w, self.u, self.scale, self.ub, self.xi, self.lam, self.n = w, u, scale, ub, xi, lam, n
+        self.depth, self.k = u.shape[0], u.shape[1]
+        self.states = np.empty((1024, state_width(n, self.depth)), dtype=np.int64)
+        self.alone = np.empty((256, self.k))
+        self.tree = [np.empty((4096, 9), dtype=np.int64), np.empty((4096, 5)),
+                     np.empty((256, 3), dtype=np.int64), np.empty((256, 2)),
+                     np.empty((4096, 2), dtype=np.int64)]
+        self.counts = np.zeros(N_COUNTS, dtype=np.int64)
+        self.index = new_index()
+
+    def _c(self) -> tuple:
+        return (self.w, self.states, self.index, self.counts, self.alone, self.u, self.scale,
+                self.ub, self.depth, self.k, self.xi, self.lam,
+                np.empty(self.depth + 1, dtype=np.int64), np.empty(self.depth + 1))
+
+    def _grow(self) -> None:
+        """Double the tables that were full."""
+        def double(a: np.ndarray) -> np.ndarray:
+            bigger = np.empty((2 * a.shape[0],) + a.shape[1:], dtype=a.dtype)
+            bigger[:a.shape[0]] = a
+            return bigger
+
+        full = int(self.counts[OVERFLOW])
+        if full & STATES_FULL:
+            self.states = double(self.states)
+        if full & SLOTS_FULL:
+            self.alone = double(self.alone)
+        for i, bit in enumerate((NODES_FULL, NODES_FULL, NODES_FULL, NODES_FULL, POOL_FULL)):
+            if full & bit:
+                self.tree[i] = double(self.tree[i])
+        self.counts[OVERFLOW] = 0
+
+    def run(self, root_cfgs: np.ndarray, root_ids: np.ndarray, max_trials: int, deadline: float,
+            tol: float) -> tuple:
+        """(action, used default, trials, nodes, steps, root lower, root upper, root actions,
+        their lower and upper bounds)."""
+        pool = self.tree[4]
+        if pool.shape[0] < len(root_ids):
+            self.tree[4] = np.empty((2 * len(root_ids), 2), dtype=np.int64)
+        while True:
+            sts = start(self._c(), tuple(self.tree), root_cfgs, root_ids)
+            if not self.counts[OVERFLOW]:
+                break
+            self._grow()
+            self.counts[:] = 0
+            self.index = new_index()
+        while run(self._c(), tuple(self.tree), max_trials, deadline, tol) == FULL:
+            self._grow()
+        c, t = self._c(), tuple(self.tree)
+        action, used, acts, lows, ups = answer(c, t, sts)
+        nf = self.tree[1]
+        return (int(action), bool(used), int(self.counts[TRIALS]), int(self.counts[N_NODES]),
+                int(self.counts[N_STEPS]), float(nf[0, LOWER]), float(nf[0, UPPER]), acts, lows, ups)

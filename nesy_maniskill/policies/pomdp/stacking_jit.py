@@ -7,15 +7,16 @@ functions as :class:`~.stacking_world.StackingWorld` (``goal_holds``, ``greedy``
 (same random numbers, drawn in the same order, same results); the tests check them
 against the Python ones on random configurations.
 
-**States** live in a growing table (a one-element typed list holding an int64 array,
-so that any function can enlarge it): one row per configuration met, with its key
+**States** live in a table (an int64 array): one row per configuration met, with its key
 (the configuration as a base-``n + 2`` number, :func:`config_key`), its derived facts
 (goal holds, actions needed, the greedy action, the held object), the configuration,
 ``top`` (what stands on each object, ``-1`` for nothing), the successor of each pick
 (hand empty) or place (hand full), found on first use, and the slot of its memoised
-default-policy values per depth (see :mod:`.despot_jit`). A row is never moved but
-by growth, which copies it, so callers re-read ``states[0]`` after any call that may
-add a state (:func:`step`).
+default-policy values per depth (see :mod:`.despot_jit`). The table does not grow
+here (numba's typed containers that could hold a growing array cost ~100 ns an
+access): a full table sets ``counts[OVERFLOW]`` and :func:`intern` answers state 0,
+a real state, so callers finish without harm, discard what they did, and the caller
+in Python grows the table and does it again.
 
 **The world** is the tuple :func:`world_arrays` makes from one decision's model.
 """
@@ -23,9 +24,8 @@ add a state (:func:`step`).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
-from numba.typed import Dict, List
-from numba import types
+from numba import njit, types
+from numba.typed import Dict
 
 from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
 from nesy_maniskill.policies.pomdp.stacking_world import HELD, LOOK, PICK, PLACE, PUSH, TABLE_ID
@@ -37,6 +37,9 @@ UNKNOWN = -1  # a successor or memo slot not computed yet
 
 # columns of the state table; CFG starts the n-wide blocks cfg, top, successor, then D slots
 KEY, GOAL, NEEDED, GREEDY, HELD_OBJ, CFG = range(6)
+# counters shared with despot_jit: states in the table, and which tables were full (bits)
+N_STATES, OVERFLOW = range(2)
+STATES_FULL = 1
 
 
 def world_arrays(model: StackingPOMDP) -> tuple:
@@ -151,27 +154,27 @@ def _needed(w, cfg, top, held):
     return 2 * count - 1 + (1 if held >= 0 else 0)
 
 
-@njit(cache=True)
-def new_states(n, depth, capacity):
-    """An empty state table for ``n`` objects and ``depth`` memo slots, and its key index."""
-    table = List()
-    table.append(np.empty((capacity, CFG + 3 * n + depth), dtype=np.int64))
-    return table, Dict.empty(key_type=types.int64, value_type=types.int64)
+def state_width(n: int, depth: int) -> int:
+    """Columns of the state table for ``n`` objects and ``depth`` memo slots."""
+    return CFG + 3 * n + depth
 
 
 @njit(cache=True)
-def intern(w, states, index, counts, cfg, key):
-    """The id of configuration ``cfg`` (key ``key``), adding its row on first sight.
+def new_index():
+    """An empty key -> state id index."""
+    return Dict.empty(key_type=types.int64, value_type=types.int64)
 
-    ``counts[0]`` is the number of states."""
+
+@njit(cache=True)
+def intern(w, tab, index, counts, cfg, key):
+    """The id of configuration ``cfg`` (key ``key``), adding its row on first sight (or 0,
+    with ``counts[OVERFLOW]`` set, when the table is full)."""
     if key in index:
         return index[key]
-    n, sid = len(cfg), counts[0]
-    tab = states[0]
-    if sid == tab.shape[0]:
-        bigger = np.empty((2 * sid, tab.shape[1]), dtype=np.int64)
-        bigger[:sid] = tab
-        states[0] = tab = bigger
+    n, sid = len(cfg), counts[N_STATES]
+    if sid >= tab.shape[0]:
+        counts[OVERFLOW] |= STATES_FULL
+        return 0
     row = tab[sid]
     row[CFG:CFG + n] = cfg
     top = row[CFG + n:CFG + 2 * n]
@@ -189,24 +192,24 @@ def intern(w, states, index, counts, cfg, key):
     row[NEEDED] = 0 if goal else _needed(w, cfg, top, held)
     row[GREEDY] = -1 if goal else _greedy(w, cfg, top, held)
     index[key] = sid
-    counts[0] = sid + 1
+    counts[N_STATES] = sid + 1
     return sid
 
 
 @njit(cache=True)
-def _successor(w, states, index, counts, sid, a, x, value):
+def _successor(w, tab, index, counts, sid, a, x, value):
     """The state ``sid`` becomes when pick / place ``a`` sets object ``x``'s support to ``value``."""
     n = len(w[3])
     col = CFG + 2 * n + w[7][a]
-    nxt = states[0][sid, col]
+    nxt = tab[sid, col]
     if nxt != UNKNOWN:
         return nxt
-    tab = states[0]
     cfg = tab[sid, CFG:CFG + n].copy()
     key = tab[sid, KEY] + (value - cfg[x]) * w[9][x]
     cfg[x] = value
-    nxt = intern(w, states, index, counts, cfg, key)
-    states[0][sid, col] = nxt
+    nxt = intern(w, tab, index, counts, cfg, key)
+    if not counts[OVERFLOW]:
+        tab[sid, col] = nxt
     return nxt
 
 
@@ -223,13 +226,12 @@ def _noisy(truth, x, n, err_fp, err_fn, u, pos):
 
 
 @njit(cache=True)
-def step(w, states, index, counts, sid, a, u):
+def step(w, tab, index, counts, sid, a, u):
     """StackingPOMDP.step from state ``sid`` under action ``a`` with the uniforms ``u``:
     ``(next state id, observation, reward, terminal)``. May add the next state."""
     kind, arg0, arg1 = w[0], w[1], w[2]
     look_noise, push_noise, p = w[10], w[11], w[12]
     n = len(w[3])
-    tab = states[0]
     k, x = kind[a], arg0[a]
     top = CFG + n
     if k == PICK or k == PLACE:
@@ -240,8 +242,8 @@ def step(w, states, index, counts, sid, a, u):
             blocked, fail = value >= 0 and tab[sid, top + value] != -1, p[1]
         if blocked or u[0] < fail:
             return sid, 0, -p[4], False
-        nxt = _successor(w, states, index, counts, sid, a, x, value)
-        if states[0][nxt, GOAL]:
+        nxt = _successor(w, tab, index, counts, sid, a, x, value)
+        if tab[nxt, GOAL]:
             return nxt, 1, p[5] - p[3], True
         return nxt, 1, -p[3], False
     pos = 0
