@@ -71,14 +71,14 @@ def _now():
     return t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _step(c, sid, a, d, k):
     w, st, index, counts, u = c[0], c[1], c[2], c[3], c[5]
     counts[N_STEPS] += 1
     return step(w, st, index, counts, sid, a, u[d, k])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _slot(c, sid, d):
     """The row of (state, depth) in the default-value table, made (all NaN) on first use; the
     table's last row is scratch, answered (with OVERFLOW set) when the table is full."""
@@ -303,7 +303,7 @@ def _expand(c, t, b):
         ni[b, FIRST_BR], ni[b, N_BR] = -1, 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _branch_sum(t, br, col, base):
     """A branch's reward (``base`` column) plus its children's ``col`` (_Branch.lower etc.)."""
     nf, bi = t[1], t[2]
@@ -332,7 +332,7 @@ def _backup(t, b):
         node = ni[node, PARENT]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _excess(c, t, b):
     nf = t[1]
     weight = t[0][b, SIZE] / c[9]

@@ -79,7 +79,7 @@ def config_key(s: tuple[int, ...]) -> int:
     return sum((v + 2) * base**i for i, v in enumerate(s))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _well_placed(w, cfg, x):
     goal_below, clear, reserved = w[3], w[4], w[5]
     while True:
@@ -94,7 +94,7 @@ def _well_placed(w, cfg, x):
         x = b
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _goal_holds(w, cfg, top):
     goal_below, clear = w[3], w[4]
     for x in range(len(cfg)):
@@ -196,7 +196,7 @@ def intern(w, tab, index, counts, cfg, key):
     return sid
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _successor(w, tab, index, counts, sid, a, x, value):
     """The state ``sid`` becomes when pick / place ``a`` sets object ``x``'s support to ``value``."""
     n = len(w[3])
@@ -213,7 +213,7 @@ def _successor(w, tab, index, counts, sid, a, x, value):
     return nxt
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _noisy(truth, x, n, err_fp, err_fn, u, pos):
     """StackingObservation._noisy: a reported support/top and the next unused number."""
     err = err_fn if truth >= 0 else err_fp
@@ -225,7 +225,7 @@ def _noisy(truth, x, n, err_fp, err_fn, u, pos):
     return (TABLE_ID if i == 0 else (i - 1 if i - 1 < x else i)), pos + 2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step(w, tab, index, counts, sid, a, u):
     """StackingPOMDP.step from state ``sid`` under action ``a`` with the uniforms ``u``:
     ``(next state id, observation, reward, terminal)``. May add the next state."""

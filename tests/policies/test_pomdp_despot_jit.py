@@ -1,0 +1,130 @@
+"""The compiled stacking DESPOT against the Python one and the scalar oracle.
+
+Two levels, as in ``test_pomdp_despot_batch``: the compiled stacking functions
+(``stacking_jit``: goal test, actions needed, greedy action, one step) must give
+exactly what :class:`StackingWorld` and :meth:`StackingPOMDP.step` give, on many random
+configurations and random numbers; and the compiled search must take the scalar
+search's action, run as many trials, and reach its bounds (to 1e-9: float sums in
+another order), and the numpy-batched Python search's, on small stacking problems,
+including ones where the tables start small and must grow mid-search.
+"""
+
+import random
+
+import numpy as np
+import pytest
+from scalar_despot import ScalarDESPOT
+from test_pomdp_despot_batch import _assert_same_search, _stacking
+
+from nesy_maniskill.policies.pomdp import DESPOT, Agent, ParticleBelief, StackingModelConfig
+from nesy_maniskill.policies.pomdp import despot_jit as dj
+from nesy_maniskill.policies.pomdp.despot import STEP_DRAWS, _Root
+from nesy_maniskill.policies.pomdp.framework import Draws
+from nesy_maniskill.policies.pomdp.stacking_jit import (
+    GOAL,
+    GREEDY,
+    NEEDED,
+    config_key,
+    intern,
+    new_index,
+    state_width,
+    step,
+    world_arrays,
+)
+from nesy_maniskill.policies.pomdp.stacking_world import HELD, StackingUpperBound
+
+NOISY = StackingModelConfig(pick_fail=0.3, place_fail=0.3, push_fail=0.3,
+                            on_false_positive=0.3, on_false_negative=0.3)
+
+
+def _configs(world, live, rng, extra=60):
+    """The particles' configurations and random walks from them (picks and places)."""
+    out = {s for s, _ in live}
+    frontier = list(out)
+    for _ in range(extra):
+        s = list(rng.choice(frontier))
+        if HELD in s:
+            x = s.index(HELD)
+            free = [y for y in range(-1, world.n) if y != x and y not in s]
+            s[x] = rng.choice(free)
+        else:
+            clear = [x for x in range(world.n) if x not in s]
+            s[rng.choice(clear)] = HELD
+        out.add(tuple(s))
+        frontier.append(tuple(s))
+    return sorted(out)
+
+
+@pytest.mark.parametrize("n, seed", [(3, 0), (4, 1), (6, 2), (8, 3)])
+def test_compiled_world_and_step_equal_the_python_ones(n, seed):
+    world, model, live = _stacking(n, seed, NOISY)
+    w = world_arrays(model)
+    tab = np.empty((4096, state_width(n, 1)), dtype=np.int64)
+    index, counts = new_index(), np.zeros(2, dtype=np.int64)
+    u = np.random.default_rng(seed).random((150, STEP_DRAWS))
+    kinds, checked = set(), 0
+    for s in _configs(world, live, random.Random(seed)):
+        sid = intern(w, tab, index, counts, np.array(s, dtype=np.int64), config_key(s))
+        goal = world.goal_holds(s)
+        assert bool(tab[sid, GOAL]) == goal
+        if goal:
+            continue
+        assert tab[sid, NEEDED] == world.actions_needed(s)
+        assert tab[sid, GREEDY] == world.greedy(s)
+        for a in model.policy.actions(s):
+            for row in u:
+                nxt, obs, r, done = step(w, tab, index, counts, sid, a, row)
+                want = model.step(s, a, Draws(row.tolist()))
+                got = (tuple(int(v) for v in tab[nxt, 5:5 + n]), int(obs), r, bool(done))
+                assert got == want, (s, world.actions[a])
+            kinds.add(world.kind[a])
+            checked += 1
+    assert counts[1] == 0 and kinds >= {0, 1, 2} and checked > 30
+
+
+def _agent(model, live):
+    return Agent(model, ParticleBelief([s for s, _ in live], [w for _, w in live]))
+
+
+@pytest.mark.parametrize("n, seed", [(3, 0), (3, 1), (4, 2), (4, 3), (5, 4)])
+def test_compiled_despot_equals_the_scalar_and_the_batched_one(n, seed):
+    world, model, live = _stacking(n, seed)
+    kw = {"scenarios": 100, "trials": 40, "seed": seed}
+    runs = []
+    for planner in (ScalarDESPOT(lambda s, k: world.upper_bound(s, k, 0.95), **kw),
+                    DESPOT(lambda s, k: world.upper_bound(s, k, 0.95), **kw),  # the Python search
+                    DESPOT(StackingUpperBound(world, 0.95), **kw)):  # the compiled one
+        runs.append((planner.plan(_agent(model, live)), planner))
+    assert isinstance(runs[2][1].root, _Root) and not isinstance(runs[1][1].root, _Root)
+    _assert_same_search(runs[0], runs[2])
+    _assert_same_search(runs[1], runs[2])
+    assert runs[2][1].last_nodes == runs[0][1].last_nodes
+
+
+def test_full_tables_grow_without_changing_the_search(monkeypatch):
+    """Tiny tables: every table fills many times and each cut expansion is redone."""
+    world, model, live = _stacking(5, 7)
+    kw = {"scenarios": 120, "trials": 60, "seed": 3}
+    big = DESPOT(StackingUpperBound(world, 0.95), **kw)
+    a0 = big.plan(_agent(model, live))
+    init = dj.Search.__init__
+
+    def tiny(self, *args):
+        init(self, *args)
+        self.states = self.states[:2].copy()
+        self.alone = self.alone[:2].copy()
+        self.tree = [a[:1].copy() for a in self.tree]
+
+    monkeypatch.setattr(dj.Search, "__init__", tiny)
+    small = DESPOT(StackingUpperBound(world, 0.95), **kw)
+    a1 = small.plan(_agent(model, live))
+    assert (a1, small.last_num_sims, small.last_nodes) == (a0, big.last_num_sims, big.last_nodes)
+    assert small.root.lower == big.root.lower and small.root.upper == big.root.upper
+    assert small.action_bounds() == big.action_bounds()
+
+
+def test_the_compiled_search_keeps_its_time_budget():
+    world, model, live = _stacking(6, 5)
+    planner = DESPOT(StackingUpperBound(world, 0.95), scenarios=500, time_budget_s=0.2, seed=0)
+    planner.plan(_agent(model, live))
+    assert planner.last_num_sims >= 1 and planner.last_planning_time < 1.0
