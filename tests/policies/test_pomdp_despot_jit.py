@@ -60,7 +60,7 @@ def test_compiled_world_and_step_equal_the_python_ones(n, seed):
     world, model, live = _stacking(n, seed, NOISY)
     w = world_arrays(model)
     tab = np.empty((4096, state_width(n, 1)), dtype=np.int64)
-    index, counts = new_index(), np.zeros(2, dtype=np.int64)
+    index, counts = new_index(len(tab)), np.zeros(2, dtype=np.int64)
     u = np.random.default_rng(seed).random((150, STEP_DRAWS))
     kinds, checked = set(), 0
     for s in _configs(world, live, random.Random(seed)):

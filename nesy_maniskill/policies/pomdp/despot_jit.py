@@ -43,12 +43,14 @@ from nesy_maniskill.policies.pomdp.stacking_jit import (
     GOAL,
     GREEDY,
     HELD_OBJ,
+    N_STATES,
     NEEDED,
     OVERFLOW,
     STATES_FULL,
     UNKNOWN,
     intern,
     new_index,
+    reindex,
     state_width,
     step,
 )
@@ -477,7 +479,7 @@ class Search:
                      np.empty((256, 3), dtype=np.int64), np.empty((256, 2)),
                      np.empty((4096, 2), dtype=np.int64)]
         self.counts = np.zeros(N_COUNTS, dtype=np.int64)
-        self.index = new_index()
+        self.index = new_index(self.states.shape[0])
 
     def _c(self) -> tuple:
         return (self.w, self.states, self.index, self.counts, self.alone, self.u, self.scale,
@@ -494,6 +496,8 @@ class Search:
         full = int(self.counts[OVERFLOW])
         if full & STATES_FULL:
             self.states = double(self.states)
+            self.index = new_index(self.states.shape[0])
+            reindex(self.states, self.counts[N_STATES], self.index)
         if full & SLOTS_FULL:
             self.alone = double(self.alone)
         for i, bit in enumerate((NODES_FULL, NODES_FULL, NODES_FULL, NODES_FULL, POOL_FULL)):
@@ -514,7 +518,7 @@ class Search:
                 break
             self._grow()
             self.counts[:] = 0
-            self.index = new_index()
+            self.index = new_index(self.states.shape[0])
         while run(self._c(), tuple(self.tree), max_trials, deadline, tol) == FULL:
             self._grow()
         c, t = self._c(), tuple(self.tree)

@@ -24,8 +24,7 @@ in Python grows the table and does it again.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, types
-from numba.typed import Dict
+from numba import njit
 
 from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
 from nesy_maniskill.policies.pomdp.stacking_world import HELD, LOOK, PICK, PLACE, PUSH, TABLE_ID
@@ -159,18 +158,36 @@ def state_width(n: int, depth: int) -> int:
     return CFG + 3 * n + depth
 
 
+def new_index(rows: int) -> np.ndarray:
+    """An empty key -> state id hash index for a table of ``rows`` states (an int64 array, not
+    a numba typed dict: passing one of those to a compiled function costs ~150 ns a call)."""
+    return np.full(1 << (2 * rows - 1).bit_length(), -1, dtype=np.int64)
+
+
+@njit(cache=True, inline="always")
+def _home(index, key):
+    return ((key * -7046029254386353131) >> 17) & (len(index) - 1)  # Fibonacci hashing
+
+
 @njit(cache=True)
-def new_index():
-    """An empty key -> state id index."""
-    return Dict.empty(key_type=types.int64, value_type=types.int64)
+def reindex(tab, count, index):
+    """Fill the empty ``index`` with the table's first ``count`` states."""
+    for sid in range(count):
+        h = _home(index, tab[sid, KEY])
+        while index[h] >= 0:
+            h = (h + 1) & (len(index) - 1)
+        index[h] = sid
 
 
 @njit(cache=True)
 def intern(w, tab, index, counts, cfg, key):
     """The id of configuration ``cfg`` (key ``key``), adding its row on first sight (or 0,
     with ``counts[OVERFLOW]`` set, when the table is full)."""
-    if key in index:
-        return index[key]
+    h = _home(index, key)
+    while index[h] >= 0:
+        if tab[index[h], KEY] == key:
+            return index[h]
+        h = (h + 1) & (len(index) - 1)
     n, sid = len(cfg), counts[N_STATES]
     if sid >= tab.shape[0]:
         counts[OVERFLOW] |= STATES_FULL
@@ -191,7 +208,7 @@ def intern(w, tab, index, counts, cfg, key):
     row[KEY], row[GOAL], row[HELD_OBJ] = key, goal, held
     row[NEEDED] = 0 if goal else _needed(w, cfg, top, held)
     row[GREEDY] = -1 if goal else _greedy(w, cfg, top, held)
-    index[key] = sid
+    index[h] = sid
     counts[N_STATES] = sid + 1
     return sid
 
