@@ -17,8 +17,8 @@ from scalar_despot import ScalarDESPOT
 from test_pomdp_despot_batch import _assert_same_search, _stacking
 
 from nesy_maniskill.policies.pomdp import DESPOT, Agent, ParticleBelief, StackingModelConfig
-from nesy_maniskill.policies.pomdp import despot_jit as dj
 from nesy_maniskill.policies.pomdp.despot import STEP_DRAWS, _Root
+from nesy_maniskill.policies.pomdp.despot_search import Search
 from nesy_maniskill.policies.pomdp.framework import Draws
 from nesy_maniskill.policies.pomdp.stacking_jit import (
     GOAL,
@@ -29,6 +29,7 @@ from nesy_maniskill.policies.pomdp.stacking_jit import (
     new_index,
     state_width,
     step,
+    step_arrays,
     world_arrays,
 )
 from nesy_maniskill.policies.pomdp.stacking_world import HELD, StackingUpperBound
@@ -62,6 +63,7 @@ def test_compiled_world_and_step_equal_the_python_ones(n, seed):
     tab = np.empty((4096, state_width(n, 1)), dtype=np.int64)
     index, counts = new_index(len(tab)), np.zeros(2, dtype=np.int64)
     u = np.random.default_rng(seed).random((150, STEP_DRAWS))
+    u3, sa = u[:, None, :].copy(), step_arrays(w)  # step reads u[d, k]: rows as depths
     kinds, checked = set(), 0
     for s in _configs(world, live, random.Random(seed)):
         sid = intern(w, tab, index, counts, np.array(s, dtype=np.int64), config_key(s))
@@ -72,8 +74,8 @@ def test_compiled_world_and_step_equal_the_python_ones(n, seed):
         assert tab[sid, NEEDED] == world.actions_needed(s)
         assert tab[sid, GREEDY] == world.greedy(s)
         for a in model.policy.actions(s):
-            for row in u:
-                nxt, obs, r, done = step(w, tab, index, counts, sid, a, row)
+            for i, row in enumerate(u):
+                nxt, obs, r, done = step(*sa, tab, index, counts, sid, a, u3, i, 0)
                 want = model.step(s, a, Draws(row.tolist()))
                 got = (tuple(int(v) for v in tab[nxt, 5:5 + n]), int(obs), r, bool(done))
                 assert got == want, (s, world.actions[a])
@@ -107,7 +109,7 @@ def test_full_tables_grow_without_changing_the_search(monkeypatch):
     kw = {"scenarios": 120, "trials": 60, "seed": 3}
     big = DESPOT(StackingUpperBound(world, 0.95), **kw)
     a0 = big.plan(_agent(model, live))
-    init = dj.Search.__init__
+    init = Search.__init__
 
     def tiny(self, *args):
         init(self, *args)
@@ -115,7 +117,7 @@ def test_full_tables_grow_without_changing_the_search(monkeypatch):
         self.alone = self.alone[:2].copy()
         self.tree = [a[:1].copy() for a in self.tree]
 
-    monkeypatch.setattr(dj.Search, "__init__", tiny)
+    monkeypatch.setattr(Search, "__init__", tiny)
     small = DESPOT(StackingUpperBound(world, 0.95), **kw)
     a1 = small.plan(_agent(model, live))
     assert (a1, small.last_num_sims, small.last_nodes) == (a0, big.last_num_sims, big.last_nodes)

@@ -36,6 +36,13 @@ children are alike: an uninformative look leaves its node's scenarios as they we
 The values are those of the one-scenario-at-a-time search this replaced (its text is
 the oracle of ``tests/policies/test_pomdp_despot_batch.py``), up to the order of float
 additions.
+
+**Compiled.** For the stacking POMDP with its own bound (:class:`StackingUpperBound`,
+as the ``despot`` policy plans) and at most :data:`~.stacking_jit.MAX_OBJECTS` objects,
+``plan`` runs the same search compiled with numba (:mod:`.despot_jit`, tested against
+the scalar oracle and this module's search: same action, trials and nodes, bounds to
+1e-9). Every other model (Tiger, or stacking with another bound) takes the batched
+path here.
 """
 
 from __future__ import annotations
@@ -47,7 +54,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from nesy_maniskill.policies.pomdp import despot_jit
+from nesy_maniskill.policies.pomdp.despot_search import Search
 from nesy_maniskill.policies.pomdp.framework import (
     POMDP,
     Action,
@@ -248,7 +255,7 @@ class DESPOT:
         live = [(k, st) for k, st in enumerate(starts) if not self.model.reward.terminal(st)]
         if not live:
             raise ValueError("every sampled scenario is already terminal: nothing to plan")
-        search = despot_jit.Search(world_arrays(self.model), self._step_u,  # type: ignore[arg-type]
+        search = Search(world_arrays(self.model), self._step_u,  # type: ignore[arg-type]
                                    np.array(self._scale), self.upper_bound.table(self.max_depth),  # type: ignore[attr-defined]
                                    self.xi, self.lam, len(live[0][1]))
         (action, used_default, trials, nodes, steps, lower, upper, acts, lows, ups) = search.run(

@@ -21,13 +21,13 @@ search's ``_scenario_value``.
 **Tables do not grow in compiled code** (a numba container that could hold a growing
 array costs ~100 ns an access, more than a step). When one is full the expansion in
 progress sets ``OVERFLOW``, finishes harmlessly, is undone, and :func:`run` returns
-``FULL`` with the trial's place (``CUR``, ``CHANGED``); :class:`Search` doubles the
-tables and calls it again, which redoes that expansion: the search is the one an
+``FULL`` with the trial's place (``CUR``, ``CHANGED``); :class:`~.despot_search.Search`
+doubles the tables and calls it again, which redoes that expansion: the search is the one an
 unbounded table would give. The time budget is read through ``objmode``
 (``time.perf_counter``) once per trial and before every expansion, as the Python
 search does. Compiled functions are cached on disk (``cache=True``: numba's
-``__pycache__`` next to this file, or ``NUMBA_CACHE_DIR``); :func:`warm_up` compiles
-or loads them before the first decision.
+``__pycache__`` next to this file, or ``NUMBA_CACHE_DIR``);
+:func:`~.despot_search.warm_up` compiles or loads them before the first decision.
 """
 
 from __future__ import annotations
@@ -43,15 +43,10 @@ from nesy_maniskill.policies.pomdp.stacking_jit import (
     GOAL,
     GREEDY,
     HELD_OBJ,
-    N_STATES,
     NEEDED,
     OVERFLOW,
-    STATES_FULL,
     UNKNOWN,
     intern,
-    new_index,
-    reindex,
-    state_width,
     step,
 )
 
@@ -74,19 +69,11 @@ def _now():
 
 
 @njit(cache=True, inline="always")
-def _step(c, sid, a, d, k):
-    w, st, index, counts, u = c[0], c[1], c[2], c[3], c[5]
-    counts[N_STEPS] += 1
-    return step(w, st, index, counts, sid, a, u[d, k])
-
-
-@njit(cache=True, inline="always")
-def _slot(c, sid, d):
+def _slot(st, counts, al, col0, sid, d):
     """The row of (state, depth) in the default-value table, made (all NaN) on first use; the
-    table's last row is scratch, answered (with OVERFLOW set) when the table is full."""
-    st, counts, al = c[1], c[3], c[4]
-    col = CFG + 3 * len(c[0][3]) + d
-    s = st[sid, col]
+    table's last row is scratch, answered (with OVERFLOW set) when the table is full.
+    ``col0``: the state table's first slot column."""
+    s = st[sid, col0 + d]
     if s == UNKNOWN:
         s = counts[N_SLOTS]
         if s >= al.shape[0] - 1:
@@ -94,25 +81,31 @@ def _slot(c, sid, d):
             return al.shape[0] - 1
         al[s, :] = np.nan
         counts[N_SLOTS] = s + 1
-        st[sid, col] = s
+        st[sid, col0 + d] = s
     return s
 
 
 @njit(cache=True)
 def _alone(c, sid, d, k):
     """Scenario ``k``'s weighted value of the greedy policy from state ``sid`` at depth ``d``."""
-    al, scale, depth, path, path_r = c[4], c[6], c[8], c[12], c[13]
+    st, index, counts, al, u, scale, depth, path, path_r = (c[1], c[2], c[3], c[4], c[5], c[6],
+                                                            c[8], c[12], c[13])
+    sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, p = (c[14], c[15], c[16], c[17], c[18],
+                                                                c[19], c[20], c[21], c[22])
+    col0 = CFG + 3 * len(pw)
     value, n_path = 0.0, 0
     while d < depth:
-        slot = _slot(c, sid, d)
+        slot = _slot(st, counts, al, col0, sid, d)
         known = al[slot, k]
         if not math.isnan(known):
             value = known
             break
-        a = c[1][sid, GREEDY]
+        a = st[sid, GREEDY]
         if a < 0:
             raise RuntimeError("greedy stacking policy found no move")
-        nxt, _, r, done = _step(c, sid, a, d, k)
+        counts[N_STEPS] += 1
+        nxt, _, r, done = step(sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, p, st, index,
+                               counts, sid, a, u, d, k)
         path[n_path], path_r[n_path] = slot, scale[d] * r
         n_path += 1
         if done:
@@ -120,7 +113,7 @@ def _alone(c, sid, d, k):
         sid, d = nxt, d + 1
     for i in range(n_path - 1, -1, -1):
         value += path_r[i]
-        if not c[3][OVERFLOW]:  # a full table may have answered a wrong state on the way
+        if not counts[OVERFLOW]:  # a full table may have answered a wrong state on the way
             al[path[i], k] = value
     return value
 
@@ -147,12 +140,17 @@ def _split(c, ids, sts, m, a, d, out_ids, out_sts, out_obs, starts):
     """Step ``ids`` (states ``sts``) under ``a`` at depth ``d``; the non-terminal ones grouped by
     observation in order of first scenario go to ``out_ids``/``out_sts``, group ``g`` at
     ``starts[g]:starts[g + 1]`` with observation ``out_obs[g]``. Returns (groups, summed reward)."""
+    st, index, counts, u = c[1], c[2], c[3], c[5]
+    sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, p = (c[14], c[15], c[16], c[17], c[18],
+                                                                c[19], c[20], c[21], c[22])
     nxt = np.empty(m, dtype=np.int64)
     grp = np.empty(m, dtype=np.int64)
     count = np.zeros(m + 1, dtype=np.int64)
     total, ng = 0.0, 0
+    counts[N_STEPS] += m
     for i in range(m):
-        ns, o, r, done = _step(c, sts[i], a, d, ids[i])
+        ns, o, r, done = step(sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, p, st, index,
+                              counts, sts[i], a, u, d, ids[i])
         total += r
         nxt[i] = ns
         if done:
@@ -191,6 +189,7 @@ def _default_value(c, ids, sts, m, d):
     cut, nxt_cut = np.empty(m + 1, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
     obs, starts = np.empty(m, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
     cut[0], cut[1], ng = 0, m, 1
+    st, counts, al, col0 = c[1], c[3], c[4], CFG + 3 * len(c[19])
     total = 0.0
     while ng > 0 and d < c[8]:
         nn, off = 0, 0
@@ -203,13 +202,13 @@ def _default_value(c, ids, sts, m, d):
                     same = False
                     break
             if same:
-                slot, alone = _slot(c, s0, d), 0.0
+                slot, alone = _slot(st, counts, al, col0, s0, d), 0.0
                 for i in range(lo, hi):
-                    v = c[4][slot, cur_ids[i]]
+                    v = al[slot, cur_ids[i]]
                     alone += v if not math.isnan(v) else _alone(c, s0, d, cur_ids[i])
                 total += alone
                 continue
-            a = c[1][_mode(cur_sts[lo:hi], hi - lo), GREEDY]
+            a = st[_mode(cur_sts[lo:hi], hi - lo), GREEDY]
             k, reward = _split(c, cur_ids[lo:hi], cur_sts[lo:hi], hi - lo, a, d,
                                nxt_ids[off:], nxt_sts[off:], obs, starts)
             total += c[6][d] * reward
@@ -252,9 +251,14 @@ def _scenarios(c, t, b):
         if start + m > pool.shape[0]:
             counts[OVERFLOW] |= POOL_FULL
             return pool[:0, 0].copy(), pool[:0, 1].copy()
-        a, kept = t[2][ni[b, BRANCH], ACT], 0
+        a, kept, d = t[2][ni[b, BRANCH], ACT], 0, ni[p, DEPTH]
+        sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, pr = (
+            c[14], c[15], c[16], c[17], c[18], c[19], c[20], c[21], c[22])
+        st, index, u = c[1], c[2], c[5]
+        counts[N_STEPS] += ni[p, SIZE]
         for i in range(ni[p, POOL], ni[p, POOL] + ni[p, SIZE]):
-            ns, o, _, done = _step(c, pool[i, 1], a, ni[p, DEPTH], pool[i, 0])
+            ns, o, _, done = step(sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, pr, st,
+                                  index, counts, pool[i, 1], a, u, d, pool[i, 0])
             if not done and o == ni[b, OBS]:
                 pool[start + kept, 0], pool[start + kept, 1] = pool[i, 0], ns
                 kept += 1
@@ -464,65 +468,3 @@ def answer(c, t, root_sts):
     if used_default:
         best = c[1][_mode(root_sts, len(root_sts)), GREEDY]
     return best, used_default, acts, lows, ups
-
-
-class Search:
-    """One decision's compiled search: the tables, grown as :func:`run` asks."""
-
-    def __init__(self, w: tuple, u: np.ndarray, scale: np.ndarray, ub: np.ndarray, xi: float,
-                 lam: float, n: int) -> None:
-        self.w, self.u, self.scale, self.ub, self.xi, self.lam, self.n = w, u, scale, ub, xi, lam, n
-        self.depth, self.k = u.shape[0], u.shape[1]
-        self.states = np.empty((1024, state_width(n, self.depth)), dtype=np.int64)
-        self.alone = np.empty((256, self.k))
-        self.tree = [np.empty((4096, 9), dtype=np.int64), np.empty((4096, 5)),
-                     np.empty((256, 3), dtype=np.int64), np.empty((256, 2)),
-                     np.empty((4096, 2), dtype=np.int64)]
-        self.counts = np.zeros(N_COUNTS, dtype=np.int64)
-        self.index = new_index(self.states.shape[0])
-
-    def _c(self) -> tuple:
-        return (self.w, self.states, self.index, self.counts, self.alone, self.u, self.scale,
-                self.ub, self.depth, self.k, self.xi, self.lam,
-                np.empty(self.depth + 1, dtype=np.int64), np.empty(self.depth + 1))
-
-    def _grow(self) -> None:
-        """Double the tables that were full."""
-        def double(a: np.ndarray) -> np.ndarray:
-            bigger = np.empty((2 * a.shape[0],) + a.shape[1:], dtype=a.dtype)
-            bigger[:a.shape[0]] = a
-            return bigger
-
-        full = int(self.counts[OVERFLOW])
-        if full & STATES_FULL:
-            self.states = double(self.states)
-            self.index = new_index(self.states.shape[0])
-            reindex(self.states, self.counts[N_STATES], self.index)
-        if full & SLOTS_FULL:
-            self.alone = double(self.alone)
-        for i, bit in enumerate((NODES_FULL, NODES_FULL, NODES_FULL, NODES_FULL, POOL_FULL)):
-            if full & bit:
-                self.tree[i] = double(self.tree[i])
-        self.counts[OVERFLOW] = 0
-
-    def run(self, root_cfgs: np.ndarray, root_ids: np.ndarray, max_trials: int, deadline: float,
-            tol: float) -> tuple:
-        """(action, used default, trials, nodes, steps, root lower, root upper, root actions,
-        their lower and upper bounds)."""
-        pool = self.tree[4]
-        if pool.shape[0] < len(root_ids):
-            self.tree[4] = np.empty((2 * len(root_ids), 2), dtype=np.int64)
-        while True:
-            sts = start(self._c(), tuple(self.tree), root_cfgs, root_ids)
-            if not self.counts[OVERFLOW]:
-                break
-            self._grow()
-            self.counts[:] = 0
-            self.index = new_index(self.states.shape[0])
-        while run(self._c(), tuple(self.tree), max_trials, deadline, tol) == FULL:
-            self._grow()
-        c, t = self._c(), tuple(self.tree)
-        action, used, acts, lows, ups = answer(c, t, sts)
-        nf = self.tree[1]
-        return (int(action), bool(used), int(self.counts[TRIALS]), int(self.counts[N_NODES]),
-                int(self.counts[N_STEPS]), float(nf[0, LOWER]), float(nf[0, UPPER]), acts, lows, ups)

@@ -40,6 +40,7 @@ import numpy as np
 from nesy_maniskill.planning import load_domain
 from nesy_maniskill.policies.base import Decision, Policy, held_after
 from nesy_maniskill.policies.pomdp.despot import DESPOT
+from nesy_maniskill.policies.pomdp.despot_search import warm_up
 from nesy_maniskill.policies.pomdp.framework import Agent, ParticleBelief
 from nesy_maniskill.policies.pomdp.pomcp import POMCP
 from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
@@ -185,6 +186,7 @@ class DESPOTPolicy(_SearchPolicy):
     config_type = DESPOTConfig
 
     def _planner(self) -> DESPOT:
+        warm_up()  # compiled (or loaded from numba's cache) outside any decision
         c, world = self.config, self.world
         return DESPOT(StackingUpperBound(world, c.discount),
                       scenarios=c.scenarios, discount=c.discount, max_depth=c.max_depth, xi=c.xi,

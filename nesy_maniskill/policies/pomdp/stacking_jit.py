@@ -213,16 +213,16 @@ def intern(w, tab, index, counts, cfg, key):
     return sid
 
 
-@njit(cache=True, inline="always")
-def _successor(w, tab, index, counts, sid, a, x, value):
+@njit(cache=True)
+def _successor(w, succ_col, pw, tab, index, counts, sid, a, x, value):
     """The state ``sid`` becomes when pick / place ``a`` sets object ``x``'s support to ``value``."""
-    n = len(w[3])
-    col = CFG + 2 * n + w[7][a]
+    n = len(pw)
+    col = CFG + 2 * n + succ_col[a]
     nxt = tab[sid, col]
     if nxt != UNKNOWN:
         return nxt
     cfg = tab[sid, CFG:CFG + n].copy()
-    key = tab[sid, KEY] + (value - cfg[x]) * w[9][x]
+    key = tab[sid, KEY] + (value - cfg[x]) * pw[x]
     cfg[x] = value
     nxt = intern(w, tab, index, counts, cfg, key)
     if not counts[OVERFLOW]:
@@ -242,41 +242,47 @@ def _noisy(truth, x, n, err_fp, err_fn, u, pos):
     return (TABLE_ID if i == 0 else (i - 1 if i - 1 < x else i)), pos + 2
 
 
-@njit(cache=True, inline="always")
-def step(w, tab, index, counts, sid, a, u):
-    """StackingPOMDP.step from state ``sid`` under action ``a`` with the uniforms ``u``:
-    ``(next state id, observation, reward, terminal)``. May add the next state."""
-    kind, arg0, arg1 = w[0], w[1], w[2]
-    look_noise, push_noise, p = w[10], w[11], w[12]
-    n = len(w[3])
-    k, x = kind[a], arg0[a]
+def step_arrays(w: tuple) -> tuple:
+    """What :func:`step` takes of the world, in its order (hot loops unpack it once: every
+    read of a tuple member in compiled code is an atomic reference count, ~10 ns)."""
+    return w, w[0], w[1], w[2], w[7], w[9], w[10], w[11], w[12]
+
+
+@njit(cache=True)
+def step(w, kind, arg0, arg1, succ_col, pw, look_noise, push_noise, p, tab, index, counts, sid, a,
+         u, d, k):
+    """StackingPOMDP.step from state ``sid`` under action ``a`` with the uniforms ``u[d, k]``:
+    ``(next state id, observation, reward, terminal)``. May add the next state. The
+    arguments before ``tab`` are :func:`step_arrays`."""
+    n = len(pw)
+    kd, x = kind[a], arg0[a]
     top = CFG + n
-    if k == PICK or k == PLACE:
-        if k == PICK:
+    if kd == PICK or kd == PLACE:
+        if kd == PICK:
             blocked, fail, value = tab[sid, top + x] != -1, p[0], HELD
         else:
             value = arg1[a]
             blocked, fail = value >= 0 and tab[sid, top + value] != -1, p[1]
-        if blocked or u[0] < fail:
+        if blocked or u[d, k, 0] < fail:
             return sid, 0, -p[4], False
-        nxt = _successor(w, tab, index, counts, sid, a, x, value)
+        nxt = _successor(w, succ_col, pw, tab, index, counts, sid, a, x, value)
         if tab[nxt, GOAL]:
             return nxt, 1, p[5] - p[3], True
         return nxt, 1, -p[3], False
     pos = 0
-    if k == PUSH:
+    if kd == PUSH:
         if tab[sid, CFG + x] != TABLE_ID or tab[sid, top + x] != -1:  # not a free block on the table
             return sid, FAILED, -p[4], False
-        if u[0] < p[2]:
+        if u[d, k, 0] < p[2]:
             return sid, FAILED, -p[3], False
         pos, x = 1, arg1[a]
         fp, fn = push_noise[0], push_noise[1]
-    elif k == LOOK:
+    elif kd == LOOK:
         fp, fn = look_noise[x, 0], look_noise[x, 1]
     else:
         raise ValueError("unknown action kind")
     if n == 1:
         return sid, 0, -p[3], False
-    r_sup, pos = _noisy(tab[sid, CFG + x], x, n, fp, fn, u, pos)
-    r_top, pos = _noisy(tab[sid, top + x], x, n, fp, fn, u, pos)
+    r_sup, pos = _noisy(tab[sid, CFG + x], x, n, fp, fn, u[d, k], pos)
+    r_top, pos = _noisy(tab[sid, top + x], x, n, fp, fn, u[d, k], pos)
     return sid, (r_sup + 1) * (n + 1) + (r_top + 1), -p[3], False
