@@ -27,7 +27,25 @@ unbounded table would give. The time budget is read through ``objmode``
 (``time.perf_counter``) once per trial and before every expansion, as the Python
 search does. Compiled functions are cached on disk (``cache=True``: numba's
 ``__pycache__`` next to this file, or ``NUMBA_CACHE_DIR``);
-:func:`~.despot_search.warm_up` compiles or loads them before the first decision.
+:func:`~.despot_search.warm_up` compiles or loads them before the first decision. Numba
+checks only a function's own file for changes: after editing :mod:`.stacking_jit`, also
+touch this file (or delete the ``*.nbi``/``*.nbc`` files), or the cached search keeps
+the old step.
+
+**Speed.** Half the time once went to atomic reference counts (``NRT_incref`` /
+``NRT_decref``): compiled code counts a reference every time it reads an array out of
+a tuple, so hot loops unpack their arrays once (:func:`~.stacking_jit.step` takes them
+as arguments) and no typed container is passed (a typed dict cost ~150 ns a call).
+**Status (issue 19): not faster yet.** Measured back to back on CPU time (K = 500, 100
+trials), this search runs as fast as the numpy-batched one, not 100x: 109 vs 118
+trials per CPU-second at 3 objects, 20 vs 19 at 5. The batched search steps a state
+under an action once per depth for all K scenarios and reuses that batch in every
+node meeting it; this one steps each node's scenarios afresh (~220 scenario steps
+per node at 10 objects, most on the default policy's paths). What remains: memoise
+steps per (state, depth, action) as K-vectors of outcomes (or the multi-state
+groups' default values, the Python search's ``_defaults``), unpack ``c`` once in
+``_alone`` / ``_set_bounds``, and give ``_split`` / ``_default_value`` / ``_expand``
+preallocated buffers instead of allocating per call.
 """
 
 from __future__ import annotations
