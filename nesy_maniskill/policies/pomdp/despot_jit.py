@@ -38,7 +38,8 @@ a tuple, so hot loops unpack their arrays once (:func:`~.stacking_jit.step` take
 as arguments) and no typed container is passed (a typed dict cost ~150 ns a call).
 **Status (issue 19): not faster yet.** Measured back to back on CPU time (K = 500, 100
 trials), this search runs as fast as the numpy-batched one, not 100x: 109 vs 118
-trials per CPU-second at 3 objects, 20 vs 19 at 5. The batched search steps a state
+trials per CPU-second at 3 objects, 20 vs 19 at 5, 3.9 vs 5.8 at 10 (slower). The batched
+search steps a state
 under an action once per depth for all K scenarios and reuses that batch in every
 node meeting it; this one steps each node's scenarios afresh (~220 scenario steps
 per node at 10 objects, most on the default policy's paths). What remains: memoise
