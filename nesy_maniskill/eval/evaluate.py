@@ -2,8 +2,9 @@
 
 Runs every episode of a protocol that its run folder does not hold yet, writing each
 row the moment it ends, then rebuilds the report there and prints the summary table.
-Re-running the same command resumes a killed run; a changed protocol needs a new
-``--out`` (see :func:`nesy_maniskill.eval.store.open_run`). One ``eval`` at a time holds a
+Re-running the same command resumes a killed run; so does a changed protocol, which runs
+only the episodes whose specs have no stored row yet (an added policy, a re-tuned one;
+see :func:`nesy_maniskill.eval.store.open_run`). One ``eval`` at a time holds a
 run folder (:mod:`nesy_maniskill.eval.lock`). Mistakes (a bad protocol or option, a
 busy folder) and Ctrl-C end with one line on stderr (:mod:`nesy_maniskill.errors`).
 
@@ -26,6 +27,7 @@ from tqdm import tqdm
 from nesy_maniskill.distributed.cluster import RayOptions, import_ray, options_from_args
 from nesy_maniskill.distributed.cluster import add_arguments as add_backend_arguments
 from nesy_maniskill.errors import RunInterrupted, UserError
+from nesy_maniskill.eval.identity import job_hashes
 from nesy_maniskill.eval.lock import run_lock
 from nesy_maniskill.eval.pool import DEFAULT_EPISODE_FN, EpisodeFn, RunContext, run_jobs
 from nesy_maniskill.eval.protocol import Protocol
@@ -40,7 +42,7 @@ if TYPE_CHECKING:
 class RunOutcome:
     out: Path
     ran: int  # episodes run by this call
-    skipped: int  # episodes already in the store
+    skipped: int  # episodes of the protocol already in the store
     errors: int  # crashed episodes among those run now
     wall_s: float
     missing_videos: list[str]  # requested recordings the episode function did not write
@@ -83,11 +85,12 @@ def evaluate(
 
         resolve_object_set("auto")  # a missing-YCB warning here, once; the workers inherit its silence
     with run_lock(out), open_run(out, protocol) as store:
-        if retry_errors:
-            store.delete_errors(protocol.config_hash)
-        stored = store.rows(protocol.config_hash)
-        done = {r.key for r in stored}
         all_jobs = protocol.jobs()
+        hashes = job_hashes(all_jobs)
+        if retry_errors:
+            store.delete_errors(hashes)
+        stored = store.rows(hashes)
+        done = {r.key for r in stored}
         jobs = [j for j in all_jobs if j.key not in done]
         ctx = RunContext(protocol.config_hash, versions(), str(out / "videos"), str(out / "frames"))
         wins, seen, errors = sum(r.success for r in stored), len(stored), 0
@@ -152,9 +155,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _interrupted(protocol: Protocol, out: Path) -> str:
     """What Ctrl-C leaves: the episodes stored so far, and how to go on."""
-    stored = 0
+    stored, jobs = 0, job_hashes(realise(protocol).jobs())  # as evaluate saw them
     if (out / DB_NAME).is_file():
         with ResultStore(out / DB_NAME) as store:
-            stored = len(store.finished(protocol.config_hash))
-    return (f"interrupted: {stored} of {len(protocol.jobs())} episodes are stored in {out}; "
+            stored = store.count(jobs)
+    return (f"interrupted: {stored} of {len(jobs)} episodes are stored in {out}; "
             "run the same command again to resume")

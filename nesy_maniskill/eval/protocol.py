@@ -3,7 +3,8 @@
 A protocol is the unit of comparison. Every policy sees the same seeds
 (``seed_base + trial``) in every task x robot cell, so results are paired and the
 paired tests in :mod:`nesy_maniskill.eval.stats` apply. The protocol's *config hash*
-is stored with every result row: a row only counts for the protocol that produced it.
+names it (summary.json, and every result row it ran); a stored row counts for any
+protocol that has a job of the row's key and episode spec (:mod:`nesy_maniskill.eval.identity`).
 
 YAML layout (every key except ``name``, ``tasks``, ``robots``, ``policies`` and
 ``trials`` is optional)::
@@ -91,6 +92,14 @@ OPTIONAL_KEYS = (
 )
 EXECUTION_KEYS = ("description", "workers", "videos")
 """Keys that change how a run is executed or described, not its results: not hashed."""
+
+
+def config_hash_of(data: Mapping[str, Any]) -> str:
+    """The config hash of a protocol in its dict form (:meth:`Protocol.to_dict`, or a run
+    folder's saved ``protocol.yaml`` read back without validating it)."""
+    hashed = {k: v for k, v in data.items() if k not in EXECUTION_KEYS}
+    blob = json.dumps(hashed, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 @dataclass(frozen=True)
@@ -317,8 +326,7 @@ class Protocol:
 
     @property
     def config_hash(self) -> str:
-        blob = json.dumps(self.hashed_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+        return config_hash_of(self.to_dict())
 
     def differences(self, other: Protocol) -> list[str]:
         """Human-readable list of the result-determining fields in which two protocols differ."""

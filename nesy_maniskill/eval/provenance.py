@@ -4,8 +4,8 @@
 where not, so the same protocol file means different scenes on different machines. A
 run therefore *realises* its protocol first: the set actually built is written into
 the stored protocol (and so into its config hash) and into every episode spec, so a
-run started without the YCB models is refused, not silently resumed, by a machine that
-has them, and no worker falls back on its own. The commit goes with every row (in its
+run started without the YCB models is not resumed by a machine that has them (none of
+its rows counts there: their specs name the other set), and no worker falls back on its own. The commit goes with every row (in its
 versions) so the report can warn when one run mixes code from several commits.
 """
 

@@ -304,7 +304,7 @@ class Report:
 def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     """Write report.md, report.html, summary.json, theory.json and figures/ into ``run_dir``."""
     run_dir = Path(run_dir)
-    rows, protocol = load_rows(run_dir)
+    rows, protocol, others = load_rows(run_dir)
     cells = summarize(rows, protocol)
     comparisons = compare(rows, protocol, reference)
     versions = _versions(rows)
@@ -337,7 +337,8 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     expected = (len(stored_tasks(protocol)) * len(protocol["robots"]) * len(protocol["policies"]) * protocol["trials"]
                 if protocol else len(rows))
     errors = sum(r.error is not None for r in rows)
-    doc.para(f"{len(rows)} of {expected} episodes stored; {errors} crashed (counted as failures).")
+    doc.para(f"{len(rows)} of {expected} episodes stored; {errors} crashed (counted as failures)."
+             + (f" {others} stored episodes are of other settings and not counted." if others else ""))
     doc.para("Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + ".")
     if mixed:
         doc.para(f"**{mixed}**")

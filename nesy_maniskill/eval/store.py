@@ -1,19 +1,27 @@
 """The results store: one SQLite row per finished episode, written the moment it ends.
 
 A run folder (``runs/<protocol>/``) holds ``results.sqlite`` and ``protocol.yaml``.
-Rows are keyed by (task, robot, policy label, seed, config hash) and committed one by
-one, so killing a run loses only the episodes in flight, and re-running the same
-command skips every row already there. SQLite rather than CSV/JSON lines because the
-key is enforced by the database, a half-written row cannot exist, and the report can
-read the store while a run is still writing it (WAL mode).
+Rows are committed one by one, so killing a run loses only the episodes in flight, and
+re-running the same command skips every row already there. SQLite rather than CSV/JSON
+lines because a half-written row cannot exist and the report can read the store while a
+run is still writing it (WAL mode).
 
-The store also keeps the protocol (resolved) and its hash in a ``meta`` table, so a
-report can be rebuilt from ``results.sqlite`` alone.
+A row counts for a protocol when it is the row of one of the protocol's jobs: the same
+(task, robot, policy label, seed) *and* the same episode spec hash
+(:mod:`nesy_maniskill.eval.identity`), since the spec is all a result depends on. So a
+run folder survives a changed protocol (:func:`open_run`): the episodes whose specs are
+unchanged still count, only the others run, and rows of other specs stay in the store,
+uncounted. Each row also keeps the config hash of the protocol that ran it (unique per
+key with it, so one protocol cannot hold two rows of one job).
+
+The store also keeps the current protocol (resolved) and its hash in a ``meta`` table, so
+a report can be rebuilt from ``results.sqlite`` alone.
 
 Each episode's :class:`~nesy_maniskill.eval.episode.Verdict` has its own columns. Stores
 written before it did carried the verdict appended to the failure string; opening such
 a store migrates it once (:func:`migrate_verdicts`), so old run folders still resume
-and still report.
+and still report. Stores from before the spec hash get its column, filled from each row's
+``spec`` (:func:`refresh_spec_hashes`).
 """
 
 from __future__ import annotations
@@ -22,20 +30,29 @@ import json
 import platform
 import re
 import sqlite3
+import sys
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
+
+import yaml
 
 from nesy_maniskill.errors import UserError
-from nesy_maniskill.eval.episode import EpisodeResult, EpisodeSpec, Verdict
-from nesy_maniskill.eval.protocol import Job, Protocol
+from nesy_maniskill.eval.episode import EpisodeResult, Verdict
+from nesy_maniskill.eval.identity import (
+    JobKey,
+    job_hashes,
+    spec_hash,
+    spec_to_json,
+    stored_spec_hash,
+)
+from nesy_maniskill.eval.protocol import EXECUTION_KEYS, Job, Protocol, config_hash_of
 from nesy_maniskill.eval.protocol_parts import ProtocolError
 from nesy_maniskill.eval.provenance import COMMIT_KEY, git_commit
 from nesy_maniskill.eval.records import to_jsonable
-from nesy_maniskill.eval.settings import thaw_settings
 
 DB_NAME = "results.sqlite"
 PROTOCOL_NAME = "protocol.yaml"
@@ -85,6 +102,7 @@ class EpisodeRow:
     finished_at: str = ""
     object_set: str = ""  # the set built ("ycb" or "primitive"); "" in stores from before it was kept
     verdict: Verdict | None = None  # None for crashed episodes and old rows without one
+    spec_hash: str = ""  # the spec's (identity.spec_hash); "" only in rows built by hand
 
     @property
     def key(self) -> tuple[str, str, str, int]:
@@ -104,6 +122,7 @@ class EpisodeRow:
             versions=dict(versions), config_hash=config_hash,
             decisions=to_jsonable(list(result.decisions)), spec=spec_to_json(job.spec),
             finished_at=_now(), object_set=job.spec.object_set, verdict=result.verdict,
+            spec_hash=spec_hash(job.spec),
         )
 
     @classmethod
@@ -117,14 +136,8 @@ class EpisodeRow:
             plan_ms=[], perception_ms=[], wall_s=float(wall_s), failure=f"error: {message}",
             error=traceback, versions=dict(versions), config_hash=config_hash, decisions=[],
             spec=spec_to_json(job.spec), finished_at=_now(), object_set=job.spec.object_set,
+            spec_hash=spec_hash(job.spec),
         )
-
-
-def spec_to_json(spec: EpisodeSpec) -> dict[str, Any]:
-    out = to_jsonable({f.name: getattr(spec, f.name) for f in fields(spec)})
-    out["policy_config"] = to_jsonable(thaw_settings(spec.policy_config))
-    out["translator_config"] = to_jsonable(thaw_settings(spec.translator_config))
-    return out
 
 
 def _now() -> str:
@@ -149,20 +162,41 @@ CREATE TABLE IF NOT EXISTS episodes (
 );
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
-_ADDED_COLUMNS = {"object_set": "TEXT NOT NULL DEFAULT ''"}
+_ADDED_COLUMNS = {"object_set": "TEXT NOT NULL DEFAULT ''", "spec_hash": "TEXT"}
 """Columns added since the first schema: :func:`_migrate` adds them to every store that
-lacks them (old run folders open, their rows read with the default)."""
+lacks them (old run folders open, their rows read with the default). ``spec_hash`` may
+be NULL for the moment between a row's insert by older code and the next open."""
 
 
 def _migrate(db: sqlite3.Connection) -> None:
     """Bring a store of any earlier schema up to this one: the plain added columns, then
-    the verdict columns (:func:`migrate_verdicts`, which also fills them from old rows)."""
+    the verdict columns (:func:`migrate_verdicts`, which also fills them from old rows),
+    then the spec hashes (:func:`refresh_spec_hashes`)."""
     have = {row[1] for row in db.execute("PRAGMA table_info(episodes)")}
     for name, declaration in _ADDED_COLUMNS.items():
         if name not in have:
             db.execute(f"ALTER TABLE episodes ADD COLUMN {name} {declaration}")
     db.commit()
     migrate_verdicts(db)
+    refresh_spec_hashes(db)
+
+
+def refresh_spec_hashes(db: sqlite3.Connection) -> int:
+    """Set every row's ``spec_hash`` to the hash of its stored ``spec``; returns how many changed.
+
+    The column caches a function of the ``spec`` column, and that function changes when
+    :class:`~nesy_maniskill.eval.episode.EpisodeSpec` gains a field (old specs take its
+    default, see :mod:`~nesy_maniskill.eval.identity`), so it is checked at every open:
+    stores from before the column get it filled, stores written by older code get it
+    brought up to date, and nothing is written where it already holds."""
+    stale = [
+        (digest, rid) for rid, spec, stored in db.execute("SELECT id, spec, spec_hash FROM episodes")
+        if (digest := stored_spec_hash(json.loads(spec))) != stored
+    ]
+    if stale:
+        with db:
+            db.executemany("UPDATE episodes SET spec_hash = ? WHERE id = ?", stale)
+    return len(stale)
 
 
 _OLD_VERDICT = re.compile(r" \[goal atoms (\d+)/(\d+), static (True|False), holding (True|False)\]$")
@@ -238,9 +272,11 @@ class ResultStore:
 
     # ------------------------------------------------------------------ rows
     def add(self, row: EpisodeRow) -> None:
-        """Insert and commit one row (a row with the same key is replaced)."""
+        """Insert and commit one row (a row of the same key and config hash is replaced).
+        Its spec hash is taken from its spec, the one source of it."""
         values = [
-            json.dumps(getattr(row, c)) if c in _JSON_COLUMNS else getattr(row, c)
+            json.dumps(getattr(row, c)) if c in _JSON_COLUMNS
+            else stored_spec_hash(row.spec) if c == "spec_hash" else getattr(row, c)
             for c in _COLUMNS
         ]
         verdict = asdict(row.verdict) if row.verdict is not None else {}
@@ -252,35 +288,47 @@ class ResultStore:
         )
         self._db.commit()
 
-    def rows(self, config_hash: str | None = None) -> list[EpisodeRow]:
-        """All rows (of one config hash if given), in the order they were written."""
+    def _counted(self, jobs: Mapping[JobKey, str]) -> list[int]:
+        """Ids of the rows that count for ``jobs`` (key -> spec hash): one per job, the
+        latest where a job has several (a key and spec run again under another config
+        hash by older code, whose store counted only its newest protocol's rows)."""
+        latest: dict[JobKey, int] = {}
+        query = "SELECT id, task, robot, policy, seed, spec_hash FROM episodes ORDER BY id"
+        for rid, *key, digest in self._db.execute(query):
+            if jobs.get(key := tuple(key)) == digest:
+                latest[key] = rid
+        return sorted(latest.values())
+
+    def count(self, jobs: Mapping[JobKey, str] | None = None) -> int:
+        """How many rows the store holds (that count for ``jobs``, if given)."""
+        if jobs is not None:
+            return len(self._counted(jobs))
+        return self._db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0]
+
+    def rows(self, jobs: Mapping[JobKey, str] | None = None) -> list[EpisodeRow]:
+        """All rows (those that count for ``jobs``, key -> spec hash, if given), in the
+        order they were written."""
         query = f"SELECT {', '.join(_ALL_COLUMNS)} FROM episodes"
-        args: tuple = ()
-        if config_hash is not None:
-            query, args = query + " WHERE config_hash = ?", (config_hash,)
+        if jobs is not None:
+            query += f" WHERE id IN ({', '.join(map(str, self._counted(jobs)))})"
         out = []
-        for values in self._db.execute(query + " ORDER BY id", args):
+        for values in self._db.execute(query + " ORDER BY id"):
             data = dict(zip(_ALL_COLUMNS, values, strict=True))
             for c in _JSON_COLUMNS:
                 data[c] = json.loads(data[c])
             data["success"] = bool(data["success"])
             data["verdict"] = _verdict({c: data.pop(c) for c in _VERDICT_COLUMNS})
+            data["spec_hash"] = data["spec_hash"] or stored_spec_hash(data["spec"])  # NULL: see _ADDED_COLUMNS
             out.append(EpisodeRow(**data))
         return out
 
-    def finished(self, config_hash: str) -> set[tuple[str, str, str, int]]:
-        """Keys (task, robot, policy label, seed) of the episodes already stored."""
-        cur = self._db.execute(
-            "SELECT task, robot, policy, seed FROM episodes WHERE config_hash = ?", (config_hash,)
-        )
-        return {tuple(r) for r in cur}
-
-    def delete_errors(self, config_hash: str) -> int:
-        """Drop the crashed episodes of a protocol so that they run again; returns how many."""
-        cur = self._db.execute(
-            "DELETE FROM episodes WHERE config_hash = ? AND error IS NOT NULL", (config_hash,)
-        )
-        self._db.commit()
+    def delete_errors(self, jobs: Mapping[JobKey, str]) -> int:
+        """Drop the crashed episodes that count for ``jobs`` so that they run again;
+        returns how many. Crashed rows of other specs are left alone."""
+        with self._db:
+            cur = self._db.execute(
+                f"DELETE FROM episodes WHERE error IS NOT NULL AND id IN ({', '.join(map(str, self._counted(jobs)))})"
+            )
         return cur.rowcount
 
     # ------------------------------------------------------------------ meta
@@ -307,36 +355,94 @@ def _verdict(columns: Mapping[str, Any]) -> Verdict | None:
 def open_run(out: str | Path, protocol: Protocol) -> ResultStore:
     """Open (or start) the run folder ``out`` for ``protocol``.
 
-    The first run saves the protocol there; later runs must bring the same protocol
-    (same config hash), otherwise they are refused, since their rows would not be
-    comparable with the stored ones.
+    The first run saves the protocol there. A later run may bring a changed protocol:
+    its jobs whose episode specs did not change keep their stored rows (see the module
+    doc), so the new protocol is saved in place of the old one, which is kept as
+    ``protocol.<its config hash>.yaml``, and one line on stderr names the fields that
+    differ and how many stored episodes still count.
     """
     out = Path(out)
     saved_path = out / PROTOCOL_NAME
-    if saved_path.is_file():
-        saved = Protocol.load(saved_path)
-        if saved.config_hash != protocol.config_hash:
-            diffs = "; ".join(saved.differences(protocol))
-            raise ProtocolError(
-                f"run folder {out} holds results of a different protocol ({PROTOCOL_NAME}, config "
-                f"hash {saved.config_hash}; this one is {protocol.config_hash}). Fields that differ: "
-                f"{diffs}. Use a new --out folder for the changed protocol."
-            )
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        protocol.save(saved_path)
+    if saved_path.exists() and not saved_path.is_file():
+        raise UserError(f"run folder {out}: {saved_path} is not a file; move it away or use a new --out")
+    saved = _read_saved(saved_path) if saved_path.exists() else None
+    out.mkdir(parents=True, exist_ok=True)
     store = ResultStore(out / DB_NAME)
+    if saved is None:
+        protocol.save(saved_path)
+    elif (old_hash := config_hash_of(saved)) != protocol.config_hash:
+        kept = out / f"protocol.{old_hash}.yaml"
+        saved_path.replace(kept)
+        protocol.save(saved_path)
+        jobs = job_hashes(protocol.jobs())
+        counted = store.count(jobs)
+        print(f"{out}: the protocol changed ({'; '.join(_changes(saved, protocol.to_dict()))}); "
+              f"{counted} of {store.count()} stored episodes still count, {len(jobs) - counted} of its "
+              f"{len(jobs)} episodes are to run; the previous protocol is kept as {kept.name}", file=sys.stderr)
     store.set_meta("protocol", protocol.to_dict())
     store.set_meta("config_hash", protocol.config_hash)
     return store
 
 
-def load_rows(run_dir: str | Path) -> tuple[list[EpisodeRow], dict[str, Any] | None]:
-    """The rows of a run folder's protocol and that protocol (as stored), or all rows
-    and ``None`` for a store without protocol meta."""
+def _read_saved(path: Path) -> dict[str, Any]:
+    """A run folder's saved protocol as data, unvalidated: it is only compared and kept,
+    so one this code would no longer accept (a policy since renamed) does not block the folder."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise ProtocolError(f"{path} is not valid YAML ({e}); move it away or use a new --out") from None
+    if not isinstance(data, Mapping):
+        raise ProtocolError(f"{path} is not a protocol (a {type(data).__name__}); move it away or use a new --out")
+    return dict(data)
+
+
+def _changes(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """The result-determining fields in which two protocols (dict form) differ, short
+    enough for one line: policies by label, other values where they are short."""
+    out = []
+    for key in dict.fromkeys([*old, *new]):
+        a, b = old.get(key), new.get(key)
+        if key in EXECUTION_KEYS or a == b:
+            continue
+        if key == "policies" and isinstance(a, list) and all(isinstance(p, Mapping) for p in a):
+            before = {p.get("label", p.get("name")): p for p in a or []}
+            after = {p["label"]: p for p in b or []}
+            parts = [f"{what} {', '.join(labels)}" for what, labels in (
+                ("added", [k for k in after if k not in before]),
+                ("removed", [k for k in before if k not in after]),
+                ("changed", [k for k in after if k in before and before[k] != after[k]]),
+            ) if labels]
+            out.append(f"policies: {'; '.join(parts) or 'order'}")
+        elif len(f"{a!r}{b!r}") <= 60:
+            out.append(f"{key}: {a!r} -> {b!r}")
+        else:
+            out.append(key)
+    return out
+
+
+class RunRows(NamedTuple):
+    """What a report reads from a run folder."""
+
+    rows: list[EpisodeRow]  # the rows that count for its protocol, in the order written
+    protocol: dict[str, Any] | None  # the protocol as stored; None: a store without one
+    others: int  # stored rows that count for no job of the protocol (other settings)
+
+
+def load_rows(run_dir: str | Path) -> RunRows:
+    """The rows of a run folder's protocol: those of its jobs' keys and spec hashes (the
+    jobs rebuilt from the protocol stored in the store). A stored protocol this code no
+    longer accepts gets the rows of its config hash, as stores were read before spec
+    hashes; a store without protocol meta, all rows."""
     path = Path(run_dir) / DB_NAME
     if not path.is_file():
         raise FileNotFoundError(f"no results store in {run_dir} (expected {path})")
     with ResultStore(path) as store:
-        config_hash = store.meta("config_hash")
-        return store.rows(config_hash), store.meta("protocol")
+        protocol = store.meta("protocol")
+        if protocol is None:
+            return RunRows(store.rows(), None, 0)
+        try:
+            rows = store.rows(job_hashes(Protocol.from_dict(protocol).jobs()))
+        except ProtocolError:
+            config_hash = store.meta("config_hash")
+            rows = [r for r in store.rows() if r.config_hash == config_hash]
+        return RunRows(rows, protocol, store.count() - len(rows))

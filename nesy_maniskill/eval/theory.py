@@ -382,7 +382,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", metavar="PATH", type=Path, help="also write the measurements here")
     args = parser.parse_args(argv)
     try:
-        rows, protocol = load_rows(args.run_dir)
+        rows, protocol, _ = load_rows(args.run_dir)
     except FileNotFoundError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -47,7 +47,7 @@ def test_a_named_set_keeps_its_config_hash():
     assert "realised_object_set" not in realise(named).to_dict()
 
 
-def test_a_run_started_without_ycb_is_not_resumed_with_it(tmp_path, monkeypatch):
+def test_a_run_started_without_ycb_is_not_resumed_with_it(tmp_path, monkeypatch, capsys):
     without_ycb(monkeypatch)
     first = run(make_protocol(object_set="auto"), tmp_path, report=False)
     assert first.ran == 24
@@ -56,8 +56,9 @@ def test_a_run_started_without_ycb_is_not_resumed_with_it(tmp_path, monkeypatch)
     assert Protocol.load(tmp_path / PROTOCOL_NAME).config_hash == realise(make_protocol(object_set="auto")).config_hash
     assert run(make_protocol(object_set="auto"), tmp_path, report=False).ran == 0  # same machine resumes
     monkeypatch.setattr(objects, "ycb_available", lambda: True)
-    with pytest.raises(ProtocolError, match=r"realised_object_set: 'primitive' -> 'ycb'.*new --out"):
-        run(make_protocol(object_set="auto"), tmp_path, report=False)
+    with_ycb = run(make_protocol(object_set="auto"), tmp_path, report=False)
+    assert with_ycb.ran == 24 and with_ycb.skipped == 0  # no primitive-set row counts for YCB scenes
+    assert "(realised_object_set: 'primitive' -> 'ycb'); 0 of 24 stored episodes still count" in capsys.readouterr().err
 
 
 def test_object_set_ycb_without_the_models_is_a_protocol_error(monkeypatch):
@@ -90,7 +91,7 @@ def test_an_old_store_without_the_new_columns_still_opens_and_reports(tmp_path):
     db.execute("ALTER TABLE episodes DROP COLUMN object_set")  # as written before this column
     db.commit()
     db.close()
-    rows, protocol = load_rows(tmp_path)
+    rows, protocol, _ = load_rows(tmp_path)
     assert len(rows) == 24 and {r.object_set for r in rows} == {""} and protocol["name"] == "unit"
     rep = report_mod.build_report(tmp_path)
     assert sum(c.trials for c in rep.cells) == 24

@@ -10,10 +10,12 @@ import episode_fns
 import pytest
 from episode_fns import expected_actions, expected_success, expected_verdict, make_protocol
 
+from nesy_maniskill.errors import UserError
 from nesy_maniskill.eval.evaluate import evaluate
+from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.eval.protocol_parts import ProtocolError
 from nesy_maniskill.eval.report import build_report
-from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore
+from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore, load_rows
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -108,15 +110,58 @@ def test_ctrl_c_stops_the_run_and_keeps_rows(tmp_path, protocol):
     assert run(protocol, tmp_path).ran == 21
 
 
-def test_changed_protocol_is_refused(tmp_path, protocol):
+def test_a_policy_added_to_the_protocol_runs_only_its_episodes(tmp_path, protocol, capsys):
     run(protocol, tmp_path)
-    with pytest.raises(ProtocolError, match=r"different protocol.*trials: 3 -> 4.*new --out"):
-        run(make_protocol(trials=4), tmp_path)
-    with pytest.raises(ProtocolError, match=r"policies: .*max_retries"):  # (its tau_plan is fixed at 0.5)
-        run(make_protocol(policies=["nesy", {"name": "symbolic-threshold", "settings": {"max_retries": 1}}]),
-            tmp_path)
-    # execution-only fields may change
-    assert run(make_protocol(workers=3, description="resumed"), tmp_path).ran == 0
+    first = {r.key: r.finished_at for r in stored(tmp_path)}
+    old_yaml = (tmp_path / PROTOCOL_NAME).read_text()
+    bigger = make_protocol(policies=["nesy", "symbolic-threshold", "nesy-noinfo"])
+    result = run(bigger, tmp_path)
+    assert result.ran == 12 and result.skipped == 24  # nesy-noinfo's 4 cells x 3 seeds
+    rows = stored(tmp_path)
+    assert {r.key: r.finished_at for r in rows if r.key in first} == first  # not rerun
+    assert sorted({r.policy for r in rows if r.key not in first}) == ["nesy-noinfo"]
+    assert (tmp_path / f"protocol.{protocol.config_hash}.yaml").read_text() == old_yaml
+    assert Protocol.load(tmp_path / PROTOCOL_NAME).config_hash == bigger.config_hash
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "policies: added nesy-noinfo" in line and "24 of 24 stored episodes still count" in line
+    assert "12 of its 36 episodes are to run" in line
+    assert run(bigger, tmp_path).ran == 0
+    assert len(build_report(tmp_path).summary["rows"]) == 12  # 4 cells x 3 policies
+
+
+def test_retuned_settings_rerun_that_policy_and_keep_the_old_rows_uncounted(tmp_path, protocol, capsys):
+    run(protocol, tmp_path, episode_fns.crash_on_seed_1)
+    retuned = make_protocol(policies=["nesy", {"name": "symbolic-threshold", "settings": {"max_retries": 1}}])
+    result = run(retuned, tmp_path)
+    assert result.ran == 12 and result.skipped == 12  # symbolic-threshold only; nesy's crashes still count
+    assert "policies: changed symbolic-threshold" in capsys.readouterr().err
+    assert len(stored(tmp_path)) == 36  # nothing written is lost
+    rows, saved, others = load_rows(tmp_path)
+    assert len(rows) == 24 and others == 12 and saved == retuned.to_dict()
+    assert {r.spec["policy_config"]["max_retries"] for r in rows if r.policy == "symbolic-threshold"} == {1}
+    assert {r.key for r in rows} == {j.key for j in retuned.jobs()}
+    build_report(tmp_path)
+    assert "12 stored episodes are of other settings and not counted." in (tmp_path / "report.md").read_text()
+    assert run(retuned, tmp_path, retry_errors=True).ran == 4  # nesy's crashed seed 1, nothing else
+    assert run(protocol, tmp_path).ran == 0  # back to the first settings: their rows count again
+    assert run(make_protocol(trials=4), tmp_path).ran == 8  # one more seed
+    # execution-only fields change nothing
+    before = sorted(p.name for p in tmp_path.glob("protocol*.yaml"))
+    assert run(make_protocol(trials=4, workers=3, description="resumed"), tmp_path).ran == 0
+    assert sorted(p.name for p in tmp_path.glob("protocol*.yaml")) == before
+
+
+def test_a_run_folder_that_makes_no_sense_is_refused(tmp_path, protocol):
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(UserError, match=r"--out .*file is a file"):
+        run(protocol, tmp_path / "file")
+    (tmp_path / "dir" / PROTOCOL_NAME).mkdir(parents=True)
+    with pytest.raises(UserError, match=r"protocol.yaml is not a file"):
+        run(protocol, tmp_path / "dir")
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / PROTOCOL_NAME).write_text("[1, 2")
+    with pytest.raises(ProtocolError, match=r"protocol.yaml is not valid YAML"):
+        run(protocol, tmp_path / "bad")
 
 
 def test_chosen_episodes_get_a_video_folder(tmp_path):
@@ -142,6 +187,8 @@ CREATE TABLE episodes (
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
 """The store's schema before the verdict columns (commit 518ca7d and earlier)."""
+SPEC_FIELDS_ADDED = ("sensor", "domain_randomization", "camera_size")
+"""EpisodeSpec fields that old stores' specs lack (their defaults are what those runs ran)."""
 
 
 def _old_failure(row) -> str | None:
@@ -160,6 +207,7 @@ def _write_old_store(path: Path, rows, meta: dict) -> None:
             "spec", "finished_at")
     for r in rows:
         values = {c: getattr(r, c) for c in cols}
+        values["spec"] = {k: v for k, v in r.spec.items() if k not in SPEC_FIELDS_ADDED}
         for c in ("plan_ms", "perception_ms", "versions", "decisions", "spec"):
             values[c] = json.dumps(values[c])
         values["failure"] = _old_failure(r)
@@ -191,6 +239,10 @@ def test_an_old_format_run_folder_is_migrated_resumes_and_reports(tmp_path, prot
         else:  # ... and parsed into the columns; whether the goal held once was not measured
             assert old.verdict == dataclasses.replace(ref.verdict, success_once=None)
     assert stored(old_dir) == migrated  # migrated once: opening again changes nothing
+    assert "camera_size" not in migrated[0].spec  # the spec hash gave it its default ...
+    assert [r.spec_hash for r in migrated] == [r.spec_hash for r in new]  # ... as the new rows have
+    with sqlite3.connect(old_dir / DB_NAME) as db:  # and the column holds them
+        assert db.execute("SELECT COUNT(*) FROM episodes WHERE spec_hash IS NULL").fetchone() == (0,)
 
     assert run(protocol, old_dir).ran == 0  # resumes: every stored episode counts as finished
     report = build_report(old_dir)

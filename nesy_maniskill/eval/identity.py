@@ -1,0 +1,69 @@
+"""An episode's identity in the results store: the hash of its :class:`EpisodeSpec`.
+
+A stored episode's result depends only on its spec (task, robot, policy and its settings,
+seed, translator, objects, goal, budget, sensor, ...), not on which protocol asked for
+it. Keying rows by the spec's hash rather than by the whole protocol's config hash lets
+one run folder outlive a protocol change: adding a policy runs only that policy's
+episodes, re-tuning one policy reruns only its own, and every other row still counts.
+
+The hash is taken over the spec's JSON form (:func:`spec_to_json`, as the store keeps it
+in its ``spec`` column), canonically serialised, so a row's hash can always be
+re-derived from what is stored. A field that :class:`EpisodeSpec` gained after a row
+was written takes its dataclass default there (:func:`stored_spec_hash`): a new field's
+default is, by the way fields are added, what the code ran before the field existed. A
+changed default does not touch old rows, since every row stores every field it had.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterable, Mapping
+from dataclasses import MISSING, fields
+from typing import Any
+
+from nesy_maniskill.eval.episode import EpisodeSpec
+from nesy_maniskill.eval.protocol import Job
+from nesy_maniskill.eval.records import to_jsonable
+from nesy_maniskill.eval.settings import thaw_settings
+
+JobKey = tuple[str, str, str, int]
+"""A job's key in a protocol: (task, robot, policy label, seed)."""
+
+
+def spec_to_json(spec: EpisodeSpec) -> dict[str, Any]:
+    """The spec as JSON data: every field, the settings as (nested) mappings again."""
+    out = to_jsonable({f.name: getattr(spec, f.name) for f in fields(spec)})
+    out["policy_config"] = to_jsonable(thaw_settings(spec.policy_config))
+    out["translator_config"] = to_jsonable(thaw_settings(spec.translator_config))
+    return out
+
+
+_REQUIRED = tuple(f.name for f in fields(EpisodeSpec) if f.default is MISSING and f.default_factory is MISSING)
+_DEFAULTS = {
+    k: v for k, v in spec_to_json(EpisodeSpec(task="", robot="", policy="", seed=0)).items() if k not in _REQUIRED
+}
+"""The JSON form of every field that has a default, for stored specs written before it."""
+
+
+def stored_spec_hash(stored: Mapping[str, Any]) -> str:
+    """The hash of a spec in its stored JSON form; fields it lacks take their defaults.
+
+    Keys that are no longer fields of :class:`EpisodeSpec` are left out: the code can no
+    longer run them otherwise, so they cannot tell two episodes apart any more."""
+    missing = [k for k in _REQUIRED if k not in stored]
+    if missing:
+        raise ValueError(f"a stored episode spec lacks the field(s) {missing}: {dict(stored)!r}")
+    canonical = {f.name: stored[f.name] if f.name in stored else _DEFAULTS[f.name] for f in fields(EpisodeSpec)}
+    blob = json.dumps(canonical, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def spec_hash(spec: EpisodeSpec) -> str:
+    """The spec's hash (16 hex digits, like a protocol's config hash)."""
+    return stored_spec_hash(spec_to_json(spec))
+
+
+def job_hashes(jobs: Iterable[Job]) -> dict[JobKey, str]:
+    """Each job's key -> its spec's hash: what a protocol counts in a store."""
+    return {job.key: spec_hash(job.spec) for job in jobs}
