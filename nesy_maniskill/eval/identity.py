@@ -27,6 +27,10 @@ from nesy_maniskill.eval.protocol import Job
 from nesy_maniskill.eval.records import to_jsonable
 from nesy_maniskill.eval.settings import thaw_settings
 
+SCHEME = {"version": 1, "fields": [f.name for f in fields(EpisodeSpec)]}
+"""What :func:`stored_spec_hash` depends on besides a stored spec: a store whose cached
+hashes were taken under another scheme (a field added since) recomputes them."""
+
 JobKey = tuple[str, str, str, int]
 """A job's key in a protocol: (task, robot, policy label, seed)."""
 

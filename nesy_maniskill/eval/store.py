@@ -43,6 +43,7 @@ import yaml
 from nesy_maniskill.errors import UserError
 from nesy_maniskill.eval.episode import EpisodeResult, Verdict
 from nesy_maniskill.eval.identity import (
+    SCHEME,
     JobKey,
     job_hashes,
     spec_hash,
@@ -182,21 +183,29 @@ def _migrate(db: sqlite3.Connection) -> None:
 
 
 def refresh_spec_hashes(db: sqlite3.Connection) -> int:
-    """Set every row's ``spec_hash`` to the hash of its stored ``spec``; returns how many changed.
+    """Fill ``spec_hash`` from ``spec`` where it is missing; returns how many rows changed.
 
     The column caches a function of the ``spec`` column, and that function changes when
     :class:`~nesy_maniskill.eval.episode.EpisodeSpec` gains a field (old specs take its
-    default, see :mod:`~nesy_maniskill.eval.identity`), so it is checked at every open:
-    stores from before the column get it filled, stores written by older code get it
-    brought up to date, and nothing is written where it already holds."""
+    default, see :mod:`~nesy_maniskill.eval.identity`). So the store keeps the scheme its
+    hashes were taken under (``meta``): under another one (or none: a store from before
+    the column) every row is hashed again; otherwise only rows that older code inserted
+    without a hash are (hashing all on every open would cost seconds on a big store)."""
+    held = db.execute("SELECT value FROM meta WHERE key = ?", (_SCHEME_KEY,)).fetchone()
+    same = held is not None and json.loads(held[0]) == SCHEME
+    query = "SELECT id, spec, spec_hash FROM episodes" + (" WHERE spec_hash IS NULL" if same else "")
     stale = [
-        (digest, rid) for rid, spec, stored in db.execute("SELECT id, spec, spec_hash FROM episodes")
+        (digest, rid) for rid, spec, stored in db.execute(query)
         if (digest := stored_spec_hash(json.loads(spec))) != stored
     ]
-    if stale:
+    if stale or not same:
         with db:
             db.executemany("UPDATE episodes SET spec_hash = ? WHERE id = ?", stale)
+            db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (_SCHEME_KEY, json.dumps(SCHEME)))
     return len(stale)
+
+
+_SCHEME_KEY = "spec_hash_scheme"
 
 
 _OLD_VERDICT = re.compile(r" \[goal atoms (\d+)/(\d+), static (True|False), holding (True|False)\]$")

@@ -241,8 +241,14 @@ def test_an_old_format_run_folder_is_migrated_resumes_and_reports(tmp_path, prot
     assert stored(old_dir) == migrated  # migrated once: opening again changes nothing
     assert "camera_size" not in migrated[0].spec  # the spec hash gave it its default ...
     assert [r.spec_hash for r in migrated] == [r.spec_hash for r in new]  # ... as the new rows have
-    with sqlite3.connect(old_dir / DB_NAME) as db:  # and the column holds them
-        assert db.execute("SELECT COUNT(*) FROM episodes WHERE spec_hash IS NULL").fetchone() == (0,)
+    db = sqlite3.connect(old_dir / DB_NAME)  # and the column holds them
+    assert db.execute("SELECT COUNT(*) FROM episodes WHERE spec_hash IS NULL").fetchone() == (0,)
+    # hashes taken under an older scheme (EpisodeSpec since gained a field) are taken again
+    with db:
+        db.execute("UPDATE episodes SET spec_hash = 'stale'")
+        db.execute("UPDATE meta SET value = '{}' WHERE key = 'spec_hash_scheme'")
+    db.close()
+    assert [r.spec_hash for r in stored(old_dir)] == [r.spec_hash for r in new]
 
     assert run(protocol, old_dir).ran == 0  # resumes: every stored episode counts as finished
     report = build_report(old_dir)
