@@ -24,8 +24,8 @@ progress sets ``OVERFLOW``, finishes harmlessly, is undone, and :func:`run` retu
 ``FULL`` with the trial's place (``CUR``, ``CHANGED``); :class:`~.despot_search.Search`
 doubles the tables and calls it again, which redoes that expansion: the search is the one an
 unbounded table would give. The time budget is read through ``objmode``
-(``time.perf_counter``) once per trial and before every expansion, as the Python
-search does. Compiled functions are cached on disk (``cache=True``: numba's
+(``time.perf_counter``) once per trial and before every expansion, except in the first
+trial, which always runs to its end, as the Python search does. Compiled functions are cached on disk (``cache=True``: numba's
 ``__pycache__`` next to this file, or ``NUMBA_CACHE_DIR``);
 :func:`~.despot_search.warm_up` compiles or loads them before the first decision. Numba
 checks only a function's own file for changes: after editing :mod:`.stacking_jit`, also
@@ -453,13 +453,14 @@ def run(c, t, max_trials, deadline, tol):
     while True:
         b = counts[CUR]
         changed = counts[CHANGED] == 1
+        first = counts[TRIALS] == 0  # the first trial always runs to its end (DESPOT.plan)
         if b < 0:
             if not ((max_trials < 0 or counts[TRIALS] < max_trials)
-                    and (deadline == math.inf or _now() < deadline)
+                    and (first or deadline == math.inf or _now() < deadline)
                     and nf[0, UPPER] - nf[0, LOWER] > tol):
                 return DONE
             b, changed = 0, False
-        leaf, changed, cut = _explore(c, t, b, changed, deadline)
+        leaf, changed, cut = _explore(c, t, b, changed, math.inf if first else deadline)
         if cut:
             counts[CUR], counts[CHANGED] = leaf, changed
             return FULL
