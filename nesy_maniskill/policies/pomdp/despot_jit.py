@@ -77,6 +77,8 @@ REWARD, RAW = range(2)
 # counters after stacking_jit's N_STATES and OVERFLOW; CUR / CHANGED: a trial cut short
 N_SLOTS, N_STEPS, N_NODES, N_BRANCHES, N_POOL, TRIALS, CUR, CHANGED, N_COUNTS = range(2, 11)
 DONE, FULL = 0, 1  # what run() returns
+# the search tuple's members (despot_search.Search._c): then step_arrays (14-25), then scratch
+SCRATCH = 26  # 16 int64 buffers: 8 for _default_value, 4 for _split, 4 for _expand
 SLOTS_FULL, NODES_FULL, POOL_FULL = 2, 4, 8  # OVERFLOW bits, with stacking_jit's STATES_FULL
 
 
@@ -105,12 +107,10 @@ def _slot(st, counts, al, col0, sid, d):
 
 
 @njit(cache=True)
-def _alone(c, sid, d, k):
-    """Scenario ``k``'s weighted value of the greedy policy from state ``sid`` at depth ``d``."""
-    st, index, counts, al, u, scale, depth, path, path_r = (c[1], c[2], c[3], c[4], c[5], c[6],
-                                                            c[8], c[12], c[13])
-    sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, p = (c[14], c[15], c[16], c[17], c[18],
-                                                                c[19], c[20], c[21], c[22])
+def _alone(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places,
+           st, index, counts, al, u, scale, depth, path, path_r, sid, d, k):
+    """Scenario ``k``'s weighted value of the greedy policy from state ``sid`` at depth ``d``
+    (the arguments before ``st`` are :func:`~.stacking_jit.step_arrays`)."""
     col0 = CFG + 3 * len(pw)
     value, n_path = 0.0, 0
     while d < depth:
@@ -123,8 +123,8 @@ def _alone(c, sid, d, k):
         if a < 0:
             raise RuntimeError("greedy stacking policy found no move")
         counts[N_STEPS] += 1
-        nxt, _, r, done = step(sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, p, st, index,
-                               counts, sid, a, u, d, k)
+        nxt, _, r, done = step(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
+                               reserved, places, st, index, counts, sid, a, u, d, k)
         path[n_path], path_r[n_path] = slot, scale[d] * r
         n_path += 1
         if done:
@@ -138,79 +138,91 @@ def _alone(c, sid, d, k):
 
 
 @njit(cache=True)
-def _mode(sts, m):
-    """The most common state (the first to occur among equally common ones)."""
-    distinct = np.empty(m, dtype=np.int64)
-    count = np.zeros(m, dtype=np.int64)
+def _mode(sts, lo, hi, distinct, count):
+    """The most common state of ``sts[lo:hi]`` (the first to occur among equally common
+    ones); ``distinct`` and ``count`` are scratch."""
     nd = 0
-    for i in range(m):
+    for i in range(lo, hi):
         j = 0
         while j < nd and distinct[j] != sts[i]:
             j += 1
         if j == nd:
-            distinct[nd] = sts[i]
+            distinct[nd], count[nd] = sts[i], 0
             nd += 1
         count[j] += 1
-    return distinct[np.argmax(count[:nd])]
+    best = 0
+    for j in range(1, nd):
+        if count[j] > count[best]:
+            best = j
+    return distinct[best]
 
 
 @njit(cache=True)
-def _split(c, ids, sts, m, a, d, out_ids, out_sts, out_obs, starts):
-    """Step ``ids`` (states ``sts``) under ``a`` at depth ``d``; the non-terminal ones grouped by
-    observation in order of first scenario go to ``out_ids``/``out_sts``, group ``g`` at
-    ``starts[g]:starts[g + 1]`` with observation ``out_obs[g]``. Returns (groups, summed reward)."""
-    st, index, counts, u = c[1], c[2], c[3], c[5]
-    sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, p = (c[14], c[15], c[16], c[17], c[18],
-                                                                c[19], c[20], c[21], c[22])
-    nxt = np.empty(m, dtype=np.int64)
-    grp = np.empty(m, dtype=np.int64)
-    count = np.zeros(m + 1, dtype=np.int64)
+def _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places,
+           st, index, counts, u, ids, sts, lo, hi, a, d, out_ids, out_sts, off, out_obs, starts,
+           nxt, grp, count, group_of):
+    """Step ``ids[lo:hi]`` (states ``sts[lo:hi]``) under ``a`` at depth ``d``; the non-terminal
+    ones grouped by observation in order of first scenario go to ``out_ids``/``out_sts`` from
+    ``off``, group ``g`` at ``off + starts[g]:off + starts[g + 1]`` with observation
+    ``out_obs[g]``. Returns (groups, summed reward). ``nxt``, ``grp``, ``count`` are scratch
+    (``hi - lo + 1`` long); ``group_of`` maps an observation (+ 1) to its group, all -1 on
+    entry and on return. The arguments before ``st`` are :func:`~.stacking_jit.step_arrays`."""
+    m = hi - lo
     total, ng = 0.0, 0
     counts[N_STEPS] += m
+    count[0] = 0
     for i in range(m):
-        ns, o, r, done = step(sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, p, st, index,
-                              counts, sts[i], a, u, d, ids[i])
+        ns, o, r, done = step(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
+                              reserved, places, st, index, counts, sts[lo + i], a, u, d,
+                              ids[lo + i])
         total += r
         nxt[i] = ns
         if done:
             grp[i] = -1
             continue
-        g = 0
-        while g < ng and out_obs[g] != o:
-            g += 1
-        if g == ng:
+        g = group_of[o + 1]
+        if g < 0:
+            g = group_of[o + 1] = ng
             out_obs[ng] = o
+            count[ng + 1] = 0
             ng += 1
         grp[i] = g
         count[g + 1] += 1
     for g in range(ng):
+        group_of[out_obs[g] + 1] = -1
         count[g + 1] += count[g]
     starts[:ng + 1] = count[:ng + 1]
     for i in range(m):
         g = grp[i]
         if g >= 0:
-            out_ids[count[g]], out_sts[count[g]] = ids[i], nxt[i]
+            j = off + count[g]
+            out_ids[j], out_sts[j] = ids[lo + i], nxt[i]
             count[g] += 1
     return ng, total
 
 
 @njit(cache=True)
-def _default_value(c, ids, sts, m, d):
-    """The weighted value of the history-based default policy (greedy on the mode state).
+def _default_value(c, ids, sts, lo, hi, d):
+    """The weighted value of the history-based default policy (greedy on the mode state) for
+    the scenarios ``ids[lo:hi]`` in states ``sts[lo:hi]``.
 
     Breadth-first over depths, as the scalar search's ``_default_value``: the groups of
     one depth lie side by side in ``cur`` (bounds in ``cut``), a group in one state adds
     its scenarios' memoised values alone, any other acts on its mode state and splits by
     observation into the next depth's groups. (Iterative: numba's on-disk cache
-    crashes on recursive functions, numba issue #6061.)"""
-    cur_ids, cur_sts = ids.copy(), sts.copy()
-    nxt_ids, nxt_sts = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
-    cut, nxt_cut = np.empty(m + 1, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
-    obs, starts = np.empty(m, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
+    crashes on recursive functions, numba issue #6061.) The buffers are the search's
+    scratch (:data:`SCRATCH`), not allocated per call."""
+    kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places = c[14:26]
+    st, index, counts, al, u, scale, depth, path, path_r = (c[1], c[2], c[3], c[4], c[5], c[6],
+                                                            c[8], c[12], c[13])
+    cur_ids, cur_sts, nxt_ids, nxt_sts, cut, nxt_cut, obs, starts = c[26:34]
+    nxt, grp, count, group_of = c[34:38]
+    m = hi - lo
+    cur_ids[:m], cur_sts[:m] = ids[lo:hi], sts[lo:hi]
+    col0 = CFG + 3 * len(pw)
     cut[0], cut[1], ng = 0, m, 1
-    st, counts, al, col0 = c[1], c[3], c[4], CFG + 3 * len(c[19])
     total = 0.0
-    while ng > 0 and d < c[8]:
+    while ng > 0 and d < depth:
         nn, off = 0, 0
         nxt_cut[0] = 0
         for g in range(ng):
@@ -224,13 +236,18 @@ def _default_value(c, ids, sts, m, d):
                 slot, alone = _slot(st, counts, al, col0, s0, d), 0.0
                 for i in range(lo, hi):
                     v = al[slot, cur_ids[i]]
-                    alone += v if not math.isnan(v) else _alone(c, s0, d, cur_ids[i])
+                    if math.isnan(v):
+                        v = _alone(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
+                                   reserved, places, st, index, counts, al, u, scale, depth, path,
+                                   path_r, s0, d, cur_ids[i])
+                    alone += v
                 total += alone
                 continue
-            a = st[_mode(cur_sts[lo:hi], hi - lo), GREEDY]
-            k, reward = _split(c, cur_ids[lo:hi], cur_sts[lo:hi], hi - lo, a, d,
-                               nxt_ids[off:], nxt_sts[off:], obs, starts)
-            total += c[6][d] * reward
+            a = st[_mode(cur_sts, lo, hi, nxt, grp), GREEDY]
+            k, reward = _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
+                               reserved, places, st, index, counts, u, cur_ids, cur_sts, lo, hi, a,
+                               d, nxt_ids, nxt_sts, off, obs, starts, nxt, grp, count, group_of)
+            total += scale[d] * reward
             for j in range(k):
                 nxt_cut[nn + j + 1] = off + starts[j + 1]
             nn += k
@@ -243,15 +260,15 @@ def _default_value(c, ids, sts, m, d):
 
 
 @njit(cache=True)
-def _set_bounds(c, t, node, ids, sts, m, d):
+def _set_bounds(c, t, node, ids, sts, lo, hi, d):
     """A new node's default value and bounds (DESPOT._new_node)."""
-    depth, lam, ub, nf = c[8], c[11], c[7], t[1]
+    depth, lam, ub, nf, st = c[8], c[11], c[7], t[1], c[1]
     steps = depth - d
     raw = up = 0.0
     if steps > 0:
-        raw = _default_value(c, ids, sts, m, d)
-        for i in range(m):
-            up += ub[c[1][sts[i], NEEDED], steps]
+        raw = _default_value(c, ids, sts, lo, hi, d)
+        for i in range(lo, hi):
+            up += ub[st[sts[i], NEEDED], steps]
         up = c[6][d] * up
     nf[node, DEFAULT_RAW], nf[node, DEFAULT] = raw, raw - lam
     nf[node, LOWER] = raw - lam
@@ -271,13 +288,13 @@ def _scenarios(c, t, b):
             counts[OVERFLOW] |= POOL_FULL
             return pool[:0, 0].copy(), pool[:0, 1].copy()
         a, kept, d = t[2][ni[b, BRANCH], ACT], 0, ni[p, DEPTH]
-        sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, pr = (
-            c[14], c[15], c[16], c[17], c[18], c[19], c[20], c[21], c[22])
+        kind, arg0, arg1, succ_col, pw, noise, push_noise, pr, gb, clear, reserved, places = c[14:26]
         st, index, u = c[1], c[2], c[5]
         counts[N_STEPS] += ni[p, SIZE]
         for i in range(ni[p, POOL], ni[p, POOL] + ni[p, SIZE]):
-            ns, o, _, done = step(sw, kind, arg0, arg1, succ_col, pw, noise, push_noise, pr, st,
-                                  index, counts, pool[i, 1], a, u, d, pool[i, 0])
+            ns, o, _, done = step(kind, arg0, arg1, succ_col, pw, noise, push_noise, pr, gb, clear,
+                                  reserved, places, st, index, counts, pool[i, 1], a, u, d,
+                                  pool[i, 0])
             if not done and o == ni[b, OBS]:
                 pool[start + kept, 0], pool[start + kept, 1] = pool[i, 0], ns
                 kept += 1
@@ -307,12 +324,15 @@ def _expand(c, t, b):
         return
     d, scale, lam = ni[b, DEPTH], c[6][ni[b, DEPTH]], c[11]
     ni[b, FIRST_BR], ni[b, N_BR] = branches, na
-    sub_ids, sub_sts = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
-    obs, starts = np.empty(m, dtype=np.int64), np.empty(m + 1, dtype=np.int64)
+    kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places = c[14:26]
+    st, index, u = c[1], c[2], c[5]
+    nxt, grp, count, group_of, sub_ids, sub_sts, obs, starts = c[34:42]
     for a in actions:
         br = counts[N_BRANCHES]
         counts[N_BRANCHES] = br + 1
-        ng, total = _split(c, ids, sts, m, a, d, sub_ids, sub_sts, obs, starts)
+        ng, total = _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
+                           reserved, places, st, index, counts, u, ids, sts, 0, m, a, d, sub_ids,
+                           sub_sts, 0, obs, starts, nxt, grp, count, group_of)
         first = counts[N_NODES]
         counts[N_NODES] = first + ng
         bi[br, ACT], bi[br, FIRST_CHILD], bi[br, N_CHILD] = a, first, ng
@@ -322,7 +342,7 @@ def _expand(c, t, b):
             ni[node, DEPTH], ni[node, PARENT], ni[node, SIZE] = d + 1, b, hi - lo
             ni[node, FIRST_BR], ni[node, N_BR], ni[node, PRUNED] = -1, 0, 0
             ni[node, OBS], ni[node, BRANCH], ni[node, POOL] = obs[g], br, -1
-            _set_bounds(c, t, node, sub_ids[lo:hi], sub_sts[lo:hi], hi - lo, d + 1)
+            _set_bounds(c, t, node, sub_ids, sub_sts, lo, hi, d + 1)
     if counts[OVERFLOW]:
         counts[N_NODES], counts[N_BRANCHES] = nodes, branches
         ni[b, FIRST_BR], ni[b, N_BR] = -1, 0
@@ -365,11 +385,10 @@ def _excess(c, t, b):
 
 
 @njit(cache=True)
-def _blocked(c, t, x):
-    ni, nf = t[0], t[1]
+def _blocked(ni, nf, lam, x):
     y = ni[x, PARENT]
     while y >= 0:
-        if nf[y, UPPER_RAW] - nf[y, DEFAULT_RAW] <= c[11] * (ni[x, DEPTH] - ni[y, DEPTH]):
+        if nf[y, UPPER_RAW] - nf[y, DEFAULT_RAW] <= lam * (ni[x, DEPTH] - ni[y, DEPTH]):
             return True
         y = ni[y, PARENT]
     return False
@@ -381,7 +400,7 @@ def _prune(c, t, b):
         return False
     ni, nf = t[0], t[1]
     blocked, x = False, b
-    while x >= 0 and _blocked(c, t, x):
+    while x >= 0 and _blocked(ni, nf, c[11], x):
         ni[x, FIRST_BR], ni[x, PRUNED] = -1, 1
         nf[x, LOWER] = nf[x, UPPER] = nf[x, DEFAULT]
         nf[x, UPPER_RAW] = nf[x, DEFAULT_RAW]
@@ -441,7 +460,7 @@ def start(c, t, root_cfgs, root_ids):
     pool[:m, 0] = root_ids
     pool[:m, 1] = sts
     counts[N_POOL], counts[N_NODES], counts[CUR] = m, 1, -1
-    _set_bounds(c, t, 0, root_ids, sts, m, 0)
+    _set_bounds(c, t, 0, root_ids, sts, 0, m, 0)
     return sts
 
 
@@ -486,5 +505,7 @@ def answer(c, t, root_sts):
             best, best_lower = acts[i], lows[i]
     used_default = best < 0 or nf[0, DEFAULT] > best_lower
     if used_default:
-        best = c[1][_mode(root_sts, len(root_sts)), GREEDY]
+        m = len(root_sts)
+        best = c[1][_mode(root_sts, 0, m, np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)),
+                    GREEDY]
     return best, used_default, acts, lows, ups

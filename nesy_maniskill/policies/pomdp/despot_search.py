@@ -52,11 +52,16 @@ class Search:
                      np.empty((4096, 2), dtype=np.int64)]
         self.counts = np.zeros(N_COUNTS, dtype=np.int64)
         self.index = new_index(self.states.shape[0])
+        # despot_jit's scratch buffers (SCRATCH): made once, not per compiled call; the fourth
+        # of _split's maps an observation + 1 ((n + 1) ** 2 + 1 of them) to its group
+        self.scratch = tuple(np.full((n + 1) ** 2 + 1 if i == 11 else self.k + 1, -1, dtype=np.int64)
+                             for i in range(16))
 
     def _c(self) -> tuple:
         return (self.w, self.states, self.index, self.counts, self.alone, self.u, self.scale,
                 self.ub, self.depth, self.k, self.xi, self.lam,
-                np.empty(self.depth + 1, dtype=np.int64), np.empty(self.depth + 1)) + step_arrays(self.w)
+                np.empty(self.depth + 1, dtype=np.int64), np.empty(self.depth + 1)
+                ) + step_arrays(self.w) + self.scratch
 
     def _grow(self) -> None:
         """Double the tables that were full."""

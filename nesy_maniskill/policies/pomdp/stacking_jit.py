@@ -79,8 +79,7 @@ def config_key(s: tuple[int, ...]) -> int:
 
 
 @njit(cache=True, inline="always")
-def _well_placed(w, cfg, x):
-    goal_below, clear, reserved = w[3], w[4], w[5]
+def _well_placed(goal_below, clear, reserved, cfg, x):
     while True:
         b, want = cfg[x], goal_below[x]
         if b == HELD or (want != NO_GOAL and b != want):
@@ -94,8 +93,7 @@ def _well_placed(w, cfg, x):
 
 
 @njit(cache=True, inline="always")
-def _goal_holds(w, cfg, top):
-    goal_below, clear = w[3], w[4]
+def _goal_holds(goal_below, clear, cfg, top):
     for x in range(len(cfg)):
         if cfg[x] == HELD or (goal_below[x] != NO_GOAL and cfg[x] != goal_below[x]):
             return False
@@ -105,12 +103,12 @@ def _goal_holds(w, cfg, top):
 
 
 @njit(cache=True)
-def _greedy(w, cfg, top, held):
+def _greedy(goal_below, clear, reserved, places, cfg, top, held):
     """StackingWorld.greedy; -1 when it finds no move (only where the goal holds)."""
-    n, goal_below, places = len(cfg), w[3], w[6]
+    n = len(cfg)
     wp = np.empty(n, dtype=np.bool_)
     for x in range(n):
-        wp[x] = _well_placed(w, cfg, x)
+        wp[x] = _well_placed(goal_below, clear, reserved, cfg, x)
     if held >= 0:
         y = goal_below[held]
         if y == NO_GOAL:
@@ -130,9 +128,9 @@ def _greedy(w, cfg, top, held):
 
 
 @njit(cache=True)
-def _needed(w, cfg, top, held):
+def _needed(goal_below, clear, reserved, cfg, top, held):
     """StackingWorld.actions_needed for a configuration where the goal does not hold."""
-    n, goal_below, clear, reserved = len(cfg), w[3], w[4], w[5]
+    n = len(cfg)
     must = np.zeros(n, dtype=np.bool_)
     for x in range(n):
         if goal_below[x] != NO_GOAL and cfg[x] != HELD and cfg[x] != goal_below[x]:
@@ -183,6 +181,11 @@ def reindex(tab, count, index):
 def intern(w, tab, index, counts, cfg, key):
     """The id of configuration ``cfg`` (key ``key``), adding its row on first sight (or 0,
     with ``counts[OVERFLOW]`` set, when the table is full)."""
+    return _intern(w[3], w[4], w[5], w[6], tab, index, counts, cfg, key)
+
+
+@njit(cache=True)
+def _intern(goal_below, clear, reserved, places, tab, index, counts, cfg, key):
     h = _home(index, key)
     while index[h] >= 0:
         if tab[index[h], KEY] == key:
@@ -204,17 +207,18 @@ def intern(w, tab, index, counts, cfg, key):
         elif cfg[i] == HELD and held == -1:
             held = i
     row[CFG + 2 * n:] = UNKNOWN
-    goal = _goal_holds(w, cfg, top)
+    goal = _goal_holds(goal_below, clear, cfg, top)
     row[KEY], row[GOAL], row[HELD_OBJ] = key, goal, held
-    row[NEEDED] = 0 if goal else _needed(w, cfg, top, held)
-    row[GREEDY] = -1 if goal else _greedy(w, cfg, top, held)
+    row[NEEDED] = 0 if goal else _needed(goal_below, clear, reserved, cfg, top, held)
+    row[GREEDY] = -1 if goal else _greedy(goal_below, clear, reserved, places, cfg, top, held)
     index[h] = sid
     counts[N_STATES] = sid + 1
     return sid
 
 
 @njit(cache=True)
-def _successor(w, succ_col, pw, tab, index, counts, sid, a, x, value):
+def _successor(goal_below, clear, reserved, places, succ_col, pw, tab, index, counts, sid, a, x,
+               value):
     """The state ``sid`` becomes when pick / place ``a`` sets object ``x``'s support to ``value``."""
     n = len(pw)
     col = CFG + 2 * n + succ_col[a]
@@ -224,33 +228,36 @@ def _successor(w, succ_col, pw, tab, index, counts, sid, a, x, value):
     cfg = tab[sid, CFG:CFG + n].copy()
     key = tab[sid, KEY] + (value - cfg[x]) * pw[x]
     cfg[x] = value
-    nxt = intern(w, tab, index, counts, cfg, key)
+    nxt = _intern(goal_below, clear, reserved, places, tab, index, counts, cfg, key)
     if not counts[OVERFLOW]:
         tab[sid, col] = nxt
     return nxt
 
 
 @njit(cache=True, inline="always")
-def _noisy(truth, x, n, err_fp, err_fn, u, pos):
-    """StackingObservation._noisy: a reported support/top and the next unused number."""
+def _noisy(truth, x, n, err_fp, err_fn, u, d, s, pos):
+    """StackingObservation._noisy: a reported support/top and the next unused number of
+    ``u[d, s]`` (indexed in full: a view ``u[d, s]`` costs ~75 ns of reference counts)."""
     err = err_fn if truth >= 0 else err_fp
-    if u[pos] >= err:
+    if u[d, s, pos] >= err:
         return truth, pos + 1
     k = 0 if truth == TABLE_ID else (truth + 1 if truth < x else truth)  # its index in the values
-    m = int(u[pos + 1] * (n - 1))
+    m = int(u[d, s, pos + 1] * (n - 1))
     i = m if m < k else m + 1
     return (TABLE_ID if i == 0 else (i - 1 if i - 1 < x else i)), pos + 2
 
 
 def step_arrays(w: tuple) -> tuple:
-    """What :func:`step` takes of the world, in its order (hot loops unpack it once: every
-    read of a tuple member in compiled code is an atomic reference count, ~10 ns)."""
-    return w, w[0], w[1], w[2], w[7], w[9], w[10], w[11], w[12]
+    """What :func:`step` takes of the world, in its order, as separate arrays: a tuple passed
+    to a compiled function costs an atomic reference count per member and per call (~10 ns
+    each: passing the whole world tuple made a step cost ~500 ns instead of ~10), so hot code
+    passes only these."""
+    return w[0], w[1], w[2], w[7], w[9], w[10], w[11], w[12], w[3], w[4], w[5], w[6]
 
 
 @njit(cache=True)
-def step(w, kind, arg0, arg1, succ_col, pw, look_noise, push_noise, p, tab, index, counts, sid, a,
-         u, d, k):
+def step(kind, arg0, arg1, succ_col, pw, look_noise, push_noise, p, goal_below, clear, reserved,
+         places, tab, index, counts, sid, a, u, d, k):
     """StackingPOMDP.step from state ``sid`` under action ``a`` with the uniforms ``u[d, k]``:
     ``(next state id, observation, reward, terminal)``. May add the next state. The
     arguments before ``tab`` are :func:`step_arrays`."""
@@ -265,7 +272,8 @@ def step(w, kind, arg0, arg1, succ_col, pw, look_noise, push_noise, p, tab, inde
             blocked, fail = value >= 0 and tab[sid, top + value] != -1, p[1]
         if blocked or u[d, k, 0] < fail:
             return sid, 0, -p[4], False
-        nxt = _successor(w, succ_col, pw, tab, index, counts, sid, a, x, value)
+        nxt = _successor(goal_below, clear, reserved, places, succ_col, pw, tab, index, counts,
+                         sid, a, x, value)
         if tab[nxt, GOAL]:
             return nxt, 1, p[5] - p[3], True
         return nxt, 1, -p[3], False
@@ -283,6 +291,6 @@ def step(w, kind, arg0, arg1, succ_col, pw, look_noise, push_noise, p, tab, inde
         raise ValueError("unknown action kind")
     if n == 1:
         return sid, 0, -p[3], False
-    r_sup, pos = _noisy(tab[sid, CFG + x], x, n, fp, fn, u[d, k], pos)
-    r_top, pos = _noisy(tab[sid, top + x], x, n, fp, fn, u[d, k], pos)
+    r_sup, pos = _noisy(tab[sid, CFG + x], x, n, fp, fn, u, d, k, pos)
+    r_top, pos = _noisy(tab[sid, top + x], x, n, fp, fn, u, d, k, pos)
     return sid, (r_sup + 1) * (n + 1) + (r_top + 1), -p[3], False
