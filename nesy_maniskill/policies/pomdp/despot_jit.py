@@ -78,7 +78,7 @@ REWARD, RAW = range(2)
 N_SLOTS, N_STEPS, N_NODES, N_BRANCHES, N_POOL, TRIALS, CUR, CHANGED, N_COUNTS = range(2, 11)
 DONE, FULL = 0, 1  # what run() returns
 # the search tuple's members (despot_search.Search._c): then step_arrays (14-25), then scratch
-SCRATCH = 26  # 16 int64 buffers: 8 for _default_value, 4 for _split, 4 for _expand
+SCRATCH = 26  # 18 int64 buffers: 8 for _default_value, 4 for _split, 6 for _expand
 SLOTS_FULL, NODES_FULL, POOL_FULL = 2, 4, 8  # OVERFLOW bits, with stacking_jit's STATES_FULL
 
 
@@ -100,13 +100,14 @@ def _slot(st, counts, al, col0, sid, d):
         if s >= al.shape[0] - 1:
             counts[OVERFLOW] |= SLOTS_FULL
             return al.shape[0] - 1
-        al[s, :] = np.nan
+        for k in range(al.shape[1]):
+            al[s, k] = np.nan
         counts[N_SLOTS] = s + 1
         st[sid, col0 + d] = s
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", _nrt=False)
 def _alone(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places,
            st, index, counts, al, u, scale, depth, path, path_r, sid, d, k):
     """Scenario ``k``'s weighted value of the greedy policy from state ``sid`` at depth ``d``
@@ -137,7 +138,7 @@ def _alone(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, rese
     return value
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", _nrt=False)
 def _mode(sts, lo, hi, distinct, count):
     """The most common state of ``sts[lo:hi]`` (the first to occur among equally common
     ones); ``distinct`` and ``count`` are scratch."""
@@ -157,7 +158,7 @@ def _mode(sts, lo, hi, distinct, count):
     return distinct[best]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places,
            st, index, counts, u, ids, sts, lo, hi, a, d, out_ids, out_sts, off, out_obs, starts,
            nxt, grp, count, group_of):
@@ -191,7 +192,8 @@ def _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, rese
     for g in range(ng):
         group_of[out_obs[g] + 1] = -1
         count[g + 1] += count[g]
-    starts[:ng + 1] = count[:ng + 1]
+    for g in range(ng + 1):
+        starts[g] = count[g]
     for i in range(m):
         g = grp[i]
         if g >= 0:
@@ -201,7 +203,7 @@ def _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, rese
     return ng, total
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _default_value(c, ids, sts, lo, hi, d):
     """The weighted value of the history-based default policy (greedy on the mode state) for
     the scenarios ``ids[lo:hi]`` in states ``sts[lo:hi]``.
@@ -218,7 +220,8 @@ def _default_value(c, ids, sts, lo, hi, d):
     cur_ids, cur_sts, nxt_ids, nxt_sts, cut, nxt_cut, obs, starts = c[26:34]
     nxt, grp, count, group_of = c[34:38]
     m = hi - lo
-    cur_ids[:m], cur_sts[:m] = ids[lo:hi], sts[lo:hi]
+    for i in range(m):  # loops, not slice copies: those need NRT (see _expand)
+        cur_ids[i], cur_sts[i] = ids[lo + i], sts[lo + i]
     col0 = CFG + 3 * len(pw)
     cut[0], cut[1], ng = 0, m, 1
     total = 0.0
@@ -244,14 +247,40 @@ def _default_value(c, ids, sts, lo, hi, d):
                 total += alone
                 continue
             a = st[_mode(cur_sts, lo, hi, nxt, grp), GREEDY]
-            k, reward = _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
-                               reserved, places, st, index, counts, u, cur_ids, cur_sts, lo, hi, a,
-                               d, nxt_ids, nxt_sts, off, obs, starts, nxt, grp, count, group_of)
-            total += scale[d] * reward
+            # _split's loop, written out: a call to it costs ~0.5 us of its array arguments'
+            # reference counts, and this runs once per group and depth
+            reward, k = 0.0, 0
+            counts[N_STEPS] += hi - lo
+            count[0] = 0
+            for i in range(lo, hi):
+                ns, o, r, done = step(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb,
+                                      clear, reserved, places, st, index, counts, cur_sts[i], a,
+                                      u, d, cur_ids[i])
+                reward += r
+                nxt[i - lo] = ns
+                if done:
+                    grp[i - lo] = -1
+                    continue
+                j = group_of[o + 1]
+                if j < 0:
+                    j = group_of[o + 1] = k
+                    obs[k] = o
+                    count[k + 1] = 0
+                    k += 1
+                grp[i - lo] = j
+                count[j + 1] += 1
             for j in range(k):
-                nxt_cut[nn + j + 1] = off + starts[j + 1]
+                group_of[obs[j] + 1] = -1
+                count[j + 1] += count[j]
+                nxt_cut[nn + j + 1] = off + count[j + 1]
+            for i in range(lo, hi):
+                j = grp[i - lo]
+                if j >= 0:
+                    nxt_ids[off + count[j]], nxt_sts[off + count[j]] = cur_ids[i], nxt[i - lo]
+                    count[j] += 1
+            total += scale[d] * reward
             nn += k
-            off += starts[k]
+            off = nxt_cut[nn]
         cur_ids, nxt_ids = nxt_ids, cur_ids
         cur_sts, nxt_sts = nxt_sts, cur_sts
         cut, nxt_cut = nxt_cut, cut
@@ -259,7 +288,7 @@ def _default_value(c, ids, sts, lo, hi, d):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _set_bounds(c, t, node, ids, sts, lo, hi, d):
     """A new node's default value and bounds (DESPOT._new_node)."""
     depth, lam, ub, nf, st = c[8], c[11], c[7], t[1], c[1]
@@ -276,17 +305,17 @@ def _set_bounds(c, t, node, ids, sts, lo, hi, d):
     nf[node, UPPER] = max(up - lam, raw - lam)
 
 
-@njit(cache=True)
-def _scenarios(c, t, b):
-    """Node ``b``'s scenario ids and states, made from its (expanded) parent's on first use;
-    empty (OVERFLOW set) when the pool is full."""
+@njit(cache=True, _nrt=False)
+def _scenarios(c, t, b, ids, sts):
+    """Node ``b``'s scenario ids and states into ``ids`` and ``sts``, made from its (expanded)
+    parent's on first use; returns how many (0, OVERFLOW set, when the pool is full)."""
     ni, pool, counts = t[0], t[4], c[3]
     if ni[b, POOL] < 0:
         p, m = ni[b, PARENT], ni[b, SIZE]
         start = counts[N_POOL]
         if start + m > pool.shape[0]:
             counts[OVERFLOW] |= POOL_FULL
-            return pool[:0, 0].copy(), pool[:0, 1].copy()
+            return 0
         a, kept, d = t[2][ni[b, BRANCH], ACT], 0, ni[p, DEPTH]
         kind, arg0, arg1, succ_col, pw, noise, push_noise, pr, gb, clear, reserved, places = c[14:26]
         st, index, u = c[1], c[2], c[5]
@@ -302,18 +331,20 @@ def _scenarios(c, t, b):
             raise RuntimeError("a node's scenarios did not replay")
         ni[b, POOL] = start
         counts[N_POOL] = start + m
-    s = ni[b, POOL]
-    rows = pool[s:s + ni[b, SIZE]]
-    return rows[:, 0].copy(), rows[:, 1].copy()
+    s, m = ni[b, POOL], ni[b, SIZE]
+    for i in range(m):
+        ids[i], sts[i] = pool[s + i, 0], pool[s + i, 1]
+    return m
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _expand(c, t, b):
     """Expand leaf ``b``; when a table is full, undo it (OVERFLOW stays set for the caller)."""
-    ids, sts = _scenarios(c, t, b)
+    ids, sts = c[42], c[43]
+    m = _scenarios(c, t, b, ids, sts)
     if c[3][OVERFLOW]:
         return
-    w, counts, m = c[0], c[3], len(ids)
+    w, counts = c[0], c[3]
     held = c[1][sts[0], HELD_OBJ]
     actions = w[6][held] if held >= 0 else w[8]
     na = len(actions)

@@ -55,7 +55,7 @@ class Search:
         # despot_jit's scratch buffers (SCRATCH): made once, not per compiled call; the fourth
         # of _split's maps an observation + 1 ((n + 1) ** 2 + 1 of them) to its group
         self.scratch = tuple(np.full((n + 1) ** 2 + 1 if i == 11 else self.k + 1, -1, dtype=np.int64)
-                             for i in range(16))
+                             for i in range(18))
 
     def _c(self) -> tuple:
         return (self.w, self.states, self.index, self.counts, self.alone, self.u, self.scale,

@@ -219,12 +219,10 @@ def _intern(goal_below, clear, reserved, places, tab, index, counts, cfg, key):
 @njit(cache=True)
 def _successor(goal_below, clear, reserved, places, succ_col, pw, tab, index, counts, sid, a, x,
                value):
-    """The state ``sid`` becomes when pick / place ``a`` sets object ``x``'s support to ``value``."""
+    """The state ``sid`` becomes when pick / place ``a`` sets object ``x``'s support to
+    ``value``, found and noted in its successor column (:func:`step` reads that first)."""
     n = len(pw)
     col = CFG + 2 * n + succ_col[a]
-    nxt = tab[sid, col]
-    if nxt != UNKNOWN:
-        return nxt
     cfg = tab[sid, CFG:CFG + n].copy()
     key = tab[sid, KEY] + (value - cfg[x]) * pw[x]
     cfg[x] = value
@@ -255,12 +253,13 @@ def step_arrays(w: tuple) -> tuple:
     return w[0], w[1], w[2], w[7], w[9], w[10], w[11], w[12], w[3], w[4], w[5], w[6]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step(kind, arg0, arg1, succ_col, pw, look_noise, push_noise, p, goal_below, clear, reserved,
          places, tab, index, counts, sid, a, u, d, k):
     """StackingPOMDP.step from state ``sid`` under action ``a`` with the uniforms ``u[d, k]``:
     ``(next state id, observation, reward, terminal)``. May add the next state. The
-    arguments before ``tab`` are :func:`step_arrays`."""
+    arguments before ``tab`` are :func:`step_arrays`. Inlined into its callers (numba IR):
+    a call boundary costs its array arguments' reference counts, ~60 ns, six times the step."""
     n = len(pw)
     kd, x = kind[a], arg0[a]
     top = CFG + n
@@ -272,8 +271,10 @@ def step(kind, arg0, arg1, succ_col, pw, look_noise, push_noise, p, goal_below, 
             blocked, fail = value >= 0 and tab[sid, top + value] != -1, p[1]
         if blocked or u[d, k, 0] < fail:
             return sid, 0, -p[4], False
-        nxt = _successor(goal_below, clear, reserved, places, succ_col, pw, tab, index, counts,
-                         sid, a, x, value)
+        nxt = tab[sid, CFG + 2 * n + succ_col[a]]
+        if nxt == UNKNOWN:  # first use: a call (~150 ns of argument reference counts)
+            nxt = _successor(goal_below, clear, reserved, places, succ_col, pw, tab, index, counts,
+                             sid, a, x, value)
         if tab[nxt, GOAL]:
             return nxt, 1, p[5] - p[3], True
         return nxt, 1, -p[3], False
