@@ -57,14 +57,25 @@ import time
 import numpy as np
 from numba import njit, objmode
 
+from nesy_maniskill.policies.pomdp.despot_default import (
+    CHANGED,
+    CUR,
+    N_BRANCHES,
+    N_NODES,
+    N_POOL,
+    N_STEPS,
+    NODES_FULL,
+    POOL_FULL,
+    TRIALS,
+    group_value,
+    mode,
+)
 from nesy_maniskill.policies.pomdp.stacking_jit import (
-    CFG,
     GOAL,
     GREEDY,
     HELD_OBJ,
     NEEDED,
     OVERFLOW,
-    UNKNOWN,
     intern,
     step,
 )
@@ -74,12 +85,7 @@ DEPTH, PARENT, SIZE, FIRST_BR, N_BR, PRUNED, OBS, BRANCH, POOL = range(9)
 LOWER, UPPER, UPPER_RAW, DEFAULT, DEFAULT_RAW = range(5)
 ACT, FIRST_CHILD, N_CHILD = range(3)
 REWARD, RAW = range(2)
-# counters after stacking_jit's N_STATES and OVERFLOW; CUR / CHANGED: a trial cut short
-N_SLOTS, N_STEPS, N_NODES, N_BRANCHES, N_POOL, TRIALS, CUR, CHANGED, N_COUNTS = range(2, 11)
 DONE, FULL = 0, 1  # what run() returns
-# the search tuple's members (despot_search.Search._c): then step_arrays (14-25), then scratch
-SCRATCH = 26  # 18 int64 buffers: 8 for _default_value, 4 for _split, 6 for _expand
-SLOTS_FULL, NODES_FULL, POOL_FULL = 2, 4, 8  # OVERFLOW bits, with stacking_jit's STATES_FULL
 
 
 @njit(cache=True)
@@ -87,75 +93,6 @@ def _now():
     with objmode(t="float64"):
         t = time.perf_counter()
     return t
-
-
-@njit(cache=True, inline="always")
-def _slot(st, counts, al, col0, sid, d):
-    """The row of (state, depth) in the default-value table, made (all NaN) on first use; the
-    table's last row is scratch, answered (with OVERFLOW set) when the table is full.
-    ``col0``: the state table's first slot column."""
-    s = st[sid, col0 + d]
-    if s == UNKNOWN:
-        s = counts[N_SLOTS]
-        if s >= al.shape[0] - 1:
-            counts[OVERFLOW] |= SLOTS_FULL
-            return al.shape[0] - 1
-        for k in range(al.shape[1]):
-            al[s, k] = np.nan
-        counts[N_SLOTS] = s + 1
-        st[sid, col0 + d] = s
-    return s
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def _alone(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places,
-           st, index, counts, al, u, scale, depth, path, path_r, sid, d, k):
-    """Scenario ``k``'s weighted value of the greedy policy from state ``sid`` at depth ``d``
-    (the arguments before ``st`` are :func:`~.stacking_jit.step_arrays`)."""
-    col0 = CFG + 3 * len(pw)
-    value, n_path = 0.0, 0
-    while d < depth:
-        slot = _slot(st, counts, al, col0, sid, d)
-        known = al[slot, k]
-        if not math.isnan(known):
-            value = known
-            break
-        a = st[sid, GREEDY]
-        if a < 0:
-            raise RuntimeError("greedy stacking policy found no move")
-        counts[N_STEPS] += 1
-        nxt, _, r, done = step(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
-                               reserved, places, st, index, counts, sid, a, u, d, k)
-        path[n_path], path_r[n_path] = slot, scale[d] * r
-        n_path += 1
-        if done:
-            break
-        sid, d = nxt, d + 1
-    for i in range(n_path - 1, -1, -1):
-        value += path_r[i]
-        if not counts[OVERFLOW]:  # a full table may have answered a wrong state on the way
-            al[path[i], k] = value
-    return value
-
-
-@njit(cache=True, inline="always", _nrt=False)
-def _mode(sts, lo, hi, distinct, count):
-    """The most common state of ``sts[lo:hi]`` (the first to occur among equally common
-    ones); ``distinct`` and ``count`` are scratch."""
-    nd = 0
-    for i in range(lo, hi):
-        j = 0
-        while j < nd and distinct[j] != sts[i]:
-            j += 1
-        if j == nd:
-            distinct[nd], count[nd] = sts[i], 0
-            nd += 1
-        count[j] += 1
-    best = 0
-    for j in range(1, nd):
-        if count[j] > count[best]:
-            best = j
-    return distinct[best]
 
 
 @njit(cache=True, _nrt=False)
@@ -204,98 +141,13 @@ def _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, rese
 
 
 @njit(cache=True, _nrt=False)
-def _default_value(c, ids, sts, lo, hi, d):
-    """The weighted value of the history-based default policy (greedy on the mode state) for
-    the scenarios ``ids[lo:hi]`` in states ``sts[lo:hi]``.
-
-    Breadth-first over depths, as the scalar search's ``_default_value``: the groups of
-    one depth lie side by side in ``cur`` (bounds in ``cut``), a group in one state adds
-    its scenarios' memoised values alone, any other acts on its mode state and splits by
-    observation into the next depth's groups. (Iterative: numba's on-disk cache
-    crashes on recursive functions, numba issue #6061.) The buffers are the search's
-    scratch (:data:`SCRATCH`), not allocated per call."""
-    kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places = c[14:26]
-    st, index, counts, al, u, scale, depth, path, path_r = (c[1], c[2], c[3], c[4], c[5], c[6],
-                                                            c[8], c[12], c[13])
-    cur_ids, cur_sts, nxt_ids, nxt_sts, cut, nxt_cut, obs, starts = c[26:34]
-    nxt, grp, count, group_of = c[34:38]
-    m = hi - lo
-    for i in range(m):  # loops, not slice copies: those need NRT (see _expand)
-        cur_ids[i], cur_sts[i] = ids[lo + i], sts[lo + i]
-    col0 = CFG + 3 * len(pw)
-    cut[0], cut[1], ng = 0, m, 1
-    total = 0.0
-    while ng > 0 and d < depth:
-        nn, off = 0, 0
-        nxt_cut[0] = 0
-        for g in range(ng):
-            lo, hi = cut[g], cut[g + 1]
-            s0, same = cur_sts[lo], True
-            for i in range(lo + 1, hi):
-                if cur_sts[i] != s0:
-                    same = False
-                    break
-            if same:
-                slot, alone = _slot(st, counts, al, col0, s0, d), 0.0
-                for i in range(lo, hi):
-                    v = al[slot, cur_ids[i]]
-                    if math.isnan(v):
-                        v = _alone(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
-                                   reserved, places, st, index, counts, al, u, scale, depth, path,
-                                   path_r, s0, d, cur_ids[i])
-                    alone += v
-                total += alone
-                continue
-            a = st[_mode(cur_sts, lo, hi, nxt, grp), GREEDY]
-            # _split's loop, written out: a call to it costs ~0.5 us of its array arguments'
-            # reference counts, and this runs once per group and depth
-            reward, k = 0.0, 0
-            counts[N_STEPS] += hi - lo
-            count[0] = 0
-            for i in range(lo, hi):
-                ns, o, r, done = step(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb,
-                                      clear, reserved, places, st, index, counts, cur_sts[i], a,
-                                      u, d, cur_ids[i])
-                reward += r
-                nxt[i - lo] = ns
-                if done:
-                    grp[i - lo] = -1
-                    continue
-                j = group_of[o + 1]
-                if j < 0:
-                    j = group_of[o + 1] = k
-                    obs[k] = o
-                    count[k + 1] = 0
-                    k += 1
-                grp[i - lo] = j
-                count[j + 1] += 1
-            for j in range(k):
-                group_of[obs[j] + 1] = -1
-                count[j + 1] += count[j]
-                nxt_cut[nn + j + 1] = off + count[j + 1]
-            for i in range(lo, hi):
-                j = grp[i - lo]
-                if j >= 0:
-                    nxt_ids[off + count[j]], nxt_sts[off + count[j]] = cur_ids[i], nxt[i - lo]
-                    count[j] += 1
-            total += scale[d] * reward
-            nn += k
-            off = nxt_cut[nn]
-        cur_ids, nxt_ids = nxt_ids, cur_ids
-        cur_sts, nxt_sts = nxt_sts, cur_sts
-        cut, nxt_cut = nxt_cut, cut
-        ng, d = nn, d + 1
-    return total
-
-
-@njit(cache=True, _nrt=False)
 def _set_bounds(c, t, node, ids, sts, lo, hi, d):
     """A new node's default value and bounds (DESPOT._new_node)."""
     depth, lam, ub, nf, st = c[8], c[11], c[7], t[1], c[1]
     steps = depth - d
     raw = up = 0.0
     if steps > 0:
-        raw = _default_value(c, ids, sts, lo, hi, d)
+        raw = group_value(c, ids, sts, lo, hi, d)
         for i in range(lo, hi):
             up += ub[st[sts[i], NEEDED], steps]
         up = c[6][d] * up
@@ -389,7 +241,7 @@ def _branch_sum(t, br, col, base):
     return t[3][br, base] + s
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _backup(t, b):
     ni, nf = t[0], t[1]
     node = b if ni[b, FIRST_BR] >= 0 else ni[b, PARENT]
@@ -415,7 +267,7 @@ def _excess(c, t, b):
     return nf[b, UPPER] - nf[b, LOWER] - weight * c[10] * (nf[0, UPPER] - nf[0, LOWER])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _blocked(ni, nf, lam, x):
     y = ni[x, PARENT]
     while y >= 0:
@@ -425,7 +277,7 @@ def _blocked(ni, nf, lam, x):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _prune(c, t, b):
     if c[11] == 0:
         return False
@@ -441,7 +293,7 @@ def _prune(c, t, b):
     return blocked
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _explore(c, t, b, changed, deadline):
     """One trial's descent from ``b``: (leaf, changed, cut short by a full table)."""
     ni, bi = t[0], t[2]
@@ -537,6 +389,6 @@ def answer(c, t, root_sts):
     used_default = best < 0 or nf[0, DEFAULT] > best_lower
     if used_default:
         m = len(root_sts)
-        best = c[1][_mode(root_sts, 0, m, np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)),
+        best = c[1][mode(root_sts, 0, m, np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)),
                     GREEDY]
     return best, used_default, acts, lows, ups

@@ -12,9 +12,7 @@ import functools
 
 import numpy as np
 
-from nesy_maniskill.policies.pomdp.despot_jit import (
-    FULL,
-    LOWER,
+from nesy_maniskill.policies.pomdp.despot_default import (
     N_COUNTS,
     N_NODES,
     N_STEPS,
@@ -22,11 +20,8 @@ from nesy_maniskill.policies.pomdp.despot_jit import (
     POOL_FULL,
     SLOTS_FULL,
     TRIALS,
-    UPPER,
-    answer,
-    run,
-    start,
 )
+from nesy_maniskill.policies.pomdp.despot_jit import FULL, LOWER, UPPER, answer, run, start
 from nesy_maniskill.policies.pomdp.stacking_jit import (
     N_STATES,
     OVERFLOW,
@@ -56,12 +51,17 @@ class Search:
         # of _split's maps an observation + 1 ((n + 1) ** 2 + 1 of them) to its group
         self.scratch = tuple(np.full((n + 1) ** 2 + 1 if i == 11 else self.k + 1, -1, dtype=np.int64)
                              for i in range(18))
+        # despot_default.group_value's memo (MEMO): index, entries, values, key pool, counts;
+        # when it is full, groups are computed and not kept (values do not change)
+        self.memo = (np.full(1 << 17, -1, dtype=np.int64), np.empty((1 << 16, 4), dtype=np.int64),
+                     np.empty(1 << 16), np.empty(8192 * self.k, dtype=np.int64),
+                     np.zeros(2, dtype=np.int64))
 
     def _c(self) -> tuple:
         return (self.w, self.states, self.index, self.counts, self.alone, self.u, self.scale,
                 self.ub, self.depth, self.k, self.xi, self.lam,
                 np.empty(self.depth + 1, dtype=np.int64), np.empty(self.depth + 1)
-                ) + step_arrays(self.w) + self.scratch
+                ) + step_arrays(self.w) + self.scratch + self.memo
 
     def _grow(self) -> None:
         """Double the tables that were full."""
@@ -96,6 +96,7 @@ class Search:
             self._grow()
             self.counts[:] = 0
             self.index = new_index(self.states.shape[0])
+            self.memo[0][:], self.memo[4][:] = -1, 0  # state ids are made afresh
         while run(self._c(), tuple(self.tree), max_trials, deadline, tol) == FULL:
             self._grow()
         c, t = self._c(), tuple(self.tree)
