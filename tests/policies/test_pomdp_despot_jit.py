@@ -13,10 +13,17 @@ import random
 
 import numpy as np
 import pytest
+import test_pomdp_policy as pol
 from scalar_despot import ScalarDESPOT
 from test_pomdp_despot_batch import _assert_same_search, _stacking
 
-from nesy_maniskill.policies.pomdp import DESPOT, Agent, ParticleBelief, StackingModelConfig
+from nesy_maniskill.policies.pomdp import (
+    DESPOT,
+    Agent,
+    DESPOTPolicy,
+    ParticleBelief,
+    StackingModelConfig,
+)
 from nesy_maniskill.policies.pomdp.despot import STEP_DRAWS, _Root
 from nesy_maniskill.policies.pomdp.despot_search import Search
 from nesy_maniskill.policies.pomdp.framework import Draws
@@ -130,3 +137,10 @@ def test_the_compiled_search_keeps_its_time_budget():
     planner = DESPOT(StackingUpperBound(world, 0.95), scenarios=500, time_budget_s=0.2, seed=0)
     planner.plan(_agent(model, live))
     assert planner.last_num_sims >= 1 and planner.last_planning_time < 1.0
+
+
+def test_the_despot_policy_plans_with_the_compiled_search():
+    policy = DESPOTPolicy(sims=5, time_budget_s=None, scenarios=50, seed=0)
+    policy.reset(pol.OBJS, pol.GOAL)
+    d = policy.act(pol.certain([]))
+    assert isinstance(policy.planner.root, _Root) and d.info["sims"] == 5 and d.action is not None

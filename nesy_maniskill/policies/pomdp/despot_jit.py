@@ -13,40 +13,47 @@ A node's scenarios (ids ascending, each with its state id) are kept only for the
 nodes the search expands: a leaf's are made again from its parent's when it is
 expanded (stepping the parent's scenarios under the branch's action and keeping
 those that saw the leaf's observation), so memory grows with expansions, not with
-the ~90 children each one makes. The default policy's value per scenario alone
-(greedy from a known state draws nothing) is memoised per (state, depth) in a
-``slots x K`` table, computed lazily per scenario along its path like the scalar
-search's ``_scenario_value``.
+the ~90 children each one makes. The default policy's values (the lower bounds) come
+from :mod:`.despot_default`, memoised per scenario alone and per multi-state group.
 
 **Tables do not grow in compiled code** (a numba container that could hold a growing
 array costs ~100 ns an access, more than a step). When one is full the expansion in
 progress sets ``OVERFLOW``, finishes harmlessly, is undone, and :func:`run` returns
 ``FULL`` with the trial's place (``CUR``, ``CHANGED``); :class:`~.despot_search.Search`
-doubles the tables and calls it again, which redoes that expansion: the search is the one an
-unbounded table would give. The time budget is read through ``objmode``
+doubles the tables and calls it again, which redoes that expansion: the search is the
+one an unbounded table would give. The time budget is read through ``objmode``
 (``time.perf_counter``) once per trial and before every expansion, except in the first
-trial, which always runs to its end, as the Python search does. Compiled functions are cached on disk (``cache=True``: numba's
-``__pycache__`` next to this file, or ``NUMBA_CACHE_DIR``);
-:func:`~.despot_search.warm_up` compiles or loads them before the first decision. Numba
-checks only a function's own file for changes: after editing :mod:`.stacking_jit`, also
-touch this file (or delete the ``*.nbi``/``*.nbc`` files), or the cached search keeps
-the old step.
+trial, which always runs to its end, as the Python search does. Compiled functions are
+cached on disk (``cache=True``: numba's ``__pycache__`` next to this file, or
+``NUMBA_CACHE_DIR``); :func:`~.despot_search.warm_up` compiles or loads them before the
+first decision. Numba checks only a function's own file for changes: after editing
+:mod:`.stacking_jit`, also touch this file and :mod:`.despot_default` (or delete the
+``*.nbi``/``*.nbc`` files), or the cached search keeps the old step.
 
-**Speed.** Half the time once went to atomic reference counts (``NRT_incref`` /
-``NRT_decref``): compiled code counts a reference every time it reads an array out of
-a tuple, so hot loops unpack their arrays once (:func:`~.stacking_jit.step` takes them
-as arguments) and no typed container is passed (a typed dict cost ~150 ns a call).
-**Status (issue 19): not faster yet.** Measured back to back on CPU time (K = 500, 100
-trials), this search runs as fast as the numpy-batched one, not 100x: 109 vs 118
-trials per CPU-second at 3 objects, 20 vs 19 at 5, 3.9 vs 5.8 at 10 (slower). The batched
-search steps a state
-under an action once per depth for all K scenarios and reuses that batch in every
-node meeting it; this one steps each node's scenarios afresh (~220 scenario steps
-per node at 10 objects, most on the default policy's paths). What remains: memoise
-steps per (state, depth, action) as K-vectors of outcomes (or the multi-state
-groups' default values, the Python search's ``_defaults``), unpack ``c`` once in
-``_alone`` / ``_set_bounds``, and give ``_split`` / ``_default_value`` / ``_expand``
-preallocated buffers instead of allocating per call.
+**Speed: reference counts.** Compiled with numba's defaults, this search spent ~90 % of
+its time in ``NRT_incref`` / ``NRT_decref`` (``gdb`` on a running search; the two
+addresses ``perf`` found): every array a function receives, reads out of a tuple, or
+slices is counted atomically, and an inlined :func:`~.stacking_jit.step` had its ~15
+array arguments counted at every scenario step. Measured per part before the fixes, a
+step cost 500-870 ns (the world tuple passed in: ~130 ns; a ``u[d, k]`` view: ~75 ns;
+the successor call: ~150 ns) against ~9 ns inlined and uncounted. So the hot functions
+allocate nothing (scratch buffers made once by :class:`~.despot_search.Search`, an
+observation -> group map instead of a search) and compile with ``_nrt=False`` (numba
+emits no reference counts there; it refuses anything that would need them), the step
+is inlined and reads its successor memo before any call, and no tuple or view is
+passed per scenario.
+
+**Status (issue 19).** Back to back on CPU time (``time.process_time``, K = 500,
+100-trial decisions, bench.py's first three problems per size, with a lead's
+evaluation running on both cores), trials per CPU-second, compiled vs the
+numpy-batched search: 1440 vs 160 at 3 objects (9x), 804 vs 44 at 5 (18x), 328 vs
+11.2 at 10 (29x; 266-422 per problem); every decision had the same action, trials and
+bounds. Against the issue's 3.5 trials/s at 10 objects that is ~94x, not quite 100x.
+What bounds it now: half the time goes to the default policy's rollouts of groups in
+several states (~4.6 M of the 6.3 M scenario steps of the first problem at 10
+objects; memoising every depth's groups, not only the node's, cut all steps to 4.6 M
+but cost more in hashing and key copies than it saved), ~12 % each to the expansions'
+splits and the new nodes' bounds.
 """
 
 from __future__ import annotations

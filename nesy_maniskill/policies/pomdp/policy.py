@@ -181,7 +181,8 @@ class POMCPPolicy(_SearchPolicy):
 
 @register_policy("despot")
 class DESPOTPolicy(_SearchPolicy):
-    """``despot``: AR-DESPOT over the stacking POMDP, greedy mode-state default policy."""
+    """``despot``: AR-DESPOT over the stacking POMDP, greedy mode-state default policy; its
+    :class:`StackingUpperBound` lets :class:`DESPOT` plan with the compiled search."""
 
     config_type = DESPOTConfig
 

@@ -18,7 +18,10 @@ access): a full table sets ``counts[OVERFLOW]`` and :func:`intern` answers state
 a real state, so callers finish without harm, discard what they did, and the caller
 in Python grows the table and does it again.
 
-**The world** is the tuple :func:`world_arrays` makes from one decision's model.
+**The world** is the tuple :func:`world_arrays` makes from one decision's model; hot
+code passes :func:`step` its arrays one by one (:func:`step_arrays`), never the tuple,
+and :func:`step` is inlined into its callers (see :mod:`.despot_jit` on reference
+counts).
 """
 
 from __future__ import annotations
