@@ -40,11 +40,13 @@ class Search:
                  lam: float, n: int) -> None:
         self.w, self.u, self.scale, self.ub, self.xi, self.lam, self.n = w, u, scale, ub, xi, lam, n
         self.depth, self.k = u.shape[0], u.shape[1]
-        self.states = np.empty((1024, state_width(n, self.depth)), dtype=np.int64)
-        self.alone = np.empty((256, self.k))
-        self.tree = [np.empty((4096, 9), dtype=np.int64), np.empty((4096, 5)),
-                     np.empty((256, 3), dtype=np.int64), np.empty((256, 2)),
-                     np.empty((4096, 2), dtype=np.int64)]
+        # first sizes near a 100-trial search's at 10 objects (K = 500): each table found full
+        # undoes and redoes an expansion; np.empty commits no memory until it is written
+        self.states = np.empty((4096, state_width(n, self.depth)), dtype=np.int64)
+        self.alone = np.empty((4096, self.k))
+        self.tree = [np.empty((1 << 16, 9), dtype=np.int64), np.empty((1 << 16, 5)),
+                     np.empty((1 << 13, 3), dtype=np.int64), np.empty((1 << 13, 2)),
+                     np.empty((1 << 17, 2), dtype=np.int64)]
         self.counts = np.zeros(N_COUNTS, dtype=np.int64)
         self.index = new_index(self.states.shape[0])
         # despot_jit's scratch buffers (SCRATCH): made once, not per compiled call; the fourth
