@@ -41,7 +41,7 @@ additions.
 as the ``despot`` policy plans) and at most :data:`~.stacking_jit.MAX_OBJECTS` objects,
 ``plan`` runs the same search compiled with numba (:mod:`.despot_jit`, tested against
 the scalar oracle and this module's search: same action, trials and nodes, bounds to
-1e-9), 9-29x faster than this one on CPU time (3-10 objects, K = 500; figures in
+1e-9), 11-38x faster than this one on CPU time (3-10 objects, K = 500; figures in
 :mod:`.despot_jit`). Every other model (Tiger, or stacking with another bound) takes
 the batched path here.
 """

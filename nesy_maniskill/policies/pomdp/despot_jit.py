@@ -45,10 +45,12 @@ passed per scenario.
 
 **Status (issue 19).** Back to back on CPU time (``time.process_time``, K = 500,
 100-trial decisions, bench.py's first three problems per size, with a lead's
-evaluation running on both cores), trials per CPU-second, compiled vs the
-numpy-batched search: 1440 vs 160 at 3 objects (9x), 804 vs 44 at 5 (18x), 328 vs
-11.2 at 10 (29x; 266-422 per problem); every decision had the same action, trials and
-bounds. Against the issue's 3.5 trials/s at 10 objects that is ~94x, not quite 100x.
+evaluation running on both cores; three runs), trials per CPU-second, compiled vs the
+numpy-batched search: 1650-1760 vs 155-156 at 3 objects (~11x), 758-774 vs 38-40 at 5
+(~19x), 350-415 vs 10-11 at 10 (33-38x; 343-521 per problem); every decision had the
+same action, trials and root bounds (the node count differed on two of the nine
+problems, e.g. 29337 vs 29628, presumably near-ties broken apart by sums in another
+order). Against the issue's 3.5 trials/s at 10 objects that is 100-119x.
 What bounds it now: half the time goes to the default policy's rollouts of groups in
 several states (~4.6 M of the 6.3 M scenario steps of the first problem at 10
 objects; memoising every depth's groups, not only the node's, cut all steps to 4.6 M
