@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from nesy_maniskill.planning import PlanStatus, expected_effects, load_domain, plan
-from nesy_maniskill.policies.base import Decision, Policy, held_after
+from nesy_maniskill.policies.base import Decision, Policy, held_after, unlocated
 from nesy_maniskill.policies.registry import register_policy
 from nesy_maniskill.policies.symbols import certain_stacking_state
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
@@ -185,6 +185,10 @@ class NesyPolicy(Policy):
         if not result.plan:
             return self._decide(None, "; ".join([*notes, "goal holds in the certain state"]), t0, u_on, info, planned)
         action = result.plan[0]
+        missing = unlocated(belief, action)
+        if missing:
+            why = f"the plan's next action {action} needs objects the perception has not located: {list(missing)}"
+            return self._decide(None, "; ".join([*notes, why]), t0, u_on, info, planned)
         self.expected = expected_effects(action, state, self.holding)
         return self._decide(action, "; ".join([*notes, f"first of a {len(result.plan)}-step optimal plan"]), t0, u_on,
                             info, planned)
@@ -232,34 +236,47 @@ class NesyPolicy(Policy):
     def _best_information_action(
         self, belief: ProbabilisticSymbolicState, critical: list[GroundAtom]
     ) -> tuple[SymbolicAction, float] | None:
-        cfg = self.config
         value: dict[str, float] = {}
         for atom in critical:
             for x in atom.args:
                 value[x] = value.get(x, 0.0) + _entropy(belief.prob(atom))
         best: tuple[SymbolicAction, float] | None = None
-        close = np.asarray(belief.probs[Relation.CLOSE_TO])
-        on = np.asarray(belief.probs[Relation.ON])
-        goal_objs = {x for a in self.goal for x in a.args}
         for x, v in value.items():
-            if self.looks.get(x, 0) >= cfg.max_retries:
-                continue
-            vis = belief.estimates[x].visibility if x in belief.estimates else 1.0
-            candidates = [(SymbolicAction(ActionKind.LOOK_CLOSER, (x,)), v * (0.5 + 0.5 * vis) / cfg.look_cost)]
-            if vis < cfg.occluded_below:
-                i = belief.index(x)
-                for o in belief.objects:
-                    j = belief.index(o)
-                    pushable = o not in goal_objs and o != self.holding and on[:, j].max(initial=0) < 0.5 and on[j].max(initial=0) < 0.5
-                    if o != x and pushable and close[i, j] > 0.5:
-                        candidates.append((SymbolicAction(ActionKind.PUSH_OBSTACLE, (o, x)), v * (1.0 - vis) * 2 / cfg.push_cost))
-            for action, score in candidates:
+            for action, score in self._candidates(belief, x, v):
                 if best is None or score > best[1]:
                     best = (action, score)
         if best is not None:
             target = best[0].args[-1]
             self.looks[target] = self.looks.get(target, 0) + 1
         return best
+
+    def _candidates(self, belief: ProbabilisticSymbolicState, x: str, v: float) -> list[tuple[SymbolicAction, float]]:
+        """Information actions about ``x`` (``v`` bits of critical uncertainty), with their value per cost."""
+        cfg = self.config
+        look = SymbolicAction(ActionKind.LOOK_CLOSER, (x,))
+        if unlocated(belief, look):
+            # No view can be aimed at an object the perception did not find: look closer
+            # at the located ones instead, whose wrist views may show it (fewer looks
+            # first), at half a direct look's value.
+            return [(SymbolicAction(ActionKind.LOOK_CLOSER, (o,)), v * 0.5 / (1 + self.looks.get(o, 0)) / cfg.look_cost)
+                    for o in belief.estimates if o != self.holding and self.looks.get(o, 0) < cfg.max_retries]
+        if self.looks.get(x, 0) >= cfg.max_retries:
+            return []
+        vis = belief.estimates[x].visibility if x in belief.estimates else 1.0
+        candidates = [(look, v * (0.5 + 0.5 * vis) / cfg.look_cost)]
+        if vis >= cfg.occluded_below:
+            return candidates
+        close = np.asarray(belief.probs[Relation.CLOSE_TO])
+        on = np.asarray(belief.probs[Relation.ON])
+        goal_objs = {y for a in self.goal for y in a.args}
+        i = belief.index(x)
+        for o in belief.objects:
+            j = belief.index(o)
+            push = SymbolicAction(ActionKind.PUSH_OBSTACLE, (o, x))
+            pushable = o not in goal_objs and o != self.holding and on[:, j].max(initial=0) < 0.5 and on[j].max(initial=0) < 0.5
+            if o != x and pushable and close[i, j] > 0.5 and not unlocated(belief, push):
+                candidates.append((push, v * (1.0 - vis) * 2 / cfg.push_cost))
+        return candidates
 
 
 @register_policy("nesy-noinfo")
@@ -298,8 +315,8 @@ class ThresholdPolicy(NesyPolicy):
         self.queue = []
 
     def act(self, belief, last=None) -> Decision:
-        if last is not None and not last.success:
-            self.queue = []
+        if (last is not None and not last.success) or (self.queue and unlocated(belief, self.queue[0])):
+            self.queue = []  # replan: the open-loop plan failed, or its next step has lost its object
         if self.queue:
             self._track(last)
             t0 = time.perf_counter()

@@ -190,3 +190,64 @@ def test_belief_memory_settings_are_checked():
         make_policy("nesy", belief_memory=1.0)
     with pytest.raises(ValueError, match=r"effect_confidence must lie in \(0.5, 1\)"):
         make_policy("nesy", effect_confidence=0.4)
+
+
+def unseen(b: ProbabilisticSymbolicState, *names: str) -> ProbabilisticSymbolicState:
+    """``b`` as a perception that did not find ``names``: 0.5 about them, no estimate."""
+    probs = {r: np.array(v, copy=True) for r, v in b.probs.items()}
+    for n in names:
+        i = b.index(n)
+        for p in probs.values():
+            if p.ndim == 1:
+                p[i] = 0.5
+            else:
+                p[i, :] = p[:, i] = 0.5
+                p[i, i] = 0.0
+    return ProbabilisticSymbolicState(b.objects, probs, {o: e for o, e in b.estimates.items() if o not in names})
+
+
+def test_unlocated_objects_are_never_acted_on():
+    """The plan starts with pick(b), but the perception did not find b: nesy looks closer
+    at a located object (whose wrist view may show b), never at b itself; the ablations,
+    which have no information action, stop and say why instead of repeating an action
+    the skills reject."""
+    b = unseen(belief({}), "b")
+    nesy = make_policy("nesy")
+    nesy.reset(OBJS, GOAL)
+    looks = []
+    last = None
+    for _ in range(4):
+        d = nesy.act(b, last)
+        if d.action is None:
+            break
+        assert d.action.kind is ActionKind.LOOK_CLOSER and d.action.args[0] != "b"
+        looks.append(d.action.args[0])
+        last = ActionOutcome(d.action, success=True)
+    assert len(set(looks)) == len(looks) == 3  # bounded by max_retries, a different object each time
+    assert d.action is None and "not located" in d.reason and "'b'" in d.reason
+    for name in ("nesy-noinfo", "symbolic-threshold"):
+        p = make_policy(name)
+        p.reset(OBJS, GOAL)
+        d = p.act(b)
+        assert d.action is None and "not located" in d.reason
+
+
+def test_open_loop_plan_drops_a_step_whose_object_was_lost():
+    p = make_policy("symbolic-threshold")
+    p.reset(OBJS, GOAL)
+    first = p.act(belief({}))
+    assert first.action == SymbolicAction(ActionKind.PICK, ("b",)) and len(p.queue) == 3
+    # b picked; the next step places it on c, which the perception no longer finds
+    d = p.act(unseen(belief({}), "c"), ActionOutcome(first.action, success=True))
+    assert d.action is None and "not located" in d.reason
+
+
+def test_unlocated_names_what_an_action_needs():
+    from nesy_maniskill.policies.base import unlocated
+
+    b = unseen(belief({}), "c")
+    assert unlocated(b, SymbolicAction(ActionKind.PLACE, ("a", "c"))) == ("c",)
+    assert unlocated(b, SymbolicAction(ActionKind.PLACE, ("c", "table"))) == ()  # the held one needs none
+    assert unlocated(b, SymbolicAction(ActionKind.PUSH_OBSTACLE, ("c", "d"))) == ("c",)
+    symbolic = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, []))
+    assert unlocated(symbolic, SymbolicAction(ActionKind.PICK, ("c",))) == ()  # no positions to check

@@ -16,9 +16,11 @@ from nesy_maniskill.policies.pomdp import (
     StackingModelConfig,
 )
 from nesy_maniskill.policies.pomdp.bench import main as bench_main
+from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
 from nesy_maniskill.symbolic import (
     ActionKind,
     ActionOutcome,
+    ObjectEstimate,
     On,
     ProbabilisticSymbolicState,
     Relation,
@@ -133,3 +135,20 @@ def test_benchmark_writes_rows(tmp_path, capsys):
     assert "sims/s" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         bench_main(["--sims", "0"])
+
+
+@pytest.mark.parametrize("cls", [POMCPPolicy, DESPOTPolicy])
+def test_actions_on_unlocated_objects_are_not_planned(cls):
+    """d covers c, so the plan starts with pick(d); the perception found every object but
+    d (no estimate): no action on d is planned or chosen (the skills would reject it)."""
+    start = SymbolicState.from_atoms(OBJS, [On("d", "c")])
+    est = {o: ObjectEstimate(o, (0.0, 0.1 * i, 0.03), (0.05,) * 3) for i, o in enumerate(OBJS) if o != "d"}
+    b = ProbabilisticSymbolicState(OBJS, certain([On("d", "c")]).probs, est)
+    policy = make(cls)
+    world = policy.world
+    model = StackingPOMDP.of(world, b)
+    runnable = [world.actions[a] for a in model.policy.actions(world.config_of(start))]
+    assert runnable and all("d" not in a.args for a in runnable)
+    assert world.actions[model.policy.rollout(world.config_of(start), None)] in runnable
+    d = policy.act(b)
+    assert d.action is not None and "d" not in d.action.args

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nesy_maniskill.policies.base import unlocated
 from nesy_maniskill.policies.pomdp.framework import (
     POMDP,
     BatchStep,
@@ -65,6 +66,7 @@ class Sensing:
     look_noise: tuple[tuple[float, float], ...]  # per object: (false positive, false negative)
     push_noise: tuple[float, float]
     pushes: tuple[int, ...]  # action ids of the push_obstacle actions worth considering
+    blocked: frozenset[int] = frozenset()  # action ids on objects the perception did not locate
 
     @classmethod
     def of(cls, world: StackingWorld, belief: ProbabilisticSymbolicState,
@@ -90,7 +92,8 @@ class Sensing:
                     pushes.append(world.action_id[SymbolicAction(
                         ActionKind.PUSH_OBSTACLE, (name, world.objects[x]))])
         noise = tuple(base if occ else closer for occ in occluded)
-        return cls(noise, closer, tuple(pushes))
+        blocked = frozenset(i for i, a in enumerate(world.actions) if unlocated(belief, a))
+        return cls(noise, closer, tuple(p for p in pushes if p not in blocked), blocked)
 
 
 class StackingTransition(TransitionModel):
@@ -267,16 +270,23 @@ class StackingPolicy(PolicyModel):
     deterministic_rollout = True
 
     def __init__(self, world: StackingWorld, sensing: Sensing) -> None:
-        self.w = world
-        self.empty_hand = world.picks + world.looks + sensing.pushes
+        self.w, self.blocked = world, sensing.blocked
+        free = [a for a in world.picks + world.looks if a not in sensing.blocked]
+        self.empty_hand = tuple(free) + sensing.pushes
+        self.places = tuple(tuple(a for a in acts if a not in sensing.blocked) for acts in world.places)
 
     def actions(self, state: Config) -> Sequence[int]:
+        """The actions the skills can run: none on an object the perception did not locate
+        (the model keeps the decision's located objects over its horizon)."""
         if HELD in state:
-            return self.w.places[state.index(HELD)]
+            return self.places[state.index(HELD)]
         return self.empty_hand
 
     def rollout(self, state: Config, rng: Uniform) -> int:
-        return self.w.greedy(state)
+        """The greedy stacker's action, or, where that needs an unlocated object, the first
+        runnable action (a look, which changes no configuration: the default policy waits)."""
+        a = self.w.greedy(state)
+        return a if a not in self.blocked else self.actions(state)[0]
 
 
 @dataclass(frozen=True)
