@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nesy_maniskill.policies.base import Decision, Policy, held_after
+from nesy_maniskill.policies.base import Decision, Policy, held_after, unlocated
 from nesy_maniskill.policies.registry import register_policy
 from nesy_maniskill.policies.sac import features as F
 from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
@@ -96,6 +96,10 @@ class SACPolicy(Policy):
             return self._decide(None, notes + [why], t0, u_on, {"stop": "believed_goal"})
         obs = F.flatten(b, self.goal_below, self.goal_clear, held)
         mask = F.valid_actions(b, self.goal_objects, held)
+        for k in np.flatnonzero(mask[0]):  # as every policy: nothing on an object perception did not locate
+            a = F.to_symbolic(int(k), self.slots, self.holding)
+            if a is not None and unlocated(belief, a):
+                mask[0, k] = False
         with torch.no_grad():
             logits = self.actor(torch.from_numpy(obs), torch.from_numpy(mask))[0]
         probs = torch.softmax(logits, -1)

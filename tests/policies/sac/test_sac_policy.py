@@ -49,6 +49,17 @@ def test_it_acts_on_a_hand_written_belief_and_tracks_the_hand(untrained):
     assert d.action is None or d.action.kind is not ActionKind.PLACE
 
 
+def test_actions_on_unlocated_objects_are_masked(untrained):
+    policy = make_policy("sac", checkpoint=untrained)
+    policy.reset(OBJECTS, GOAL)
+    full = _belief([])
+    b = ProbabilisticSymbolicState(OBJECTS, full.probs, {o: e for o, e in full.estimates.items() if o != "o2"})
+    for _ in range(5):
+        d = policy.act(b)
+        assert d.info["valid_actions"] == 3 + 3 + 1  # no pick or look of o2
+        assert d.action is None or "o2" not in d.action.args
+
+
 def test_it_stops_when_the_belief_says_the_goal_holds(untrained):
     policy = make_policy("sac", checkpoint=untrained)
     policy.reset(OBJECTS, GOAL)
