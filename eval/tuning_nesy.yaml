@@ -8,7 +8,7 @@
 name: tuning_nesy
 description: >
   NeSy settings on tuning seeds 5000-5049: tau_plan 0.55-0.9 with belief memory, the
-  memory-less paper loop, and one information action at most; Simple and Clear+Stack,
+  memory-less paper loop, and one or six information actions at most (three shipped); Simple and Clear+Stack,
   Panda, rgbd on the noisy sensor at 112 px with domain randomization.
 tasks: [simple_stack, clear_stack]
 robots: [panda]
@@ -20,6 +20,7 @@ policies:
   - {name: nesy, label: mem-tau0.8, config: policies/nesy.yaml, settings: {tau_plan: 0.8, belief_memory: 0.5}}
   - {name: nesy, label: mem-tau0.9, config: policies/nesy.yaml, settings: {tau_plan: 0.9, belief_memory: 0.5}}
   - {name: nesy, label: mem-tau0.73-r1, config: policies/nesy.yaml, settings: {tau_plan: 0.73, belief_memory: 0.5, max_retries: 1}}
+  - {name: nesy, label: mem-tau0.73-r6, config: policies/nesy.yaml, settings: {tau_plan: 0.73, belief_memory: 0.5, max_retries: 6}}
 translator: rgbd
 sensor: noisy
 domain_randomization: true
