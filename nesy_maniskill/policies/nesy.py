@@ -188,6 +188,15 @@ class NesyPolicy(Policy):
         missing = unlocated(belief, action)
         if missing:
             why = f"the plan's next action {action} needs objects the perception has not located: {list(missing)}"
+            # Belief memory may know where a lost object stands without knowing where it
+            # is: its atoms need not be uncertain for the search to be worth a look.
+            looks = self._proxy_looks(belief, 1.0) if cfg.info_gathering and self.retries < cfg.max_retries else []
+            if looks:
+                look, _ = max(looks, key=lambda c: c[1])
+                self.looks[look.args[0]] = self.looks.get(look.args[0], 0) + 1
+                self.u_before_info = u_on
+                return self._decide(look, "; ".join([*notes, why, f"{look}: its wrist view may show them"]), t0, u_on,
+                                    info, planned)
             return self._decide(None, "; ".join([*notes, why]), t0, u_on, info, planned)
         self.expected = expected_effects(action, state, self.holding)
         return self._decide(action, "; ".join([*notes, f"first of a {len(result.plan)}-step optimal plan"]), t0, u_on,
@@ -250,16 +259,20 @@ class NesyPolicy(Policy):
             self.looks[target] = self.looks.get(target, 0) + 1
         return best
 
+    def _proxy_looks(self, belief: ProbabilisticSymbolicState, v: float) -> list[tuple[SymbolicAction, float]]:
+        """Looks for an object the perception did not find (``v`` bits at stake): no view
+        can be aimed at it, so look closer at the located ones, whose wrist views may show
+        it (fewer looks first), at half a direct look's value per cost."""
+        cfg = self.config
+        return [(SymbolicAction(ActionKind.LOOK_CLOSER, (o,)), v * 0.5 / (1 + self.looks.get(o, 0)) / cfg.look_cost)
+                for o in belief.estimates if o != self.holding and self.looks.get(o, 0) < cfg.max_retries]
+
     def _candidates(self, belief: ProbabilisticSymbolicState, x: str, v: float) -> list[tuple[SymbolicAction, float]]:
         """Information actions about ``x`` (``v`` bits of critical uncertainty), with their value per cost."""
         cfg = self.config
         look = SymbolicAction(ActionKind.LOOK_CLOSER, (x,))
         if unlocated(belief, look):
-            # No view can be aimed at an object the perception did not find: look closer
-            # at the located ones instead, whose wrist views may show it (fewer looks
-            # first), at half a direct look's value.
-            return [(SymbolicAction(ActionKind.LOOK_CLOSER, (o,)), v * 0.5 / (1 + self.looks.get(o, 0)) / cfg.look_cost)
-                    for o in belief.estimates if o != self.holding and self.looks.get(o, 0) < cfg.max_retries]
+            return self._proxy_looks(belief, v)
         if self.looks.get(x, 0) >= cfg.max_retries:
             return []
         vis = belief.estimates[x].visibility if x in belief.estimates else 1.0

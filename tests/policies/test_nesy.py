@@ -251,3 +251,18 @@ def test_unlocated_names_what_an_action_needs():
     assert unlocated(b, SymbolicAction(ActionKind.PUSH_OBSTACLE, ("c", "d"))) == ("c",)
     symbolic = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, []))
     assert unlocated(symbolic, SymbolicAction(ActionKind.PICK, ("c",))) == ()  # no positions to check
+
+
+def test_an_object_lost_with_certain_atoms_is_looked_for():
+    """Belief memory can keep a lost object's atoms certain: no atom is uncertain, yet
+    the plan's pick(b) cannot run, so nesy looks closer at a located object first."""
+    full = belief({})
+    b = ProbabilisticSymbolicState(OBJS, full.probs, {o: e for o, e in full.estimates.items() if o != "b"})
+    p = make_policy("nesy")
+    p.reset(OBJS, GOAL)
+    d = p.act(b)
+    assert d.action.kind is ActionKind.LOOK_CLOSER and d.action.args[0] != "b"
+    assert "not located" in d.reason and "wrist view" in d.reason
+    noinfo = make_policy("nesy-noinfo")
+    noinfo.reset(OBJS, GOAL)
+    assert noinfo.act(b).action is None
