@@ -17,6 +17,7 @@ import test_pomdp_policy as pol
 from scalar_despot import ScalarDESPOT
 from test_pomdp_despot_batch import _assert_same_search, _stacking
 
+from nesy_maniskill.planning.random_problems import random_problem
 from nesy_maniskill.policies.pomdp import (
     DESPOT,
     Agent,
@@ -24,6 +25,7 @@ from nesy_maniskill.policies.pomdp import (
     ParticleBelief,
     StackingModelConfig,
 )
+from nesy_maniskill.policies.pomdp.bench import blurred_belief
 from nesy_maniskill.policies.pomdp.despot import STEP_DRAWS, _Root
 from nesy_maniskill.policies.pomdp.despot_search import Search
 from nesy_maniskill.policies.pomdp.framework import Draws
@@ -39,7 +41,9 @@ from nesy_maniskill.policies.pomdp.stacking_jit import (
     step_arrays,
     world_arrays,
 )
-from nesy_maniskill.policies.pomdp.stacking_world import HELD, StackingUpperBound
+from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
+from nesy_maniskill.policies.pomdp.stacking_world import HELD, StackingUpperBound, StackingWorld
+from nesy_maniskill.symbolic import ObjectEstimate, ProbabilisticSymbolicState
 
 NOISY = StackingModelConfig(pick_fail=0.3, place_fail=0.3, push_fail=0.3,
                             on_false_positive=0.3, on_false_negative=0.3)
@@ -144,3 +148,34 @@ def test_the_despot_policy_plans_with_the_compiled_search():
     policy.reset(pol.OBJS, pol.GOAL)
     d = policy.act(pol.certain([]))
     assert isinstance(policy.planner.root, _Root) and d.info["sims"] == 5 and d.action is not None
+
+
+@pytest.mark.parametrize("n, seed", [(4, 6), (5, 8)])
+def test_compiled_despot_leaves_out_unlocated_objects_as_the_python_one(n, seed):
+    """One object has no estimate (the perception did not locate it): the policy model
+    offers no action on it and its default policy waits where greedy would need it
+    (Sensing.blocked); the compiled search must plan in that same model, as the scalar
+    oracle does. (Not against the batched search here: the waiting default policy makes
+    siblings of exactly equal bounds, which its sums in another order can tell apart; on
+    (4, 6) it expands another node at trial 21 and answers otherwise at 40.)"""
+    rng = random.Random(seed)
+    prob = random_problem(rng, n, hold_prob=0.3)
+    objs = prob.state.objects
+    world = StackingWorld(objs, prob.goal)
+    blurred = blurred_belief(prob.state, rng, blur=0.4, spurious=3)
+    hidden = next(o for o in objs if o != prob.holding)
+    est = {o: ObjectEstimate(o, (0.0, 0.1 * i, 0.03), (0.05,) * 3)
+           for i, o in enumerate(objs) if o != hidden}
+    belief = ProbabilisticSymbolicState(objs, blurred.probs, est)
+    model = StackingPOMDP.of(world, belief, prob.holding)
+    assert model.observation.sensing.blocked
+    parts = world.particle_belief(belief, 300, np.random.default_rng(seed), prob.holding)
+    live = [(s, w) for s, w in zip(parts.particles, parts.weights, strict=True) if not world.goal_holds(s)]
+    kw = {"scenarios": 100, "trials": 40, "seed": seed}
+    runs = [(p.plan(_agent(model, live)), p) for p in (
+        ScalarDESPOT(lambda s, k: world.upper_bound(s, k, 0.95), **kw),
+        DESPOT(StackingUpperBound(world, 0.95), **kw))]
+    assert isinstance(runs[1][1].root, _Root)
+    assert hidden not in world.actions[runs[1][0]].args
+    _assert_same_search(runs[0], runs[1])
+    assert runs[1][1].last_nodes == runs[0][1].last_nodes

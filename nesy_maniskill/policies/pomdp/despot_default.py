@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from nesy_maniskill.policies.pomdp.stacking_jit import CFG, GREEDY, OVERFLOW, UNKNOWN, step
+from nesy_maniskill.policies.pomdp.stacking_jit import CFG, OVERFLOW, UNKNOWN, rollout, step
 
 # counters after stacking_jit's N_STATES and OVERFLOW; CUR / CHANGED: a trial cut short
 N_SLOTS, N_STEPS, N_NODES, N_BRANCHES, N_POOL, TRIALS, CUR, CHANGED, N_COUNTS = range(2, 11)
@@ -57,7 +57,8 @@ def _slot(st, counts, al, col0, sid, d):
 
 @njit(cache=True, inline="always", _nrt=False)
 def _alone(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places,
-           st, index, counts, al, u, scale, depth, path, path_r, sid, d, k):
+           blocked, runnable, empty_hand, st, index, counts, al, u, scale, depth, path, path_r,
+           sid, d, k):
     """Scenario ``k``'s weighted value of the greedy policy from state ``sid`` at depth ``d``
     (the arguments before ``st`` are :func:`~.stacking_jit.step_arrays`)."""
     col0 = CFG + 3 * len(pw)
@@ -68,7 +69,7 @@ def _alone(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, rese
         if not math.isnan(known):
             value = known
             break
-        a = st[sid, GREEDY]
+        a = rollout(st, blocked, runnable, empty_hand, sid)
         if a < 0:
             raise RuntimeError("greedy stacking policy found no move")
         counts[N_STEPS] += 1
@@ -122,6 +123,8 @@ def _default_value(c, ids, sts, lo, hi, d):
                                                             c[8], c[12], c[13])
     cur_ids, cur_sts, nxt_ids, nxt_sts, cut, nxt_cut, obs, starts = c[26:34]
     nxt, grp, count, group_of = c[34:38]
+    w = c[0]
+    blocked, runnable, empty_hand = w[15], w[13], w[8]
     m = hi - lo
     for i in range(m):  # loops, not slice copies: those need NRT (see _expand)
         cur_ids[i], cur_sts[i] = ids[lo + i], sts[lo + i]
@@ -144,12 +147,12 @@ def _default_value(c, ids, sts, lo, hi, d):
                     v = al[slot, cur_ids[i]]
                     if math.isnan(v):
                         v = _alone(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
-                                   reserved, places, st, index, counts, al, u, scale, depth, path,
-                                   path_r, s0, d, cur_ids[i])
+                                   reserved, places, blocked, runnable, empty_hand, st, index,
+                                   counts, al, u, scale, depth, path, path_r, s0, d, cur_ids[i])
                     alone += v
                 total += alone
                 continue
-            a = st[mode(cur_sts, lo, hi, nxt, grp), GREEDY]
+            a = rollout(st, blocked, runnable, empty_hand, mode(cur_sts, lo, hi, nxt, grp))
             # _split's loop, written out: a call to it costs ~0.5 us of its array arguments'
             # reference counts, and this runs once per group and depth
             reward, k = 0.0, 0

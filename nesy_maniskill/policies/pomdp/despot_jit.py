@@ -81,11 +81,11 @@ from nesy_maniskill.policies.pomdp.despot_default import (
 )
 from nesy_maniskill.policies.pomdp.stacking_jit import (
     GOAL,
-    GREEDY,
     HELD_OBJ,
     NEEDED,
     OVERFLOW,
     intern,
+    rollout,
     step,
 )
 
@@ -207,8 +207,10 @@ def _expand(c, t, b):
         return
     w, counts = c[0], c[3]
     held = c[1][sts[0], HELD_OBJ]
-    actions = w[6][held] if held >= 0 else w[8]
+    actions = w[13][held, :w[14][held]] if held >= 0 else w[8]  # StackingPolicy.actions
     na = len(actions)
+    if na == 0:
+        raise ValueError("the policy model offers no action in a node's state")
     ni, bi, bf = t[0], t[2], t[3]
     nodes, branches = counts[N_NODES], counts[N_BRANCHES]
     if nodes + na * m > ni.shape[0] or branches + na > bi.shape[0]:
@@ -398,6 +400,7 @@ def answer(c, t, root_sts):
     used_default = best < 0 or nf[0, DEFAULT] > best_lower
     if used_default:
         m = len(root_sts)
-        best = c[1][mode(root_sts, 0, m, np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)),
-                    GREEDY]
+        w = c[0]
+        best = rollout(c[1], w[15], w[13], w[8],
+                       mode(root_sts, 0, m, np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)))
     return best, used_default, acts, lows, ups

@@ -18,7 +18,9 @@ access): a full table sets ``counts[OVERFLOW]`` and :func:`intern` answers state
 a real state, so callers finish without harm, discard what they did, and the caller
 in Python grows the table and does it again.
 
-**The world** is the tuple :func:`world_arrays` makes from one decision's model; hot
+**The world** is the tuple :func:`world_arrays` makes from one decision's model, with its
+policy model's runnable actions (none on an object the perception did not locate:
+``Sensing.blocked``, which :func:`rollout` also follows); hot
 code passes :func:`step` its arrays one by one (:func:`step_arrays`), never the tuple,
 and :func:`step` is inlined into its callers (see :mod:`.despot_jit` on reference
 counts).
@@ -72,7 +74,15 @@ def world_arrays(model: StackingPOMDP) -> tuple:
               np.array(sensing.push_noise, dtype=np.float64),
               np.array([cfg.pick_fail, cfg.place_fail, cfg.push_fail, cfg.step_cost,
                         cfg.step_cost + cfg.failure_penalty, cfg.goal_reward]))
-    return ints + floats
+    # the policy model's runnable places per held object (-1 padded), how many, and the
+    # actions on objects the perception did not locate (StackingPolicy, Sensing.blocked)
+    runnable = np.full((n, n), -1, dtype=np.int64)
+    for x, acts in enumerate(model.policy.places):  # type: ignore[attr-defined]
+        runnable[x, :len(acts)] = acts
+    counts = np.array([len(acts) for acts in model.policy.places], dtype=np.int64)  # type: ignore[attr-defined]
+    blocked = np.zeros(len(w.actions), dtype=np.int64)
+    blocked[list(sensing.blocked)] = 1
+    return ints + floats + (runnable, counts, blocked)
 
 
 def config_key(s: tuple[int, ...]) -> int:
@@ -246,6 +256,19 @@ def _noisy(truth, x, n, err_fp, err_fn, u, d, s, pos):
     m = int(u[d, s, pos + 1] * (n - 1))
     i = m if m < k else m + 1
     return (TABLE_ID if i == 0 else (i - 1 if i - 1 < x else i)), pos + 2
+
+
+@njit(cache=True, inline="always", _nrt=False)
+def rollout(tab, blocked, runnable, empty_hand, sid):
+    """StackingPolicy.rollout: the greedy action, or where that acts on an unlocated object
+    (``blocked``) the first runnable one; the arrays are :func:`world_arrays`' 15, 13, 8."""
+    a = tab[sid, GREEDY]
+    if a >= 0 and blocked[a]:
+        held = tab[sid, HELD_OBJ]
+        a = runnable[held, 0] if held >= 0 else (empty_hand[0] if len(empty_hand) else -1)
+        if a < 0:
+            raise ValueError("the policy model offers no runnable action")
+    return a
 
 
 def step_arrays(w: tuple) -> tuple:
