@@ -16,7 +16,7 @@ tasks: [simple_stack, deep_stack, clear_stack]
 robots: [panda, ur5]
 policies:
   - {name: nesy, config: policies/nesy.yaml}
-  - {name: nesy-paper, config: policies/nesy.yaml, settings: {tau_plan: 0.73}}  # the paper's loop and tau
+  - {name: nesy-paper, config: policies/nesy.yaml, settings: {max_retries: 3}}  # the paper loop as tuned (paper-tau0.73)
   - {name: nesy-noinfo, config: policies/nesy.yaml}
   - {name: symbolic-threshold, config: policies/nesy.yaml}
   - {name: oracle, config: policies/nesy.yaml}

@@ -52,7 +52,7 @@ from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
 class NesyConfig:
     """Settings of the NeSy policy family. The values here are the paper's loop (tau 0.7,
     no memory), which unit tests pin; ``policies/nesy.yaml`` holds the tuned settings every
-    shipped protocol runs (belief memory 0.5 at tau 0.8, eval/tuning_nesy.yaml)."""
+    shipped protocol runs (belief memory 0.5 at tau 0.73, six information actions at most: eval/tuning_nesy.yaml)."""
 
     tau_plan: float = 0.7
     info_gathering: bool = True

@@ -44,11 +44,11 @@ def test_registry_and_errors():
 
 
 def test_shipped_config_loads():
-    """The tuned settings (eval/tuning_nesy.yaml): belief memory at tau 0.8; nesy-paper
-    keeps the paper's memory-less loop whatever the file says."""
+    """The tuned settings (eval/tuning_nesy.yaml): belief memory at tau 0.73, six information
+    actions at most; nesy-paper keeps the paper's memory-less loop whatever the file says."""
     settings = load_policy_config("policies/nesy.yaml")
     config = make_policy("nesy", **settings).config
-    assert (config.tau_plan, config.belief_memory) == (0.8, 0.5)
+    assert (config.tau_plan, config.belief_memory, config.max_retries) == (0.73, 0.5, 6)
     assert make_policy("nesy-paper", **settings).config.belief_memory == 0.0
 
 

@@ -1,7 +1,8 @@
 name: tuning_nesy
 description: 'NeSy settings on tuning seeds 5000-5049: tau_plan 0.55-0.9 with belief
-  memory, the memory-less paper loop, and one information action at most; Simple and
-  Clear+Stack, Panda, rgbd on the noisy sensor at 112 px with domain randomization.
+  memory, the memory-less paper loop, and one or six information actions at most (three
+  shipped); Simple and Clear+Stack, Panda, rgbd on the noisy sensor at 112 px with
+  domain randomization.
 
   '
 tasks:
@@ -96,6 +97,19 @@ policies:
     info_gathering: true
     look_cost: 1.0
     max_retries: 1
+    monitor: true
+    occluded_below: 0.5
+    planner_timeout_s: 1.0
+    push_cost: 2.0
+    tau_plan: 0.73
+- name: nesy
+  label: mem-tau0.73-r6
+  settings:
+    belief_memory: 0.5
+    flip_checks: 8
+    info_gathering: true
+    look_cost: 1.0
+    max_retries: 6
     monitor: true
     occluded_below: 0.5
     planner_timeout_s: 1.0
