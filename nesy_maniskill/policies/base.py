@@ -32,6 +32,14 @@ def held_after(holding: str | None, last: ActionOutcome) -> str | None:
     return holding
 
 
+REFUSALS = frozenset({"too_wide", "unreachable"})
+"""Skill failures (:class:`~nesy_maniskill.skills.config.Failure`) decided on the object's
+estimate before the arm moves: too wide for the open fingers, no arm configuration
+reaches it. Unlike a miss or a slip they recur when the same action runs on the same
+estimate (the search policies' retries of a ``too_wide`` pick failed 64 times in 64 at
+``noisy-112``), so a policy that can look closer should do that before trying again."""
+
+
 def unlocated(belief: ProbabilisticSymbolicState, action: SymbolicAction) -> tuple[str, ...]:
     """The objects ``action`` needs a position for that the perception did not give.
 

@@ -152,3 +152,23 @@ def test_actions_on_unlocated_objects_are_not_planned(cls):
     assert world.actions[model.policy.rollout(world.config_of(start), None)] in runnable
     d = policy.act(b)
     assert d.action is not None and "d" not in d.action.args
+
+
+@pytest.mark.parametrize("cls", [POMCPPolicy, DESPOTPolicy])
+def test_a_refused_action_waits_for_a_renewed_estimate(cls):
+    """pick(d) refused as too wide: the next decisions plan without it (a miss would not
+    block it), until a closer look at d renews its estimate."""
+    b = certain([On("d", "c")])
+    pick_d = SymbolicAction(ActionKind.PICK, ("d",))
+    policy = make(cls)
+    assert policy.act(b).action == pick_d
+    d = policy.act(b, ActionOutcome(pick_d, success=False, failure="too_wide"))
+    assert d.action != pick_d and d.info["refused"] == ["pick(d)"] and "too_wide" in d.reason
+    model = StackingPOMDP.of(policy.world, b, None, policy.refused)
+    start = policy.world.config_of(SymbolicState.from_atoms(OBJS, [On("d", "c")]))
+    assert policy.world.action_id[pick_d] not in model.policy.actions(start)
+    looked = ActionOutcome(SymbolicAction(ActionKind.LOOK_CLOSER, ("d",)), success=True)
+    assert policy.act(b, looked).action == pick_d and not policy.refused
+    missed = make(cls)
+    missed.act(b)
+    assert missed.act(b, ActionOutcome(pick_d, success=False, failure="grasp_missed")).action == pick_d

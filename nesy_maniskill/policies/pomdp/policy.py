@@ -38,7 +38,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from nesy_maniskill.planning import load_domain
-from nesy_maniskill.policies.base import Decision, Policy, held_after
+from nesy_maniskill.policies.base import REFUSALS, Decision, Policy, held_after
 from nesy_maniskill.policies.pomdp.despot import DESPOT
 from nesy_maniskill.policies.pomdp.despot_search import warm_up
 from nesy_maniskill.policies.pomdp.framework import Agent, ParticleBelief
@@ -50,7 +50,7 @@ from nesy_maniskill.policies.pomdp.stacking_world import (
     StackingWorld,
 )
 from nesy_maniskill.policies.registry import register_policy
-from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.actions import TABLE, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation
 from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
 
@@ -115,6 +115,7 @@ class _SearchPolicy(Policy):
         load_domain()  # the goal check parses the PDDL domain once, outside the first decision
         self.world = StackingWorld(objects, goal, self.config.model)
         self.holding: str | None = None
+        self.refused: frozenset[SymbolicAction] = frozenset()
         self.rng = np.random.default_rng(self.config.seed)
         self.planner = self._planner()
 
@@ -123,10 +124,20 @@ class _SearchPolicy(Policy):
         """The episode's solver, built from the config."""
 
     def _track(self, last: ActionOutcome | None) -> str | None:
+        """The hand and the refused actions after ``last``. The model's pick and place
+        failures do not depend on the estimate; the skills' :data:`REFUSALS` do, so a
+        refused action is left out until a closer look at one of its objects, or a
+        successful action on one, has renewed the estimate."""
         if last is None:
             return None
         self.holding = held_after(self.holding, last)
-        return None if last.success else f"{last.action} failed ({last.failure})"
+        if last.success:
+            renewed = set(last.action.args) - {TABLE}
+            self.refused = frozenset(a for a in self.refused if not renewed & set(a.args))
+            return None
+        if last.failure in REFUSALS:
+            self.refused |= {last.action}
+        return f"{last.action} failed ({last.failure})"
 
     def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
         if self.world is None:
@@ -143,7 +154,9 @@ class _SearchPolicy(Policy):
             return self._decide(None, notes + [why], t0, u_on, info)
         live = [(s, w) for s, w in zip(particles.particles, particles.weights, strict=True)
                 if not world.goal_holds(s)]
-        agent = Agent(StackingPOMDP.of(world, belief, self.holding),
+        if self.refused:
+            info["refused"] = sorted(map(str, self.refused))
+        agent = Agent(StackingPOMDP.of(world, belief, self.holding, self.refused),
                       ParticleBelief([s for s, _ in live], [w for _, w in live]))
         action = world.actions[self.planner.plan(agent)]
         info.update(sims=self.planner.last_num_sims, search_ms=self.planner.last_planning_time * 1e3)

@@ -70,7 +70,8 @@ class Sensing:
 
     @classmethod
     def of(cls, world: StackingWorld, belief: ProbabilisticSymbolicState,
-           holding: str | None) -> Sensing:
+           holding: str | None, refused: frozenset[SymbolicAction] = frozenset()) -> Sensing:
+        """``refused``: actions the skills refused on the present estimates (blocked too)."""
         cfg = world.config
         base = (cfg.on_false_positive, cfg.on_false_negative)
         closer = (base[0] * cfg.closer_factor, base[1] * cfg.closer_factor)
@@ -92,7 +93,7 @@ class Sensing:
                     pushes.append(world.action_id[SymbolicAction(
                         ActionKind.PUSH_OBSTACLE, (name, world.objects[x]))])
         noise = tuple(base if occ else closer for occ in occluded)
-        blocked = frozenset(i for i, a in enumerate(world.actions) if unlocated(belief, a))
+        blocked = frozenset(i for i, a in enumerate(world.actions) if a in refused or unlocated(belief, a))
         return cls(noise, closer, tuple(p for p in pushes if p not in blocked), blocked)
 
 
@@ -271,9 +272,10 @@ class StackingPolicy(PolicyModel):
 
     def __init__(self, world: StackingWorld, sensing: Sensing) -> None:
         self.w, self.blocked = world, sensing.blocked
-        free = [a for a in world.picks + world.looks if a not in sensing.blocked]
-        self.empty_hand = tuple(free) + sensing.pushes
-        self.places = tuple(tuple(a for a in acts if a not in sensing.blocked) for acts in world.places)
+        # where everything is blocked, nothing runnable is known: all stay (tried anyway)
+        free = tuple(a for a in world.picks + world.looks if a not in sensing.blocked) + sensing.pushes
+        self.empty_hand = free or world.picks + world.looks
+        self.places = tuple(tuple(a for a in acts if a not in sensing.blocked) or acts for acts in world.places)
 
     def actions(self, state: Config) -> Sequence[int]:
         """The actions the skills can run: none on an object the perception did not locate
@@ -301,9 +303,10 @@ class StackingPOMDP(POMDP):
 
     @classmethod
     def of(cls, world: StackingWorld, belief: ProbabilisticSymbolicState,
-           holding: str | None = None) -> StackingPOMDP:
-        """The models for one decision: look noise and push options follow ``belief``."""
-        sensing = Sensing.of(world, belief, holding)
+           holding: str | None = None, refused: frozenset[SymbolicAction] = frozenset()) -> StackingPOMDP:
+        """The models for one decision: look noise and push options follow ``belief``; no
+        action on an unlocated object, none of the ``refused`` ones."""
+        sensing = Sensing.of(world, belief, holding, refused)
         return cls(StackingTransition(world), StackingObservation(world, sensing),
                    StackingReward(world), StackingPolicy(world, sensing))
 
