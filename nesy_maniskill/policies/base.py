@@ -40,6 +40,16 @@ estimate (the search policies' retries of a ``too_wide`` pick failed 64 times in
 ``noisy-112``), so a policy that can look closer should do that before trying again."""
 
 
+def refused_after(refused: frozenset[SymbolicAction], last: ActionOutcome) -> frozenset[SymbolicAction]:
+    """``refused`` after ``last``: a :data:`REFUSALS` failure adds its action; a success
+    renews the estimates of its objects (a closer look, or the object moved), which frees
+    the refused actions on them."""
+    if last.success:
+        renewed = set(last.action.args) - {TABLE}
+        return frozenset(a for a in refused if not renewed & set(a.args))
+    return refused | {last.action} if last.failure in REFUSALS else refused
+
+
 def unlocated(belief: ProbabilisticSymbolicState, action: SymbolicAction) -> tuple[str, ...]:
     """The objects ``action`` needs a position for that the perception did not give.
 

@@ -266,3 +266,17 @@ def test_an_object_lost_with_certain_atoms_is_looked_for():
     noinfo = make_policy("nesy-noinfo")
     noinfo.reset(OBJS, GOAL)
     assert noinfo.act(b).action is None
+
+
+def test_refused_after_keeps_what_the_skills_refused_until_renewed():
+    from nesy_maniskill.policies.base import refused_after
+
+    pick = SymbolicAction(ActionKind.PICK, ("c",))
+    refused = refused_after(frozenset(), ActionOutcome(pick, False, failure="too_wide"))
+    assert refused == {pick}
+    assert refused_after(refused, ActionOutcome(pick, False, failure="grasp_missed")) == {pick}
+    assert refused_after(frozenset(), ActionOutcome(pick, False, failure="grasp_missed")) == frozenset()
+    other = ActionOutcome(SymbolicAction(ActionKind.PLACE, ("a", "table")), True)
+    assert refused_after(refused, other) == {pick}  # nothing about c renewed
+    look = ActionOutcome(SymbolicAction(ActionKind.LOOK_CLOSER, ("c",)), True)
+    assert refused_after(refused, look) == frozenset()

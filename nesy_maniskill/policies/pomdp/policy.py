@@ -38,7 +38,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from nesy_maniskill.planning import load_domain
-from nesy_maniskill.policies.base import REFUSALS, Decision, Policy, held_after
+from nesy_maniskill.policies.base import Decision, Policy, held_after, refused_after
 from nesy_maniskill.policies.pomdp.despot import DESPOT
 from nesy_maniskill.policies.pomdp.despot_search import warm_up
 from nesy_maniskill.policies.pomdp.framework import Agent, ParticleBelief
@@ -50,7 +50,7 @@ from nesy_maniskill.policies.pomdp.stacking_world import (
     StackingWorld,
 )
 from nesy_maniskill.policies.registry import register_policy
-from nesy_maniskill.symbolic.actions import TABLE, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation
 from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
 
@@ -125,19 +125,14 @@ class _SearchPolicy(Policy):
 
     def _track(self, last: ActionOutcome | None) -> str | None:
         """The hand and the refused actions after ``last``. The model's pick and place
-        failures do not depend on the estimate; the skills' :data:`REFUSALS` do, so a
+        failures do not depend on the estimate; the skills' refusals do, so a
         refused action is left out until a closer look at one of its objects, or a
         successful action on one, has renewed the estimate."""
         if last is None:
             return None
         self.holding = held_after(self.holding, last)
-        if last.success:
-            renewed = set(last.action.args) - {TABLE}
-            self.refused = frozenset(a for a in self.refused if not renewed & set(a.args))
-            return None
-        if last.failure in REFUSALS:
-            self.refused |= {last.action}
-        return f"{last.action} failed ({last.failure})"
+        self.refused = refused_after(self.refused, last)
+        return None if last.success else f"{last.action} failed ({last.failure})"
 
     def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
         if self.world is None:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nesy_maniskill.policies.base import Decision, Policy, held_after, unlocated
+from nesy_maniskill.policies.base import Decision, Policy, held_after, refused_after, unlocated
 from nesy_maniskill.policies.registry import register_policy
 from nesy_maniskill.policies.sac import features as F
 from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
@@ -77,6 +77,7 @@ class SACPolicy(Policy):
         self.goal_below, self.goal_clear = g.below[None], g.clear[None]
         self.goal_objects = F.goal_objects(self.goal_below, self.goal_clear)
         self.holding: str | None = None
+        self.refused: frozenset[SymbolicAction] = frozenset()
         self.generator = self.torch.Generator().manual_seed(self.config.seed)
 
     def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
@@ -87,6 +88,7 @@ class SACPolicy(Policy):
         notes = []
         if last is not None:
             self.holding = held_after(self.holding, last)
+            self.refused = refused_after(self.refused, last)
             if not last.success:
                 notes.append(f"{last.action} failed ({last.failure})")
         b = F.BeliefArrays.of(belief, self.slots)
@@ -96,10 +98,15 @@ class SACPolicy(Policy):
             return self._decide(None, notes + [why], t0, u_on, {"stop": "believed_goal"})
         obs = F.flatten(b, self.goal_below, self.goal_clear, held)
         mask = F.valid_actions(b, self.goal_objects, held)
-        for k in np.flatnonzero(mask[0]):  # as every policy: nothing on an object perception did not locate
+        # as the search policies: nothing on an object perception did not locate, nor
+        # what the skills refused on the present estimate (its model env's failures,
+        # like theirs, do not depend on the estimate)
+        runnable = mask.copy()
+        for k in np.flatnonzero(mask[0]):
             a = F.to_symbolic(int(k), self.slots, self.holding)
-            if a is not None and unlocated(belief, a):
-                mask[0, k] = False
+            if a is not None and (a in self.refused or unlocated(belief, a)):
+                runnable[0, k] = False
+        mask = runnable if runnable.any() else mask  # nothing runnable known: all stay (tried anyway)
         with torch.no_grad():
             logits = self.actor(torch.from_numpy(obs), torch.from_numpy(mask))[0]
         probs = torch.softmax(logits, -1)

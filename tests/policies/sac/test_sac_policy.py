@@ -60,6 +60,16 @@ def test_actions_on_unlocated_objects_are_masked(untrained):
         assert d.action is None or "o2" not in d.action.args
 
 
+def test_a_refused_pick_is_masked_until_a_closer_look(untrained):
+    policy = make_policy("sac", checkpoint=untrained)
+    policy.reset(OBJECTS, GOAL)
+    pick = SymbolicAction(ActionKind.PICK, ("o2",))
+    d = policy.act(_belief([]), ActionOutcome(pick, False, failure="too_wide"))
+    assert d.info["valid_actions"] == 3 + 4 + 1 and d.action != pick  # pick(o2) masked, its look not
+    d = policy.act(_belief([]), ActionOutcome(SymbolicAction(ActionKind.LOOK_CLOSER, ("o2",)), True))
+    assert d.info["valid_actions"] == 4 + 4 + 1
+
+
 def test_it_stops_when_the_belief_says_the_goal_holds(untrained):
     policy = make_policy("sac", checkpoint=untrained)
     policy.reset(OBJECTS, GOAL)
