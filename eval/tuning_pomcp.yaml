@@ -8,8 +8,8 @@
 #   nesy-maniskill eval --protocol eval/tuning_pomcp.yaml --workers 2 --out runs/tuning_pomcp
 name: tuning_pomcp
 description: >
-  POMCP exploration constant (25/50/100) and On confusion (shipped 0.01 or rgbd@112's
-  measured miss rate 0.4) on tuning seeds 5000-5049; Simple Stack,
+  POMCP exploration constant (25/50/100) and On confusion (shipped: rgbd@112's measured
+  miss rate 0.4, or the privileged translator's 0.01) on tuning seeds 5000-5049; Simple Stack,
   Panda, rgbd on the noisy sensor at 112 px with domain randomization.
 tasks: [simple_stack]
 robots: [panda]
@@ -17,7 +17,7 @@ policies:
   - {name: pomcp, label: c50-d30, config: policies/pomcp.yaml}
   - {name: pomcp, label: c25-d30, config: policies/pomcp.yaml, settings: {exploration_const: 25.0}}
   - {name: pomcp, label: c100-d30, config: policies/pomcp.yaml, settings: {exploration_const: 100.0}}
-  - {name: pomcp, label: c50-d30-fn0.4, config: policies/pomcp.yaml, settings: {model: {on_false_negative: 0.4}}}
+  - {name: pomcp, label: c50-d30-fn0.01, config: policies/pomcp.yaml, settings: {model: {on_false_negative: 0.01}}}
 translator: rgbd
 sensor: noisy
 domain_randomization: true
