@@ -1,10 +1,10 @@
 # Tuning POMCP on the tuning seeds 5000-5049 only (never an evaluation seed), at the
 # perception level eval/realistic.yaml runs (rgbd, noisy sensor with domain
 # randomization, 112 px cameras), on Simple Stack (each POMCP episode costs ~1 s per
-# decision, so one task): the UCB exploration constant and
-# the model's On confusion (the shipped 0.01 was measured on the privileged geometric
-# translator; rgbd at 112 px misses 39 % of On atoms and reports 5 % false ones,
-# docs/results/perception_sensors/noisy_112.json). The winner goes into policies/pomcp.yaml.
+# decision, so one task): the UCB exploration constant and the model's On miss rate
+# (shipped: 0.4, as rgbd at 112 px misses 39 % of On atoms and reports 5 % false ones,
+# docs/results/perception_sensors/noisy_112.json; tried: 0.01, measured on the privileged
+# geometric translator). The winner goes into policies/pomcp.yaml.
 #   nesy-maniskill eval --protocol eval/tuning_pomcp.yaml --workers 2 --out runs/tuning_pomcp
 name: tuning_pomcp
 description: >
