@@ -3,7 +3,8 @@
 time_budget_s: 1.0       # search time per decision (s)
 sims: null               # or a cap on simulations per decision; with both, the first to run out
 exploration_const: 50.0  # UCB1 c; S&V: R_hi - R_lo of rollout returns (60-100 here), halved;
-                         # tuning seeds: 25 and 50 tie (54 %), 100 is worse (44 %)
+                         # tuning seeds (eval/tuning_pomcp.yaml, policies that never act on
+                         # unlocated objects nor retry refused ones): 50: 30 %, 25 and 100: 26 %
 discount: 0.95
 max_depth: 30            # simulated steps per simulation, tree and rollout together
 particles: 1000          # configurations sampled from each new perception
@@ -15,7 +16,8 @@ model:                   # the stacking POMDP (StackingModelConfig)
   push_fail: 0.05        # too few pushes measured (1) to estimate; a prior
   on_false_positive: 0.01  # geometric translator, 1000 scenes per band: On FP 0.0001; floored at 0.01
   on_false_negative: 0.4   # tuned (eval/tuning_pomcp.yaml, seeds 5000-5049): rgbd at 112 px misses
-                           # 39 % of On atoms; 56 % success against 54 % at the shipped 0.01 (n.s.)
+                           # 39 % of On atoms; 30 % success, tied with 0.01 (kept: the rule keeps
+                           # the shipped setting on a tie); no difference significant
   closer_factor: 0.3     # a closer look's confusion relative to the plain view
   occluded_below: 0.5    # a closer look cannot see objects less visible than this
   goal_reward: 100.0

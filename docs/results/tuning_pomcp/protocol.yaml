@@ -1,7 +1,7 @@
 name: tuning_pomcp
-description: 'POMCP exploration constant (25/50/100) and On confusion (shipped 0.01
-  or rgbd@112''s measured miss rate 0.4) on tuning seeds 5000-5049; Simple Stack,
-  Panda, rgbd on the noisy sensor at 112 px with domain randomization.
+description: 'POMCP exploration constant (25/50/100) and On confusion (shipped: rgbd@112''s
+  measured miss rate 0.4, or the privileged translator''s 0.01) on tuning seeds 5000-5049;
+  Simple Stack, Panda, rgbd on the noisy sensor at 112 px with domain randomization.
 
   '
 tasks:
@@ -20,7 +20,7 @@ policies:
       failure_penalty: 10.0
       goal_reward: 100.0
       occluded_below: 0.5
-      on_false_negative: 0.01
+      on_false_negative: 0.4
       on_false_positive: 0.01
       pick_fail: 0.006
       place_fail: 0.004
@@ -42,7 +42,7 @@ policies:
       failure_penalty: 10.0
       goal_reward: 100.0
       occluded_below: 0.5
-      on_false_negative: 0.01
+      on_false_negative: 0.4
       on_false_positive: 0.01
       pick_fail: 0.006
       place_fail: 0.004
@@ -64,7 +64,7 @@ policies:
       failure_penalty: 10.0
       goal_reward: 100.0
       occluded_below: 0.5
-      on_false_negative: 0.01
+      on_false_negative: 0.4
       on_false_positive: 0.01
       pick_fail: 0.006
       place_fail: 0.004
@@ -76,7 +76,7 @@ policies:
     stop_at: 0.9
     time_budget_s: 1.0
 - name: pomcp
-  label: c50-d30-fn0.4
+  label: c50-d30-fn0.01
   settings:
     discount: 0.95
     exploration_const: 50.0
@@ -86,7 +86,7 @@ policies:
       failure_penalty: 10.0
       goal_reward: 100.0
       occluded_below: 0.5
-      on_false_negative: 0.4
+      on_false_negative: 0.01
       on_false_positive: 0.01
       pick_fail: 0.006
       place_fail: 0.004
