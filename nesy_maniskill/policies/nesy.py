@@ -10,7 +10,11 @@ Each decision (the paper's closed loop, with execution monitoring added):
    the best value of information per cost (``look_closer`` on the object, or
    ``push_obstacle`` when the object is mostly hidden behind a neighbour);
 5. otherwise execute the plan's first action; the next decision checks that action's
-   expected effects against the new belief and replans (every decision replans).
+   expected effects against the new belief and replans (every decision replans). An
+   action on an object the perception gave no estimate cannot run (the skills need its
+   position): the policy looks closer at located objects instead, whose wrist views may
+   show it, within the same budget, and stops, saying which object is missing, when
+   the budget is spent or information gathering is off.
 
 By default each decision plans on the newest perception alone, as the paper's loop does.
 With ``belief_memory > 0`` the policy keeps its own belief across decisions (a discrete
