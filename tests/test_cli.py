@@ -168,7 +168,7 @@ def test_effective_settings_are_stored(tmp_path):
 
     smoke = Protocol.load(ROOT / "eval" / "smoke.yaml")
     settings = {p.label: dict(p.settings) for p in smoke.policies}
-    assert settings["nesy"]["info_gathering"] is True and settings["nesy"]["tau_plan"] == 0.8
+    assert settings["nesy"]["info_gathering"] is True and settings["nesy"]["tau_plan"] == 0.73
     assert settings["nesy-noinfo"]["info_gathering"] is False
     assert (settings["symbolic-threshold"]["tau_plan"], settings["symbolic-threshold"]["monitor"]) == (0.5, False)
     smoke.save(tmp_path / "protocol.yaml")

@@ -15,7 +15,7 @@ def test_shipped_protocols_load():
     smoke = Protocol.load(ROOT / "eval" / "smoke.yaml")
     assert smoke.tasks == ("simple_stack",) and smoke.robots == ("panda",)
     assert smoke.labels() == ["nesy", "nesy-noinfo", "symbolic-threshold", "oracle"]
-    assert dict(smoke.policies[0].settings)["tau_plan"] == 0.8  # read from policies/nesy.yaml
+    assert dict(smoke.policies[0].settings)["tau_plan"] == 0.73  # read from policies/nesy.yaml (code: 0.7)
     smoke.check_runnable()
 
     paper = Protocol.load(ROOT / "eval" / "paper.yaml")
