@@ -53,19 +53,17 @@ def refused_after(refused: frozenset[SymbolicAction], last: ActionOutcome) -> fr
 def unlocated(belief: ProbabilisticSymbolicState, action: SymbolicAction) -> tuple[str, ...]:
     """The objects ``action`` needs a position for that the perception did not give.
 
-    The skills move the arm to the belief's estimates, so an action on an object the
-    perception did not see (no estimate) cannot run: the runner rejects it as an
-    invalid action. Policies check this before they commit, because perception at a
-    realistic resolution misses objects for many frames running, and an action on
-    one of them changes nothing. A place does not need the held object's estimate
-    (it moves from the hand). A belief with no estimates at all is a symbolic one (as
-    tests and benches build from a :class:`SymbolicState`): it carries no positions to
-    check, so it locates everything.
+    The skills move the arm to the belief's estimates (:attr:`SymbolicAction.located_args`),
+    so an action on an object the perception did not see (no estimate) cannot run: the
+    runner rejects it as an invalid action. Policies check this before they commit,
+    because perception at a realistic resolution misses objects for many frames running,
+    and an action on one of them changes nothing. A belief with no estimates at all is a
+    symbolic one (as tests and benches build from a :class:`SymbolicState`): it carries no
+    positions to check, so it locates everything.
     """
     if not belief.estimates:
         return ()
-    needed = action.args[1:] if action.kind is ActionKind.PLACE else action.args
-    return tuple(a for a in needed if a != TABLE and a not in belief.estimates)
+    return tuple(a for a in action.located_args if a not in belief.estimates)
 
 
 @dataclass(frozen=True)

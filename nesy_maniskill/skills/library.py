@@ -75,9 +75,7 @@ class SkillLibrary:
         (the result carries the wrist view) and ``push_obstacle(o, x)`` (o pushed
         sideways off the scene camera's line of sight to x).
         """
-        unknown = [a for a in action.args if a != TABLE and a not in estimates]
-        if action.kind is ActionKind.PLACE and action.args[0] not in estimates:
-            unknown.remove(action.args[0])  # the held object's old estimate is not needed
+        unknown = [a for a in action.located_args if a not in estimates]
         if unknown:
             raise ValueError(f"{action}: no estimate for {unknown}; estimated objects: {sorted(estimates)}")
         kind, args = action.kind, action.args

@@ -49,6 +49,14 @@ class SymbolicAction:
     def pddl_str(self) -> str:
         return f"({self.kind.value} {' '.join(self.args)})"
 
+    @property
+    def located_args(self) -> tuple[str, ...]:
+        """The objects whose estimated poses the skills move the arm to: every argument
+        but the table and, for a place, the held object (it moves from the hand). An
+        action on an object without an estimate cannot run."""
+        args = self.args[1:] if self.kind is ActionKind.PLACE else self.args
+        return tuple(a for a in args if a != TABLE)
+
 
 @dataclass(frozen=True)
 class ActionOutcome:

@@ -280,3 +280,10 @@ def test_refused_after_keeps_what_the_skills_refused_until_renewed():
     assert refused_after(refused, other) == {pick}  # nothing about c renewed
     look = ActionOutcome(SymbolicAction(ActionKind.LOOK_CLOSER, ("c",)), True)
     assert refused_after(refused, look) == frozenset()
+
+
+def test_refusals_are_skill_failures():
+    from nesy_maniskill.policies.base import REFUSALS
+    from nesy_maniskill.skills.config import Failure
+
+    assert REFUSALS <= {f.value for f in Failure}  # a renamed failure must not silently stop blocking
