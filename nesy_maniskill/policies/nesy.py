@@ -196,8 +196,7 @@ class NesyPolicy(Policy):
             # is: its atoms need not be uncertain for the search to be worth a look.
             looks = self._proxy_looks(belief, 1.0) if cfg.info_gathering and self.retries < cfg.max_retries else []
             if looks:
-                look, _ = max(looks, key=lambda c: c[1])
-                self.looks[look.args[0]] = self.looks.get(look.args[0], 0) + 1
+                look, _ = self._take(looks)
                 self.u_before_info = u_on
                 return self._decide(look, "; ".join([*notes, why, f"{look}: its wrist view may show them"]), t0, u_on,
                                     info, planned)
@@ -253,14 +252,15 @@ class NesyPolicy(Policy):
         for atom in critical:
             for x in atom.args:
                 value[x] = value.get(x, 0.0) + _entropy(belief.prob(atom))
-        best: tuple[SymbolicAction, float] | None = None
-        for x, v in value.items():
-            for action, score in self._candidates(belief, x, v):
-                if best is None or score > best[1]:
-                    best = (action, score)
-        if best is not None:
-            target = best[0].args[-1]
-            self.looks[target] = self.looks.get(target, 0) + 1
+        candidates = [c for x, v in value.items() for c in self._candidates(belief, x, v)]
+        return self._take(candidates) if candidates else None
+
+    def _take(self, candidates: list[tuple[SymbolicAction, float]]) -> tuple[SymbolicAction, float]:
+        """The candidate of highest value per cost (the first of equals), counted as a
+        look at its target."""
+        best = max(candidates, key=lambda c: c[1])
+        target = best[0].args[-1]
+        self.looks[target] = self.looks.get(target, 0) + 1
         return best
 
     def _proxy_looks(self, belief: ProbabilisticSymbolicState, v: float) -> list[tuple[SymbolicAction, float]]:
