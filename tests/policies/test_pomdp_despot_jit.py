@@ -9,7 +9,11 @@ another order), and the numpy-batched Python search's, on small stacking problem
 including ones where the tables start small and must grow mid-search.
 """
 
+import os
 import random
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -179,3 +183,18 @@ def test_compiled_despot_leaves_out_unlocated_objects_as_the_python_one(n, seed)
     assert hidden not in world.actions[runs[1][0]].args
     _assert_same_search(runs[0], runs[1])
     assert runs[1][1].last_nodes == runs[0][1].last_nodes
+
+
+def test_the_search_compiles_from_nothing(tmp_path):
+    """warm_up in a fresh process with no numba cache compiles every search function: the
+    ones that allocate keep NRT when the search's NRT-free ones call them (a warm cache had
+    hidden that a first compile failed). In a fresh clone it fills the package's cache for
+    the tests after it; where a cache exists, it compiles into an empty one instead."""
+    from nesy_maniskill.policies.pomdp import despot_jit
+
+    env = dict(os.environ)
+    if any((Path(despot_jit.__file__).parent / "__pycache__").glob("*.nbi")):
+        env["NUMBA_CACHE_DIR"] = str(tmp_path)
+    code = "from nesy_maniskill.policies.pomdp.despot_search import warm_up; warm_up()"
+    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=1200)
+    assert run.returncode == 0, run.stderr[-2000:]

@@ -197,7 +197,11 @@ def intern(w, tab, index, counts, cfg, key):
     return _intern(w[3], w[4], w[5], w[6], tab, index, counts, cfg, key)
 
 
-@njit(cache=True)
+# _nrt=True explicitly, here and in _successor: they allocate, and the search's NRT-free
+# functions (despot_default) reach them through step; numba compiles a callee with its
+# caller's flags unless the callee sets them, so without it a first compile (no cache)
+# fails with "NRT required but not enabled"
+@njit(cache=True, _nrt=True)
 def _intern(goal_below, clear, reserved, places, tab, index, counts, cfg, key):
     h = _home(index, key)
     while index[h] >= 0:
@@ -229,7 +233,7 @@ def _intern(goal_below, clear, reserved, places, tab, index, counts, cfg, key):
     return sid
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)
 def _successor(goal_below, clear, reserved, places, succ_col, pw, tab, index, counts, sid, a, x,
                value):
     """The state ``sid`` becomes when pick / place ``a`` sets object ``x``'s support to
