@@ -31,7 +31,7 @@ from nesy_maniskill.policies.pomdp.stacking_jit import CFG, OVERFLOW, UNKNOWN, r
 N_SLOTS, N_STEPS, N_NODES, N_BRANCHES, N_POOL, TRIALS, CUR, CHANGED, N_COUNTS = range(2, 11)
 SLOTS_FULL, NODES_FULL, POOL_FULL = 2, 4, 8  # OVERFLOW bits, with stacking_jit's STATES_FULL
 # the search tuple (despot_search.Search._c): 14 members, then step_arrays (14-25), then
-# SCRATCH's 18 int64 buffers (8 for _default_value, 4 for _split, 6 for _expand), then MEMO's
+# SCRATCH's 18 int64 buffers (8 for _default_value, 4 for split, 6 for _expand), then MEMO's
 # 5 arrays (group_value's index, entries, values, key pool, counts)
 SCRATCH, MEMO = 26, 44
 GROUP_HASH, GROUP_DEPTH, GROUP_SIZE, GROUP_KEY = range(4)  # columns of group_value's entries
@@ -108,6 +108,51 @@ def mode(sts, lo, hi, distinct, count):
 
 
 @njit(cache=True, _nrt=False)
+def split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places,
+           st, index, counts, u, ids, sts, lo, hi, a, d, out_ids, out_sts, off, out_obs, starts,
+           nxt, grp, count, group_of):
+    """Step ``ids[lo:hi]`` (states ``sts[lo:hi]``) under ``a`` at depth ``d``; the non-terminal
+    ones grouped by observation in order of first scenario go to ``out_ids``/``out_sts`` from
+    ``off``, group ``g`` at ``off + starts[g]:off + starts[g + 1]`` with observation
+    ``out_obs[g]``. Returns (groups, summed reward). ``nxt``, ``grp``, ``count`` are scratch
+    (``hi - lo + 1`` long); ``group_of`` maps an observation (+ 1) to its group, all -1 on
+    entry and on return. The arguments before ``st`` are :func:`~.stacking_jit.step_arrays`."""
+    m = hi - lo
+    total, ng = 0.0, 0
+    counts[N_STEPS] += m
+    count[0] = 0
+    for i in range(m):
+        ns, o, r, done = step(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
+                              reserved, places, st, index, counts, sts[lo + i], a, u, d,
+                              ids[lo + i])
+        total += r
+        nxt[i] = ns
+        if done:
+            grp[i] = -1
+            continue
+        g = group_of[o + 1]
+        if g < 0:
+            g = group_of[o + 1] = ng
+            out_obs[ng] = o
+            count[ng + 1] = 0
+            ng += 1
+        grp[i] = g
+        count[g + 1] += 1
+    for g in range(ng):
+        group_of[out_obs[g] + 1] = -1
+        count[g + 1] += count[g]
+    for g in range(ng + 1):
+        starts[g] = count[g]
+    for i in range(m):
+        g = grp[i]
+        if g >= 0:
+            j = off + count[g]
+            out_ids[j], out_sts[j] = ids[lo + i], nxt[i]
+            count[g] += 1
+    return ng, total
+
+
+@njit(cache=True, _nrt=False)
 def _default_value(c, ids, sts, lo, hi, d):
     """The weighted value of the history-based default policy (greedy on the mode state) for
     the scenarios ``ids[lo:hi]`` in states ``sts[lo:hi]``.
@@ -153,37 +198,11 @@ def _default_value(c, ids, sts, lo, hi, d):
                 total += alone
                 continue
             a = rollout(st, blocked, runnable, empty_hand, mode(cur_sts, lo, hi, nxt, grp))
-            # _split's loop, written out: a call to it costs ~0.5 us of its array arguments'
-            # reference counts, and this runs once per group and depth
-            reward, k = 0.0, 0
-            counts[N_STEPS] += hi - lo
-            count[0] = 0
-            for i in range(lo, hi):
-                ns, o, r, done = step(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb,
-                                      clear, reserved, places, st, index, counts, cur_sts[i], a,
-                                      u, d, cur_ids[i])
-                reward += r
-                nxt[i - lo] = ns
-                if done:
-                    grp[i - lo] = -1
-                    continue
-                j = group_of[o + 1]
-                if j < 0:
-                    j = group_of[o + 1] = k
-                    obs[k] = o
-                    count[k + 1] = 0
-                    k += 1
-                grp[i - lo] = j
-                count[j + 1] += 1
+            k, reward = split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
+                              reserved, places, st, index, counts, u, cur_ids, cur_sts, lo, hi, a,
+                              d, nxt_ids, nxt_sts, off, obs, starts, nxt, grp, count, group_of)
             for j in range(k):
-                group_of[obs[j] + 1] = -1
-                count[j + 1] += count[j]
-                nxt_cut[nn + j + 1] = off + count[j + 1]
-            for i in range(lo, hi):
-                j = grp[i - lo]
-                if j >= 0:
-                    nxt_ids[off + count[j]], nxt_sts[off + count[j]] = cur_ids[i], nxt[i - lo]
-                    count[j] += 1
+                nxt_cut[nn + j + 1] = off + starts[j + 1]
             total += scale[d] * reward
             nn += k
             off = nxt_cut[nn]

@@ -78,6 +78,7 @@ from nesy_maniskill.policies.pomdp.despot_default import (
     TRIALS,
     group_value,
     mode,
+    split,
 )
 from nesy_maniskill.policies.pomdp.stacking_jit import (
     GOAL,
@@ -102,51 +103,6 @@ def _now():
     with objmode(t="float64"):
         t = time.perf_counter()
     return t
-
-
-@njit(cache=True, _nrt=False)
-def _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear, reserved, places,
-           st, index, counts, u, ids, sts, lo, hi, a, d, out_ids, out_sts, off, out_obs, starts,
-           nxt, grp, count, group_of):
-    """Step ``ids[lo:hi]`` (states ``sts[lo:hi]``) under ``a`` at depth ``d``; the non-terminal
-    ones grouped by observation in order of first scenario go to ``out_ids``/``out_sts`` from
-    ``off``, group ``g`` at ``off + starts[g]:off + starts[g + 1]`` with observation
-    ``out_obs[g]``. Returns (groups, summed reward). ``nxt``, ``grp``, ``count`` are scratch
-    (``hi - lo + 1`` long); ``group_of`` maps an observation (+ 1) to its group, all -1 on
-    entry and on return. The arguments before ``st`` are :func:`~.stacking_jit.step_arrays`."""
-    m = hi - lo
-    total, ng = 0.0, 0
-    counts[N_STEPS] += m
-    count[0] = 0
-    for i in range(m):
-        ns, o, r, done = step(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
-                              reserved, places, st, index, counts, sts[lo + i], a, u, d,
-                              ids[lo + i])
-        total += r
-        nxt[i] = ns
-        if done:
-            grp[i] = -1
-            continue
-        g = group_of[o + 1]
-        if g < 0:
-            g = group_of[o + 1] = ng
-            out_obs[ng] = o
-            count[ng + 1] = 0
-            ng += 1
-        grp[i] = g
-        count[g + 1] += 1
-    for g in range(ng):
-        group_of[out_obs[g] + 1] = -1
-        count[g + 1] += count[g]
-    for g in range(ng + 1):
-        starts[g] = count[g]
-    for i in range(m):
-        g = grp[i]
-        if g >= 0:
-            j = off + count[g]
-            out_ids[j], out_sts[j] = ids[lo + i], nxt[i]
-            count[g] += 1
-    return ng, total
 
 
 @njit(cache=True, _nrt=False)
@@ -224,7 +180,7 @@ def _expand(c, t, b):
     for a in actions:
         br = counts[N_BRANCHES]
         counts[N_BRANCHES] = br + 1
-        ng, total = _split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
+        ng, total = split(kind, arg0, arg1, succ_col, pw, noise, push_noise, p, gb, clear,
                            reserved, places, st, index, counts, u, ids, sts, 0, m, a, d, sub_ids,
                            sub_sts, 0, obs, starts, nxt, grp, count, group_of)
         first = counts[N_NODES]

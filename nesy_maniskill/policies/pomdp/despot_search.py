@@ -50,7 +50,7 @@ class Search:
         self.counts = np.zeros(N_COUNTS, dtype=np.int64)
         self.index = new_index(self.states.shape[0])
         # despot_jit's scratch buffers (SCRATCH): made once, not per compiled call; the fourth
-        # of _split's maps an observation + 1 ((n + 1) ** 2 + 1 of them) to its group
+        # of split's maps an observation + 1 ((n + 1) ** 2 + 1 of them) to its group
         self.scratch = tuple(np.full((n + 1) ** 2 + 1 if i == 11 else self.k + 1, -1, dtype=np.int64)
                              for i in range(18))
         # despot_default.group_value's memo (MEMO): index, entries, values, key pool, counts;
