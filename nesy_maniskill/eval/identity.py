@@ -16,15 +16,13 @@ changed default does not touch old rows, since every row stores every field it h
 
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Iterable, Mapping
 from dataclasses import MISSING, fields
 from typing import Any
 
 from nesy_maniskill.eval.episode import EpisodeSpec
 from nesy_maniskill.eval.protocol import Job
-from nesy_maniskill.eval.records import to_jsonable
+from nesy_maniskill.eval.records import json_hash, to_jsonable
 from nesy_maniskill.eval.settings import thaw_settings
 
 SCHEME = {"version": 1, "fields": [f.name for f in fields(EpisodeSpec)]}
@@ -58,9 +56,7 @@ def stored_spec_hash(stored: Mapping[str, Any]) -> str:
     missing = [k for k in _REQUIRED if k not in stored]
     if missing:
         raise ValueError(f"a stored episode spec lacks the field(s) {missing}: {dict(stored)!r}")
-    canonical = {f.name: stored[f.name] if f.name in stored else _DEFAULTS[f.name] for f in fields(EpisodeSpec)}
-    blob = json.dumps(canonical, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+    return json_hash({f.name: stored[f.name] if f.name in stored else _DEFAULTS[f.name] for f in fields(EpisodeSpec)})
 
 
 def spec_hash(spec: EpisodeSpec) -> str:

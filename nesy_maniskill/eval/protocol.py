@@ -55,8 +55,6 @@ just before running, since building a translator can be slow.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -79,6 +77,7 @@ from nesy_maniskill.eval.protocol_parts import (
     valid_robots,
     valid_sensors,
 )
+from nesy_maniskill.eval.records import json_hash
 from nesy_maniskill.eval.settings import thaw_settings
 
 if TYPE_CHECKING:
@@ -97,9 +96,7 @@ EXECUTION_KEYS = ("description", "workers", "videos")
 def config_hash_of(data: Mapping[str, Any]) -> str:
     """The config hash of a protocol in its dict form (:meth:`Protocol.to_dict`, or a run
     folder's saved ``protocol.yaml`` read back without validating it)."""
-    hashed = {k: v for k, v in data.items() if k not in EXECUTION_KEYS}
-    blob = json.dumps(hashed, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+    return json_hash({k: v for k, v in data.items() if k not in EXECUTION_KEYS})
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import hashlib
+import json
 import math
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -92,6 +94,14 @@ def to_jsonable(value: Any) -> Any:
 
 INFO_KINDS: tuple[str, ...] = tuple(k.value for k in ActionKind if k.informative)
 """The stored names of the information actions (``ActionKind.informative``)."""
+
+
+def json_hash(data: Any) -> str:
+    """16 hex digits of the SHA-256 of ``data``'s canonical JSON (sorted keys, no spaces):
+    the same data always hashes alike, whatever its key order (protocol config hashes,
+    episode spec hashes)."""
+    blob = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def action_kind(action: str | None) -> str | None:
