@@ -16,8 +16,9 @@ model:                   # the stacking POMDP (StackingModelConfig), as in pomcp
   place_fail: 0.004      # ... and 4 of 1060 places
   push_fail: 0.05        # too few pushes measured (1) to estimate; a prior
   on_false_positive: 0.01  # geometric translator, 1000 scenes per band: On FP 0.0001; floored at 0.01
-  on_false_negative: 0.4   # the POMDP's, shared with pomcp.yaml: rgbd at 112 px misses 39 % of On
-                           # atoms (bench), and POMCP's tuning run chose it (eval/tuning_pomcp.yaml)
+  on_false_negative: 0.01  # the POMDP's, shared with pomcp.yaml; tuned (eval/tuning_despot.yaml,
+                           # seeds 5000-5049): 44 % against 42 % for rgbd@112's measured miss
+                           # rate 0.4 (POMCP tied at 30 % on both); no difference significant
   closer_factor: 0.3
   occluded_below: 0.5
   goal_reward: 100.0

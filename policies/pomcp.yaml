@@ -15,9 +15,10 @@ model:                   # the stacking POMDP (StackingModelConfig)
   place_fail: 0.004      # ... and 4 of 1060 places
   push_fail: 0.05        # too few pushes measured (1) to estimate; a prior
   on_false_positive: 0.01  # geometric translator, 1000 scenes per band: On FP 0.0001; floored at 0.01
-  on_false_negative: 0.4   # tuned (eval/tuning_pomcp.yaml, seeds 5000-5049): rgbd at 112 px misses
-                           # 39 % of On atoms; 30 % success, tied with 0.01 (kept: the rule keeps
-                           # the shipped setting on a tie); no difference significant
+  on_false_negative: 0.01  # shared with despot.yaml so the two compare searches, not models;
+                           # tuning seeds 5000-5049: POMCP 30 % with 0.01 and with rgbd@112's
+                           # measured 0.4 (eval/tuning_pomcp.yaml), DESPOT 44 % against 42 %
+                           # (eval/tuning_despot.yaml): 0.01; no difference significant
   closer_factor: 0.3     # a closer look's confusion relative to the plain view
   occluded_below: 0.5    # a closer look cannot see objects less visible than this
   goal_reward: 100.0
