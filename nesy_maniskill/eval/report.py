@@ -38,7 +38,7 @@ from nesy_maniskill.eval.pool import episode_stem
 from nesy_maniskill.eval.protocol_parts import DEFAULT_CAMERA_SIZE, stored_tasks
 from nesy_maniskill.eval.provenance import COMMIT_KEY, mixed_commits_warning
 from nesy_maniskill.eval.records import belief_pairs, load_frame
-from nesy_maniskill.eval.stats import wilson
+from nesy_maniskill.eval.stats import holm, wilson
 from nesy_maniskill.eval.store import EpisodeRow, load_rows
 from nesy_maniskill.eval.tables import (
     REFERENCE,
@@ -46,9 +46,11 @@ from nesy_maniskill.eval.tables import (
     ComparisonRow,
     cell_table,
     compare,
+    compare_pooled,
     comparison_table,
     failure_kind,
     paper_table,
+    pooled_table,
     summarize,
     text_table,
     verdict_table,
@@ -125,11 +127,14 @@ def _own_translators(protocol: Mapping[str, Any]) -> str:
 def summary_json(
     cells: Sequence[CellSummary], comparisons: Sequence[ComparisonRow],
     protocol: Mapping[str, Any] | None, versions: Mapping[str, Any],
+    pooled: Sequence[ComparisonRow] = (),
 ) -> dict[str, Any]:
     comp = [{k: v for k, v in asdict(c).items() if k != "pairs"} for c in comparisons]
+    adjusted = holm([c.p_mcnemar for c in pooled])
     return _clean({
         "rows": [asdict(c) for c in cells],
         "comparisons": comp,
+        "pooled_comparisons": [{**asdict(c), "p_holm": p} for c, p in zip(pooled, adjusted, strict=True)],
         "protocol": dict(protocol or {}),
         "perception": _perception_kind(protocol) if protocol else None,
         "versions": dict(versions),
@@ -307,8 +312,9 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     rows, protocol, others = load_rows(run_dir)
     cells = summarize(rows, protocol)
     comparisons = compare(rows, protocol, reference)
+    pooled = compare_pooled(rows, protocol, reference)
     versions = _versions(rows)
-    summary = summary_json(cells, comparisons, protocol, versions)
+    summary = summary_json(cells, comparisons, protocol, versions, pooled)
     mixed = mixed_commits_warning(r.versions.get(COMMIT_KEY, "") for r in rows)
     if mixed:
         summary["warnings"] = [mixed]
@@ -359,6 +365,11 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
         )
     else:
         doc.para(f"No comparisons: the run holds no episodes of {reference!r} paired with another policy.")
+    if pooled:
+        doc.heading(2, f"Paired comparisons pooled over the cells: {reference} against each baseline")
+        doc.table(*pooled_table(pooled))
+        doc.para("Pairs: the (task, robot, seed) triples both policies ran. p Holm: McNemar's p adjusted "
+                 "with Holm's step-down method over this table's comparisons.")
 
     doc.heading(2, "Against the paper")
     header, body = paper_table(cells)

@@ -95,6 +95,20 @@ def mcnemar_exact(a: Sequence[bool], b: Sequence[bool]) -> float:
     return float(_sps().binomtest(only_a, only_a + only_b, 0.5).pvalue)
 
 
+def holm(pvalues: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values, in the order given.
+
+    A report tests one reference against every baseline at once; Holm controls the chance of
+    any false claim among them and rejects at least what Bonferroni does.
+    """
+    p = np.asarray(pvalues, dtype=float)
+    order = np.argsort(p)
+    scaled = (p.size - np.arange(p.size)) * p[order]
+    adjusted = np.empty(p.size)
+    adjusted[order] = np.minimum(1.0, np.maximum.accumulate(scaled))
+    return adjusted.tolist()
+
+
 def paired_ttest(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
     """(t, two-sided p) of the paired t-test; (0, 1) when all differences are zero."""
     x, y = _paired(a, b)

@@ -14,10 +14,11 @@ from typing import Any
 
 from nesy_maniskill.eval.paper import PAPER_SUCCESS
 from nesy_maniskill.eval.protocol_parts import stored_tasks
-from nesy_maniskill.eval.stats import compare_success, mean_sd, percentile, wilson
+from nesy_maniskill.eval.stats import compare_success, holm, mean_sd, percentile, wilson
 from nesy_maniskill.eval.store import EpisodeRow
 
 REFERENCE = "nesy"
+POOLED = "all"  # the task and robot of a comparison pooled over the run's cells
 
 
 # ---------------------------------------------------------------------- tables
@@ -110,13 +111,42 @@ def compare(
                     continue
                 a = [ref[s].success for s in seeds]
                 b = [by_key[(task, robot, label, s)].success for s in seeds]
-                c = compare_success(a, b)
-                out.append(ComparisonRow(
-                    task=task, robot=robot, policy=reference, baseline=label, pairs=c.pairs,
-                    diff=c.diff, ci95=c.ci95, p_mcnemar=c.p_mcnemar, p_ttest=c.p_ttest,
-                    cohens_h=c.cohens_h, cohens_d=c.cohens_d,
-                ))
+                out.append(_comparison(task, robot, reference, label, a, b))
     return out
+
+
+def compare_pooled(
+    rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None, reference: str = REFERENCE
+) -> list[ComparisonRow]:
+    """Reference policy against every other policy over all cells at once, paired on (task, robot, seed).
+
+    A cell of 50 seeds cannot show a 5-10 pp difference; the run's cells together can, and
+    pooling keeps the pairing, since both policies ran each (task, robot, seed). Empty for a
+    run of one cell, whose per-cell comparison is already the pooled one.
+    """
+    _, _, labels = _order(rows, protocol)
+    by_key = {r.key: r for r in rows}
+    ref = {(r.task, r.robot, r.seed): r for r in rows if r.policy == reference}
+    if len({(task, robot) for task, robot, _ in ref}) < 2:
+        return []
+    out = []
+    for label in labels:
+        keys = sorted(k for k in ref if (k[0], k[1], label, k[2]) in by_key) if label != reference else []
+        if keys:
+            a = [ref[k].success for k in keys]
+            b = [by_key[(k[0], k[1], label, k[2])].success for k in keys]
+            out.append(_comparison(POOLED, POOLED, reference, label, a, b))
+    return out
+
+
+def _comparison(task: str, robot: str, reference: str, baseline: str,
+                a: Sequence[bool], b: Sequence[bool]) -> ComparisonRow:
+    c = compare_success(a, b)
+    return ComparisonRow(
+        task=task, robot=robot, policy=reference, baseline=baseline, pairs=c.pairs,
+        diff=c.diff, ci95=c.ci95, p_mcnemar=c.p_mcnemar, p_ttest=c.p_ttest,
+        cohens_h=c.cohens_h, cohens_d=c.cohens_d,
+    )
 
 
 # ---------------------------------------------------------------------- formatting
@@ -184,6 +214,15 @@ def comparison_table(comparisons: Sequence[ComparisonRow]) -> tuple[list[str], l
         for c in comparisons
     ]
     return header, body
+
+
+def pooled_table(comparisons: Sequence[ComparisonRow]) -> tuple[list[str], list[list[str]]]:
+    """:func:`comparison_table` with McNemar's p adjusted by Holm over the table's comparisons."""
+    header, body = comparison_table(comparisons)
+    at = header.index("p McNemar") + 1
+    adjusted = holm([c.p_mcnemar for c in comparisons])
+    return (header[:at] + ["p Holm"] + header[at:],
+            [row[:at] + [_num(p, ".3g")] + row[at:] for row, p in zip(body, adjusted, strict=True)])
 
 
 def paper_table(cells: Sequence[CellSummary]) -> tuple[list[str], list[list[str]]]:

@@ -31,7 +31,8 @@ def run_dir(tmp_path_factory):
 
 def test_summary_json_layout_and_values(run_dir, protocol):
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert list(summary) == ["rows", "comparisons", "protocol", "perception", "versions", "value_of_information"]
+    assert list(summary) == ["rows", "comparisons", "pooled_comparisons", "protocol", "perception", "versions",
+                            "value_of_information"]
     # the protocol's translator (geometric) reads the simulator's segmentation: said beside the numbers
     assert summary["perception"] == "privileged: reads the simulator"
     assert "(privileged: reads the simulator)" in (run_dir / "report.md").read_text()
@@ -63,6 +64,33 @@ def test_summary_json_layout_and_values(run_dir, protocol):
     ref = compare_success(a, b)
     assert comp["diff"] == pytest.approx(ref.diff) and comp["ci95"] == pytest.approx(list(ref.ci95))
     assert comp["p_mcnemar"] == pytest.approx(ref.p_mcnemar)
+
+
+def test_pooled_comparison_pairs_every_cells_seeds(run_dir, protocol):
+    summary = json.loads((run_dir / "summary.json").read_text())
+    (pooled,) = summary["pooled_comparisons"]
+    assert (pooled["task"], pooled["robot"], pooled["policy"], pooled["baseline"]) == (
+        "all", "all", "nesy", "symbolic-threshold")
+    jobs = {j.key: j.spec for j in protocol.jobs()}
+    keys = [(t, r, s) for t in ("simple_stack", "clear_stack") for r in ("panda", "ur5") for s in protocol.seeds()]
+    # nesy's seed 1 crashed in every cell: a failure paired with the baseline's result
+    a = [expected_success(jobs[(t, r, "nesy", s)]) and s != 1 for t, r, s in keys]
+    b = [expected_success(jobs[(t, r, "symbolic-threshold", s)]) for t, r, s in keys]
+    ref = compare_success(a, b)
+    assert pooled["pairs"] == len(keys) == 12
+    assert pooled["diff"] == pytest.approx(ref.diff) and pooled["ci95"] == pytest.approx(list(ref.ci95))
+    assert pooled["p_mcnemar"] == pytest.approx(ref.p_mcnemar)
+    assert pooled["p_holm"] == pytest.approx(ref.p_mcnemar)  # one comparison: Holm leaves it
+    text = (run_dir / "report.md").read_text()
+    assert "## Paired comparisons pooled over the cells: nesy against each baseline" in text
+    assert "| all | all | nesy | symbolic-threshold | 12 |" in text
+
+
+def test_a_run_of_one_cell_has_no_pooled_comparison(tmp_path):
+    p = make_protocol(tasks=["simple_stack"], robots=["panda"], trials=2)
+    evaluate(p, tmp_path, workers=0, episode_fn=episode_fns.scripted, progress=False)
+    assert json.loads((tmp_path / "summary.json").read_text())["pooled_comparisons"] == []
+    assert "pooled over the cells" not in (tmp_path / "report.md").read_text()
 
 
 def test_report_files_and_figures(run_dir):

@@ -98,3 +98,11 @@ def test_compare_success_combines_all():
     assert c.cohens_h == pytest.approx(stats.cohens_h(5 / 6, 0.5))
     assert c.ci95[0] < c.diff < c.ci95[1]
     assert stats.compare_success([], []).pairs == 0
+
+
+def test_holm_against_hand_values():
+    # sorted 0.01, 0.03, 0.04, 0.2 times 4, 3, 2, 1 = 0.04, 0.09, 0.08, 0.2; running max keeps 0.09
+    assert stats.holm([0.01, 0.04, 0.03, 0.2]) == pytest.approx([0.04, 0.09, 0.09, 0.2])
+    assert stats.holm([0.6, 0.5]) == pytest.approx([1.0, 1.0])  # capped at 1
+    assert stats.holm([0.02]) == pytest.approx([0.02])
+    assert stats.holm([]) == []
