@@ -13,14 +13,17 @@ refinement (``refine_with_mrf``) saw other beliefs and are left out of the F1, n
 the success table.
 
 Success is then drawn against that F1, one line per policy label: pooled over the
-run's tasks and robots, and one panel per (base task, robot).
+run's tasks and robots, and one panel per (base task, robot). Where the lines part is read
+off paired tests, one per level and baseline: the reference policy against each other one
+on the level's (task, robot, seed) triples, with Holm's correction over all of them, since
+a cell of 30 seeds alone cannot show the few points information gathering buys.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,14 +31,16 @@ import numpy as np
 
 from nesy_maniskill.eval.protocol_parts import split_task
 from nesy_maniskill.eval.records import belief_pairs
-from nesy_maniskill.eval.stats import wilson
+from nesy_maniskill.eval.stats import holm, wilson
 from nesy_maniskill.eval.store import EpisodeRow
+from nesy_maniskill.eval.tables import REFERENCE, ComparisonRow, compare_pooled, pooled_table
 from nesy_maniskill.symbolic.labels import paired_arrays
 from nesy_maniskill.symbolic.thresholds import precision_recall_f1
 
 THRESHOLD = 0.5
 POOLED = "all"
 FIGURE = "degradation.png"
+ADVANTAGE_FIGURE = "degradation_advantage.png"
 
 
 def protocol_perceivers(protocol: Mapping[str, Any]) -> tuple[list[str], dict[str, str]]:
@@ -129,6 +134,24 @@ def level_success(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any]) -> li
     return out
 
 
+def level_comparisons(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any],
+                      reference: str = REFERENCE) -> list[ComparisonRow]:
+    """Per level, ``reference`` against each other label paired on (task, robot, seed) over
+    the level's cells; each row's ``task`` names its level and ``robot`` is POOLED."""
+    out = []
+    for level in protocol.get("sensor_levels") or {}:
+        at = [r for r in rows if split_task(r.task)[1] == level]
+        out += [replace(c, task=level) for c in compare_pooled(at, protocol, reference, min_cells=1)]
+    return out
+
+
+def comparison_table(comparisons: Sequence[ComparisonRow]) -> tuple[list[str], list[list[str]]]:
+    """The pooled table (Holm over all rows) with its task column named level, less the robot one."""
+    header, body = pooled_table(comparisons)
+    at = header.index("robot")
+    return (["level", *header[at + 1:]], [[row[0], *row[at + 1:]] for row in body])
+
+
 def _pct(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{100 * x:.0f} %"
 
@@ -166,7 +189,19 @@ def figure_panels(quality: Sequence[LevelQuality], success: Sequence[LevelSucces
     return panels
 
 
-def section(doc: Any, rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None, fig_dir: Path) -> tuple[dict[str, Any] | None, list[str]]:
+def advantage_lines(quality: Sequence[LevelQuality],
+                    compared: Sequence[ComparisonRow]) -> dict[str, list[tuple[float, float, float, float]]]:
+    """{baseline: [(F1, diff, CI low, CI high), ...]} for levels with a measured F1."""
+    f1 = {q.level: q.f1 for q in quality if math.isfinite(q.f1)}
+    lines: dict[str, list[tuple[float, float, float, float]]] = {}
+    for c in compared:
+        if c.task in f1 and math.isfinite(c.diff):
+            lines.setdefault(c.baseline, []).append((f1[c.task], c.diff, *c.ci95))
+    return lines
+
+
+def section(doc: Any, rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None, fig_dir: Path,
+            reference: str = REFERENCE) -> tuple[dict[str, Any] | None, list[str]]:
     """Write the report's section (only for a protocol with sensor levels) into ``doc``;
     return (the summary.json entry or None, the figures drawn)."""
     if not (protocol or {}).get("sensor_levels"):
@@ -196,7 +231,23 @@ def section(doc: Any, rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | 
                   "policy (Wilson 95 % intervals): pooled, then per task and robot.")
     else:
         doc.para("Success against F1: not drawn; no level has first-decision beliefs to measure its F1 on.")
+    compared = level_comparisons(rows, protocol, reference)
+    if compared:
+        doc.heading(3, f"Paired comparisons per level: {reference} against each baseline")
+        doc.table(*comparison_table(compared))
+        doc.para("Pairs: the level's (task, robot, seed) triples both policies ran. p Holm: McNemar's p "
+                 "adjusted with Holm's step-down method over every level and baseline of this table.")
+        lines = advantage_lines(quality, compared)
+        if lines:
+            figures.advantage(lines, reference, fig_dir / ADVANTAGE_FIGURE)
+            made.append(ADVANTAGE_FIGURE)
+            doc.image(f"figures/{ADVANTAGE_FIGURE}", f"{reference}'s paired success difference against each "
+                      "baseline (Newcombe 95 % intervals), all tasks and robots, against the F1 measured at each "
+                      "level (lines dodged sideways): above zero, the reference succeeds more often at that level.")
     entry = {"threshold": THRESHOLD, "f1_from": perceivers, "f1_excluded": others,
              "levels": [asdict(q) for q in quality],
-             "success": [{**asdict(s), "rate": s.rate} for s in success]}
+             "success": [{**asdict(s), "rate": s.rate} for s in success],
+             "comparisons": [{"level": c.task, **{k: v for k, v in asdict(c).items() if k not in ("task", "robot")},
+                              "p_holm": p}
+                             for c, p in zip(compared, holm([c.p_mcnemar for c in compared]), strict=True)]}
     return entry, made

@@ -222,6 +222,30 @@ def degradation(
     return _save(fig, path)
 
 
+def advantage(lines: Mapping[str, Sequence[tuple[float, float, float, float]]], reference: str, path: Path) -> Path:
+    """The reference's paired success difference against each baseline (one line each, of
+    (F1, diff, CI low, CI high) points, in rates) against measured F1, with the zero line:
+    where a line leaves zero is where the reference starts to pay. Lines are dodged sideways
+    by 1 % of the F1 range each, so that intervals at one level stay apart."""
+    colours = plt.get_cmap("tab10")
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    ax.axhline(0.0, color="black", lw=0.8)
+    xs = [p[0] for points in lines.values() for p in points]
+    step = 0.01 * ((max(xs) - min(xs)) or 0.1) if xs else 0.0
+    for i, (baseline, points) in enumerate(lines.items()):
+        pts = sorted(points)
+        x = [p[0] + (i - (len(lines) - 1) / 2) * step for p in pts]
+        y = 100 * np.array([p[1] for p in pts])
+        lo, hi = 100 * np.array([p[2] for p in pts]), 100 * np.array([p[3] for p in pts])
+        ax.errorbar(x, y, yerr=[np.maximum(y - lo, 0), np.maximum(hi - y, 0)], marker="o", capsize=3,
+                    label=f"{reference} - {baseline}", color=colours(i % 10))
+    ax.set_xlabel("measured F1 (first beliefs, threshold 0.5)")
+    ax.set_ylabel("paired success difference (pp)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
 def episode_timeline(decisions: Sequence[Mapping[str, Any]], title: str, path: Path) -> Path:
     """The decisions of one episode: belief uncertainty U and planning time per step,
     each step labelled with its action and coloured by its outcome."""

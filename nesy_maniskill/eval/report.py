@@ -383,7 +383,7 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
 
     _failures(doc, rows, protocol)
     summary["value_of_information"] = _clean(voi.section(doc, rows, [e["label"] for e in (protocol or {}).get("policies", [])]))
-    degraded, made = degradation.section(doc, rows, protocol, run_dir / "figures")
+    degraded, made = degradation.section(doc, rows, protocol, run_dir / "figures", reference)
     if degraded is not None:
         summary["degradation"] = _clean(degraded)
 

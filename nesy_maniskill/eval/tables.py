@@ -116,18 +116,20 @@ def compare(
 
 
 def compare_pooled(
-    rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None, reference: str = REFERENCE
+    rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None, reference: str = REFERENCE,
+    min_cells: int = 2,
 ) -> list[ComparisonRow]:
     """Reference policy against every other policy over all cells at once, paired on (task, robot, seed).
 
     A cell of 50 seeds cannot show a 5-10 pp difference; the run's cells together can, and
-    pooling keeps the pairing, since both policies ran each (task, robot, seed). Empty for a
-    run of one cell, whose per-cell comparison is already the pooled one.
+    pooling keeps the pairing, since both policies ran each (task, robot, seed). Empty for
+    rows of fewer than ``min_cells`` cells: the report's run of one cell has its per-cell
+    comparison already, while a caller that needs the table whole asks for 1.
     """
     _, _, labels = _order(rows, protocol)
     by_key = {r.key: r for r in rows}
     ref = {(r.task, r.robot, r.seed): r for r in rows if r.policy == reference}
-    if len({(task, robot) for task, robot, _ in ref}) < 2:
+    if len({(task, robot) for task, robot, _ in ref}) < min_cells:
         return []
     out = []
     for label in labels:

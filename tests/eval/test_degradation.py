@@ -73,6 +73,29 @@ def test_success_per_level_pooled_and_per_cell_and_the_panels():
     assert sorted(p[:2] for p in panels["all tasks and robots"]["nesy"]) == [(pytest.approx(0.6), 0.5), (1.0, 1.0)]
 
 
+def test_paired_comparisons_per_level_pair_within_the_level_with_holm_over_all():
+    protocol = make_protocol(policies=["nesy", "nesy-noinfo"], sensor_levels=LEVELS).to_dict()
+    # clean: both succeed on every seed; poor: nesy on every seed, nesy-noinfo on seed 0 only
+    rows = [_row(f"{task}@{lv}", label, label, label == "nesy" or lv == "clean" or seed == 0, GOOD, seed=seed)
+            for lv in LEVELS for task in ("simple_stack", "clear_stack") for label in ("nesy", "nesy-noinfo")
+            for seed in range(4)]
+    compared = degradation.level_comparisons(rows, protocol)
+    assert [(c.task, c.robot, c.baseline, c.pairs) for c in compared] == [
+        ("clean", "all", "nesy-noinfo", 8), ("poor", "all", "nesy-noinfo", 8)]
+    clean, poor = compared
+    assert (clean.diff, clean.p_mcnemar) == (0.0, 1.0)
+    assert poor.diff == pytest.approx(6 / 8) and poor.p_mcnemar == pytest.approx(2 * 0.5**6)  # b 6, c 0
+    header, body = degradation.comparison_table(compared)
+    assert header[:4] == ["level", "policy", "baseline", "pairs"] and "p Holm" in header
+    holm_at = header.index("p Holm")
+    assert [row[holm_at] for row in body] == ["1", "0.0625"]  # Holm over both levels' tests
+    # one level with one cell still gets its row: the table is per level, not per run
+    one_cell = [r for r in rows if r.task == "simple_stack@poor"]
+    assert [(c.task, c.pairs) for c in degradation.level_comparisons(one_cell, protocol)] == [("poor", 4)]
+    lines = degradation.advantage_lines(degradation.level_quality(rows, protocol), compared)
+    assert sorted(p[:2] for p in lines["nesy-noinfo"]) == [(1.0, 0.0), (1.0, pytest.approx(0.75))]
+
+
 def test_no_section_without_sensor_levels(tmp_path):
     doc = Document()
     assert degradation.section(doc, [], make_protocol().to_dict(), tmp_path) == (None, [])
@@ -102,8 +125,13 @@ def test_report_section_figure_and_summary(tmp_path):
         ("clean", 2, 1.0), ("poor", 2, pytest.approx(0.6))]
     pooled = {(s["level"], s["policy"]): s["rate"] for s in entry["success"] if s["task"] == "all"}
     assert pooled == {("clean", "nesy"): 1.0, ("clean", "oracle"): 1.0, ("poor", "nesy"): 0.5, ("poor", "oracle"): 0.5}
+    assert [(c["level"], c["baseline"], c["pairs"], c["diff"]) for c in entry["comparisons"]] == [
+        ("clean", "oracle", 2, 0.0), ("poor", "oracle", 2, 0.0)]
+    assert all(c["p_holm"] == 1.0 for c in entry["comparisons"])
     md = (tmp_path / "report.md").read_text()
     assert "## Success against measured perception quality" in md
+    assert "### Paired comparisons per level: nesy against each baseline" in md
+    assert (tmp_path / "figures" / degradation.ADVANTAGE_FIGURE).stat().st_size > 1000
     assert "| poor | noisy | off | 112 | 0.600 (0.50 / 0.75) | 2 | 50 % [9, 91] (n=2) | 50 % [9, 91] (n=2) |" in md
     assert (tmp_path / "figures" / degradation.FIGURE).stat().st_size > 1000
     assert degradation.FIGURE in report_mod.build_report(tmp_path).figures
