@@ -152,6 +152,14 @@ def comparison_table(comparisons: Sequence[ComparisonRow]) -> tuple[list[str], l
     return (["level", *header[at + 1:]], [[row[0], *row[at + 1:]] for row in body])
 
 
+def _comparison_entry(c: ComparisonRow, p_holm: float) -> dict[str, Any]:
+    """A per-level comparison for summary.json: its task as ``level``, no robot (always POOLED)."""
+    entry = asdict(c)
+    entry["level"] = entry.pop("task")
+    del entry["robot"]
+    return {**entry, "p_holm": p_holm}
+
+
 def _pct(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{100 * x:.0f} %"
 
@@ -247,7 +255,6 @@ def section(doc: Any, rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | 
     entry = {"threshold": THRESHOLD, "f1_from": perceivers, "f1_excluded": others,
              "levels": [asdict(q) for q in quality],
              "success": [{**asdict(s), "rate": s.rate} for s in success],
-             "comparisons": [{"level": c.task, **{k: v for k, v in asdict(c).items() if k not in ("task", "robot")},
-                              "p_holm": p}
+             "comparisons": [_comparison_entry(c, p)
                              for c, p in zip(compared, holm([c.p_mcnemar for c in compared]), strict=True)]}
     return entry, made

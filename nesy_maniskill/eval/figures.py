@@ -192,6 +192,17 @@ def sweep(
     return _save(fig, path)
 
 
+def _interval_line(ax: Any, points: Sequence[tuple[float, float, float, float]], label: str, colour: Any,
+                   scale: float = 1.0, dx: float = 0.0) -> None:
+    """One line of (x, value, CI low, CI high) points with its intervals as error bars;
+    values scaled by ``scale``, x shifted by ``dx``."""
+    pts = sorted(points)
+    x = [p[0] + dx for p in pts]
+    y, lo, hi = (scale * np.array([p[k] for p in pts]) for k in (1, 2, 3))
+    ax.errorbar(x, y, yerr=[np.maximum(y - lo, 0), np.maximum(hi - y, 0)], marker="o", capsize=3, label=label,
+                color=colour)
+
+
 def degradation(
     panels: Mapping[str, Mapping[str, Sequence[tuple[float, float, float, float]]]], path: Path
 ) -> Path:
@@ -207,12 +218,7 @@ def degradation(
         ax.set_visible(False)
     for ax, (title, lines) in zip(axes, panels.items(), strict=False):
         for policy, points in lines.items():
-            pts = sorted(points)
-            x = [p[0] for p in pts]
-            y = np.array([p[1] for p in pts])
-            lo, hi = np.array([p[2] for p in pts]), np.array([p[3] for p in pts])
-            ax.errorbar(x, y, yerr=[np.maximum(y - lo, 0), np.maximum(hi - y, 0)], marker="o", capsize=3, label=policy,
-                        color=colours(policies.index(policy) % 10))
+            _interval_line(ax, points, policy, colours(policies.index(policy) % 10))
         ax.set_title(title)
         ax.set_xlabel("measured F1 (first beliefs, threshold 0.5)")
         ax.set_ylabel("success rate")
@@ -233,12 +239,8 @@ def advantage(lines: Mapping[str, Sequence[tuple[float, float, float, float]]], 
     xs = [p[0] for points in lines.values() for p in points]
     step = 0.01 * ((max(xs) - min(xs)) or 0.1) if xs else 0.0
     for i, (baseline, points) in enumerate(lines.items()):
-        pts = sorted(points)
-        x = [p[0] + (i - (len(lines) - 1) / 2) * step for p in pts]
-        y = 100 * np.array([p[1] for p in pts])
-        lo, hi = 100 * np.array([p[2] for p in pts]), 100 * np.array([p[3] for p in pts])
-        ax.errorbar(x, y, yerr=[np.maximum(y - lo, 0), np.maximum(hi - y, 0)], marker="o", capsize=3,
-                    label=f"{reference} - {baseline}", color=colours(i % 10))
+        _interval_line(ax, points, f"{reference} - {baseline}", colours(i % 10),
+                       scale=100.0, dx=(i - (len(lines) - 1) / 2) * step)
     ax.set_xlabel("measured F1 (first beliefs, threshold 0.5)")
     ax.set_ylabel("paired success difference (pp)")
     ax.grid(alpha=0.3)
