@@ -161,11 +161,20 @@ class Protocol:
         return cls.from_dict(data, base_dir=path.parent, source=str(path))
 
     @classmethod
+    def from_stored(cls, data: Any, source: str = "<stored protocol>") -> Protocol:
+        """A run folder's protocol (:meth:`to_dict`, as ``protocol.yaml`` and the store keep it)
+        read back: its settings are the resolved ones it ran with, taken as stored, and its
+        names are not checked against this code's registries (see :class:`FieldReader`), so
+        that it rebuilds the jobs, and the spec hashes, of the episodes it ran."""
+        return cls.from_dict(data, source=source, stored=True)
+
+    @classmethod
     def from_dict(
-        cls, data: Any, base_dir: str | Path | None = None, source: str = "<protocol>"
+        cls, data: Any, base_dir: str | Path | None = None, source: str = "<protocol>", stored: bool = False
     ) -> Protocol:
-        """Validate a protocol mapping; ``base_dir`` anchors relative policy config paths."""
-        read = FieldReader(Path(base_dir) if base_dir is not None else None, source)
+        """Validate a protocol mapping; ``base_dir`` anchors relative policy config paths;
+        ``stored``: see :meth:`from_stored`."""
+        read = FieldReader(Path(base_dir) if base_dir is not None else None, source, stored)
         if not isinstance(data, Mapping):
             raise read.error(f"a protocol must be a mapping of keys, got {type(data).__name__}")
         missing = [k for k in REQUIRED_KEYS if k not in data]
@@ -178,10 +187,10 @@ class Protocol:
         if not isinstance(name, str) or not name.strip() or "/" in name:
             raise read.error(f"name must be a non-empty string without '/', got {name!r}")
         suite = read.task_suite(data.get("suite"), data.get("task_variants"))
-        tasks = read.names("tasks", data["tasks"], suite.names())
-        robots = read.names("robots", data["robots"], valid_robots())
+        tasks = read.names("tasks", data["tasks"], suite.names)
+        robots = read.names("robots", data["robots"], valid_robots)
         policies = read.policies(data["policies"])
-        object_set = read.choice("object_set", data.get("object_set", "auto"), valid_object_sets())
+        object_set = read.known("object_set", data.get("object_set", "auto"), valid_object_sets)
         protocol = cls(
             name=name,
             description=str(data.get("description") or ""),
@@ -203,7 +212,7 @@ class Protocol:
                             ("ycb", "primitive") if object_set == "auto" else (object_set,))
                 if "realised_object_set" in data else None
             ),
-            sensor=read.choice("sensor", data.get("sensor", "ideal"), valid_sensors()),
+            sensor=read.known("sensor", data.get("sensor", "ideal"), valid_sensors),
             domain_randomization=read.flag("domain_randomization", data.get("domain_randomization", False)),
             camera_size=read.camera_size(data.get("camera_size", DEFAULT_CAMERA_SIZE)),
             sensor_levels=read.sensor_levels(data["sensor_levels"]) if "sensor_levels" in data else (),

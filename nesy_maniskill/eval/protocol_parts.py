@@ -9,7 +9,7 @@ which file and key it means.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -153,10 +153,16 @@ class VideoEntry:
 # ---------------------------------------------------------------------- reading
 class FieldReader:
     """Validation of a protocol's keys one by one, every error prefixed by the file it came
-    from; ``base_dir`` (the protocol's folder, if it came from a file) anchors relative paths."""
+    from; ``base_dir`` (the protocol's folder, if it came from a file) anchors relative paths.
 
-    def __init__(self, base_dir: Path | None, source: str) -> None:
-        self.base_dir, self.source = base_dir, source
+    A ``stored`` reader reads a run folder's protocol back: its names were checked against the
+    registries and its settings resolved when it ran, so they are taken as stored, not checked
+    against this code's registries again (a plug-in since uninstalled must not make its results
+    unreadable, and a policy whose fixed settings changed since must not re-resolve stored
+    settings into others, whose episodes would not be the stored ones). Its form is still checked."""
+
+    def __init__(self, base_dir: Path | None, source: str, stored: bool = False) -> None:
+        self.base_dir, self.source, self.stored = base_dir, source, stored
 
     def error(self, message: str) -> ProtocolError:
         return ProtocolError(f"{self.source}: {message}")
@@ -177,6 +183,15 @@ class FieldReader:
     def choice(self, key: str, value: Any, valid: Sequence[str]) -> str:
         if value not in valid:
             raise self.error(f"unknown {key} {value!r}; valid choices: {list(valid)}")
+        return value
+
+    def known(self, key: str, value: Any, registry: Callable[[], Sequence[str]]) -> str:
+        """A name from one of the code's registries (``registry`` lists them); a stored
+        reader only checks that it is a name."""
+        if not self.stored:
+            return self.choice(key, value, registry())
+        if not isinstance(value, str) or not value:
+            raise self.error(f"{key} must be a name, got {value!r}")
         return value
 
     def camera_size(self, value: Any) -> int:
@@ -202,19 +217,19 @@ class FieldReader:
                 raise self.error(f"sensor level {name!r}: unknown key(s) {unknown}; valid keys: {list(LEVEL_KEYS)}")
             out.append(SensorLevel(
                 name=name,
-                sensor=self.choice("sensor", entry.get("sensor", "ideal"), valid_sensors()),
+                sensor=self.known("sensor", entry.get("sensor", "ideal"), valid_sensors),
                 domain_randomization=self.flag("domain_randomization", entry.get("domain_randomization", False)),
                 camera_size=self.camera_size(entry.get("camera_size", DEFAULT_CAMERA_SIZE)),
             ))
         return tuple(out)
 
-    def names(self, key: str, value: Any, valid: Sequence[str]) -> tuple[str, ...]:
+    def names(self, key: str, value: Any, registry: Callable[[], Sequence[str]]) -> tuple[str, ...]:
         if isinstance(value, str):
             value = [value]
         if not isinstance(value, list) or not value:
             raise self.error(f"{key} must be a non-empty list, got {value!r}")
         singular = key[:-1]
-        out = tuple(self.choice(singular, v, valid) for v in value)
+        out = tuple(self.known(singular, v, registry) for v in value)
         if len(set(out)) != len(out):
             raise self.error(f"{key} lists a name twice: {list(out)}")
         return out
@@ -230,7 +245,6 @@ class FieldReader:
     def policies(self, value: Any) -> tuple[PolicyEntry, ...]:
         if not isinstance(value, list) or not value:
             raise self.error(f"policies must be a non-empty list, got {value!r}")
-        known = registered_policies()
         entries = []
         for item in value:
             item = {"name": item} if isinstance(item, str) else item
@@ -239,14 +253,14 @@ class FieldReader:
             unknown = sorted(set(item) - set(POLICY_KEYS))
             if unknown:
                 raise self.error(f"policy entry {item!r} has unknown key(s) {unknown}; valid: {list(POLICY_KEYS)}")
-            name = self.choice("policy", item["name"], known)
+            name = self.known("policy", item["name"], registered_policies)
             label = item.get("label", name)
             if not isinstance(label, str) or not label.strip():
                 raise self.error(f"policy label must be a non-empty string, got {label!r}")
             settings = self.policy_file(item["config"]) if item.get("config") is not None else {}
             settings = merge_settings(settings, self.settings(f"policy {label!r}", item.get("settings")))
             try:
-                settings = validate_settings("policy", name, settings)
+                settings = settings if self.stored else validate_settings("policy", name, settings)
             except ValueError as e:
                 raise self.error(f"policy {label!r}: {e}") from None
             entries.append(PolicyEntry(name, label, freeze_settings(settings)))
@@ -308,9 +322,10 @@ class FieldReader:
         unknown = sorted(set(value) - {"name", "settings"})
         if unknown:
             raise self.error(f"translator has unknown key(s) {unknown}; valid: ['name', 'settings']")
-        name = self.choice("translator", value["name"], valid_translators())
+        name = self.known("translator", value["name"], valid_translators)
+        settings = self.settings("translator", value.get("settings"))
         try:
-            settings = validate_settings("translator", name, self.settings("translator", value.get("settings")))
+            settings = settings if self.stored else validate_settings("translator", name, settings)
         except ValueError as e:
             raise self.error(str(e)) from None
         return TranslatorEntry(name, freeze_settings(settings))

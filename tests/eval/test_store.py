@@ -1,4 +1,5 @@
 import dataclasses
+import gzip
 import json
 import os
 import sqlite3
@@ -8,11 +9,13 @@ from pathlib import Path
 
 import episode_fns
 import pytest
+import yaml
 from episode_fns import expected_actions, expected_success, expected_verdict, make_protocol
 
 from nesy_maniskill.errors import UserError
 from nesy_maniskill.eval.evaluate import evaluate
-from nesy_maniskill.eval.protocol import Protocol
+from nesy_maniskill.eval.identity import job_hashes
+from nesy_maniskill.eval.protocol import Protocol, config_hash_of
 from nesy_maniskill.eval.protocol_parts import ProtocolError
 from nesy_maniskill.eval.report import build_report
 from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore, load_rows
@@ -259,3 +262,47 @@ def test_an_old_format_run_folder_is_migrated_resumes_and_reports(tmp_path, prot
     assert "| simple_stack | panda | nesy | 1 | - | 0 % | 100 % |" in md  # success once: not measured
     unscored = sum(r.success for r in new)
     assert f"{unscored} episodes that ran have no verdict" in md
+
+
+COMMITTED = sorted((ROOT / "docs" / "results").glob(f"*/{PROTOCOL_NAME}"))
+
+
+def test_there_are_committed_run_folders():
+    assert len(COMMITTED) >= 5
+
+
+@pytest.mark.parametrize("saved", COMMITTED, ids=lambda p: p.parent.name)
+def test_every_committed_run_folders_protocol_reads_back_and_counts_its_store(saved, tmp_path):
+    """docs/results' run folders are read as a report reads them: their protocol as stored,
+    parsed, gives back the same protocol (so the same config hash) and the jobs whose spec
+    hashes count every stored episode."""
+    data = yaml.safe_load(saved.read_text())
+    protocol = Protocol.from_stored(data, source=str(saved))
+    assert protocol.to_dict() == data and protocol.config_hash == config_hash_of(data)
+    packed = saved.parent / f"{DB_NAME}.gz"
+    if not packed.is_file():
+        return
+    (tmp_path / DB_NAME).write_bytes(gzip.decompress(packed.read_bytes()))
+    with ResultStore(tmp_path / DB_NAME) as store:
+        assert store.meta("protocol") == data
+        assert store.count(job_hashes(protocol.jobs())) == store.count() == len(protocol.jobs())
+
+
+def test_a_stored_protocol_is_read_as_it_ran_not_as_this_code_would_resolve_it():
+    """Stored names and settings are taken as stored, not checked against this code's
+    registries (a plug-in since uninstalled) or resolved again; the form is still checked."""
+    data = make_protocol().to_dict()
+    gone = {**data, "policies": [*data["policies"], {"name": "gone-plugin", "label": "gone", "settings": {"depth": 3}}],
+            "translator": {"name": "gone-translator", "settings": {"k": 1}}, "sensor": "gone-sensor"}
+    with pytest.raises(ProtocolError, match="unknown policy 'gone-plugin'"):
+        Protocol.from_dict(gone)
+    protocol = Protocol.from_stored(gone)
+    assert protocol.to_dict() == gone and protocol.labels()[-1] == "gone"
+    assert (protocol.translator.name, dict(protocol.translator.settings), protocol.sensor) == (
+        "gone-translator", {"k": 1}, "gone-sensor")
+    # the settings a policy ran with are kept, not re-resolved (symbolic-threshold fixes tau_plan at 0.5)
+    entry = {"name": "symbolic-threshold", "label": "old", "settings": {"tau_plan": 0.7}}
+    assert dict(Protocol.from_stored({**data, "policies": [entry]}).policies[0].settings) == {"tau_plan": 0.7}
+    assert dict(Protocol.from_dict({**data, "policies": [entry]}).policies[0].settings)["tau_plan"] == 0.5
+    with pytest.raises(ProtocolError, match="trials must be an integer"):
+        Protocol.from_stored({**data, "trials": "three"})
