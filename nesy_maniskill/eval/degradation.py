@@ -22,13 +22,14 @@ a cell of 30 seeds alone cannot show the few points information gathering buys.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.eval.protocol_parts import split_task
 from nesy_maniskill.eval.records import belief_pairs
 from nesy_maniskill.eval.stats import holm, wilson
@@ -43,25 +44,25 @@ FIGURE = "degradation.png"
 ADVANTAGE_FIGURE = "degradation_advantage.png"
 
 
-def protocol_perceivers(protocol: Mapping[str, Any]) -> tuple[list[str], dict[str, str]]:
+def protocol_perceivers(protocol: Protocol) -> tuple[list[str], dict[str, str]]:
     """(labels that perceive with the protocol's translator and MRF, {other label: why not})."""
     from nesy_maniskill.policies import policy_class
 
     mine, others = [], {}
-    for entry in protocol.get("policies", []):
+    for entry in protocol.policies:
         try:
-            cls = policy_class(entry["name"])
+            cls = policy_class(entry.name)
         except ValueError:
-            others[entry["label"]] = "not installed here"
+            others[entry.label] = "not installed here"
             continue
         if cls.needs_oracle_perception:
-            others[entry["label"]] = "oracle perception"
+            others[entry.label] = "oracle perception"
         elif cls.translator is not None:
-            others[entry["label"]] = f"own translator {cls.translator}"
+            others[entry.label] = f"own translator {cls.translator}"
         elif not cls.refine_with_mrf:
-            others[entry["label"]] = "no MRF refinement"
+            others[entry.label] = "no MRF refinement"
         else:
-            mine.append(entry["label"])
+            mine.append(entry.label)
     return mine, others
 
 
@@ -89,15 +90,15 @@ def measure_f1(pairs: Sequence[tuple[Any, Any]], threshold: float = THRESHOLD) -
     return float(prec), float(rec), float(f1), int(lab.size)
 
 
-def level_quality(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any]) -> list[LevelQuality]:
+def level_quality(rows: Sequence[EpisodeRow], protocol: Protocol) -> list[LevelQuality]:
     """Each sensor level's settings and F1 measured on its episodes' first beliefs."""
     perceivers = set(protocol_perceivers(protocol)[0])
     out = []
-    for name, lv in (protocol.get("sensor_levels") or {}).items():
-        pairs = [p for r in rows if split_task(r.task)[1] == name and r.policy in perceivers
+    for lv in protocol.sensor_levels:
+        pairs = [p for r in rows if split_task(r.task)[1] == lv.name and r.policy in perceivers
                  for p in belief_pairs(r.decisions[:1])]
         prec, rec, f1, atoms = measure_f1(pairs)
-        out.append(LevelQuality(name, lv["sensor"], bool(lv["domain_randomization"]), int(lv["camera_size"]),
+        out.append(LevelQuality(lv.name, lv.sensor, lv.domain_randomization, lv.camera_size,
                                 len(pairs), atoms, prec, rec, f1))
     return out
 
@@ -117,10 +118,10 @@ class LevelSuccess:
         return self.successes / self.episodes if self.episodes else math.nan
 
 
-def level_success(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any]) -> list[LevelSuccess]:
+def level_success(rows: Sequence[EpisodeRow], protocol: Protocol) -> list[LevelSuccess]:
     """Success per level x (base task, robot) x label, and per level x label pooled."""
-    levels = list(protocol.get("sensor_levels") or {})
-    labels = list(dict.fromkeys([*(e["label"] for e in protocol.get("policies", [])), *(r.policy for r in rows)]))
+    levels = [lv.name for lv in protocol.sensor_levels]
+    labels = list(dict.fromkeys([*protocol.labels(), *(r.policy for r in rows)]))
     cells = list(dict.fromkeys((split_task(r.task)[0], r.robot) for r in rows))
     out = []
     for level in levels:
@@ -134,14 +135,14 @@ def level_success(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any]) -> li
     return out
 
 
-def level_comparisons(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any],
+def level_comparisons(rows: Sequence[EpisodeRow], protocol: Protocol,
                       reference: str = REFERENCE) -> list[ComparisonRow]:
     """Per level, ``reference`` against each other label paired on (task, robot, seed) over
     the level's cells; each row's ``task`` names its level and ``robot`` is POOLED."""
     out = []
-    for level in protocol.get("sensor_levels") or {}:
-        at = [r for r in rows if split_task(r.task)[1] == level]
-        out += [replace(c, task=level) for c in compare_pooled(at, protocol, reference, min_cells=1)]
+    for level in protocol.sensor_levels:
+        at = [r for r in rows if split_task(r.task)[1] == level.name]
+        out += [replace(c, task=level.name) for c in compare_pooled(at, protocol, reference, min_cells=1)]
     return out
 
 
@@ -208,11 +209,11 @@ def advantage_lines(quality: Sequence[LevelQuality],
     return lines
 
 
-def section(doc: Any, rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None, fig_dir: Path,
+def section(doc: Any, rows: Sequence[EpisodeRow], protocol: Protocol | None, fig_dir: Path,
             reference: str = REFERENCE) -> tuple[dict[str, Any] | None, list[str]]:
     """Write the report's section (only for a protocol with sensor levels) into ``doc``;
     return (the summary.json entry or None, the figures drawn)."""
-    if not (protocol or {}).get("sensor_levels"):
+    if protocol is None or not protocol.sensor_levels:
         return None, []
     from nesy_maniskill.eval import figures
 
@@ -224,7 +225,7 @@ def section(doc: Any, rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | 
         "Each level's F1 is measured in this run: micro F1 at threshold 0.5 over every atom of the five "
         "relations in the first belief of each episode of the level (the belief beside the simulator's true "
         f"state the runner stores), pooled over the policies perceiving with the protocol's translator "
-        f"{protocol['translator']['name']} and its MRF ({', '.join(perceivers) or 'none'})"
+        f"{protocol.translator.name} and its MRF ({', '.join(perceivers) or 'none'})"
         + (f"; left out of the F1: {', '.join(f'{k} ({v})' for k, v in others.items())}" if others else "")
         + ". Success: Wilson 95 % intervals; crashed episodes count as failures.")
     made = []

@@ -304,22 +304,22 @@ def convergence_bound(points: Sequence[Sequence[int]], path: Path) -> Path:
     return _save(fig, path)
 
 
-def tau_sweep(points: Sequence[Mapping[str, float]], fit: Mapping[str, float], path: Path) -> Path:
-    """Success and planning time against tau_plan, with the fits S = a(1 - e^{-b tau}) and
-    T = c + d tau and the S/T optimum when ``fit`` has them."""
-    tau = np.array([p["tau"] for p in points])
+def fitted_sweep(points: Sequence[Mapping[str, float]], fit: Mapping[str, float], setting: str, path: Path) -> Path:
+    """Success and planning time against the swept ``setting`` (the points' ``tau``), with the
+    fits S = a(1 - e^{-b x}) and T = c + d x and the S/T optimum when ``fit`` has them."""
+    x_at = np.array([p["tau"] for p in points])
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(5, 5.5), sharex=True)
-    top.plot(tau, [p["success"] for p in points], "o", label="measured")
-    bottom.plot(tau, [p["plan_s"] for p in points], "o", label="measured")
+    top.plot(x_at, [p["success"] for p in points], "o", label="measured")
+    bottom.plot(x_at, [p["plan_s"] for p in points], "o", label="measured")
     if "a" in fit:
-        x = np.linspace(tau.min(), tau.max(), 50)
-        top.plot(x, fit["a"] * (1 - np.exp(-fit["b"] * x)), "-", label=f"a(1-e^(-b tau)), R2={fit['r2_success']:.2f}")
-        bottom.plot(x, fit["c"] + fit["d"] * x, "-", label=f"c + d tau, R2={fit['r2_time']:.2f}")
+        x = np.linspace(x_at.min(), x_at.max(), 50)
+        top.plot(x, fit["a"] * (1 - np.exp(-fit["b"] * x)), "-", label=f"a(1-e^(-b x)), R2={fit['r2_success']:.2f}")
+        bottom.plot(x, fit["c"] + fit["d"] * x, "-", label=f"c + d x, R2={fit['r2_time']:.2f}")
         for ax in (top, bottom):
             ax.axvline(fit["tau_opt"], color="grey", ls=":", label=f"argmax S/T = {fit['tau_opt']:.2f}")
     top.set_ylabel("success rate")
     bottom.set_ylabel("planning s / episode")
-    bottom.set_xlabel("tau_plan")
+    bottom.set_xlabel(f"x = {setting}")
     for ax in (top, bottom):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)

@@ -37,6 +37,10 @@ PAPER_TAU_PLAN: dict[str, float] = {"claimed": 0.73, "closed_form": 0.21}
 """The paper's optimal ``tau_plan``: the value it claims (and uses), and what its own closed
 form for the optimum gives with its fitted constants."""
 
+PAPER_TAU_SETTING = "tau_plan"
+"""The policy setting that is the paper's tau (the NeSy policy's certainty threshold): a sweep
+of it is set beside :data:`PAPER_TAU_PLAN`, and written tau, as the paper writes it."""
+
 PAPER_TAU_SOURCE = (
     "both as quoted in the sensor-only comparison issue (#19); the closed form and its constants are "
     "not in this repository, so 0.21 is printed as quoted, not recomputed"

@@ -124,13 +124,6 @@ def split_task(stored: str) -> tuple[str, str | None]:
     return (task, level) if sep else (stored, None)
 
 
-def stored_tasks(protocol: Mapping[str, Any]) -> list[str]:
-    """The task names a run folder's protocol (as stored, a mapping) keeps results under."""
-    levels = protocol.get("sensor_levels") or {}
-    tasks = list(protocol.get("tasks", []))
-    return [level_task(t, lv) for lv in levels for t in tasks] if levels else tasks
-
-
 @dataclass(frozen=True)
 class VideoEntry:
     """Which episodes to record; a field left ``None`` matches every value."""

@@ -35,11 +35,13 @@ from nesy_maniskill.eval import degradation, theory, voi
 from nesy_maniskill.eval.document import Document
 from nesy_maniskill.eval.paper import PAPER_SOURCE
 from nesy_maniskill.eval.pool import episode_stem
-from nesy_maniskill.eval.protocol_parts import DEFAULT_CAMERA_SIZE, stored_tasks
+from nesy_maniskill.eval.protocol import Protocol
+from nesy_maniskill.eval.protocol_parts import DEFAULT_CAMERA_SIZE
 from nesy_maniskill.eval.provenance import COMMIT_KEY, mixed_commits_warning
 from nesy_maniskill.eval.records import belief_pairs, load_frame
 from nesy_maniskill.eval.stats import holm, wilson
-from nesy_maniskill.eval.store import EpisodeRow, load_rows
+from nesy_maniskill.eval.store import EpisodeRow, load_run
+from nesy_maniskill.eval.sweeps import sweep_axis
 from nesy_maniskill.eval.tables import (
     REFERENCE,
     CellSummary,
@@ -80,53 +82,77 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def _sensing(protocol: Mapping[str, Any]) -> str:
+def _sensing(protocol: Protocol) -> str:
     """The sensor a run's envs used, or its sensor levels (each a task suffix ``@level``)."""
     def one(sensor: str, dr: bool, size: int) -> str:
         return f"{sensor}{' with domain randomization' if dr else ''}{f' at {size} px' if size != DEFAULT_CAMERA_SIZE else ''}"
 
-    levels = protocol.get("sensor_levels")
-    if levels:
+    if protocol.sensor_levels:
         return "sensor levels " + ", ".join(
-            f"{name} ({one(lv['sensor'], lv['domain_randomization'], lv['camera_size'])})" for name, lv in levels.items())
-    return "sensor " + one(protocol.get("sensor", "ideal"), bool(protocol.get("domain_randomization")),
-                           protocol.get("camera_size", DEFAULT_CAMERA_SIZE))
+            f"{lv.name} ({one(lv.sensor, lv.domain_randomization, lv.camera_size)})" for lv in protocol.sensor_levels)
+    return "sensor " + one(protocol.sensor, protocol.domain_randomization, protocol.camera_size)
 
 
-def _perception_kind(protocol: Mapping[str, Any]) -> str:
+def _perception_kind(protocol: Protocol) -> str:
     """How honest the run's perception is, printed beside its numbers: privileged
     translators read the simulator's segmentation or state, sensor-only ones do not."""
     from nesy_maniskill.perception.registry import translator_privileged
 
-    name = protocol["translator"]["name"]
     try:
-        privileged = translator_privileged(name)
+        privileged = translator_privileged(protocol.translator.name)
     except ValueError:
         return "not installed here: privileged unknown"
     return "privileged: reads the simulator" if privileged else "sensor-only, not privileged"
 
 
-def _own_translators(protocol: Mapping[str, Any]) -> str:
+def _own_translators(protocol: Protocol) -> str:
     """The policies that perceive with a translator of their own (the baselines'
     ``Policy.translator``), with its kind, as a clause for the report's header."""
     from nesy_maniskill.perception.registry import translator_privileged
     from nesy_maniskill.policies import policy_class
 
     parts = []
-    for entry in protocol["policies"]:
+    for entry in protocol.policies:
         try:
-            own = policy_class(entry["name"]).translator
+            own = policy_class(entry.name).translator
         except ValueError:  # a plug-in not installed here
             continue
         if own is not None:
             kind = "privileged" if translator_privileged(own) else "sensor-only"
-            parts.append(f"{entry['label']} on {own} ({kind})")
+            parts.append(f"{entry.label} on {own} ({kind})")
     return f"; own translators: {', '.join(parts)}" if parts else ""
+
+
+def _header(protocol: Protocol) -> list[str]:
+    """The report's opening paragraphs: what the run compared, on what, with which sensing."""
+    def shown(num: int | tuple[int, int] | None) -> str:
+        return str(list(num) if isinstance(num, tuple) else num)
+
+    p = protocol
+    built = p.realised_object_set if p.realised_object_set not in (None, p.object_set) else None
+    out = [
+        f"Tasks {', '.join(p.tasks)}; robots {', '.join(p.robots)}; policies "
+        f"{', '.join(p.labels())}; {p.trials} trials per cell on "
+        f"seeds {p.seed_base}..{p.seed_base + p.trials - 1} (common to all "
+        f"policies); translator {p.translator.name} ({_perception_kind(p)})"
+        f"{_own_translators(p)}; "
+        f"{_sensing(p)}; "
+        f"object set {p.object_set}"
+        f"{' (built: ' + built + ')' if built else ''}; "
+        f"num_objects {shown(p.num_objects) if p.num_objects else 'task default'}; goal "
+        f"{p.goal_template or 'task default'}; at most {p.max_actions} actions."
+    ]
+    for v in p.variants:
+        out.append(
+            f"Task {v.name} is {v.env} with num_objects {shown(v.num_objects) if v.num_objects else 'its default'} "
+            f"and goal {v.goal_template or 'its default'}."
+        )
+    return out
 
 
 def summary_json(
     cells: Sequence[CellSummary], comparisons: Sequence[ComparisonRow],
-    protocol: Mapping[str, Any] | None, versions: Mapping[str, Any],
+    protocol: Protocol | None, versions: Mapping[str, Any],
     pooled: Sequence[ComparisonRow] = (),
 ) -> dict[str, Any]:
     comp = [{k: v for k, v in asdict(c).items() if k != "pairs"} for c in comparisons]
@@ -135,7 +161,7 @@ def summary_json(
         "rows": [asdict(c) for c in cells],
         "comparisons": comp,
         "pooled_comparisons": [{**asdict(c), "p_holm": p} for c, p in zip(pooled, adjusted, strict=True)],
-        "protocol": dict(protocol or {}),
+        "protocol": protocol.to_dict() if protocol else {},
         "perception": _perception_kind(protocol) if protocol else None,
         "versions": dict(versions),
     })
@@ -143,29 +169,24 @@ def summary_json(
 
 # ---------------------------------------------------------------------- figures
 def _sweeps(
-    rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None
+    rows: Sequence[EpisodeRow], protocol: Protocol | None
 ) -> tuple[str, dict[str, list[tuple[float, float, float, float]]]] | None:
-    """Success against a setting, for a policy listed several times (distinct labels) at
-    different values of one numeric setting, its other settings identical (e.g. a
-    threshold; :func:`theory.sweep_groups`): the setting with the most points, tau_plan
-    first among equals; None when the protocol has no such sweep."""
-    entries = (protocol or {}).get("policies", [])
-    numeric = dict.fromkeys(k for e in entries for k, v in e["settings"].items()
-                            if isinstance(v, int | float) and not isinstance(v, bool))
-    found: list[tuple[str, dict[str, list[tuple[float, float, float, float]]]]] = []
-    for setting in sorted(numeric, key=lambda k: k != "tau_plan"):
-        series: dict[str, list[tuple[float, float, float, float]]] = {}
-        for group in theory.sweep_groups(protocol, setting):
-            if len(set(group["taus"].values())) < 2:
-                continue
-            for label, value in group["taus"].items():
-                for (task, robot), cell in _group_rows(r for r in rows if r.policy == label).items():
-                    wins = sum(r.success for r in cell)
-                    lo, hi = wilson(wins, len(cell))
-                    series.setdefault(f"{group['group']} {task}/{robot}", []).append((value, wins / len(cell), lo, hi))
-        if series:
-            found.append((setting, series))
-    return max(found, key=lambda f: sum(map(len, f[1].values())), default=None)
+    """Success against the run's sweep axis (:func:`~nesy_maniskill.eval.sweeps.sweep_axis`:
+    a policy listed several times, distinct labels, at different values of one numeric
+    setting, its other settings identical), one series per sweep group and cell; None when
+    the protocol has no such sweep or its entries no rows."""
+    axis = sweep_axis(protocol, min_values=2)
+    if axis is None:
+        return None
+    setting, groups = axis
+    series: dict[str, list[tuple[float, float, float, float]]] = {}
+    for group in groups:
+        for label, value in group.values.items():
+            for (task, robot), cell in _group_rows(r for r in rows if r.policy == label).items():
+                wins = sum(r.success for r in cell)
+                lo, hi = wilson(wins, len(cell))
+                series.setdefault(f"{group.name} {task}/{robot}", []).append((value, wins / len(cell), lo, hi))
+    return (setting, series) if series else None
 
 
 def _group_rows(rows: Iterable[EpisodeRow]) -> dict[tuple[str, str], list[EpisodeRow]]:
@@ -191,7 +212,7 @@ def frame_file(run_dir: Path, row: EpisodeRow) -> Path:
 
 
 def _figures(run_dir: Path, rows: Sequence[EpisodeRow], cells: Sequence[CellSummary],
-             protocol: Mapping[str, Any] | None, reference: str, doc: Document) -> list[str]:
+             protocol: Protocol | None, reference: str, doc: Document) -> list[str]:
     """Draw every figure the data allow into ``run_dir/figures``; say what the others need."""
     from nesy_maniskill.eval import figures
 
@@ -270,7 +291,7 @@ def _figures(run_dir: Path, rows: Sequence[EpisodeRow], cells: Sequence[CellSumm
     return made
 
 
-def _failures(doc: Document, rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> None:
+def _failures(doc: Document, rows: Sequence[EpisodeRow], protocol: Protocol | None) -> None:
     """The report's section on why episodes failed: reasons with the verdict's first failed
     condition, the verdicts per cell, and the crashed episodes."""
     doc.heading(2, "Failure reasons")
@@ -309,7 +330,8 @@ class Report:
 def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     """Write report.md, report.html, summary.json, theory.json and figures/ into ``run_dir``."""
     run_dir = Path(run_dir)
-    rows, protocol, others = load_rows(run_dir)
+    run = load_run(run_dir)
+    rows, protocol = run.rows, run.protocol
     cells = summarize(rows, protocol)
     comparisons = compare(rows, protocol, reference)
     pooled = compare_pooled(rows, protocol, reference)
@@ -319,32 +341,15 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     if mixed:
         summary["warnings"] = [mixed]
 
-    name = (protocol or {}).get("name", run_dir.name)
+    name = protocol.name if protocol else run_dir.name
     doc = Document()
     doc.heading(1, f"Evaluation report: {name}")
-    if protocol:
-        doc.para(
-            f"Tasks {', '.join(protocol['tasks'])}; robots {', '.join(protocol['robots'])}; policies "
-            f"{', '.join(e['label'] for e in protocol['policies'])}; {protocol['trials']} trials per cell on "
-            f"seeds {protocol['seed_base']}..{protocol['seed_base'] + protocol['trials'] - 1} (common to all "
-            f"policies); translator {protocol['translator']['name']} ({_perception_kind(protocol)})"
-            f"{_own_translators(protocol)}; "
-            f"{_sensing(protocol)}; "
-            f"object set {protocol['object_set']}"
-            f"{' (built: ' + protocol['realised_object_set'] + ')' if protocol.get('realised_object_set') else ''}; "
-            f"num_objects {protocol['num_objects'] or 'task default'}; goal "
-            f"{protocol['goal_template'] or 'task default'}; at most {protocol['max_actions']} actions."
-        )
-        for name, variant in (protocol.get("task_variants") or {}).items():
-            doc.para(
-                f"Task {name} is {variant['env']} with num_objects {variant['num_objects'] or 'its default'} "
-                f"and goal {variant['goal_template'] or 'its default'}."
-            )
-    expected = (len(stored_tasks(protocol)) * len(protocol["robots"]) * len(protocol["policies"]) * protocol["trials"]
-                if protocol else len(rows))
+    for line in _header(protocol) if protocol else ():
+        doc.para(line)
+    expected = len(protocol.jobs()) if protocol else len(rows)
     errors = sum(r.error is not None for r in rows)
     doc.para(f"{len(rows)} of {expected} episodes stored; {errors} crashed (counted as failures)."
-             + (f" {others} stored episodes are of other settings and not counted." if others else ""))
+             + (f" {run.others} stored episodes are of other settings and not counted." if run.others else ""))
     doc.para("Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + ".")
     if mixed:
         doc.para(f"**{mixed}**")
@@ -382,7 +387,7 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
         doc.para(f"Nothing to compare: {PAPER_SOURCE} has none of this run's tasks ({', '.join(sorted(ran))}).")
 
     _failures(doc, rows, protocol)
-    summary["value_of_information"] = _clean(voi.section(doc, rows, [e["label"] for e in (protocol or {}).get("policies", [])]))
+    summary["value_of_information"] = _clean(voi.section(doc, rows, protocol.labels() if protocol else []))
     degraded, made = degradation.section(doc, rows, protocol, run_dir / "figures", reference)
     if degraded is not None:
         summary["degradation"] = _clean(degraded)

@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass, fields
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import yaml
 
@@ -429,29 +429,32 @@ def _changes(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
     return out
 
 
-class RunRows(NamedTuple):
-    """What a report reads from a run folder."""
+@dataclass(frozen=True)
+class StoredRun:
+    """What a report reads from a run folder: its protocol, parsed, and the rows that count for it."""
 
-    rows: list[EpisodeRow]  # the rows that count for its protocol, in the order written
-    protocol: dict[str, Any] | None  # the protocol as stored; None: a store without one
+    protocol: Protocol | None  # None: a store without one, or with one this code cannot read
+    rows: list[EpisodeRow]  # the rows that count for the protocol, in the order written
     others: int  # stored rows that count for no job of the protocol (other settings)
 
 
-def load_rows(run_dir: str | Path) -> RunRows:
-    """The rows of a run folder's protocol: those of its jobs' keys and spec hashes (the
-    jobs rebuilt from the protocol stored in the store). A stored protocol this code no
-    longer accepts gets the rows of its config hash, as stores were read before spec
-    hashes; a store without protocol meta, all rows."""
+def load_run(run_dir: str | Path) -> StoredRun:
+    """A run folder's protocol, as its store keeps it (:meth:`Protocol.from_stored`), with
+    the rows of its jobs' keys and spec hashes. A stored protocol whose form this code no
+    longer reads gets the rows of its config hash, as stores were read before spec hashes,
+    and no protocol; a store without protocol meta, all rows."""
     path = Path(run_dir) / DB_NAME
     if not path.is_file():
         raise FileNotFoundError(f"no results store in {run_dir} (expected {path})")
     with ResultStore(path) as store:
-        protocol = store.meta("protocol")
-        if protocol is None:
-            return RunRows(store.rows(), None, 0)
+        stored = store.meta("protocol")
+        if stored is None:
+            return StoredRun(None, store.rows(), 0)
         try:
-            rows = store.rows(job_hashes(Protocol.from_dict(protocol).jobs()))
+            protocol = Protocol.from_stored(stored, source=f"{path} (stored protocol)")
         except ProtocolError:
             config_hash = store.meta("config_hash")
             rows = [r for r in store.rows() if r.config_hash == config_hash]
-        return RunRows(rows, protocol, store.count() - len(rows))
+            return StoredRun(None, rows, store.count() - len(rows))
+        rows = store.rows(job_hashes(protocol.jobs()))
+        return StoredRun(protocol, rows, store.count() - len(rows))

@@ -8,12 +8,11 @@ Markdown, HTML and the terminal. Conventions are stated in :mod:`nesy_maniskill.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 from nesy_maniskill.eval.paper import PAPER_SUCCESS
-from nesy_maniskill.eval.protocol_parts import stored_tasks
+from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.eval.stats import compare_success, holm, mean_sd, percentile, wilson
 from nesy_maniskill.eval.store import EpisodeRow
 
@@ -53,17 +52,15 @@ class ComparisonRow:
     cohens_d: float
 
 
-def _order(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> tuple[list, list, list]:
+def _order(rows: Sequence[EpisodeRow], protocol: Protocol | None) -> tuple[list, list, list]:
     """Tasks, robots and policy labels in protocol order, then any others the rows hold."""
-    p = protocol or {}
-    tasks = list(dict.fromkeys([*stored_tasks(p), *(r.task for r in rows)]))
-    robots = list(dict.fromkeys([*p.get("robots", []), *(r.robot for r in rows)]))
-    labels = [e["label"] for e in p.get("policies", [])]
-    labels = list(dict.fromkeys([*labels, *(r.policy for r in rows)]))
+    tasks = list(dict.fromkeys([*(protocol.task_names() if protocol else ()), *(r.task for r in rows)]))
+    robots = list(dict.fromkeys([*(protocol.robots if protocol else ()), *(r.robot for r in rows)]))
+    labels = list(dict.fromkeys([*(protocol.labels() if protocol else ()), *(r.policy for r in rows)]))
     return tasks, robots, labels
 
 
-def _cells(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> Iterable[tuple[str, str, str, list[EpisodeRow]]]:
+def _cells(rows: Sequence[EpisodeRow], protocol: Protocol | None) -> Iterable[tuple[str, str, str, list[EpisodeRow]]]:
     tasks, robots, labels = _order(rows, protocol)
     for task in tasks:
         for robot in robots:
@@ -73,7 +70,7 @@ def _cells(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> It
                     yield task, robot, label, cell
 
 
-def summarize(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None) -> list[CellSummary]:
+def summarize(rows: Sequence[EpisodeRow], protocol: Protocol | None = None) -> list[CellSummary]:
     out = []
     for task, robot, label, cell in _cells(rows, protocol):
         ran = [r for r in cell if r.error is None]
@@ -92,7 +89,7 @@ def summarize(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = N
 
 
 def compare(
-    rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None, reference: str = REFERENCE
+    rows: Sequence[EpisodeRow], protocol: Protocol | None = None, reference: str = REFERENCE
 ) -> list[ComparisonRow]:
     """Reference policy against every other policy, paired on common seeds per cell."""
     tasks, robots, labels = _order(rows, protocol)
@@ -116,7 +113,7 @@ def compare(
 
 
 def compare_pooled(
-    rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None = None, reference: str = REFERENCE,
+    rows: Sequence[EpisodeRow], protocol: Protocol | None = None, reference: str = REFERENCE,
     min_cells: int = 2,
 ) -> list[ComparisonRow]:
     """Reference policy against every other policy over all cells at once, paired on (task, robot, seed).
@@ -175,7 +172,7 @@ def failure_kind(row: EpisodeRow) -> str:
     return f"{kind} ({failed})" if failed else kind
 
 
-def verdict_table(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> tuple[list[str], list[list[str]]]:
+def verdict_table(rows: Sequence[EpisodeRow], protocol: Protocol | None) -> tuple[list[str], list[list[str]]]:
     """Per cell, over the episodes with a verdict: how often the goal held at some decision
     (episodes of runs before that was measured are left out of it) and at the end, and
     the share of goal atoms that held at the end."""

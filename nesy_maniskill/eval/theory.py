@@ -13,15 +13,18 @@ real pipeline (rendered scenes, translator, MRF, skills), not of a model of it:
   information actions (a gathering phase) starts at its ``U_0``; ``eps = 1 - tau_plan``,
   the uncertainty at which the policy calls an atom certain. ``k*`` is set beside the
   number of information actions the policy actually took there.
-* **tau_plan sweep.** For a protocol that lists one policy at >= 3 ``tau_plan`` values
-  with otherwise identical settings (a sweep group, :func:`sweep_groups`; each group is
-  measured on its own): success ``S(tau) = a (1 - exp(-b tau))`` and planning time per
-  episode ``T(tau) = c + d tau`` are fitted (scipy), and the tau maximising ``S/T`` on
-  the swept range is found numerically; the measured best tau (highest success, with
-  Wilson intervals, pooled and per task) is set beside the paper's claimed 0.73 and the
-  0.21 its closed form gives (:data:`~nesy_maniskill.eval.paper.PAPER_TAU_PLAN`, as
-  quoted: the closed form does not follow from the paper's own fit, and its constants are
-  not quoted, so it is not recomputed).
+* **Sweep.** For a protocol that lists one policy at >= 3 values of a numeric setting with
+  otherwise identical settings (the run's sweep axis, :func:`~nesy_maniskill.eval.sweeps.sweep_axis`:
+  ``tau_plan`` in ``eval/theory.yaml``; each sweep group of it is measured on its own):
+  success ``S(x) = a (1 - exp(-b x))`` and planning time per episode ``T(x) = c + d x``
+  are fitted (scipy), and the x maximising ``S/T`` on the swept range is found
+  numerically, with the measured best x (highest success, with Wilson intervals, pooled
+  and per task). A sweep of ``tau_plan``, the paper's tau, is set beside the paper's
+  claimed 0.73 and the 0.21 its closed form gives (:data:`~nesy_maniskill.eval.paper.PAPER_TAU_PLAN`,
+  as quoted: the closed form does not follow from the paper's own fit, and its constants
+  are not quoted, so it is not recomputed). The JSON keeps the swept value as ``tau``
+  (``tau_opt``, ``tau_best_observed``) whatever the setting, and names the setting in
+  ``setting`` where it is not the paper's (whose sweep carries ``paper`` instead).
 * **MRF energy decrease** of every perception the decisions acted on.
 """
 
@@ -39,10 +42,19 @@ from typing import Any
 import numpy as np
 
 from nesy_maniskill.cli import plain
-from nesy_maniskill.eval.paper import PAPER_TAU_PLAN, PAPER_TAU_SOURCE
+from nesy_maniskill.eval.paper import PAPER_TAU_PLAN, PAPER_TAU_SETTING, PAPER_TAU_SOURCE
+from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.eval.records import INFO_KINDS, action_kind
+from nesy_maniskill.eval.settings import thaw_settings
 from nesy_maniskill.eval.stats import wilson
-from nesy_maniskill.eval.store import EpisodeRow, load_rows
+from nesy_maniskill.eval.store import EpisodeRow, load_run
+from nesy_maniskill.eval.sweeps import sweep_axis
+
+MIN_SWEEP_VALUES = 3
+"""Distinct values of the swept setting a fit of S and T needs."""
+NO_SWEEP = (f"needs one policy listed at >= {MIN_SWEEP_VALUES} {PAPER_TAU_SETTING} values (distinct labels) "
+            "with otherwise identical settings")
+"""What a run without a sweep lacks, said for the paper's setting (any numeric one would do)."""
 
 
 # ---------------------------------------------------------------------- reduction
@@ -138,45 +150,23 @@ def convergence(phases: Sequence[dict[str, Any]], alpha: float) -> dict[str, Any
 
 
 # ---------------------------------------------------------------------- sweep
-def _tau_of(protocol: Mapping[str, Any] | None) -> dict[str, float]:
-    """Policy label -> tau_plan, for protocol entries that set it (nesy-family policies)."""
+def _tau_of(protocol: Protocol | None) -> dict[str, float]:
+    """Policy label -> tau_plan, for protocol entries that set it (nesy-family policies):
+    the convergence bound's eps is 1 - tau_plan, the threshold at which the policy calls an
+    atom certain."""
     out = {}
-    for e in (protocol or {}).get("policies", []):
-        tau = e.get("settings", {}).get("tau_plan")
+    for e in protocol.policies if protocol else ():
+        tau = thaw_settings(e.settings).get("tau_plan")
         if isinstance(tau, int | float):
-            out[e["label"]] = float(tau)
-    return out
-
-
-def sweep_groups(protocol: Mapping[str, Any] | None, setting: str = "tau_plan") -> list[dict[str, Any]]:
-    """The protocol's sweeps of one numeric ``setting``: entries of one registered policy whose
-    settings are identical apart from it, each group ``{"policy", "group", "settings", "taus"}``
-    (``taus``: label -> the setting's value; ``settings``: the group's other settings;
-    ``group``: the policy's name with the settings that tell its groups apart). So a protocol
-    may list, beside a sweep, the same policy at one tau with other settings (memory-less,
-    fewer retries) without that entry becoming a point of the sweep."""
-    groups: dict[tuple[str, str], dict[str, Any]] = {}
-    for e in (protocol or {}).get("policies", []):
-        settings = dict(e.get("settings", {}))
-        tau = settings.pop(setting, None)
-        if not isinstance(tau, int | float) or isinstance(tau, bool):
-            continue
-        key = (e["name"], json.dumps(settings, sort_keys=True, default=str))
-        groups.setdefault(key, {"policy": e["name"], "settings": settings, "taus": {}})["taus"][e["label"]] = float(tau)
-    out = list(groups.values())
-    for g in out:
-        kin = [h["settings"] for h in out if h["policy"] == g["policy"]]
-        differ = sorted(k for k in set().union(*kin) if len({json.dumps(s.get(k), default=str) for s in kin}) > 1)
-        told = ", ".join(f"{k}={g['settings'][k]}" if k in g["settings"] else f"{k} unset" for k in differ)
-        g["group"] = f"{g['policy']} ({told})" if told else g["policy"]
+            out[e.label] = float(tau)
     return out
 
 
 def sweep_points(rows: Sequence[EpisodeRow], taus: Mapping[str, float]) -> list[dict[str, Any]]:
-    """Per tau of one sweep group (``taus``: label -> tau_plan, >= 3 distinct values): success
-    rate (with its Wilson 95 % interval) and mean planning s per episode, over the episodes
-    that ran."""
-    if len(set(taus.values())) < 3:
+    """Per value ``tau`` of one sweep group (``taus``: label -> the swept setting's value, >= 3
+    distinct values): success rate (with its Wilson 95 % interval) and mean planning s per
+    episode, over the episodes that ran."""
+    if len(set(taus.values())) < MIN_SWEEP_VALUES:
         return []
     out = []
     for lbl in sorted(taus, key=taus.get):
@@ -192,8 +182,9 @@ def sweep_points(rows: Sequence[EpisodeRow], taus: Mapping[str, float]) -> list[
 
 
 def best_tau(rows: Sequence[EpisodeRow], taus: Mapping[str, float]) -> list[dict[str, Any]]:
-    """The measured best tau of a sweep group, pooled and per task (robots pooled): the tau(s)
-    of highest success over the episodes that ran, with every tau's rate and Wilson interval."""
+    """The measured best value of a sweep group, pooled and per task (robots pooled): the
+    value(s) of highest success over the episodes that ran, with every value's rate and
+    Wilson interval."""
     ran = [r for r in rows if r.policy in taus and r.error is None]
     out = []
     for scope in ["pooled", *dict.fromkeys(r.task for r in ran)]:
@@ -208,21 +199,36 @@ def best_tau(rows: Sequence[EpisodeRow], taus: Mapping[str, float]) -> list[dict
     return out
 
 
-def sweeps(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> dict[str, Any]:
-    """Every sweep group with its points, fit and measured best tau, beside the paper's values."""
+def sweeps(rows: Sequence[EpisodeRow], protocol: Protocol | None) -> dict[str, Any]:
+    """Every sweep group of the run's sweep axis with its points, fit and measured best
+    value; a sweep of the paper's tau beside the paper's values, another one with its setting."""
+    axis = sweep_axis(protocol, MIN_SWEEP_VALUES)
     found = []
-    for g in sweep_groups(protocol):
-        points = sweep_points(rows, g["taus"])
+    for g in axis[1] if axis else ():
+        points = sweep_points(rows, g.values)
         if points:
-            found.append({"group": g["group"], "policy": g["policy"], "settings": g["settings"], "points": points,
-                          "fit": fit_sweep(points), "best": best_tau(rows, g["taus"])})
-    if not found:
-        return {"missing": "needs one policy listed at >= 3 tau_plan values (distinct labels) with otherwise identical settings"}
-    return {"groups": found, "paper": {**PAPER_TAU_PLAN, "source": PAPER_TAU_SOURCE}}
+            found.append({"group": g.name, "policy": g.policy, "settings": dict(g.settings), "points": points,
+                          "fit": fit_sweep(points), "best": best_tau(rows, g.values)})
+    if axis is None or not found:
+        return {"missing": NO_SWEEP}
+    if axis[0] == PAPER_TAU_SETTING:
+        return {"groups": found, "paper": {**PAPER_TAU_PLAN, "source": PAPER_TAU_SOURCE}}
+    return {"setting": axis[0], "groups": found}
+
+
+def swept_setting(sweep: Mapping[str, Any]) -> str:
+    """The setting a measured sweep (:func:`sweeps`) varies."""
+    return sweep.get("setting", PAPER_TAU_SETTING)
+
+
+def _symbol(setting: str) -> str:
+    """How the findings write the swept value: tau for the paper's tau, else the setting's name."""
+    return "tau" if setting == PAPER_TAU_SETTING else setting
 
 
 def fit_sweep(points: Sequence[dict[str, float]]) -> dict[str, Any] | None:
-    """S = a (1 - e^{-b tau}), T = c + d tau, and the tau maximising S/T on the swept range."""
+    """S = a (1 - e^{-b x}), T = c + d x, and the x maximising S/T on the swept range (x: the
+    points' ``tau``, the swept setting's value)."""
     from scipy.optimize import curve_fit, minimize_scalar
     from scipy.stats import linregress
 
@@ -275,7 +281,7 @@ def mrf_energy(rows: Sequence[EpisodeRow]) -> dict[str, float] | None:
 
 
 # ---------------------------------------------------------------------- all of it
-def measure(rows: Sequence[EpisodeRow], protocol: Mapping[str, Any] | None) -> dict[str, Any]:
+def measure(rows: Sequence[EpisodeRow], protocol: Protocol | None) -> dict[str, Any]:
     """Every theory measurement the rows allow; a missing one says what it needs."""
     tau_of = _tau_of(protocol)
     pairs = reduction_pairs(rows)
@@ -310,39 +316,45 @@ def figures(result: Mapping[str, Any], fig_dir: Path) -> list[tuple[str, str]]:
     if "points" in conv:
         fig.convergence_bound(conv["points"], fig_dir / "theory_convergence.png")
         made.append(("theory_convergence.png", "Information actions per gathering phase against the bound k* (jittered)."))
+    setting = swept_setting(result["sweep"])
     for k, group in enumerate(result["sweep"].get("groups", [])):
         name = "theory_sweep.png" if k == 0 else f"theory_sweep_{k + 1}.png"
-        fig.tau_sweep(group["points"], group.get("fit") or {}, fig_dir / name)
-        made.append((name, f"tau_plan sweep of {group['group']}: success and planning time with their fits; "
+        fig.fitted_sweep(group["points"], group.get("fit") or {}, setting, fig_dir / name)
+        made.append((name, f"{setting} sweep of {group['group']}: success and planning time with their fits; "
                      "the dotted line is the S/T optimum."))
     return made
 
 
-def _best_text(best: Mapping[str, Any], paper_tau: float) -> str:
+def _best_text(best: Mapping[str, Any], symbol: str, paper_tau: float | None) -> str:
     def rate(p: Mapping[str, Any]) -> str:
         return f"{100 * p['rate']:.0f} % [{100 * p['ci95'][0]:.0f}, {100 * p['ci95'][1]:.0f}] (n={p['n']})"
 
     top = [p for p in best["rates"] if p["tau"] in best["best"]]
-    at_paper = next((p for p in best["rates"] if math.isclose(p["tau"], paper_tau)), None)
-    return (f"{best['scope']}: tau {', '.join(f'{t:.2f}' for t in best['best'])} at {rate(top[0])}"
+    at_paper = None if paper_tau is None else next(
+        (p for p in best["rates"] if math.isclose(p["tau"], paper_tau)), None)
+    return (f"{best['scope']}: {symbol} {', '.join(f'{t:.2f}' for t in best['best'])} at {rate(top[0])}"
             + (f", {paper_tau:.2f} at {rate(at_paper)}" if at_paper is not None and at_paper not in top else ""))
 
 
-def _sweep_finding(group: Mapping[str, Any], paper: Mapping[str, Any]) -> str:
-    """One sentence on one sweep group: points, fits, measured best tau beside the paper's."""
+def _sweep_finding(group: Mapping[str, Any], sweep: Mapping[str, Any]) -> str:
+    """One sentence on one sweep group: points, fits, measured best value (beside the paper's)."""
+    setting = swept_setting(sweep)
+    x, paper = _symbol(setting), sweep.get("paper")
     fit = group.get("fit") or {}
     pts = ", ".join(f"{p['tau']:.2f}: {100 * p['success']:.0f} % / {p['plan_s']:.2f} s (n={p['episodes']})" for p in group["points"])
-    text = f"tau_plan sweep of {group['group']} (success / planning s per episode): {pts}. "
+    text = f"{setting} sweep of {group['group']} (success / planning s per episode): {pts}. "
     if "a" in fit:
-        text += (f"Fits: S = {fit['a']:.3f} (1 - e^(-{fit['b']:.2f} tau)) (R^2 {fit['r2_success']:.2f}); "
-                 f"T = {fit['c']:.3f} + {fit['d']:.3f} tau (R^2 {fit['r2_time']:.2f}); S/T is largest at tau = "
+        text += (f"Fits: S = {fit['a']:.3f} (1 - e^(-{fit['b']:.2f} {x})) (R^2 {fit['r2_success']:.2f}); "
+                 f"T = {fit['c']:.3f} + {fit['d']:.3f} {x} (R^2 {fit['r2_time']:.2f}); S/T is largest at {x} = "
                  f"{fit['tau_opt']:.3f} on the swept range (best measured S/T: {fit['tau_best_observed']:.2f}). ")
     else:
         text += f"Fits: {(fit or {}).get('error', 'too few points to fit')}. "
-    return (text + "Measured best tau (highest success; Wilson 95 %): "
-            + "; ".join(_best_text(b, paper["claimed"]) for b in group["best"])
-            + f". The paper claims {paper['claimed']:.2f}; its closed form gives {paper['closed_form']:.2f} "
-            f"({paper['source']}).")
+    text += (f"Measured best {x} (highest success; Wilson 95 %): "
+             + "; ".join(_best_text(b, x, paper and paper["claimed"]) for b in group["best"]) + ".")
+    if paper:
+        text += (f" The paper claims {paper['claimed']:.2f}; its closed form gives {paper['closed_form']:.2f} "
+                 f"({paper['source']}).")
+    return text
 
 
 def findings(result: Mapping[str, Any]) -> list[str]:
@@ -363,9 +375,9 @@ def findings(result: Mapping[str, Any]) -> list[str]:
         lines.append(f"Convergence bound: not measured ({conv['missing']}).")
     sweep = result["sweep"]
     if "missing" in sweep:
-        lines.append(f"tau_plan sweep: not measured ({sweep['missing']}).")
+        lines.append(f"{swept_setting(sweep)} sweep: not measured ({sweep['missing']}).")
     for group in sweep.get("groups", []):
-        lines.append(_sweep_finding(group, sweep["paper"]))
+        lines.append(_sweep_finding(group, sweep))
     mrf = result["mrf"]
     if "mean_decrease" in mrf:
         lines.append(f"MRF energy: mean {mrf['mean_before']:.3f} before BP, {mrf['mean_after']:.3f} after (decrease "
@@ -382,11 +394,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", metavar="PATH", type=Path, help="also write the measurements here")
     args = parser.parse_args(argv)
     try:
-        rows, protocol, _ = load_rows(args.run_dir)
+        run = load_run(args.run_dir)
     except FileNotFoundError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    result = measure(rows, protocol)
+    result = measure(run.rows, run.protocol)
     made = figures(result, args.run_dir / "figures")
     text = "\n".join(["# Theory experiments", "", *(f"- {line}" for line in findings(result)), ""]
                      + [f"![{caption}](figures/{name})\n\n*{caption}*\n" for name, caption in made])

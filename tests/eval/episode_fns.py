@@ -154,3 +154,11 @@ def scripted_marking(request: EpisodeRequest, cache: dict) -> EpisodeResult:
         open(os.path.join(os.environ[MARKS], name), "w").close()
     time.sleep(0.5)
     return scripted(request, cache)
+
+
+def stored_protocol(policies: list, **keys) -> Protocol:
+    """A protocol as a run folder stores it, read back as the report reads it
+    (:meth:`Protocol.from_stored`): one task, robot and trial unless ``keys`` say otherwise,
+    the hand-written policy entries taken as stored."""
+    data = {"name": "stored", "tasks": ["simple_stack"], "robots": ["panda"], "trials": 1, "policies": policies}
+    return Protocol.from_stored({**data, **keys})

@@ -3,7 +3,7 @@
 import json
 
 import pytest
-from episode_fns import make_protocol
+from episode_fns import make_protocol, stored_protocol
 
 from nesy_maniskill.eval import degradation
 from nesy_maniskill.eval import report as report_mod
@@ -44,7 +44,7 @@ def test_f1_by_hand():
 
 
 def test_level_f1_counts_first_beliefs_of_the_protocols_perceivers_only():
-    protocol = make_protocol(policies=["nesy", "oracle", "ltn"], sensor_levels=LEVELS).to_dict()
+    protocol = make_protocol(policies=["nesy", "oracle", "ltn"], sensor_levels=LEVELS)
     rows = [
         _row("simple_stack@clean", "nesy", "nesy", True, GOOD, later=POOR),  # the later belief is not counted
         _row("simple_stack@poor", "nesy", "nesy", False, POOR, later=GOOD),
@@ -60,7 +60,7 @@ def test_level_f1_counts_first_beliefs_of_the_protocols_perceivers_only():
 
 
 def test_success_per_level_pooled_and_per_cell_and_the_panels():
-    protocol = make_protocol(policies=["nesy"], sensor_levels=LEVELS).to_dict()
+    protocol = make_protocol(policies=["nesy"], sensor_levels=LEVELS)
     rows = [_row(f"{task}@{lv}", "nesy", "nesy", lv == "clean" or seed == 0, GOOD if lv == "clean" else POOR, seed=seed)
             for lv in LEVELS for task in ("simple_stack", "clear_stack") for seed in range(2)]
     success = degradation.level_success(rows, protocol)
@@ -74,7 +74,7 @@ def test_success_per_level_pooled_and_per_cell_and_the_panels():
 
 
 def test_paired_comparisons_per_level_pair_within_the_level_with_holm_over_all():
-    protocol = make_protocol(policies=["nesy", "nesy-noinfo"], sensor_levels=LEVELS).to_dict()
+    protocol = make_protocol(policies=["nesy", "nesy-noinfo"], sensor_levels=LEVELS)
     # clean: both succeed on every seed; poor: nesy on every seed, nesy-noinfo on seed 0 only
     rows = [_row(f"{task}@{lv}", label, label, label == "nesy" or lv == "clean" or seed == 0, GOOD, seed=seed)
             for lv in LEVELS for task in ("simple_stack", "clear_stack") for label in ("nesy", "nesy-noinfo")
@@ -96,9 +96,22 @@ def test_paired_comparisons_per_level_pair_within_the_level_with_holm_over_all()
     assert sorted(p[:2] for p in lines["nesy-noinfo"]) == [(1.0, 0.0), (1.0, pytest.approx(0.75))]
 
 
+def test_a_stored_protocols_plugin_not_installed_here_is_left_out_of_the_f1_and_said_so():
+    """The section reads the run's stored protocol: a plug-in policy since uninstalled keeps its
+    label and success rows, and is named, with why, among those the F1 leaves out."""
+    protocol = stored_protocol([{"name": "nesy", "label": "nesy"}, {"name": "gone-plugin", "label": "gone"}],
+                               sensor_levels=LEVELS)
+    rows = [_row("simple_stack@poor", "nesy", "nesy", False, POOR), _row("simple_stack@poor", "gone", "gone-plugin", True, GOOD)]
+    assert degradation.protocol_perceivers(protocol) == (["nesy"], {"gone": "not installed here"})
+    quality = {q.level: q for q in degradation.level_quality(rows, protocol)}
+    assert quality["poor"].f1 == pytest.approx(0.6) and quality["clean"].beliefs == 0
+    assert [(s.level, s.policy) for s in degradation.level_success(rows, protocol) if s.task == "all"] == [
+        ("poor", "nesy"), ("poor", "gone")]
+
+
 def test_no_section_without_sensor_levels(tmp_path):
     doc = Document()
-    assert degradation.section(doc, [], make_protocol().to_dict(), tmp_path) == (None, [])
+    assert degradation.section(doc, [], make_protocol(), tmp_path) == (None, [])
     assert doc.blocks == []
 
 

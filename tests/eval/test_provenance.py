@@ -13,7 +13,7 @@ from nesy_maniskill.eval import report as report_mod
 from nesy_maniskill.eval.evaluate import evaluate
 from nesy_maniskill.eval.protocol import Protocol, ProtocolError
 from nesy_maniskill.eval.provenance import COMMIT_KEY, git_commit, mixed_commits_warning, realise
-from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore, load_rows
+from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore, load_run
 from nesy_maniskill.tasks import objects
 
 pytestmark = pytest.mark.filterwarnings("ignore:YCB models not found")
@@ -91,8 +91,8 @@ def test_an_old_store_without_the_new_columns_still_opens_and_reports(tmp_path):
     db.execute("ALTER TABLE episodes DROP COLUMN object_set")  # as written before this column
     db.commit()
     db.close()
-    rows, protocol, _ = load_rows(tmp_path)
-    assert len(rows) == 24 and {r.object_set for r in rows} == {""} and protocol["name"] == "unit"
+    loaded = load_run(tmp_path)
+    assert len(loaded.rows) == 24 and {r.object_set for r in loaded.rows} == {""} and loaded.protocol.name == "unit"
     rep = report_mod.build_report(tmp_path)
     assert sum(c.trials for c in rep.cells) == 24
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import episode_fns
 import pytest
-from episode_fns import expected_actions, expected_success, make_protocol
+from episode_fns import expected_actions, expected_success, make_protocol, stored_protocol
 
 from nesy_maniskill.eval import report as report_mod
 from nesy_maniskill.eval import tables
@@ -167,6 +167,35 @@ def test_sweep_figure_from_one_policy_at_several_settings(tmp_path):
     assert "No comparisons" in (tmp_path / "report.md").read_text()
 
 
+def test_a_sweep_of_another_setting_is_drawn_and_fitted_against_that_setting(tmp_path):
+    """tau_plan is only what the tuning protocols vary: a run varying look_cost (tau_plan
+    fixed) gets its sweep figure and its theory fit against look_cost."""
+    costs = (0.5, 1.0, 2.0)
+    p = make_protocol(tasks=["simple_stack"], robots=["panda"], trials=2, policies=[
+        *({"name": "nesy", "label": f"look{c}", "settings": {"look_cost": c, "tau_plan": 0.7}} for c in costs),
+        {"name": "nesy", "label": "nesy", "settings": {"look_cost": 1.0, "tau_plan": 0.8}},
+    ])
+    evaluate(p, tmp_path, workers=0, episode_fn=episode_fns.scripted, progress=False)
+    md = (tmp_path / "report.md").read_text()
+    assert "Success rate against look_cost" in md and (tmp_path / "figures" / "sweep.png").is_file()
+    assert "look_cost sweep of nesy (tau_plan=0.7) (success / planning s per episode): 0.50:" in md
+    assert "The paper claims" not in md and (tmp_path / "figures" / "theory_sweep.png").is_file()
+    theory = json.loads((tmp_path / "theory.json").read_text())["sweep"]
+    assert theory["setting"] == "look_cost" and [p["label"] for p in theory["groups"][0]["points"]] == [
+        "look0.5", "look1.0", "look2.0"]
+
+
+def test_the_header_reads_the_stored_protocols_fields(tmp_path):
+    p = make_protocol(tasks=["simple_stack"], robots=["panda"], trials=2, num_objects=[3, 4], seed_base=7,
+                      sensor_levels={"clean": {"sensor": "ideal"}, "small": {"sensor": "noisy", "camera_size": 112}})
+    evaluate(p, tmp_path, workers=0, episode_fn=episode_fns.scripted, progress=False)
+    md = (tmp_path / "report.md").read_text()
+    assert ("Tasks simple_stack; robots panda; policies nesy, symbolic-threshold; 2 trials per cell on seeds 7..8"
+            in md)
+    assert "sensor levels clean (ideal), small (noisy at 112 px); object set primitive; num_objects [3, 4];" in md
+    assert "8 of 8 episodes stored" in md
+
+
 def test_paper_table_lists_only_published_numbers():
     header, body = tables.paper_table([])
     assert header == ["task", "policy", "paper"]
@@ -239,7 +268,7 @@ def test_sweep_figure_series_hold_only_entries_identical_apart_from_the_swept_se
                 *({"name": "nesy", "label": f"mem{t}", "settings": {"tau_plan": t, "belief_memory": 0.5}} for t in (0.6, 0.73, 0.9)),
                 {"name": "nesy", "label": "r1", "settings": {"tau_plan": 0.73, "belief_memory": 0.5, "max_retries": 1}}]
     rows = [dataclasses.replace(row, policy=e["label"], success=k % 2 == 0) for k, e in enumerate(policies)]
-    setting, series = report_mod._sweeps(rows, {"policies": policies})
+    setting, series = report_mod._sweeps(rows, stored_protocol(policies))
     assert setting == "tau_plan"
     assert list(series) == [f"nesy (belief_memory=0.5, max_retries unset) {row.task}/{row.robot}"]
     assert [p[:2] for p in series[next(iter(series))]] == [(0.6, 0.0), (0.73, 1.0), (0.9, 0.0)]

@@ -18,7 +18,7 @@ from nesy_maniskill.eval.identity import job_hashes
 from nesy_maniskill.eval.protocol import Protocol, config_hash_of
 from nesy_maniskill.eval.protocol_parts import ProtocolError
 from nesy_maniskill.eval.report import build_report
-from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore, load_rows
+from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore, load_run
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -139,8 +139,9 @@ def test_retuned_settings_rerun_that_policy_and_keep_the_old_rows_uncounted(tmp_
     assert result.ran == 12 and result.skipped == 12  # symbolic-threshold only; nesy's crashes still count
     assert "policies: changed symbolic-threshold" in capsys.readouterr().err
     assert len(stored(tmp_path)) == 36  # nothing written is lost
-    rows, saved, others = load_rows(tmp_path)
-    assert len(rows) == 24 and others == 12 and saved == retuned.to_dict()
+    loaded = load_run(tmp_path)
+    rows = loaded.rows
+    assert len(rows) == 24 and loaded.others == 12 and loaded.protocol == retuned
     assert {r.spec["policy_config"]["max_retries"] for r in rows if r.policy == "symbolic-threshold"} == {1}
     assert {r.key for r in rows} == {j.key for j in retuned.jobs()}
     build_report(tmp_path)
@@ -306,3 +307,26 @@ def test_a_stored_protocol_is_read_as_it_ran_not_as_this_code_would_resolve_it()
     assert dict(Protocol.from_dict({**data, "policies": [entry]}).policies[0].settings)["tau_plan"] == 0.5
     with pytest.raises(ProtocolError, match="trials must be an integer"):
         Protocol.from_stored({**data, "trials": "three"})
+
+
+def test_a_run_folder_listing_a_plugin_not_installed_here_still_reports(tmp_path):
+    """The report reads the stored protocol as it ran: the rows of the policies still here
+    count and report, the plug-in's label stays in the protocol."""
+    run(make_protocol(), tmp_path)
+    with ResultStore(tmp_path / DB_NAME) as store:
+        data = store.meta("protocol")
+        gone = {**data, "policies": [*data["policies"], {"name": "gone-plugin", "label": "gone", "settings": {"depth": 3}}]}
+        store.set_meta("protocol", gone)
+    loaded = load_run(tmp_path)
+    assert loaded.protocol == Protocol.from_stored(gone) and loaded.protocol.labels()[-1] == "gone"
+    assert len(loaded.rows) == 24 and loaded.others == 0
+    build_report(tmp_path)
+    assert "24 of 36 episodes stored" in (tmp_path / "report.md").read_text()
+
+
+def test_a_stored_protocol_of_a_form_this_code_cannot_read_counts_its_config_hash(tmp_path):
+    run(make_protocol(), tmp_path)
+    with ResultStore(tmp_path / DB_NAME) as store:
+        store.set_meta("protocol", {**store.meta("protocol"), "renamed_key": 1})
+    loaded = load_run(tmp_path)
+    assert loaded.protocol is None and len(loaded.rows) == 24 and loaded.others == 0

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from episode_fns import stored_protocol
 
 from nesy_maniskill.eval import theory
 from nesy_maniskill.eval.stats import wilson
@@ -78,8 +79,8 @@ def test_sweep_fit_recovers_the_generating_curves_and_the_ratio_optimum():
 
 
 def test_sweep_points_come_from_protocol_labels():
-    protocol = {"policies": [{"name": "nesy", "label": f"t{k}", "settings": {"tau_plan": t}}
-                             for k, t in enumerate((0.5, 0.7, 0.9))]}
+    protocol = stored_protocol([{"name": "nesy", "label": f"t{k}", "settings": {"tau_plan": t}}
+                                for k, t in enumerate((0.5, 0.7, 0.9))])
     rows = [_row(f"t{k}", [_dec("pick(o1)", 0.1)], success=k > 0, plan_ms=[100.0 * (k + 1)]) for k in range(3)]
     points = theory.sweep_points(rows, theory._tau_of(protocol))
     assert [(p["tau"], p["success"], p["plan_s"]) for p in points] == [(0.5, 0.0, 0.1), (0.7, 1.0, 0.2), (0.9, 1.0, 0.3)]
@@ -100,8 +101,8 @@ def test_measure_says_what_is_missing():
 
 
 def test_figures_drawn_for_every_measurement_the_rows_allow(tmp_path):
-    protocol = {"policies": [{"name": "nesy", "label": f"t{k}", "settings": {"tau_plan": t}}
-                             for k, t in enumerate((0.5, 0.6, 0.7, 0.8, 0.9))]}
+    protocol = stored_protocol([{"name": "nesy", "label": f"t{k}", "settings": {"tau_plan": t}}
+                                for k, t in enumerate((0.5, 0.6, 0.7, 0.8, 0.9))])
     rows = []
     for k in range(5):
         for seed in range(4):
@@ -115,21 +116,12 @@ def test_figures_drawn_for_every_measurement_the_rows_allow(tmp_path):
     assert "tau_opt" in result["sweep"]["groups"][0]["fit"]
 
 
-TUNING = {"policies": [
+TUNING = stored_protocol([
     {"name": "nesy", "label": "paper-tau0.73", "settings": {"tau_plan": 0.73, "belief_memory": 0.0}},
     *({"name": "nesy", "label": f"mem-tau{t}", "settings": {"tau_plan": t, "belief_memory": 0.5}} for t in (0.55, 0.65, 0.73, 0.8)),
     {"name": "nesy", "label": "mem-tau0.73-r1", "settings": {"tau_plan": 0.73, "belief_memory": 0.5, "max_retries": 1}},
     {"name": "nesy-noinfo", "label": "noinfo", "settings": {"tau_plan": 0.7}},
-]}
-
-
-def test_sweep_groups_hold_entries_identical_apart_from_tau():
-    groups = {g["group"]: g for g in theory.sweep_groups(TUNING)}
-    assert set(groups) == {"nesy (belief_memory=0.0, max_retries unset)", "nesy (belief_memory=0.5, max_retries unset)",
-                           "nesy (belief_memory=0.5, max_retries=1)", "nesy-noinfo"}
-    sweep = groups["nesy (belief_memory=0.5, max_retries unset)"]
-    assert sweep["taus"] == {"mem-tau0.55": 0.55, "mem-tau0.65": 0.65, "mem-tau0.73": 0.73, "mem-tau0.8": 0.8}
-    assert sweep["settings"] == {"belief_memory": 0.5}
+])
 
 
 def test_sweep_of_a_tuning_protocol_ignores_the_other_entries_and_reports_the_best_tau():
@@ -154,8 +146,8 @@ def test_sweep_of_a_tuning_protocol_ignores_the_other_entries_and_reports_the_be
 
 
 def test_two_sweep_groups_get_their_own_figures(tmp_path):
-    protocol = {"policies": [{"name": "nesy", "label": f"m{m}-t{t}", "settings": {"tau_plan": t, "belief_memory": m}}
-                             for m in (0.0, 0.5) for t in (0.5, 0.7, 0.9)]}
+    protocol = stored_protocol([{"name": "nesy", "label": f"m{m}-t{t}", "settings": {"tau_plan": t, "belief_memory": m}}
+                                for m in (0.0, 0.5) for t in (0.5, 0.7, 0.9)])
     rows = [_row(f"m{m}-t{t}", [_dec("pick(o1)", 0.1)], success=seed <= k, plan_ms=[50.0 * (k + 1)])
             for m in (0.0, 0.5) for k, t in enumerate((0.5, 0.7, 0.9)) for seed in range(3)]
     result = theory.measure(rows, protocol)
@@ -163,3 +155,38 @@ def test_two_sweep_groups_get_their_own_figures(tmp_path):
     made = theory.figures(result, tmp_path)
     assert [name for name, _ in made] == ["theory_sweep.png", "theory_sweep_2.png"]
     assert "belief_memory=0.5" in made[1][1]
+
+
+def test_a_sweep_of_another_setting_is_measured_on_that_setting_without_the_papers_tau(tmp_path):
+    """tau_plan is only what eval/theory.yaml varies: a POMCP protocol varying exploration_const
+    (and tau_plan nowhere) gets its sweep fitted against exploration_const, named so, and no
+    paper comparison, which is about tau_plan."""
+    consts = (25.0, 50.0, 100.0)
+    protocol = stored_protocol([
+        *({"name": "pomcp", "label": f"c{c:g}", "settings": {"exploration_const": c, "max_depth": 30}} for c in consts),
+        {"name": "pomcp", "label": "c50-d15", "settings": {"exploration_const": 50.0, "max_depth": 15}},
+    ])
+    rows = [_row(f"c{c:g}", [_dec("pick(o1)", 0.1)], success=seed <= k, plan_ms=[100.0 * (k + 1)], name="pomcp")
+            for k, c in enumerate(consts) for seed in range(3)]
+    rows += [_row("c50-d15", [_dec("pick(o1)", 0.1)], success=False, plan_ms=[1.0], name="pomcp")]
+    result = theory.measure(rows, protocol)
+    sweep = result["sweep"]
+    assert sweep["setting"] == "exploration_const" and "paper" not in sweep
+    (group,) = sweep["groups"]  # max_depth varies too, but at two values: no fit, and not the axis
+    assert group["group"] == "pomcp (max_depth=30)" and group["settings"] == {"max_depth": 30}
+    assert [(p["label"], p["tau"], p["success"]) for p in group["points"]] == [
+        ("c25", 25.0, 1 / 3), ("c50", 50.0, 2 / 3), ("c100", 100.0, 1.0)]
+    line = next(t for t in theory.findings(result) if "sweep" in t)
+    assert line.startswith("exploration_const sweep of pomcp (max_depth=30)")
+    assert "Measured best exploration_const" in line and "pooled: exploration_const 100.00 at 100 %" in line
+    assert "paper" not in line and "tau" not in line
+    ((name, caption),) = theory.figures(result, tmp_path)
+    assert name == "theory_sweep.png" and caption.startswith("exploration_const sweep of pomcp")
+
+
+def test_without_a_sweep_the_theory_says_what_it_needs():
+    protocol = stored_protocol([{"name": "nesy", "label": "a", "settings": {"tau_plan": 0.7}},
+                                {"name": "nesy", "label": "b", "settings": {"tau_plan": 0.8}}])
+    result = theory.measure([_row("a", [_dec("pick(o1)", 0.1)]), _row("b", [_dec("pick(o1)", 0.1)])], protocol)
+    assert result["sweep"] == {"missing": theory.NO_SWEEP}
+    assert "tau_plan sweep: not measured" in theory.findings(result)[2]

@@ -2,11 +2,15 @@
 
 import math
 
+import episode_fns
 import pytest
+from episode_fns import make_protocol
 
 from nesy_maniskill.eval import voi
 from nesy_maniskill.eval.document import Document
 from nesy_maniskill.eval.episode import Verdict
+from nesy_maniskill.eval.evaluate import evaluate
+from nesy_maniskill.eval.report import build_report
 from nesy_maniskill.eval.stats import wilson
 from nesy_maniskill.eval.store import EpisodeRow
 
@@ -102,3 +106,12 @@ def test_rows_per_label_pooled_then_per_cell_and_the_report_section():
     assert entry["rows"][0]["plan_changes"] == {"compared": 2, "changed": 1, "first_action_changed": 1}
     assert entry["rows"][0]["success_at_end"]["with_info"] == {"successes": 1, "n": 3, "rate": pytest.approx(1 / 3),
                                                                "ci95": pytest.approx(list(wilson(1, 3)))}
+
+
+def test_the_reports_section_lists_the_stored_protocols_labels_in_its_order(tmp_path):
+    """The report hands the section the labels of the run's stored protocol (parsed, not a
+    mapping): in the protocol's order, a label without rows left out."""
+    protocol = make_protocol(tasks=["simple_stack"], robots=["panda"], trials=2, policies=["symbolic-threshold", "nesy"])
+    evaluate(protocol, tmp_path, workers=0, episode_fn=episode_fns.scripted, progress=False, report=False)
+    rows = build_report(tmp_path).summary["value_of_information"]["rows"]
+    assert list(dict.fromkeys(r["policy"] for r in rows)) == ["symbolic-threshold", "nesy"]

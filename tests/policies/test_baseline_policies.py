@@ -77,7 +77,11 @@ def test_a_protocol_lists_them_and_fails_early_without_a_checkpoint(tmp_path, mo
 def test_the_report_header_names_their_own_translators():
     from nesy_maniskill.eval.report import _own_translators
 
-    protocol = {"policies": [{"name": "nesy", "label": "nesy"}, {"name": "ltn", "label": "ltn"},
-                             {"name": "ns-vqa", "label": "nsvqa-b"}]}
+    def stored(*policies):
+        return Protocol.from_stored({"name": "x", "tasks": ["simple_stack"], "robots": ["panda"], "trials": 1,
+                                     "policies": list(policies)})
+
+    protocol = stored({"name": "nesy", "label": "nesy"}, {"name": "ltn", "label": "ltn"},
+                      {"name": "ns-vqa", "label": "nsvqa-b"}, {"name": "gone-plugin", "label": "gone"})
     assert _own_translators(protocol) == "; own translators: ltn on ltn (sensor-only), nsvqa-b on ns-vqa (sensor-only)"
-    assert _own_translators({"policies": [{"name": "nesy", "label": "nesy"}]}) == ""
+    assert _own_translators(stored({"name": "nesy", "label": "nesy"})) == ""
