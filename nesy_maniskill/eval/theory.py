@@ -156,7 +156,7 @@ def _tau_of(protocol: Protocol | None) -> dict[str, float]:
     atom certain."""
     out = {}
     for e in protocol.policies if protocol else ():
-        tau = thaw_settings(e.settings).get("tau_plan")
+        tau = thaw_settings(e.settings).get(PAPER_TAU_SETTING)
         if isinstance(tau, int | float):
             out[e.label] = float(tau)
     return out
@@ -291,7 +291,7 @@ def measure(rows: Sequence[EpisodeRow], protocol: Protocol | None) -> dict[str, 
         "reduction": asdict(fit) if fit else {"missing": "needs >= 2 successful information actions followed by a decision"},
         "reduction_pairs": [[u0, u1, k] for u0, u1, k in pairs],
         "convergence": (convergence(phases, fit.alpha) if fit else None)
-        or {"missing": "needs a fitted 0 < alpha < 1 and information actions of policies with tau_plan set"},
+        or {"missing": f"needs a fitted 0 < alpha < 1 and information actions of policies with {PAPER_TAU_SETTING} set"},
         "sweep": sweeps(rows, protocol),
         "mrf": mrf_energy(rows) or {"missing": "needs decisions recorded with the MRF's energies"},
     }

@@ -330,3 +330,15 @@ def test_a_stored_protocol_of_a_form_this_code_cannot_read_counts_its_config_has
         store.set_meta("protocol", {**store.meta("protocol"), "renamed_key": 1})
     loaded = load_run(tmp_path)
     assert loaded.protocol is None and len(loaded.rows) == 24 and loaded.others == 0
+
+
+REPORTED = sorted((ROOT / "docs" / "results").glob("*/summary.json"))
+
+
+@pytest.mark.parametrize("summary", REPORTED, ids=lambda p: p.parent.name)
+def test_every_committed_reports_protocol_reads_back(summary):
+    """The committed reports without a store keep their protocol in summary.json: it reads
+    back as stored too, the same protocol."""
+    data = json.loads(summary.read_text()).get("protocol")
+    if data:
+        assert Protocol.from_stored(data, source=str(summary)).to_dict() == data
