@@ -15,36 +15,33 @@ from pathlib import Path
 from typing import Any
 
 from nesy_maniskill.eval.settings import thaw_settings
+from nesy_maniskill.tasks.config import EnvConfig
 
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """Everything that determines one episode (hashable, so it can key a results store)."""
+    """Everything that determines one episode (hashable, so it can key a results store):
+    the world it runs in (``env``), the policy and its settings, the translator, the seed
+    and the action budget.
+
+    ``task`` is the name results are stored and reported under: the registered task
+    itself, a task variant's name (:mod:`nesy_maniskill.tasks.suite`) or ``<task>@<level>``
+    (a sensor level of a protocol); ``env.task`` is the registered task the env is made from.
+    """
 
     task: str
-    robot: str
+    env: EnvConfig
     policy: str
     seed: int
     translator: str = "geometric"
-    object_set: str = "auto"
-    num_objects: int | tuple[int, int] | None = None
-    goal_template: str | None = None
     max_actions: int = 20
     policy_config: tuple[tuple[str, Any], ...] = ()
     translator_config: tuple[tuple[str, Any], ...] = ()
-    env_task: str | None = None
-    """The registered task the env is made from when ``task`` names a variant of it
-    (:mod:`nesy_maniskill.tasks.suite`); ``None``: ``task`` itself."""
-    sensor: str = "ideal"
-    """The env's sensor model (``ideal``, ``noisy``, ``stereo``)."""
-    domain_randomization: bool = False
-    camera_size: int = 224
-    """The scene and wrist cameras' size in pixels (``protocol_parts.DEFAULT_CAMERA_SIZE``,
-    the env's own default; this module sits below protocol_parts and cannot import it)."""
 
     @property
-    def registered_task(self) -> str:
-        return self.env_task or self.task
+    def robot(self) -> str:
+        """The env's robot: part of the results-store key (task, robot, policy, seed)."""
+        return self.env.robot
 
     def policy_settings(self) -> dict[str, Any]:
         """The policy's settings as plain values (nested mappings as dicts again)."""

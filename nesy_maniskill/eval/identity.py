@@ -17,15 +17,28 @@ changed default does not touch old rows, since every row stores every field it h
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import MISSING, fields
 from typing import Any
 
 from nesy_maniskill.eval.episode import EpisodeSpec
 from nesy_maniskill.eval.protocol import Job
 from nesy_maniskill.eval.records import json_hash, to_jsonable
 from nesy_maniskill.eval.settings import thaw_settings
+from nesy_maniskill.tasks.config import EnvConfig
 
-SCHEME = {"version": 1, "fields": [f.name for f in fields(EpisodeSpec)]}
+STORED_FIELDS = (
+    "task", "robot", "policy", "seed", "translator", "object_set", "num_objects", "goal_template",
+    "max_actions", "policy_config", "translator_config", "env_task", "sensor", "domain_randomization",
+    "camera_size",
+)
+"""A spec's keys in its stored JSON form, in order: the spec's own fields with its world
+(:class:`~nesy_maniskill.tasks.config.EnvConfig`) flattened into them, as stores have held
+them since before specs held an ``EnvConfig``; ``env_task`` is the world's registered task
+where ``task`` names a variant or a level of it, else ``None``."""
+_OPTIONAL = ("wrist_camera_size",)
+"""World fields stored and hashed only where set (not ``None``): no stored run set them, so
+every stored spec keeps its hash."""
+
+SCHEME = {"version": 1, "fields": list(STORED_FIELDS)}
 """What :func:`stored_spec_hash` depends on besides a stored spec: a store whose cached
 hashes were taken under another scheme (a field added since) recomputes them."""
 
@@ -34,16 +47,25 @@ JobKey = tuple[str, str, str, int]
 
 
 def spec_to_json(spec: EpisodeSpec) -> dict[str, Any]:
-    """The spec as JSON data: every field, the settings as (nested) mappings again."""
-    out = to_jsonable({f.name: getattr(spec, f.name) for f in fields(spec)})
-    out["policy_config"] = to_jsonable(thaw_settings(spec.policy_config))
-    out["translator_config"] = to_jsonable(thaw_settings(spec.translator_config))
+    """The spec as JSON data: every stored field, the settings as (nested) mappings again."""
+    world = spec.env
+    out = to_jsonable({
+        "task": spec.task, "robot": world.robot, "policy": spec.policy, "seed": spec.seed,
+        "translator": spec.translator, "object_set": world.object_set, "num_objects": world.num_objects,
+        "goal_template": world.goal_template, "max_actions": spec.max_actions,
+        "policy_config": thaw_settings(spec.policy_config),
+        "translator_config": thaw_settings(spec.translator_config),
+        "env_task": None if world.task == spec.task else world.task, "sensor": world.sensor,
+        "domain_randomization": world.domain_randomization, "camera_size": world.camera_size,
+    })
+    out.update((k, getattr(world, k)) for k in _OPTIONAL if getattr(world, k) is not None)
     return out
 
 
-_REQUIRED = tuple(f.name for f in fields(EpisodeSpec) if f.default is MISSING and f.default_factory is MISSING)
+_REQUIRED = ("task", "robot", "policy", "seed")
 _DEFAULTS = {
-    k: v for k, v in spec_to_json(EpisodeSpec(task="", robot="", policy="", seed=0)).items() if k not in _REQUIRED
+    k: v for k, v in spec_to_json(EpisodeSpec(task="", env=EnvConfig(task=""), policy="", seed=0)).items()
+    if k not in _REQUIRED
 }
 """The JSON form of every field that has a default, for stored specs written before it."""
 
@@ -51,12 +73,14 @@ _DEFAULTS = {
 def stored_spec_hash(stored: Mapping[str, Any]) -> str:
     """The hash of a spec in its stored JSON form; fields it lacks take their defaults.
 
-    Keys that are no longer fields of :class:`EpisodeSpec` are left out: the code can no
+    Keys that are no longer fields of a stored spec are left out: the code can no
     longer run them otherwise, so they cannot tell two episodes apart any more."""
     missing = [k for k in _REQUIRED if k not in stored]
     if missing:
         raise ValueError(f"a stored episode spec lacks the field(s) {missing}: {dict(stored)!r}")
-    return json_hash({f.name: stored[f.name] if f.name in stored else _DEFAULTS[f.name] for f in fields(EpisodeSpec)})
+    data = {k: stored[k] if k in stored else _DEFAULTS[k] for k in STORED_FIELDS}
+    data.update((k, stored[k]) for k in _OPTIONAL if stored.get(k) is not None)
+    return json_hash(data)
 
 
 def spec_hash(spec: EpisodeSpec) -> str:

@@ -64,7 +64,6 @@ import yaml
 
 from nesy_maniskill.eval.episode import EpisodeSpec
 from nesy_maniskill.eval.protocol_parts import (
-    DEFAULT_CAMERA_SIZE,
     LEVEL_KEYS,
     FieldReader,
     PolicyEntry,
@@ -79,6 +78,8 @@ from nesy_maniskill.eval.protocol_parts import (
 )
 from nesy_maniskill.eval.records import json_hash
 from nesy_maniskill.eval.settings import thaw_settings
+from nesy_maniskill.tasks.config import DEFAULT_CAMERA_SIZE, EnvConfig
+from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR
 
 if TYPE_CHECKING:
     from nesy_maniskill.tasks.suite import TaskVariant
@@ -138,7 +139,7 @@ class Protocol:
     realised_object_set: str | None = None
     """The set a run built for ``object_set`` (see :mod:`nesy_maniskill.eval.provenance`);
     hashed and stored only where it says more than ``object_set`` (i.e. for ``auto``)."""
-    sensor: str = "ideal"
+    sensor: str = DEFAULT_SENSOR
     """The envs' sensor model (``ideal``, ``noisy``, ``stereo``; see ``nesy_maniskill.tasks.sensors``)."""
     domain_randomization: bool = False
     """Per-episode lighting and scene-camera pose jitter."""
@@ -203,7 +204,7 @@ class Protocol:
                             ("ycb", "primitive") if object_set == "auto" else (object_set,))
                 if "realised_object_set" in data else None
             ),
-            sensor=read.choice("sensor", data.get("sensor", "ideal"), valid_sensors()),
+            sensor=read.choice("sensor", data.get("sensor", DEFAULT_SENSOR), valid_sensors()),
             domain_randomization=read.flag("domain_randomization", data.get("domain_randomization", False)),
             camera_size=read.camera_size(data.get("camera_size", DEFAULT_CAMERA_SIZE)),
             sensor_levels=read.sensor_levels(data["sensor_levels"]) if "sensor_levels" in data else (),
@@ -243,29 +244,30 @@ class Protocol:
     def _level_jobs(self, level: SensorLevel | None) -> list[Job]:
         out = []
         variants = {v.name: v for v in self.variants}
-        sensor = level or SensorLevel("", self.sensor, self.domain_randomization, self.camera_size)
         for name in self.tasks:
+            world = EnvConfig(
+                task=name, object_set=self.realised_object_set or self.object_set, num_objects=self.num_objects,
+                goal_template=self.goal_template, sensor=self.sensor,
+                domain_randomization=self.domain_randomization, camera_size=self.camera_size,
+            )
             variant = variants.get(name)
-            num_objects, goal_template, env_task = self.num_objects, self.goal_template, None
             if variant is not None:
-                env_task = variant.env
-                num_objects = variant.num_objects if variant.num_objects is not None else num_objects
-                goal_template = variant.goal_template or goal_template
+                world = replace(
+                    world, task=variant.env,
+                    num_objects=variant.num_objects if variant.num_objects is not None else world.num_objects,
+                    goal_template=variant.goal_template or world.goal_template,
+                )
             task = name
             if level is not None:
-                task, env_task = level_task(name, level.name), env_task or name
+                task, world = level_task(name, level.name), level.world(world)
             for robot in self.robots:
+                env = replace(world, robot=robot)
                 for trial, seed in enumerate(self.seeds()):
                     for entry in self.policies:
                         spec = EpisodeSpec(
-                            task=task, robot=robot, policy=entry.name, seed=seed,
-                            translator=self.translator.name,
-                            object_set=self.realised_object_set or self.object_set,
-                            num_objects=num_objects, goal_template=goal_template,
+                            task=task, env=env, policy=entry.name, seed=seed, translator=self.translator.name,
                             max_actions=self.max_actions, policy_config=entry.settings,
-                            translator_config=self.translator.settings, env_task=env_task,
-                            sensor=sensor.sensor, domain_randomization=sensor.domain_randomization,
-                            camera_size=sensor.camera_size,
+                            translator_config=self.translator.settings,
                         )
                         video = any(v.matches(task, robot, entry.label, trial) for v in self.videos)
                         out.append(Job(spec, entry.label, trial, video))
@@ -307,7 +309,7 @@ class Protocol:
             out["task_variants"] = {v.name: v.to_dict() for v in self.variants}
         if self.realised_object_set not in (None, self.object_set):
             out["realised_object_set"] = self.realised_object_set
-        if self.sensor != "ideal":
+        if self.sensor != DEFAULT_SENSOR:
             out["sensor"] = self.sensor
         if self.domain_randomization:
             out["domain_randomization"] = True

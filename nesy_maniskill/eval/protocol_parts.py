@@ -10,7 +10,7 @@ which file and key it means.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -23,6 +23,8 @@ from nesy_maniskill.eval.settings import (
     thaw_settings,
     validate_settings,
 )
+from nesy_maniskill.tasks.config import DEFAULT_CAMERA_SIZE, ROBOTS, EnvConfig
+from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR, available_sensors
 
 if TYPE_CHECKING:
     from nesy_maniskill.tasks.suite import TaskSuite, TaskVariant
@@ -37,9 +39,7 @@ class ProtocolError(UserError, ValueError):
 
 # ---------------------------------------------------------------------- registries
 def valid_robots() -> list[str]:
-    from nesy_maniskill.tasks.base import NeSyStackEnv
-
-    return list(NeSyStackEnv.SUPPORTED_ROBOTS)
+    return list(ROBOTS)
 
 
 def valid_object_sets() -> list[str]:
@@ -49,9 +49,7 @@ def valid_object_sets() -> list[str]:
 
 
 def valid_sensors() -> list[str]:
-    from nesy_maniskill.tasks.sensors import SENSORS
-
-    return list(SENSORS)
+    return available_sensors()
 
 
 def valid_translators() -> list[str]:
@@ -66,8 +64,6 @@ def registered_policies() -> list[str]:
     return available_policies()
 
 
-DEFAULT_CAMERA_SIZE = 224
-"""The envs' scene-camera size (``NeSyStackEnv``'s ``camera_size`` default)."""
 LEVEL_KEYS = ("sensor", "domain_randomization", "camera_size")
 
 
@@ -103,9 +99,14 @@ class SensorLevel:
     its own paired seeds, and the report and store need no new axis."""
 
     name: str
-    sensor: str = "ideal"
+    sensor: str = DEFAULT_SENSOR
     domain_randomization: bool = False
     camera_size: int = DEFAULT_CAMERA_SIZE
+
+    def world(self, base: EnvConfig) -> EnvConfig:
+        """``base`` at this level: its sensor settings replaced by the level's."""
+        return replace(base, sensor=self.sensor, domain_randomization=self.domain_randomization,
+                       camera_size=self.camera_size)
 
     def to_dict(self) -> dict[str, Any]:
         return {"sensor": self.sensor, "domain_randomization": self.domain_randomization,
@@ -202,7 +203,7 @@ class FieldReader:
                 raise self.error(f"sensor level {name!r}: unknown key(s) {unknown}; valid keys: {list(LEVEL_KEYS)}")
             out.append(SensorLevel(
                 name=name,
-                sensor=self.choice("sensor", entry.get("sensor", "ideal"), valid_sensors()),
+                sensor=self.choice("sensor", entry.get("sensor", DEFAULT_SENSOR), valid_sensors()),
                 domain_randomization=self.flag("domain_randomization", entry.get("domain_randomization", False)),
                 camera_size=self.camera_size(entry.get("camera_size", DEFAULT_CAMERA_SIZE)),
             ))

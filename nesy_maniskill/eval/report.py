@@ -35,7 +35,7 @@ from nesy_maniskill.eval import degradation, theory, voi
 from nesy_maniskill.eval.document import Document
 from nesy_maniskill.eval.paper import PAPER_SOURCE
 from nesy_maniskill.eval.pool import episode_stem
-from nesy_maniskill.eval.protocol_parts import DEFAULT_CAMERA_SIZE, stored_tasks
+from nesy_maniskill.eval.protocol_parts import stored_tasks
 from nesy_maniskill.eval.provenance import COMMIT_KEY, mixed_commits_warning
 from nesy_maniskill.eval.records import belief_pairs, load_frame
 from nesy_maniskill.eval.stats import holm, wilson
@@ -55,6 +55,8 @@ from nesy_maniskill.eval.tables import (
     text_table,
     verdict_table,
 )
+from nesy_maniskill.tasks.config import DEFAULT_CAMERA_SIZE
+from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR
 
 CALIBRATION_FILE = "calibration.json"
 """Optional file in a run folder: a list of ``{"belief", "truth"}`` records (see records.py)."""
@@ -89,7 +91,7 @@ def _sensing(protocol: Mapping[str, Any]) -> str:
     if levels:
         return "sensor levels " + ", ".join(
             f"{name} ({one(lv['sensor'], lv['domain_randomization'], lv['camera_size'])})" for name, lv in levels.items())
-    return "sensor " + one(protocol.get("sensor", "ideal"), bool(protocol.get("domain_randomization")),
+    return "sensor " + one(protocol.get("sensor", DEFAULT_SENSOR), bool(protocol.get("domain_randomization")),
                            protocol.get("camera_size", DEFAULT_CAMERA_SIZE))
 
 

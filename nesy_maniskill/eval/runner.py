@@ -43,38 +43,20 @@ def perception_of(policy: Any, protocol_translator: str) -> str:
     return policy.translator or protocol_translator
 
 
-def _env_key(spec: EpisodeSpec) -> tuple:
-    return (
-        spec.registered_task, spec.robot, spec.object_set, spec.num_objects, spec.goal_template,
-        spec.sensor, spec.domain_randomization, spec.camera_size,
-    )
-
-
 def _world(spec: EpisodeSpec, translator: str, cache: dict, mrf: bool = True) -> tuple[Any, Perceiver]:
     """(env, perceiver) for the spec, built once per worker and reused: the cache holds
     built worlds only (one env, and a perceiver per translator setting and MRF choice on it).
     The protocol's translator settings apply when ``translator`` is the protocol's."""
-    import gymnasium as gym
-
-    import nesy_maniskill  # noqa: F401  (registers envs and robots)
     from nesy_maniskill.perception import Perceiver, make_translator
     from nesy_maniskill.skills import SkillLibrary
-    from nesy_maniskill.tasks import env_id
+    from nesy_maniskill.tasks.config import make_env
 
-    key = _env_key(spec)
-    if cache.get("env_key") != key:
+    if cache.get("env_key") != spec.env:
         if "env" in cache:
             cache["env"].close()
-        num = spec.num_objects if not isinstance(spec.num_objects, list) else tuple(spec.num_objects)
-        env = gym.make(
-            env_id(spec.registered_task), robot_uids=spec.robot, obs_mode="none", render_mode="rgb_array",
-            control_mode=SkillLibrary.CONTROL_MODE,
-            object_set=spec.object_set, num_objects=num, goal_template=spec.goal_template,
-            sensor=spec.sensor, domain_randomization=spec.domain_randomization,
-            camera_size=spec.camera_size,
-        )
+        env = make_env(spec.env, obs_mode="none", render_mode="rgb_array", control_mode=SkillLibrary.CONTROL_MODE)
         cache.clear()
-        cache.update(env_key=key, env=env, perceivers={})
+        cache.update(env_key=spec.env, env=env, perceivers={})
     settings = spec.translator_settings() if translator == spec.translator else {}
     pkey = (translator, tuple(sorted(settings.items())), mrf)
     if pkey not in cache["perceivers"]:

@@ -122,7 +122,7 @@ class EpisodeRow:
             wall_s=float(result.wall_s), failure=result.failure, error=None,
             versions=dict(versions), config_hash=config_hash,
             decisions=to_jsonable(list(result.decisions)), spec=spec_to_json(job.spec),
-            finished_at=_now(), object_set=job.spec.object_set, verdict=result.verdict,
+            finished_at=_now(), object_set=job.spec.env.object_set, verdict=result.verdict,
             spec_hash=spec_hash(job.spec),
         )
 
@@ -136,7 +136,7 @@ class EpisodeRow:
             trial=job.trial, seed=job.spec.seed, success=False, actions=0, info_actions=0,
             plan_ms=[], perception_ms=[], wall_s=float(wall_s), failure=f"error: {message}",
             error=traceback, versions=dict(versions), config_hash=config_hash, decisions=[],
-            spec=spec_to_json(job.spec), finished_at=_now(), object_set=job.spec.object_set,
+            spec=spec_to_json(job.spec), finished_at=_now(), object_set=job.spec.env.object_set,
             spec_hash=spec_hash(job.spec),
         )
 

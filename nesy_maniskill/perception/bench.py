@@ -55,7 +55,7 @@ from nesy_maniskill.symbolic.calibration import brier, ece, fit_calibrator, mce
 from nesy_maniskill.symbolic.labels import paired_arrays
 from nesy_maniskill.symbolic.mrf import refine
 from nesy_maniskill.symbolic.thresholds import Thresholds, fit_thresholds, precision_recall_f1
-from nesy_maniskill.tasks.sensors import SENSORS
+from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR, available_sensors
 
 PAPER = {"overall": 0.68, "On": 0.52, "LeftOf": 0.68, "CloseTo": 0.58, "Clear": 0.75, "ece": 0.073}
 """The paper's learned translator (F1 per relation, overall F1, ECE), printed for comparison."""
@@ -97,8 +97,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--object-set", default="auto", choices=["auto", "ycb", "primitive"])
     p.add_argument(
         "--sensor",
-        default="ideal",
-        choices=list(SENSORS),
+        default=DEFAULT_SENSOR,
+        choices=available_sensors(),
         help="the env's sensor model (ideal: rendered images plus the noise below)",
     )
     p.add_argument(

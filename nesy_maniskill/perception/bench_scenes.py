@@ -22,6 +22,8 @@ from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.seeding import derive_rng, derive_seed
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, SymbolicState
+from nesy_maniskill.tasks.config import DEFAULT_CAMERA_SIZE
+from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR
 
 BANDS: dict[str, tuple[int, int]] = {"3-4": (3, 4), "5-6": (5, 6), "7-10": (7, 10)}
 """The object-count bands, each filled with ``--scenes`` scenes."""
@@ -40,15 +42,15 @@ class Scene:
 def _make_envs(
     task: str,
     object_set: str,
-    sensor: str = "ideal",
+    sensor: str = DEFAULT_SENSOR,
     domain_randomization: bool = False,
-    camera_size: int = 224,
+    camera_size: int = DEFAULT_CAMERA_SIZE,
 ) -> dict[str, object]:
     os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
-    import gymnasium as gym
     from mani_skill.utils.registration import REGISTERED_ENVS
 
     import nesy_maniskill  # noqa: F401  (registers the envs)
+    from nesy_maniskill.tasks.config import EnvConfig, make_env
     from nesy_maniskill.tasks.scenes import MAX_OBJECTS, GoalTemplate
     from nesy_maniskill.tasks.stacking import TASKS
 
@@ -56,15 +58,11 @@ def _make_envs(
     for name in TASKS if task == "mix" else [task]:
         env_cls = REGISTERED_ENVS[TASKS[name]].cls
         n_vars = len(GoalTemplate.parse(env_cls.DEFAULT_GOAL).variables)
-        envs[name] = gym.make(
-            TASKS[name],
-            obs_mode="none",
-            object_set=object_set,
-            num_objects=(max(3, n_vars), MAX_OBJECTS),
-            sensor=sensor,
-            domain_randomization=domain_randomization,
-            camera_size=camera_size,
+        world = EnvConfig(
+            task=name, object_set=object_set, num_objects=(max(3, n_vars), MAX_OBJECTS), sensor=sensor,
+            domain_randomization=domain_randomization, camera_size=camera_size,
         )
+        envs[name] = make_env(world, obs_mode="none")
     return envs
 
 
@@ -120,12 +118,8 @@ def collect(
         else envs
     )
     t_built = time.perf_counter()
-    # at ideal the wrapper's noise stands in for a sensor; a sensor model brings its own
-    noise = (
-        SensorNoise(args.rgb_noise, args.depth_noise, args.depth_dropout)
-        if args.sensor == "ideal"
-        else SensorNoise()
-    )
+    # on exact renders (ideal) the wrapper's noise stands in for a sensor; a sensor model brings its own
+    stand_in = SensorNoise(args.rgb_noise, args.depth_noise, args.depth_dropout)
     rng = derive_rng(args.seed)  # the sensor noise: the same stream as default_rng(seed)
     need = {band: args.scenes for band in BANDS}
     scenes: list[Scene] = []
@@ -161,12 +155,11 @@ def collect(
         t0 = time.perf_counter()
         capture = base.capture((SCENE_CAMERA,))[SCENE_CAMERA]
         (warmup if first_capture else captures).append(time.perf_counter() - t0)
-        frame = noise.apply(
-            PerceptionFrame.from_capture(
-                capture, base.object_names, base.object_segmentation_ids(), env=base
-            ),
-            rng,
+        frame = PerceptionFrame.from_capture(
+            capture, base.object_names, base.object_segmentation_ids(), env=base
         )
+        if capture.sensor.exact:
+            frame = stand_in.apply(frame, rng)
         blind = dataclasses.replace(frame, env=None)
         sensed = SensorFrame.from_capture(capture, base.object_names, base.catalogue())
         sensed = sensed.with_images(rgb=frame.rgb, depth=frame.depth)  # the same noise

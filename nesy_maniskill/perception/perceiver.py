@@ -6,7 +6,8 @@ a :class:`~nesy_maniskill.tasks.capture.CameraCapture`), wraps it as the frame i
 translator may see (a privileged translator's :class:`PerceptionFrame`, or a sensor-only
 translator's :class:`~nesy_maniskill.perception.sensing.SensorFrame`: images,
 calibration, the robot's body and the catalogue, nothing of the simulator), adds sensor
-noise when the env renders ideal images, runs the translator, calibrates the translator's probabilities and refines them with the atom
+noise when the capture is an exact render (its sensor model says so), runs the translator,
+calibrates the translator's probabilities and refines them with the atom
 MRF. Order of the pipeline, and why: calibration maps the translator's raw
 probabilities to honest ones *before* the MRF, because the MRF weighs evidence against
 constraints and only calibrated evidence has the right weight.
@@ -114,10 +115,10 @@ class Perceiver:
     """The perception pipeline of one env (see module doc).
 
     ``translator`` is a registered name (``geometric``, ``rgbd``, ``oracle``, ...) or a
-    :class:`Translator`; ``noise`` is the :class:`SensorNoise` added to every frame,
-    drawn from a generator seeded by ``seed`` and each :meth:`reseed`, when the env
-    renders ideal images (``sensor="ideal"``). An env with a sensor model (``noisy``,
-    ``stereo``) already delivers a real sensor's errors, so nothing is added twice.
+    :class:`Translator`; ``noise`` is the :class:`SensorNoise` added to every frame whose
+    capture is an exact render (its sensor model says so: ``ideal``), drawn from a
+    generator seeded by ``seed`` and each :meth:`reseed`. A real sensor model (``noisy``,
+    ``stereo``) already delivers a sensor's errors, so nothing is added twice.
     """
 
     def __init__(
@@ -144,8 +145,6 @@ class Perceiver:
             raise TypeError(f"calibrator must be a Calibrator or None, got {calibrator!r}")
         if not isinstance(noise, SensorNoise):
             raise TypeError(f"noise must be a SensorNoise, got {noise!r}")
-        if getattr(self.env, "sensor", "ideal") != "ideal":
-            noise = SensorNoise()
         self.camera, self.noise, self.calibrator = camera, noise, calibrator
         self.refine_with_mrf = bool(refine_with_mrf)
         self.seed = seed
@@ -199,7 +198,7 @@ class Perceiver:
             )
         else:
             frame = SensorFrame.from_capture(capture, self.env.object_names, self.env.catalogue())
-        return self.noise.apply(frame, self._rng)
+        return self.noise.apply(frame, self._rng) if capture.sensor.exact else frame
 
     def _percept(self, camera: str, capture: CameraCapture | None, use_mrf: bool) -> Percept:
         t0 = time.perf_counter()

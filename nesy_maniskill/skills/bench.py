@@ -33,7 +33,6 @@ from nesy_maniskill.skills.oracle import next_move, true_estimates
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import On
 from nesy_maniskill.symbolic.stacks import Stacks
-from nesy_maniskill.tasks import env_id
 
 if TYPE_CHECKING:
     from nesy_maniskill.skills.library import SkillLibrary
@@ -255,15 +254,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds < 1:
         parser.error("--seeds must be at least 1")
 
-    import gymnasium as gym  # (the package registered the env ids; gym.make imports ManiSkill)
+    from nesy_maniskill.tasks.config import EnvConfig, make_env
 
     config = SkillConfig(park=not args.no_park)
     rows = []
     for robot in args.robots:
         for task in args.tasks:
-            env = gym.make(
-                env_id(task), obs_mode="none", control_mode="pd_joint_pos", robot_uids=robot,
-                object_set=args.object_set, sim_backend="cpu", render_mode=None,
+            env = make_env(
+                EnvConfig(task=task, robot=robot, object_set=args.object_set),
+                obs_mode="none", control_mode="pd_joint_pos", sim_backend="cpu", render_mode=None,
             )
             episodes = []
             for seed in range(args.seed_offset, args.seed_offset + args.seeds):

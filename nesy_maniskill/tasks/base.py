@@ -24,7 +24,6 @@ varies the lights and the scene camera's pose per episode, from the same seed.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -32,7 +31,6 @@ import sapien
 import torch
 from mani_skill.agents.registration import REGISTERED_AGENTS
 from mani_skill.envs.sapien_env import BaseEnv
-from mani_skill.render.shaders import set_shader_pack
 from mani_skill.sensors.camera import Camera, CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.scene_builder.table import TableSceneBuilder
@@ -49,6 +47,7 @@ from nesy_maniskill.tasks.capture import (
     CameraCapture,
     RobotBody,
 )
+from nesy_maniskill.tasks.config import DEFAULT_CAMERA_SIZE, ROBOTS
 from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
 from nesy_maniskill.tasks.robots import OBSERVE_KEYFRAME
 from nesy_maniskill.tasks.robots.body import RobotSurface
@@ -59,16 +58,15 @@ from nesy_maniskill.tasks.scenes import (
     check_num_objects,
     sample_scene,
 )
-from nesy_maniskill.tasks.sensors import check_sensor
-from nesy_maniskill.tasks.sensors.noisy import NoisySensorConfig, noisy_capture
+from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR, SensorModel, sensor_model
+from nesy_maniskill.tasks.sensors.noisy import NoisySensorConfig
 from nesy_maniskill.tasks.sensors.randomization import (
     DomainRandomizationConfig,
     SceneLights,
     jitter_pose,
     sample_lighting,
 )
-from nesy_maniskill.tasks.sensors.rgb_noise import noisy_rgb
-from nesy_maniskill.tasks.sensors.stereo import StereoConfig, StereoSensor
+from nesy_maniskill.tasks.sensors.stereo import StereoConfig
 
 FLOOR_Z = -0.9196429
 _PARK_X = 4.0  # behind every camera
@@ -101,7 +99,7 @@ def _pixels(name: str, value: Any) -> int:
 class NeSyStackEnv(BaseEnv):
     """Base class; see the registered tasks in :mod:`nesy_maniskill.tasks.stacking`."""
 
-    SUPPORTED_ROBOTS = ["panda", "panda_wristcam", "ur5"]
+    SUPPORTED_ROBOTS = list(ROBOTS)
     SUPPORTED_REWARD_MODES = ["none", "sparse"]
     TASK_NAME = "stack"
     DEFAULT_GOAL = "On(A,B)"
@@ -115,14 +113,14 @@ class NeSyStackEnv(BaseEnv):
         object_set: str = "auto",
         goal_template: str | None = None,
         prestack_prob: float = 0.5,
-        camera_size: int = 224,
+        camera_size: int = DEFAULT_CAMERA_SIZE,
         wrist_camera_size: int | None = None,
         robot_init_qpos_noise: float = 0.02,
-        sensor: str = "ideal",
+        sensor: str = DEFAULT_SENSOR,
         domain_randomization: bool = False,
         **kwargs: Any,
     ) -> None:
-        self.sensor = check_sensor(sensor)
+        self.sensor: SensorModel = sensor_model(sensor)
         if not isinstance(domain_randomization, bool):
             raise ValueError(f"domain_randomization must be True or False, got {domain_randomization!r}")
         self.domain_randomization = domain_randomization
@@ -228,32 +226,20 @@ class NeSyStackEnv(BaseEnv):
             sensor.capture()
             data = sensor.get_obs(rgb=True, depth=True, position=False, segmentation=True)
             data.update(sensor.get_params())
-            out[uid] = self._sense(CameraCapture.from_sensor_data(uid, data, robot))
+            out[uid] = self._sense(CameraCapture.from_sensor_data(uid, data, robot, sensor=self.sensor))
         return out
 
     def _sense(self, capture: CameraCapture) -> CameraCapture:
         """``capture`` as the ``sensor`` model delivers it (``ideal``: as rendered)."""
-        if self.sensor == "ideal":
-            return capture
         rng = np.random.default_rng([int(self._episode_seed[0]), _CAPTURE_STREAM, self._capture_count])
         self._capture_count += 1
-        if self.sensor == "noisy":
-            return noisy_capture(capture, rng, self.noisy_config)
-        depth = self._stereo.depth(capture.camera, rng)  # stereo: its own depth, the colour camera's noise
-        return replace(capture, rgb=noisy_rgb(capture.rgb, rng, self.noisy_config.rgb), depth=depth)
+        return self.sensor.sense(self, capture, rng)
 
     def _setup_sensors(self, options: dict):
-        """ManiSkill's sensors, and under ``sensor="stereo"`` an IR pair on the scene and
-        wrist cameras' own entities plus the projector (see :mod:`.sensors.stereo`)."""
+        """ManiSkill's sensors, then what the sensor model builds on them (``stereo``: an IR
+        pair on the scene and wrist cameras' own entities plus the projector, see :mod:`.sensors.stereo`)."""
         super()._setup_sensors(options)
-        if self.sensor == "stereo":
-            cameras = {
-                uid: self.scene.sensors[uid].camera._render_cameras[0]
-                for uid in (SCENE_CAMERA, WRIST_CAMERA)
-                if uid in self.scene.sensors
-            }
-            set_shader_pack(self.scene.sensors[SCENE_CAMERA].config.shader_config)  # the IR pairs' too
-            self._stereo = StereoSensor(self.scene.sub_scenes[0], cameras, self.stereo_config)
+        self.sensor.setup(self)
 
     def _load_lighting(self, options: dict):
         """ManiSkill's default lights, built so that each episode can vary them under

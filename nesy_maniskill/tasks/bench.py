@@ -19,10 +19,10 @@ from nesy_maniskill.registration import TASKS
 
 
 def _time_task(task: str, robot: str, obs_mode: str, resets: int, steps: int, object_set: str) -> dict:
-    import gymnasium as gym
+    from nesy_maniskill.tasks.config import EnvConfig, make_env
 
     t0 = time.perf_counter()
-    env = gym.make(TASKS[task], robot_uids=robot, obs_mode=obs_mode, object_set=object_set)
+    env = make_env(EnvConfig(task=task, robot=robot, object_set=object_set), obs_mode=obs_mode)
     make_s = time.perf_counter() - t0
     reset_ms, step_ms = [], []
     for seed in range(resets):

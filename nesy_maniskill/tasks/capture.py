@@ -7,16 +7,21 @@ units, not as ManiSkill's batched tensors in a dict, so every hop can check what
 ``segmentation`` is the simulator's instance map: it is kept for labels and for the
 privileged translators; sensor-only perception must not read it. ``robot`` is the
 robot's proprioception at the moment of the view (joint state and its posed surface),
-which sensor-only perception uses to mask the arm out.
+which sensor-only perception uses to mask the arm out. ``sensor`` is the sensor model that
+delivered the images (:mod:`nesy_maniskill.tasks.sensors`): perception reads from it
+whether they are exact renders, which get its stand-in noise.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from nesy_maniskill.tasks.sensors import SensorModel
 
 SCENE_CAMERA = "base_camera"
 WRIST_CAMERA = "hand_camera"
@@ -37,10 +42,11 @@ class CameraCapture:
     intrinsics: np.ndarray  # (3, 3)
     cam2world: np.ndarray  # (4, 4)
     robot: RobotBody | None = None  # the robot's body when the view was taken
+    sensor: SensorModel = field(kw_only=True)  # the sensor model that delivered the images
 
     @classmethod
     def from_sensor_data(
-        cls, camera: str, data: Mapping[str, Any], robot: RobotBody | None = None
+        cls, camera: str, data: Mapping[str, Any], robot: RobotBody | None = None, *, sensor: SensorModel
     ) -> CameraCapture:
         """From ManiSkill's batched ``get_obs`` + ``get_params`` of one camera (batch size 1):
         ``rgb`` uint8, ``depth`` int16 mm, ``segmentation`` int16, ``intrinsic_cv`` and
@@ -63,6 +69,7 @@ class CameraCapture:
             intrinsics=first("intrinsic_cv").astype(np.float64),
             cam2world=np.linalg.inv(extrinsic),
             robot=robot,
+            sensor=sensor,
         )
 
 

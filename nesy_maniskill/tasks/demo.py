@@ -53,10 +53,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="PNG path (default: demo_<task>_<robot>_<seed>.png)")
     args = parser.parse_args(argv)
 
-    import gymnasium as gym
     import matplotlib.pyplot as plt
 
     from nesy_maniskill.tasks.capture import SCENE_CAMERA
+    from nesy_maniskill.tasks.config import EnvConfig, make_env
     from nesy_maniskill.tasks.scenes import check_num_objects
 
     if args.num_objects is not None:
@@ -65,9 +65,9 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             raise UserError(f"--num-objects: {e}") from None
     try:
-        env = gym.make(
-            TASKS[args.task], robot_uids=args.robot, obs_mode="none", render_mode="rgb_array",
-            object_set=args.object_set, num_objects=args.num_objects,
+        env = make_env(
+            EnvConfig(task=args.task, robot=args.robot, object_set=args.object_set, num_objects=args.num_objects),
+            obs_mode="none", render_mode="rgb_array",
         )
     except (ValueError, FileNotFoundError) as e:  # the env's checks of its options
         raise UserError(str(e)) from None

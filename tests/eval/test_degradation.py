@@ -105,7 +105,7 @@ def test_no_section_without_sensor_levels(tmp_path):
 def levelled(request, cache):
     """Episodes whose first belief and success depend on the sensor level (read from the spec)."""
     spec = request.spec
-    poor = spec.sensor == "noisy"
+    poor = spec.env.sensor == "noisy"
     success = not poor or spec.seed % 2 == 0
     info = {"belief": belief_from_json(POOR if poor else GOOD), "truth": state_from_json(TRUTH)}
     decisions = (DecisionRecord("pick(a)", "plan", 1.0, 0.2, "ok", info),)

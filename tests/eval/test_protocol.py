@@ -27,8 +27,8 @@ def test_shipped_protocols_load():
 
     complex_stack = Protocol.load(ROOT / "eval" / "ycb_complex.yaml")
     spec = complex_stack.episodes()[0]
-    assert (spec.task, spec.registered_task) == ("complex_stack", "simple_stack")
-    assert (spec.object_set, spec.num_objects, spec.goal_template) == ("ycb", 5, "On(A,B), On(C,D)")
+    assert (spec.task, spec.env.task) == ("complex_stack", "simple_stack")
+    assert (spec.env.object_set, spec.env.num_objects, spec.env.goal_template) == ("ycb", 5, "On(A,B), On(C,D)")
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "eval").glob("*.yaml")), ids=lambda p: p.name)
@@ -54,11 +54,12 @@ def test_task_variants_from_a_suite_and_inline(tmp_path):
     p = Protocol.load(path)
     specs = {s.task: s for s in p.episodes()}
     # A variant's own settings win; the protocol-wide ones fill in the rest.
-    assert (specs["pairs"].registered_task, specs["pairs"].num_objects, specs["pairs"].goal_template) == (
+    worlds = {task: spec.env for task, spec in specs.items()}
+    assert (worlds["pairs"].task, worlds["pairs"].num_objects, worlds["pairs"].goal_template) == (
         "simple_stack", 6, "On(A,B), On(C,D)")
-    assert (specs["wide"].registered_task, specs["wide"].num_objects, specs["wide"].goal_template) == (
+    assert (worlds["wide"].task, worlds["wide"].num_objects, worlds["wide"].goal_template) == (
         "clear_stack", (4, 7), None)
-    assert (specs["simple_stack"].env_task, specs["simple_stack"].num_objects) == (None, (4, 7))
+    assert (worlds["simple_stack"].task, worlds["simple_stack"].num_objects) == ("simple_stack", (4, 7))
     # The run folder's copy inlines only the variants it runs and loads without the suite file.
     assert sorted(p.to_dict()["task_variants"]) == ["pairs", "wide"]
     p.save(tmp_path / "saved.yaml")
@@ -193,7 +194,7 @@ def test_sensor_settings_reach_every_episode_and_the_hash(tmp_path, protocol):
     assert "sensor" not in protocol.to_dict() and "domain_randomization" not in protocol.to_dict()
     stereo = make_protocol(sensor="stereo", domain_randomization=True)
     assert stereo.config_hash != protocol.config_hash
-    assert {(j.spec.sensor, j.spec.domain_randomization) for j in stereo.jobs()} == {("stereo", True)}
+    assert {(j.spec.env.sensor, j.spec.env.domain_randomization) for j in stereo.jobs()} == {("stereo", True)}
     stereo.save(tmp_path / "stereo.yaml")
     assert Protocol.load(tmp_path / "stereo.yaml") == stereo
 
@@ -207,15 +208,15 @@ def test_sensor_levels_run_every_task_at_each_level(tmp_path, protocol):
     assert len(leveled.jobs()) == 2 * len(protocol.jobs())
     by_task = {j.spec.task: j.spec for j in leveled.jobs()}
     far = by_task[f"{protocol.tasks[0]}@far"]
-    assert (far.registered_task, far.sensor, far.domain_randomization, far.camera_size) == (
+    assert (far.env.task, far.env.sensor, far.env.domain_randomization, far.env.camera_size) == (
         protocol.tasks[0], "noisy", True, 112)
-    ideal = by_task[f"{protocol.tasks[0]}@ideal"]
+    ideal = by_task[f"{protocol.tasks[0]}@ideal"].env
     assert (ideal.sensor, ideal.domain_randomization, ideal.camera_size) == ("ideal", False, 224)
     assert leveled.config_hash != protocol.config_hash
     leveled.save(tmp_path / "levels.yaml")
     assert Protocol.load(tmp_path / "levels.yaml") == leveled
     small = make_protocol(camera_size=112)
-    assert {j.spec.camera_size for j in small.jobs()} == {112} and small.config_hash != protocol.config_hash
+    assert {j.spec.env.camera_size for j in small.jobs()} == {112} and small.config_hash != protocol.config_hash
 
 
 def test_videos_select_episodes():

@@ -32,10 +32,10 @@ def test_realising_auto_fixes_the_set_in_specs_and_hash(monkeypatch):
     without_ycb(monkeypatch)
     prim = realise(auto)
     assert prim.realised_object_set == "primitive"
-    assert {j.spec.object_set for j in prim.jobs()} == {"primitive"}
+    assert {j.spec.env.object_set for j in prim.jobs()} == {"primitive"}
     monkeypatch.setattr(objects, "ycb_available", lambda: True)
     ycb = realise(auto)
-    assert {j.spec.object_set for j in ycb.jobs()} == {"ycb"}
+    assert {j.spec.env.object_set for j in ycb.jobs()} == {"ycb"}
     assert len({auto.config_hash, prim.config_hash, ycb.config_hash}) == 3
     assert "realised_object_set: 'primitive' -> 'ycb'" in prim.differences(ycb)
 

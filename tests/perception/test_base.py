@@ -32,6 +32,7 @@ from nesy_maniskill.perception.registry import translator_description, translato
 from nesy_maniskill.perception.soft_relations import BoxEstimates, soft_relations
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, Relation
 from nesy_maniskill.tasks.capture import CameraCapture
+from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR, sensor_model
 
 K = np.array([[100.0, 0.0, 32.0], [0.0, 100.0, 24.0], [0.0, 0.0, 1.0]])
 # a camera 1 m above the origin looking straight down (OpenCV: x right, y down, z forward)
@@ -61,7 +62,7 @@ def test_frame_from_capture_converts_units_and_inverts_the_extrinsics():
         "intrinsic_cv": torch.tensor(K[None], dtype=torch.float32),
         "extrinsic_cv": torch.tensor(world2cam[None, :3], dtype=torch.float32),
     }
-    capture = CameraCapture.from_sensor_data("cam", data)
+    capture = CameraCapture.from_sensor_data("cam", data, sensor=sensor_model(DEFAULT_SENSOR))
     frame = PerceptionFrame.from_capture(capture, ["a", "b"], {"a": 1, "b": 7})
     assert frame.depth.dtype == np.float32 and frame.depth[0, 0] == pytest.approx(0.75)
     np.testing.assert_allclose(frame.cam2world, CAM2WORLD, atol=1e-6)
@@ -69,7 +70,7 @@ def test_frame_from_capture_converts_units_and_inverts_the_extrinsics():
     with pytest.raises(ValueError, match="no segmentation id"):
         PerceptionFrame.from_capture(capture, ["a", "z"], {"a": 1})
     with pytest.raises(ValueError, match="lacks"):
-        CameraCapture.from_sensor_data("cam", {"rgb": data["rgb"]})
+        CameraCapture.from_sensor_data("cam", {"rgb": data["rgb"]}, sensor=sensor_model(DEFAULT_SENSOR))
 
 
 def test_frame_rejects_mismatched_arrays():

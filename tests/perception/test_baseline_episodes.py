@@ -11,6 +11,7 @@ from nesy_maniskill.eval.episode import EpisodeRequest, EpisodeSpec
 from nesy_maniskill.eval.records import load_frame
 from nesy_maniskill.eval.runner import run_episode
 from nesy_maniskill.perception.baselines.training import BaselineTrainConfig, train_baseline
+from nesy_maniskill.tasks.config import EnvConfig
 
 pytestmark = [pytest.mark.slow, pytest.mark.ycb]
 
@@ -32,9 +33,9 @@ def test_an_episode_runs_on_each_baseline(policy, baseline_data, tmp_path, cache
         train_baseline(BaselineTrainConfig(model=policy, epochs=3, batch_size=4), root, path, progress=False)
         settings = (("checkpoint", str(path)),)
     spec = EpisodeSpec(
-        task="simple_stack", robot="panda", policy=policy, seed=11,
-        translator=policy if settings else "rgbd", translator_config=settings,
-        object_set="ycb", num_objects=3, max_actions=4, sensor="noisy", domain_randomization=True,
+        task="simple_stack", policy=policy, seed=11,
+        translator=policy if settings else "rgbd", translator_config=settings, max_actions=4,
+        env=EnvConfig("simple_stack", object_set="ycb", num_objects=3, sensor="noisy", domain_randomization=True),
     )
     result = run_episode(EpisodeRequest(spec, frame_path=tmp_path / "first.npz"), cache)
     assert result.failure is None or not result.failure.startswith("error"), result.failure

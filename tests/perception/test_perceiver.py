@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from nesy_maniskill.perception import (
     fuse_view,
 )
 from nesy_maniskill.symbolic.mrf import BPReport
+from nesy_maniskill.tasks.sensors import sensor_model
 
 
 def test_a_percept_carries_its_frame_evidence_report_and_timings(primitive_env):
@@ -62,3 +65,14 @@ def test_bad_arguments_are_refused(primitive_env):
         Perceiver(primitive_env, noise=0.1)
     with pytest.raises(TypeError, match="translator must be"):
         Perceiver(primitive_env, translator=3)
+
+
+def test_the_stand_in_noise_goes_on_exact_renders_only(primitive_env):
+    """The capture names its sensor model; a real one's images reach the translator as delivered."""
+    perceiver = Perceiver(primitive_env, "geometric", seed=0)
+    primitive_env.reset(seed=4)
+    capture = primitive_env.unwrapped.capture((SCENE_CAMERA,))[SCENE_CAMERA]
+    assert capture.sensor.exact
+    assert not np.array_equal(perceiver.frame(SCENE_CAMERA, capture).depth, capture.depth)
+    delivered = dataclasses.replace(capture, sensor=sensor_model("noisy"))
+    np.testing.assert_array_equal(perceiver.frame(SCENE_CAMERA, delivered).depth, capture.depth)

@@ -1,12 +1,22 @@
 """The simulated sensors: each noise effect against its formula on synthetic depth, the
 ``noisy`` sensor and domain randomization in the env (seeded, true calibration)."""
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import nesy_maniskill  # noqa: F401
+from nesy_maniskill.tasks import sensors
 from nesy_maniskill.tasks.capture import SCENE_CAMERA, WRIST_CAMERA
+from nesy_maniskill.tasks.sensors import (
+    DEFAULT_SENSOR,
+    SensorModel,
+    available_sensors,
+    register_sensor,
+    sensor_model,
+)
 from nesy_maniskill.tasks.sensors import depth_noise as dn
 from nesy_maniskill.tasks.sensors import rgb_noise as rn
 from nesy_maniskill.tasks.sensors.randomization import (
@@ -249,3 +259,39 @@ def test_randomization_varies_per_seed_and_keeps_the_true_calibration(noisy_env)
     for cap in (a, b):
         assert 0.0 < np.linalg.norm(cap.cam2world[:3, 3] - [0.40, 0.0, 0.55]) < 0.15
         assert abs(_table_height(cap, table_id)) < 0.004  # the table top is at z = 0
+
+
+# ------------------------------------------------------------------ the registry
+def test_sensor_models_are_registered_by_name_and_say_whether_their_images_are_exact():
+    assert available_sensors() == ["ideal", "noisy", "stereo"] and DEFAULT_SENSOR == "ideal"
+    exact = {name: sensor_model(name).exact for name in available_sensors()}
+    assert exact == {"ideal": True, "noisy": False, "stereo": False}  # only exact renders get perception's noise
+    assert all(sensor_model(name).name == name and sensor_model(name).description for name in available_sensors())
+    with pytest.raises(ValueError, match=r"unknown sensor 'kinect'; valid choices: \['ideal', 'noisy', 'stereo'\]"):
+        sensor_model("kinect")
+
+
+def test_a_registered_sensor_model_serves_the_env_by_its_name(monkeypatch):
+    available_sensors()  # the built-ins registered, then a copy of the registry for this test
+    monkeypatch.setattr(sensors._REGISTRY, "_entries", dict(sensors._REGISTRY._entries))
+
+    @register_sensor("test-dark", description="every colour pixel black")
+    class Dark(SensorModel):
+        def sense(self, env, capture, rng):
+            return dataclasses.replace(capture, rgb=np.zeros_like(capture.rgb))
+
+    env = gym.make("NeSySimpleStack-v1", object_set="primitive", num_objects=3, obs_mode="none", sensor="test-dark")
+    try:
+        env.reset(seed=0)
+        capture = env.unwrapped.capture()[SCENE_CAMERA]
+        assert capture.sensor is sensor_model("test-dark") and not capture.sensor.exact
+        assert not capture.rgb.any() and capture.depth.any()
+    finally:
+        env.close()
+
+
+def test_every_capture_names_the_model_that_delivered_it(noisy_env, ideal_env):
+    for env in (noisy_env, ideal_env):
+        env.reset(seed=0)
+        assert env.capture()[SCENE_CAMERA].sensor is env.sensor
+    assert (noisy_env.sensor.name, ideal_env.sensor.name) == ("noisy", "ideal")

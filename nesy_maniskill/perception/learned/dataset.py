@@ -49,16 +49,20 @@ import h5py
 import numpy as np
 
 from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame
+from nesy_maniskill.registration import TASKS
 from nesy_maniskill.seeding import derive_rng
 from nesy_maniskill.symbolic.atoms import RELATIONS, Relation
 from nesy_maniskill.symbolic.labels import truth_arrays
+from nesy_maniskill.tasks import config as tasks_config
 from nesy_maniskill.tasks.capture import RobotBody
+from nesy_maniskill.tasks.config import EnvConfig
 from nesy_maniskill.tasks.scenes import MAX_OBJECTS, MIN_OBJECTS
-from nesy_maniskill.tasks.sensors import check_sensor
+from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR
 
 FORMAT = "nesy-maniskill-learned-dataset"
 VERSION = 1
-ENV_ID = "NeSySimpleStack-v1"
+TASK = "simple_stack"
+ENV_ID = TASKS[TASK]
 GOAL_TEMPLATE = "On(A,B)"
 MANIFEST = "manifest.json"
 SPLITS = ("train", "val", "test")
@@ -81,7 +85,7 @@ class GenerationConfig:
     val_fraction: float = 0.1
     test_fraction: float = 0.1
     min_pixels: int = 10
-    sensor: str = "ideal"
+    sensor: str = DEFAULT_SENSOR
     domain_randomization: bool = False
 
     def __post_init__(self) -> None:
@@ -100,9 +104,7 @@ class GenerationConfig:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}")
         if self.val_fraction + self.test_fraction >= 1.0:
             raise ValueError("val_fraction + test_fraction must be < 1 (some scenes must train)")
-        check_sensor(self.sensor)  # the env's sensor models
-        if not isinstance(self.domain_randomization, bool):
-            raise ValueError(f"domain_randomization must be True or False, got {self.domain_randomization!r}")
+        self.world().check()  # the sensor model and domain randomization, as the env takes them
 
     def to_dict(self) -> dict[str, Any]:
         """The settings; the sensor ones only when not the defaults, so data sets made
@@ -120,6 +122,14 @@ class GenerationConfig:
         if unknown:
             raise ValueError(f"unknown generation setting(s) {unknown}; valid: {sorted(valid)}")
         return cls(**data)
+
+    def world(self) -> EnvConfig:
+        """The one world all scenes are rendered in."""
+        return EnvConfig(
+            task=TASK, object_set=self.object_set, num_objects=(MIN_OBJECTS, MAX_OBJECTS),
+            goal_template=GOAL_TEMPLATE, sensor=self.sensor, domain_randomization=self.domain_randomization,
+            camera_size=self.image_size,
+        )
 
     @property
     def num_shards(self) -> int:
@@ -341,21 +351,8 @@ def _check_existing(out: Path, config: GenerationConfig) -> None:
 
 
 def make_env(config: GenerationConfig) -> Any:
-    """The one env all scenes are rendered in (``obs_mode="none"``: capture renders)."""
-    import gymnasium as gym
-
-    import nesy_maniskill.tasks  # noqa: F401  (registers the envs)
-
-    sensor = {k: v for k, v in config.to_dict().items() if k in ("sensor", "domain_randomization")}
-    return gym.make(
-        ENV_ID,
-        obs_mode="none",
-        object_set=config.object_set,
-        goal_template=GOAL_TEMPLATE,
-        num_objects=(MIN_OBJECTS, MAX_OBJECTS),
-        camera_size=config.image_size,
-        **sensor,  # the env's sensor model and domain randomization, when not the defaults
-    )
+    """The env of ``config``'s world (``obs_mode="none"``: capture renders)."""
+    return tasks_config.make_env(config.world(), obs_mode="none")
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from nesy_maniskill.distributed.cluster import add_arguments as add_backend_argu
 from nesy_maniskill.distributed.cluster import import_ray, options_from_args
 from nesy_maniskill.errors import UserError
 from nesy_maniskill.perception.learned.dataset import GenerationConfig, generate, render_here
-from nesy_maniskill.tasks.sensors import SENSORS
+from nesy_maniskill.tasks.sensors import available_sensors
 
 _DEFAULTS = GenerationConfig()
 
@@ -44,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--image-size", type=int, default=_DEFAULTS.image_size,
                    help="scene-camera resolution (square)")
     p.add_argument("--object-set", choices=("ycb", "primitive"), default=_DEFAULTS.object_set)
-    p.add_argument("--sensor", choices=SENSORS, default=_DEFAULTS.sensor,
+    p.add_argument("--sensor", choices=available_sensors(), default=_DEFAULTS.sensor,
                    help="the env's sensor model the scenes are rendered through (learned-rgbd: noisy)")
     p.add_argument("--domain-randomization", action="store_true",
                    help="per-episode lighting and camera-pose jitter (the env's option)")

@@ -19,7 +19,6 @@ crops, ``--from-crops`` refits on them without rendering::
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import os
 import sys
@@ -34,6 +33,7 @@ from nesy_maniskill.perception.rgbd.identity import CLASSES, DEFAULT_PATH, NONE,
 from nesy_maniskill.perception.rgbd.translator import RGBDConfig, observe
 from nesy_maniskill.perception.sensing import sensor_frame
 from nesy_maniskill.seeding import derive_seed
+from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR, sensor_model
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,18 +80,11 @@ def label_segments(obs, segmentation: np.ndarray, ids: dict[str, int], specs: di
 
 def _make_env(sensor: str, domain_randomization: bool):
     os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
-    import gymnasium as gym
+    from nesy_maniskill.tasks.config import EnvConfig, make_env
 
-    import nesy_maniskill  # noqa: F401  (registers the envs)
-    from nesy_maniskill.tasks.base import NeSyStackEnv
-
-    kwargs = dict(obs_mode="none", object_set="ycb", num_objects=(3, 10))
-    params = inspect.signature(NeSyStackEnv.__init__).parameters
-    if sensor != "ideal" or domain_randomization:
-        if "sensor" not in params:
-            raise ValueError(f"sensor={sensor!r} / domain randomization need an env with the sensor option")
-        kwargs.update(sensor=sensor, domain_randomization=domain_randomization)
-    return gym.make("NeSySimpleStack-v1", **kwargs)
+    world = EnvConfig(task="simple_stack", object_set="ycb", num_objects=(3, 10), sensor=sensor,
+                      domain_randomization=domain_randomization)
+    return make_env(world, obs_mode="none")
 
 
 def render_crops(
@@ -101,7 +94,8 @@ def render_crops(
     """Render ``scenes`` scenes (sensors in turn) and label their segments."""
     config = RGBDConfig() if config is None else config
     xs, ys, sc, models, used = [], [], [], [], []
-    envs = {s: _make_env(s, domain_randomization and s != "ideal") for s in sensors}
+    # domain randomization goes with the real sensor models, not with exact renders
+    envs = {s: _make_env(s, domain_randomization and not sensor_model(s).exact) for s in sensors}
     try:
         for i in range(scenes):
             sensor = sensors[i % len(sensors)]
@@ -211,7 +205,7 @@ def fit(crops: Crops, seed: int = 0, c: float = 1.0) -> tuple[IdentityModel, dic
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenes", type=int, default=400)
-    parser.add_argument("--sensors", default="ideal", help="comma-separated sensor models, used in turn")
+    parser.add_argument("--sensors", default=DEFAULT_SENSOR, help="comma-separated sensor models, used in turn")
     parser.add_argument("--domain-randomization", action="store_true", help="for the non-ideal sensors")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--purity", type=float, default=0.8)

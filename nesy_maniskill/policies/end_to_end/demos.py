@@ -49,6 +49,7 @@ from nesy_maniskill.skills.oracle import next_move, true_estimates
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, Relation
 from nesy_maniskill.tasks.capture import SCENE_CAMERA
+from nesy_maniskill.tasks.config import EnvConfig
 from nesy_maniskill.tasks.objects import CATALOGUE
 from nesy_maniskill.tasks.scenes import MAX_OBJECTS
 
@@ -113,6 +114,11 @@ class DemoConfig:
     @property
     def num_shards(self) -> int:
         return -(-self.episodes // self.shard_size)
+
+    def world(self, task: str) -> EnvConfig:
+        """The world the demonstrations of ``task`` run in."""
+        return EnvConfig(task=task, robot=self.robot, object_set=self.object_set, sensor=self.sensor,
+                         domain_randomization=self.domain_randomization)
 
     def task_of(self, index: int) -> str:
         return self.tasks[index % len(self.tasks)]
@@ -238,17 +244,11 @@ def record_episode(env: Any, config: DemoConfig, index: int) -> DemoEpisode:
 
 def make_env(config: DemoConfig, task: str) -> Any:
     """The env of ``task`` as the runner builds it for a sensor-only episode."""
-    import gymnasium as gym
-
-    import nesy_maniskill  # noqa: F401  (registers envs and robots)
     from nesy_maniskill.skills import SkillLibrary
-    from nesy_maniskill.tasks import env_id
+    from nesy_maniskill.tasks.config import make_env as make_world
 
-    return gym.make(
-        env_id(task), robot_uids=config.robot, obs_mode="none", render_mode="rgb_array",
-        control_mode=SkillLibrary.CONTROL_MODE, object_set=config.object_set,
-        sensor=config.sensor, domain_randomization=config.domain_randomization,
-    )
+    return make_world(config.world(task), obs_mode="none", render_mode="rgb_array",
+                      control_mode=SkillLibrary.CONTROL_MODE)
 
 
 # ---------------------------------------------------------------------- shards

@@ -19,6 +19,7 @@ from nesy_maniskill.policies.end_to_end.training import load_e2e_checkpoint, sav
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import On
 from nesy_maniskill.tasks.capture import RobotBody
+from nesy_maniskill.tasks.config import EnvConfig
 from nesy_maniskill.tasks.objects import SPECS
 
 NAMES = ("o0", "o1", "o2")
@@ -127,8 +128,9 @@ def test_the_shipped_checkpoint_loads_within_the_size_limit():
 @pytest.mark.slow
 @pytest.mark.ycb
 def test_a_smoke_episode_runs_end_to_end_through_the_runner():
-    spec = EpisodeSpec(task="simple_stack", robot="panda", policy="end-to-end", seed=3, translator="geometric",
-                       object_set="ycb", max_actions=3, sensor="noisy", domain_randomization=True)
+    world = EnvConfig("simple_stack", object_set="ycb", sensor="noisy", domain_randomization=True)
+    spec = EpisodeSpec(task="simple_stack", env=world, policy="end-to-end", seed=3, translator="geometric",
+                       max_actions=3)
     cache: dict = {}
     result = run_episode(EpisodeRequest(spec), cache)
     assert result.failure is None or not result.failure.startswith("error"), result.failure

@@ -16,6 +16,7 @@ from nesy_maniskill.symbolic.atoms import (
     ProbabilisticSymbolicState,
     SymbolicState,
 )
+from nesy_maniskill.tasks.config import EnvConfig
 
 OBJECTS = ("o0", "o1", "o2", "o3")
 GOAL = (On("o1", "o2"), On("o2", "o3"))  # Simple Stack: o1 on o2 on o3
@@ -124,8 +125,8 @@ def test_the_table_covers_the_episode_objects_only(untrained):
 @pytest.mark.slow
 @pytest.mark.ycb
 def test_a_smoke_episode_runs_end_to_end_on_sensor_only_perception():
-    spec = EpisodeSpec(task="simple_stack", robot="panda", policy="sac", seed=3, translator="rgbd",
-                       object_set="ycb", num_objects=3, max_actions=3, sensor="noisy", domain_randomization=True)
+    world = EnvConfig("simple_stack", object_set="ycb", num_objects=3, sensor="noisy", domain_randomization=True)
+    spec = EpisodeSpec(task="simple_stack", env=world, policy="sac", seed=3, translator="rgbd", max_actions=3)
     result = run_episode(EpisodeRequest(spec))
     assert result.failure is None or not result.failure.startswith("error"), result.failure
     assert result.actions >= 1 and result.verdict is not None and result.verdict.goal_total == 2
