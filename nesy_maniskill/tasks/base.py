@@ -90,6 +90,13 @@ def _panda_wrist_mount_pose() -> sapien.Pose:
     return base * sapien.Pose(p=[0, 0.02, 0.0115])
 
 
+def _render_backend() -> str:
+    """The render device to ask ManiSkill for: its default (``gpu``) falls back to the CPU
+    with a warning that "rendering might be disabled" wherever no CUDA device exists,
+    although the CPU renders every camera fine; so ask for the CPU there."""
+    return "gpu" if torch.cuda.is_available() else "cpu"
+
+
 def _pixels(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
         raise ValueError(f"{name} must be a positive number of pixels, got {value!r}")
@@ -153,6 +160,7 @@ class NeSyStackEnv(BaseEnv):
         kwargs["sensor_configs"] = self._sized_wrist(kwargs.get("sensor_configs"))
         self.robot_init_qpos_noise = robot_init_qpos_noise
         self.layout: SceneLayout | None = None
+        kwargs.setdefault("render_backend", _render_backend())
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
 
     # ------------------------------------------------------------------ physics

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import logging
+import warnings
+
 import pytest
 
 from nesy_maniskill.errors import UserError
@@ -44,3 +47,33 @@ def test_a_world_that_cannot_be_built_fails_in_one_line_naming_the_choices(chang
 def test_make_env_keeps_the_world_out_of_the_call_site_arguments():
     with pytest.raises(TypeError, match=r"\['sensor'\] belong to the EnvConfig"):
         make_env(EnvConfig("simple_stack"), sensor="noisy")
+
+
+def test_make_env_builds_the_configs_world_on_the_cpu_without_a_render_device_warning():
+    records: list[logging.LogRecord] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            records.append(record)
+
+    mani_skill_logger = logging.getLogger("mani_skill ")  # ManiSkill's own, not propagated
+    handler = Keep()
+    mani_skill_logger.addHandler(handler)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            env = make_env(EnvConfig("deep_stack", object_set="primitive", num_objects=(5, 6), camera_size=64,
+                                     wrist_camera_size=48), obs_mode="none")
+    finally:
+        mani_skill_logger.removeHandler(handler)
+    try:
+        said = [r.getMessage() for r in records] + [str(w.message) for w in caught]
+        assert not [m for m in said if "render device" in m or "Rendering might be disabled" in m], said
+        base = env.unwrapped
+        assert (base.TASK_NAME, base.num_objects_range, base.camera_size, base.wrist_camera_size) == (
+            "deep_stack", (5, 6), 64, 48)
+        assert base.sensor.name == DEFAULT_SENSOR and base.object_set == "primitive"
+        env.reset(seed=0)
+        assert base.capture()["base_camera"].rgb.shape == (64, 64, 3)  # it renders
+    finally:
+        env.close()
