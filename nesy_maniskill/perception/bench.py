@@ -55,6 +55,7 @@ from nesy_maniskill.symbolic.calibration import brier, ece, fit_calibrator, mce
 from nesy_maniskill.symbolic.labels import paired_arrays
 from nesy_maniskill.symbolic.mrf import refine
 from nesy_maniskill.symbolic.thresholds import Thresholds, fit_thresholds, precision_recall_f1
+from nesy_maniskill.tasks.config import DEFAULT_CAMERA_SIZE
 from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR, available_sensors
 
 PAPER = {"overall": 0.68, "On": 0.52, "LeftOf": 0.68, "CloseTo": 0.58, "Clear": 0.75, "ece": 0.073}
@@ -109,8 +110,8 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument(
         "--camera-size",
         type=int,
-        default=224,
-        help="scene camera resolution in pixels (default 224; smaller: fewer pixels per object, as farther away)",
+        default=DEFAULT_CAMERA_SIZE,
+        help=f"scene camera resolution in pixels (default {DEFAULT_CAMERA_SIZE}; smaller: fewer pixels per object, as farther away)",
     )
     p.add_argument("--rgb-noise", type=float, default=2.0, help="RGB noise std (levels), ideal only")
     p.add_argument("--depth-noise", type=float, default=0.002, help="depth noise std (m), ideal only")
