@@ -1,4 +1,4 @@
-"""Named plug-ins: one registry per kind (policies, translators), one way to fill it.
+"""Named plug-ins: one registry per kind (policies, translators, sensor models), one way to fill it.
 
 Like ManiSkill's ``@register_env``, a class registers itself under a name where it is
 defined (``@register_policy("nesy")``); the built-in modules are imported by the package
