@@ -36,7 +36,6 @@ from nesy_maniskill.eval.document import Document
 from nesy_maniskill.eval.paper import PAPER_SOURCE
 from nesy_maniskill.eval.pool import episode_stem
 from nesy_maniskill.eval.protocol import Protocol
-from nesy_maniskill.eval.protocol_parts import DEFAULT_CAMERA_SIZE
 from nesy_maniskill.eval.provenance import COMMIT_KEY, mixed_commits_warning
 from nesy_maniskill.eval.records import belief_pairs, load_frame
 from nesy_maniskill.eval.stats import holm, wilson
@@ -57,6 +56,7 @@ from nesy_maniskill.eval.tables import (
     text_table,
     verdict_table,
 )
+from nesy_maniskill.tasks.config import DEFAULT_CAMERA_SIZE
 
 CALIBRATION_FILE = "calibration.json"
 """Optional file in a run folder: a list of ``{"belief", "truth"}`` records (see records.py)."""
