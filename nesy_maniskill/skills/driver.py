@@ -12,7 +12,7 @@ targets straight into PhysX (what the ``pd_joint_pos`` controllers would write: 
 targets as given, both fingers at the gripper action mapped onto [lower, upper], plus the
 planned joint velocities as velocity targets, as ``pd_joint_pos_vel`` would) and steps the
 scene itself, counting the steps in the env's ``elapsed_steps``; the two ManiSkill
-internals that takes are in :mod:`nesy_maniskill.skills.internals`. Set
+internals that takes are in :mod:`nesy_maniskill.tasks.internals`. Set
 ``SkillConfig(step_through_env=True)`` when a wrapper (a recorder) must see every step.
 """
 
@@ -23,9 +23,9 @@ import sapien
 from mani_skill.agents.controllers import PDJointPosController, PDJointPosMimicController
 
 from nesy_maniskill.skills.config import SkillConfig
-from nesy_maniskill.skills.internals import count_control_step, physx_joints
 from nesy_maniskill.skills.motion import Trajectory
 from nesy_maniskill.skills.robots import RobotConfig, robot_config
+from nesy_maniskill.tasks.internals import count_control_step, physx_joints
 
 CONTROL_MODE = "pd_joint_pos"
 """The control mode the driver's targets mean (and the only one it accepts)."""

@@ -82,8 +82,7 @@ so sensor noise and domain randomization never shift the layout's own draws."""
 
 def _set_gravity(actor, on: bool) -> None:
     """Parked pool objects float without gravity; episode objects fall and rest as usual."""
-    for body in actor._bodies:
-        body.disable_gravity = not on
+    actor.disable_gravity = not on
 
 
 def _panda_wrist_mount_pose() -> sapien.Pose:
@@ -414,11 +413,12 @@ class NeSyStackEnv(BaseEnv):
         """(N, N) bool: PhysX's narrow phase has a contact point between the two objects
         closer than ``TOUCH_GAP`` (pressing contacts and near-touching sides alike)."""
         names = self.object_names
-        index = {self.objects[n]._objs[0]: i for i, n in enumerate(names)}  # sapien entities
+        # an entity's per-scene id (its segmentation id) names it publicly in a single-scene env
+        index = {int(self.objects[n].per_scene_id[0]): i for i, n in enumerate(names)}
         contacts = np.zeros((len(names), len(names)), dtype=bool)
         for c in self.scene.get_contacts():
-            a = index.get(c.bodies[0].entity)
-            b = index.get(c.bodies[1].entity)
+            a = index.get(c.bodies[0].entity.per_scene_id)
+            b = index.get(c.bodies[1].entity.per_scene_id)
             if a is None or b is None or a == b:
                 continue
             if any(p.separation < TOUCH_GAP for p in c.points):

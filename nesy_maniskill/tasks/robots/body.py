@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from nesy_maniskill.tasks.capture import RobotBody
+from nesy_maniskill.tasks.internals import link_collision_shapes
 
 DEFAULT_SPACING = 0.008
 """Metres between neighbouring surface points: finer than the smallest link face seen
@@ -60,7 +61,7 @@ class RobotSurface:
         rng = np.random.default_rng(0)  # the same points every time: the mask is deterministic
         self._links: list[tuple[int, np.ndarray]] = []
         for index, link in enumerate(robot.get_links()):
-            tri = [_shape_triangles(s) for body in link._bodies for s in body.get_collision_shapes()]
+            tri = [_shape_triangles(s) for s in link_collision_shapes(link)]
             tri = [t for t in tri if len(t)]
             if tri:
                 self._links.append((index, sample_triangles(np.concatenate(tri), self.spacing, rng)))
