@@ -28,7 +28,7 @@ class Wait(Policy):
     def __init__(self, patience: int = 1) -> None:
         self.patience = patience
 
-    def reset(self, objects, goal) -> None:
+    def reset(self, objects, goal, seed) -> None:
         pass
 
     def act(self, belief, last=None) -> Decision:
@@ -37,7 +37,7 @@ class Wait(Policy):
 
 
 class _Stop(Policy):
-    def reset(self, objects, goal) -> None:
+    def reset(self, objects, goal, seed) -> None:
         pass
 
     def act(self, belief, last=None) -> Decision:

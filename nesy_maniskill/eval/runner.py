@@ -102,7 +102,7 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     if request.frame_path is not None:
         save_frame(percept.frame, request.frame_path)
     perception_ms = [percept.ms_total]
-    policy.reset(base.object_names, base.goal)
+    policy.reset(base.object_names, base.goal, spec.seed)
 
     decisions: list[DecisionRecord] = []
     actions = info_actions = 0

@@ -100,8 +100,11 @@ class Policy(ABC):
     reads_frames: ClassVar[bool] = False
 
     @abstractmethod
-    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:
-        """Start an episode over ``objects`` with the conjunctive ``goal``."""
+    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...], seed: int) -> None:
+        """Start an episode over ``objects`` with the conjunctive ``goal``. ``seed`` is the
+        episode's seed (the runner passes the spec's): a stochastic policy starts its random
+        streams from it (and its own config's seed), so the same episode decides the same in
+        any process whatever ran before, and different episodes draw different streams."""
 
     @abstractmethod
     def act(

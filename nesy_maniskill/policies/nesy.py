@@ -98,7 +98,7 @@ class NesyPolicy(Policy):
         self.goal: tuple[GroundAtom, ...] = ()
 
     # ------------------------------------------------------------------ episode
-    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:
+    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...], seed: int) -> None:
         load_domain()  # parse the PDDL domain now, not inside the first timed decision
         self.objects, self.goal = tuple(objects), tuple(goal)
         self.holding: str | None = None
@@ -327,8 +327,8 @@ class ThresholdPolicy(NesyPolicy):
         super().__init__(config, **{**settings, "tau_plan": 0.5, "info_gathering": False, "monitor": False})
         self.queue: list[SymbolicAction] = []
 
-    def reset(self, objects, goal) -> None:
-        super().reset(objects, goal)
+    def reset(self, objects, goal, seed) -> None:
+        super().reset(objects, goal, seed)
         self.queue = []
 
     def act(self, belief, last=None) -> Decision:

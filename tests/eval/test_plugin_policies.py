@@ -26,7 +26,7 @@ class StopAtOnce(Policy):
     def __init__(self, reason: str = "nothing to do") -> None:
         self.reason = reason
 
-    def reset(self, objects, goal) -> None:
+    def reset(self, objects, goal, seed) -> None:
         self.objects = objects
 
     def act(self, belief, last=None) -> Decision:
@@ -42,7 +42,7 @@ class StopAtOnce(Policy):
     def __init__(self, reason: str = "nothing to do") -> None:
         self.reason = reason
 
-    def reset(self, objects, goal) -> None:
+    def reset(self, objects, goal, seed) -> None:
         self.objects = objects
 
     def act(self, belief, last=None) -> Decision:

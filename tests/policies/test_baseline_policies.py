@@ -54,7 +54,7 @@ def test_baselines_decide_as_symbolic_threshold_does(name):
     goal = (On("a", "b"),)
     ours, reference = make_policy(name), make_policy("symbolic-threshold")
     for p in (ours, reference):
-        p.reset(OBJS, goal)
+        p.reset(OBJS, goal, 0)
     a, b = ours.act(_belief()), reference.act(_belief())
     assert a.action == b.action and a.plan == b.plan and a.action is not None
     assert not a.action.kind.informative

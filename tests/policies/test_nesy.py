@@ -60,7 +60,7 @@ def test_certain_state_is_consistent():
 
 def test_certain_belief_acts_on_the_optimal_plan():
     p = make_policy("nesy")
-    p.reset(OBJS, GOAL)
+    p.reset(OBJS, GOAL, 0)
     d = p.act(belief({}))
     assert d.action == SymbolicAction(ActionKind.PICK, ("b",))
     assert "optimal plan" in d.reason and d.plan_ms > 0
@@ -71,19 +71,19 @@ def test_certain_belief_acts_on_the_optimal_plan():
 def test_uncertain_critical_on_triggers_look_closer_only_with_information_gathering():
     b = belief({("d", "c"): 0.55})  # is c covered? the plan must put b on c
     nesy = make_policy("nesy")
-    nesy.reset(OBJS, GOAL)
+    nesy.reset(OBJS, GOAL, 0)
     d = nesy.act(b)
     assert d.action == SymbolicAction(ActionKind.LOOK_CLOSER, ("c",)) or d.action == SymbolicAction(ActionKind.LOOK_CLOSER, ("d",))
     assert "critical" in d.reason
     noinfo = make_policy("nesy-noinfo")
-    noinfo.reset(OBJS, GOAL)
+    noinfo.reset(OBJS, GOAL, 0)
     assert not noinfo.act(b).action.kind.informative
 
 
 def test_retries_are_bounded():
     b = belief({("d", "c"): 0.55})
     p = make_policy("nesy", max_retries=3)
-    p.reset(OBJS, GOAL)
+    p.reset(OBJS, GOAL, 0)
     kinds = []
     last = None
     for _ in range(6):
@@ -100,18 +100,18 @@ def test_hidden_object_gets_a_push_when_a_neighbour_is_close():
     objs = ("a", "b", "c", "d", "e")
     b = belief({("d", "c"): 0.5}, visibility={"c": 0.2, "d": 0.2}, objs=objs, close=[("e", "c")])
     p = make_policy("nesy")
-    p.reset(objs, GOAL)
+    p.reset(objs, GOAL, 0)
     d = p.act(b)
     assert d.action == SymbolicAction(ActionKind.PUSH_OBSTACLE, ("e", "c"))
     look = make_policy("nesy", occluded_below=0.0)  # pushes disabled: a closer look instead
-    look.reset(objs, GOAL)
+    look.reset(objs, GOAL, 0)
     assert look.act(b).action.kind is ActionKind.LOOK_CLOSER
 
 
 def test_oracle_perception_never_gathers_information():
     p = make_policy("oracle")
     assert p.needs_oracle_perception
-    p.reset(OBJS, GOAL)
+    p.reset(OBJS, GOAL, 0)
     certain = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, [On("d", "c")]))
     d = p.act(certain)
     assert not d.action.kind.informative
@@ -119,7 +119,7 @@ def test_oracle_perception_never_gathers_information():
 
 def test_skill_failure_triggers_replanning():
     p = make_policy("nesy")
-    p.reset(OBJS, GOAL)
+    p.reset(OBJS, GOAL, 0)
     d1 = p.act(belief({}))
     failed = ActionOutcome(d1.action, success=False, failure="grasp_slipped")
     d2 = p.act(belief({}), failed)
@@ -129,7 +129,7 @@ def test_skill_failure_triggers_replanning():
 
 def test_goal_reached_stops():
     p = make_policy("nesy")
-    p.reset(OBJS, GOAL)
+    p.reset(OBJS, GOAL, 0)
     done = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, [On("a", "b"), On("b", "c")]))
     d = p.act(done)
     assert d.action is None and "goal holds" in d.reason
@@ -137,7 +137,7 @@ def test_goal_reached_stops():
 
 def test_threshold_policy_runs_its_plan_open_loop():
     p = make_policy("symbolic-threshold")
-    p.reset(OBJS, GOAL)
+    p.reset(OBJS, GOAL, 0)
     d1 = p.act(belief({}))
     d2 = p.act(belief({("d", "c"): 0.9}), ActionOutcome(d1.action, True))  # belief changed, plan did not
     assert d2.reason == "next step of the open-loop plan"
@@ -149,7 +149,7 @@ def test_goal_reached_with_object_in_hand_puts_it_down():
     from nesy_maniskill.symbolic import Clear
 
     p = make_policy("nesy")
-    p.reset(OBJS, (Clear("a"),))
+    p.reset(OBJS, (Clear("a"),), 0)
     covered = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, [On("d", "a")]))
     d1 = p.act(covered)
     assert d1.action == SymbolicAction(ActionKind.PICK, ("d",))
@@ -163,7 +163,7 @@ def test_goal_reached_with_object_in_hand_puts_it_down():
 def _stack_b_on_c(policy):
     """Run pick(b), place(b, c) on certain beliefs, then return the decision after a
     perception that does not confirm On(b, c) (p 0.6, below tau_plan 0.7)."""
-    policy.reset(OBJS, GOAL)
+    policy.reset(OBJS, GOAL, 0)
     last = None
     for expected in (SymbolicAction(ActionKind.PICK, ("b",)), SymbolicAction(ActionKind.PLACE, ("b", "c"))):
         d = policy.act(belief({}), last)
@@ -213,7 +213,7 @@ def test_unlocated_objects_are_never_acted_on():
     the skills reject."""
     b = unseen(belief({}), "b")
     nesy = make_policy("nesy")
-    nesy.reset(OBJS, GOAL)
+    nesy.reset(OBJS, GOAL, 0)
     looks = []
     last = None
     for _ in range(4):
@@ -227,14 +227,14 @@ def test_unlocated_objects_are_never_acted_on():
     assert d.action is None and "not located" in d.reason and "'b'" in d.reason
     for name in ("nesy-noinfo", "symbolic-threshold"):
         p = make_policy(name)
-        p.reset(OBJS, GOAL)
+        p.reset(OBJS, GOAL, 0)
         d = p.act(b)
         assert d.action is None and "not located" in d.reason
 
 
 def test_open_loop_plan_drops_a_step_whose_object_was_lost():
     p = make_policy("symbolic-threshold")
-    p.reset(OBJS, GOAL)
+    p.reset(OBJS, GOAL, 0)
     first = p.act(belief({}))
     assert first.action == SymbolicAction(ActionKind.PICK, ("b",)) and len(p.queue) == 3
     # b picked; the next step places it on c, which the perception no longer finds
@@ -259,12 +259,12 @@ def test_an_object_lost_with_certain_atoms_is_looked_for():
     full = belief({})
     b = ProbabilisticSymbolicState(OBJS, full.probs, {o: e for o, e in full.estimates.items() if o != "b"})
     p = make_policy("nesy")
-    p.reset(OBJS, GOAL)
+    p.reset(OBJS, GOAL, 0)
     d = p.act(b)
     assert d.action.kind is ActionKind.LOOK_CLOSER and d.action.args[0] != "b"
     assert "not located" in d.reason and "wrist view" in d.reason
     noinfo = make_policy("nesy-noinfo")
-    noinfo.reset(OBJS, GOAL)
+    noinfo.reset(OBJS, GOAL, 0)
     assert noinfo.act(b).action is None
 
 

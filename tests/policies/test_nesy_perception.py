@@ -27,11 +27,11 @@ def test_uncertain_critical_on_gets_a_look_closer_from_nesy_only(wrapped):
     assert any(a.relation.value == "On" and set(a.args) & {x for g in base.goal for x in g.args}
                for a in belief.uncertain(0.7))
     nesy = make_policy("nesy")
-    nesy.reset(base.object_names, base.goal)
+    nesy.reset(base.object_names, base.goal, 0)
     d = nesy.act(belief)
     assert d.action is not None and d.action.kind.value == "look_closer", d.reason
     noinfo = make_policy("nesy-noinfo")
-    noinfo.reset(base.object_names, base.goal)
+    noinfo.reset(base.object_names, base.goal, 0)
     d = noinfo.act(belief)
     assert d.action is None or not d.action.kind.informative
 
@@ -41,6 +41,6 @@ def test_oracle_perception_never_triggers_information_gathering(wrapped):
     obs, _ = wrapper.reset(seed=4)
     base = wrapper.base_env
     policy = make_policy("oracle")
-    policy.reset(base.object_names, base.goal)
+    policy.reset(base.object_names, base.goal, 0)
     d = policy.act(obs["symbolic"])
     assert d.action is not None and not d.action.kind.informative

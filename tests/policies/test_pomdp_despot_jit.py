@@ -149,7 +149,7 @@ def test_the_compiled_search_keeps_its_time_budget():
 
 def test_the_despot_policy_plans_with_the_compiled_search():
     policy = DESPOTPolicy(sims=5, time_budget_s=None, scenarios=50, seed=0)
-    policy.reset(pol.OBJS, pol.GOAL)
+    policy.reset(pol.OBJS, pol.GOAL, 0)
     d = policy.act(pol.certain([]))
     assert isinstance(policy.planner.root, _Root) and d.info["sims"] == 5 and d.action is not None
 

@@ -35,12 +35,20 @@ FAST = {POMCPPolicy: {"sims": 3000}, DESPOTPolicy: {"sims": 40, "scenarios": 50}
 
 def make(cls, **settings):
     policy = cls(**{"time_budget_s": None, **FAST[cls], **settings})
-    policy.reset(OBJS, GOAL)
+    policy.reset(OBJS, GOAL, 0)
     return policy
 
 
 def certain(atoms):
     return ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, atoms))
+
+
+def _uncertain_belief():
+    """Certain but for P(On(c, b)) = 0.3: the searches' values depend on their draws."""
+    base = certain([])
+    on = np.array(base.probs[Relation.ON], copy=True)
+    on[2, 1] = 0.3
+    return base.with_probs({**base.probs, Relation.ON: on})
 
 
 def test_shipped_configs_load_with_literature_defaults():
@@ -99,16 +107,33 @@ def test_stops_when_the_goal_holds_and_tracks_the_hand(cls):
 def test_despot_looks_before_risking_a_place_onto_a_covered_block():
     """P(On(c, b)) = 0.3: placing a on b blindly fails 30 % of the time (-10), unstacking
     c blindly wastes two steps 70 % of the time; one closer look is cheaper than both."""
-    base = certain([])
-    on = np.array(base.probs[Relation.ON], copy=True)
-    on[2, 1] = 0.3
-    belief = base.with_probs({**base.probs, Relation.ON: on})
+    belief = _uncertain_belief()
     for seed in range(3):
         policy = DESPOTPolicy(time_budget_s=None, sims=30, scenarios=100, seed=seed)
-        policy.reset(OBJS, (On("a", "b"),))
+        policy.reset(OBJS, (On("a", "b"),), 0)
         d = policy.act(belief)
         assert d.action.kind is ActionKind.LOOK_CLOSER and d.action.args[0] in ("b", "c")
         assert not d.info["used_default"] and d.info["lower"] <= d.info["upper"] + 1e-9
+
+
+@pytest.mark.parametrize("cls", [POMCPPolicy, DESPOTPolicy])
+def test_the_episode_seed_fixes_the_decisions(cls):
+    """``reset(..., seed)`` restarts the particle and search streams from the episode's
+    seed: the same seed decides the same whatever ran before (other episodes on the same
+    policy, or a fresh policy), and different seeds draw different searches."""
+    belief, key = _uncertain_belief(), ("q" if cls is POMCPPolicy else "bounds")
+
+    def decide(policy, seed):
+        policy.reset(OBJS, GOAL, seed)
+        d = policy.act(belief)
+        return d.action, d.info["p_goal"], d.info[key]
+
+    policy = make(cls, sims=FAST[cls]["sims"] // 10)
+    first = decide(policy, 7)
+    others = [decide(policy, seed) for seed in (1, 2, 3)]
+    assert decide(policy, 7) == first
+    assert decide(make(cls, sims=FAST[cls]["sims"] // 10), 7) == first
+    assert any(other != first for other in others)
 
 
 @pytest.mark.parametrize("cls", [POMCPPolicy, DESPOTPolicy])
@@ -116,9 +141,9 @@ def test_time_budget_bounds_the_decision(cls):
     """Searches run until the budget is spent and stop soon after (generous slack: the
     machine may be shared; speed itself is the benchmark's business)."""
     policy = cls(time_budget_s=0.2, **({"scenarios": 50} if cls is DESPOTPolicy else {}))
-    policy.reset(OBJS, GOAL)
+    policy.reset(OBJS, GOAL, 0)
     policy.act(certain([On("d", "c")]))  # one-off costs (first model build) out of the timed call
-    policy.reset(OBJS, GOAL)
+    policy.reset(OBJS, GOAL, 0)
     d = policy.act(certain([On("d", "c")]))
     assert d.info["sims"] > 0 and d.action is not None
     assert 200 <= d.info["search_ms"] < 2000 or d.info.get("upper", 1) - d.info.get("lower", 0) < 1e-3

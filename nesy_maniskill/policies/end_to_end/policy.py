@@ -80,7 +80,7 @@ class EndToEndPolicy(Policy):
         self._image: np.ndarray | None = None
         self._state: Any = None
 
-    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:
+    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...], seed: int) -> None:
         if self.model is None:
             self.model, self.metadata = _load(self.checkpoint)
         self._objects, self._goal = tuple(objects), tuple(goal)

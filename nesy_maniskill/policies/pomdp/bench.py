@@ -61,7 +61,7 @@ def run(
         for n in sizes:
             rng = random.Random(derive_seed(seed, "pomdp-bench", n))
             sims_per_s, ms = [], []
-            for _ in range(problems):
+            for problem in range(problems):
                 prob = random_problem(rng, n)
                 belief = blurred_belief(prob.state, rng)
                 settings = {"sims": sims, "time_budget_s": time_budget_s, "seed": seed}
@@ -69,7 +69,7 @@ def run(
                     policy: POMCPPolicy | DESPOTPolicy = POMCPPolicy(**settings)
                 else:
                     policy = DESPOTPolicy(**settings, scenarios=scenarios)
-                policy.reset(prob.state.objects, prob.goal)
+                policy.reset(prob.state.objects, prob.goal, problem)
                 d = policy.act(belief)
                 if d.action is None:  # the blurred belief already believes the goal holds
                     continue

@@ -35,8 +35,6 @@ from abc import abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
-import numpy as np
-
 from nesy_maniskill.planning import load_domain
 from nesy_maniskill.policies.base import Decision, Policy, held_after, refused_after
 from nesy_maniskill.policies.pomdp.despot import DESPOT
@@ -50,6 +48,7 @@ from nesy_maniskill.policies.pomdp.stacking_world import (
     StackingWorld,
 )
 from nesy_maniskill.policies.registry import register_policy
+from nesy_maniskill.seeding import derive_rng, derive_seed
 from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation
 from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
@@ -57,7 +56,8 @@ from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
 
 @dataclass(frozen=True)
 class SearchConfig:
-    """Settings both solvers share (``model`` may be given as a mapping, as in the YAMLs)."""
+    """Settings both solvers share (``model`` may be given as a mapping, as in the YAMLs);
+    ``seed`` is mixed with each episode's seed into the particle and search streams."""
 
     time_budget_s: float | None = 1.0
     sims: int | None = None
@@ -111,17 +111,17 @@ class _SearchPolicy(Policy):
         self.config = replace(config or self.config_type(), **settings)
         self.world: StackingWorld | None = None
 
-    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:
+    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...], seed: int) -> None:
         load_domain()  # the goal check parses the PDDL domain once, outside the first decision
         self.world = StackingWorld(objects, goal, self.config.model)
         self.holding: str | None = None
         self.refused: frozenset[SymbolicAction] = frozenset()
-        self.rng = np.random.default_rng(self.config.seed)
-        self.planner = self._planner()
+        self.rng = derive_rng(seed, self.config.seed, "particles")
+        self.planner = self._planner(derive_seed(seed, self.config.seed, "search"))
 
     @abstractmethod
-    def _planner(self) -> POMCP | DESPOT:
-        """The episode's solver, built from the config."""
+    def _planner(self, seed: int) -> POMCP | DESPOT:
+        """The episode's solver, built from the config, its random stream seeded by ``seed``."""
 
     def _track(self, last: ActionOutcome | None) -> str | None:
         """The hand and the refused actions after ``last``. The model's pick and place
@@ -136,7 +136,7 @@ class _SearchPolicy(Policy):
 
     def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
         if self.world is None:
-            raise RuntimeError(f"{self.name}: call reset(objects, goal) before act()")
+            raise RuntimeError(f"{self.name}: call reset(objects, goal, seed) before act()")
         t0 = time.perf_counter()
         cfg, world = self.config, self.world
         notes = [n for n in (self._track(last),) if n]
@@ -172,10 +172,10 @@ class POMCPPolicy(_SearchPolicy):
 
     config_type = POMCPConfig
 
-    def _planner(self) -> POMCP:
+    def _planner(self, seed: int) -> POMCP:
         c = self.config
         return POMCP(discount=c.discount, max_depth=c.max_depth, exploration_const=c.exploration_const,
-                     sims=c.sims, time_budget_s=c.time_budget_s, seed=c.seed)
+                     sims=c.sims, time_budget_s=c.time_budget_s, seed=seed)
 
     def _explain(self, action: SymbolicAction, info: dict) -> str:
         stats = self.planner.action_stats()
@@ -194,13 +194,13 @@ class DESPOTPolicy(_SearchPolicy):
 
     config_type = DESPOTConfig
 
-    def _planner(self) -> DESPOT:
+    def _planner(self, seed: int) -> DESPOT:
         warm_up()  # compiled (or loaded from numba's cache) outside any decision
         c, world = self.config, self.world
         return DESPOT(StackingUpperBound(world, c.discount),
                       scenarios=c.scenarios, discount=c.discount, max_depth=c.max_depth, xi=c.xi,
                       pruning_constant=c.pruning_constant, trials=c.sims,
-                      time_budget_s=c.time_budget_s, seed=c.seed)
+                      time_budget_s=c.time_budget_s, seed=seed)
 
     def _explain(self, action: SymbolicAction, info: dict) -> str:
         p, world = self.planner, self.world

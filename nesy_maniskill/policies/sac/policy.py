@@ -26,6 +26,7 @@ import numpy as np
 from nesy_maniskill.policies.base import Decision, Policy, held_after, refused_after, unlocated
 from nesy_maniskill.policies.registry import register_policy
 from nesy_maniskill.policies.sac import features as F
+from nesy_maniskill.seeding import derive_seed
 from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, ProbabilisticSymbolicState, Relation
 from nesy_maniskill.symbolic.uncertainty import AtomSubset, state_uncertainty
@@ -36,7 +37,8 @@ CHECKPOINT = Path(__file__).resolve().parents[2] / "assets" / "checkpoints" / "s
 @dataclass(frozen=True)
 class SACPolicyConfig:
     """``policies/sac.yaml``: ``checkpoint`` (empty: the shipped ``assets/checkpoints/sac.pt``),
-    ``stop_at`` (the believed-goal stop, as in training), ``greedy`` (argmax, else sample)."""
+    ``stop_at`` (the believed-goal stop, as in training), ``greedy`` (argmax, else sample),
+    ``seed`` (mixed with each episode's seed into the sampling stream)."""
 
     checkpoint: str = ""
     stop_at: float = 0.9
@@ -71,18 +73,18 @@ class SACPolicy(Policy):
         self.actor, self.train_config, self.metadata = load_checkpoint(path)
         self.slots: tuple[str, ...] | None = None
 
-    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...]) -> None:
+    def reset(self, objects: tuple[str, ...], goal: tuple[GroundAtom, ...], seed: int) -> None:
         self.slots = F.slot_order(objects, goal)
         g = F.Goal.of(self.slots, goal)
         self.goal_below, self.goal_clear = g.below[None], g.clear[None]
         self.goal_objects = F.goal_objects(self.goal_below, self.goal_clear)
         self.holding: str | None = None
         self.refused: frozenset[SymbolicAction] = frozenset()
-        self.generator = self.torch.Generator().manual_seed(self.config.seed)
+        self.generator = self.torch.Generator().manual_seed(derive_seed(seed, self.config.seed, "sample"))
 
     def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
         if self.slots is None:
-            raise RuntimeError("sac: call reset(objects, goal) before act()")
+            raise RuntimeError("sac: call reset(objects, goal, seed) before act()")
         t0, torch = time.perf_counter(), self.torch
         u_on = state_uncertainty(belief, AtomSubset.of_relations(Relation.ON))
         notes = []

@@ -60,12 +60,12 @@ def test_the_policy_reads_frames_and_its_own_sensor_only_translator():
     assert load_policy_config("policies/end-to-end.yaml") == {"checkpoint": None}
     assert make_policy("end-to-end").model is None  # building reads no file; the first reset does
     with pytest.raises(FileNotFoundError, match="no end-to-end checkpoint"):
-        make_policy("end-to-end", checkpoint="/nonexistent/e2e.pt").reset(NAMES, GOAL)
+        make_policy("end-to-end", checkpoint="/nonexistent/e2e.pt").reset(NAMES, GOAL, 0)
 
 
 def test_it_acts_on_hand_made_frames_naming_the_episodes_objects(checkpoint):
     policy = make_policy("end-to-end", checkpoint=checkpoint)
-    policy.reset(NAMES, GOAL)
+    policy.reset(NAMES, GOAL, 0)
     last = None
     for t in range(4):
         policy.see(frame_of(t))
@@ -85,7 +85,7 @@ def test_the_history_changes_the_next_decision(checkpoint):
     """The LSTM carries the episode: the same frame after different histories gives different outputs."""
     a, b = make_policy("end-to-end", checkpoint=checkpoint), make_policy("end-to-end", checkpoint=checkpoint)
     for p in (a, b):
-        p.reset(NAMES, GOAL)
+        p.reset(NAMES, GOAL, 0)
     a.see(frame_of(0))
     a.act(None, None)
     a.see(frame_of(1))
@@ -99,7 +99,7 @@ def test_it_refuses_to_act_blind_or_on_privileged_frames(checkpoint):
     policy = make_policy("end-to-end", checkpoint=checkpoint)
     with pytest.raises(ValueError, match="call reset before see"):
         policy.see(frame_of(0))
-    policy.reset(NAMES, GOAL)
+    policy.reset(NAMES, GOAL, 0)
     with pytest.raises(ValueError, match="call see"):
         policy.act(None, None)
     privileged = PerceptionFrame(rgb=np.zeros((8, 8, 3), np.uint8), depth=np.zeros((8, 8), np.float32),

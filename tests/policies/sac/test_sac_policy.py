@@ -35,7 +35,7 @@ def untrained(tmp_path_factory):
 
 def test_it_acts_on_a_hand_written_belief_and_tracks_the_hand(untrained):
     policy = make_policy("sac", checkpoint=untrained)
-    policy.reset(OBJECTS, GOAL)
+    policy.reset(OBJECTS, GOAL, 0)
     for _ in range(5):  # the untrained actor's choices, all within the empty hand's actions
         d = policy.act(_belief([]))
         assert d.action is None or d.action.kind in (ActionKind.PICK, ActionKind.LOOK_CLOSER)
@@ -51,7 +51,7 @@ def test_it_acts_on_a_hand_written_belief_and_tracks_the_hand(untrained):
 
 def test_actions_on_unlocated_objects_are_masked(untrained):
     policy = make_policy("sac", checkpoint=untrained)
-    policy.reset(OBJECTS, GOAL)
+    policy.reset(OBJECTS, GOAL, 0)
     full = _belief([])
     b = ProbabilisticSymbolicState(OBJECTS, full.probs, {o: e for o, e in full.estimates.items() if o != "o2"})
     for _ in range(5):
@@ -62,7 +62,7 @@ def test_actions_on_unlocated_objects_are_masked(untrained):
 
 def test_a_refused_pick_is_masked_until_a_closer_look(untrained):
     policy = make_policy("sac", checkpoint=untrained)
-    policy.reset(OBJECTS, GOAL)
+    policy.reset(OBJECTS, GOAL, 0)
     pick = SymbolicAction(ActionKind.PICK, ("o2",))
     d = policy.act(_belief([]), ActionOutcome(pick, False, failure="too_wide"))
     assert d.info["valid_actions"] == 3 + 4 + 1 and d.action != pick  # pick(o2) masked, its look not
@@ -72,10 +72,10 @@ def test_a_refused_pick_is_masked_until_a_closer_look(untrained):
 
 def test_it_stops_when_the_belief_says_the_goal_holds(untrained):
     policy = make_policy("sac", checkpoint=untrained)
-    policy.reset(OBJECTS, GOAL)
+    policy.reset(OBJECTS, GOAL, 0)
     d = policy.act(_belief(list(GOAL)))
     assert d.action is None and "believed goal" in d.reason and d.info["stop"] == "believed_goal"
-    policy.reset(OBJECTS, GOAL)
+    policy.reset(OBJECTS, GOAL, 0)
     assert policy.act(_belief(list(GOAL), p=0.8)).info.get("stop") != "believed_goal"
 
 
@@ -92,7 +92,7 @@ def test_the_trained_policy_builds_the_tower_from_the_bottom():
     """Closed loop on hand-written certain beliefs (the test applies pick / place itself): the
     shipped policy puts o2 on o3 before o1 on o2, and stops once the goal is believed."""
     policy = make_policy("sac", **load_policy_config("policies/sac.yaml"))
-    policy.reset(OBJECTS, GOAL)
+    policy.reset(OBJECTS, GOAL, 0)
     below: dict[str, str] = {}
     last, places = None, []
     for _ in range(12):
@@ -114,7 +114,7 @@ def test_the_trained_policy_builds_the_tower_from_the_bottom():
 
 def test_the_table_covers_the_episode_objects_only(untrained):
     policy = make_policy("sac", checkpoint=untrained)
-    policy.reset(OBJECTS, GOAL)
+    policy.reset(OBJECTS, GOAL, 0)
     assert policy.slots == ("o1", "o2", "o3", "o0")
     with pytest.raises(ValueError, match="differ"):
         policy.act(ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJECTS[:3], [])))
