@@ -18,7 +18,8 @@ Evidence quality is measured, not assumed: the depth noise from second differenc
 of the depth image, the pixel footprint at the object's distance, the share of the
 outline bordered by nearer objects (or cut by the image border) and the visibility,
 visible pixels over those expected from the projection of the estimated box. These
-set the std of every coordinate, and :mod:`~nesy_maniskill.perception.soft_relations`
+set the std of every coordinate (:mod:`~nesy_maniskill.perception.box_uncertainty`, the
+model the ``rgbd`` translator shares), and :mod:`~nesy_maniskill.perception.soft_relations`
 turns box margins with stds into probabilities. Objects with fewer than
 ``min_pixels`` pixels are unseen: every atom about them is 0.5 and they get no estimate.
 """
@@ -31,6 +32,7 @@ import numpy as np
 from scipy import ndimage
 
 from nesy_maniskill.perception.base import PerceptionFrame, Translator
+from nesy_maniskill.perception.box_uncertainty import BoxUncertaintyConfig, bottom_std
 from nesy_maniskill.perception.geometry import (
     backproject_pixels,
     box_corners,
@@ -52,52 +54,25 @@ _SHIFTS = ((0, 1), (0, -1), (1, 0), (-1, 0))  # 4-neighbourhood, (row, column)
 
 
 @dataclass(frozen=True)
-class GeometricConfig:
-    """Settings of the geometric translator (lengths in metres).
-
-    ``base_std`` is the error floor of any coordinate; ``pixel_std`` the share of one
-    pixel's footprint added to it; a share ``1 - visibility`` of the object unseen adds
-    ``occlusion_std * sqrt(1 - visibility) * max(length, hidden_extent)`` (the seen
-    length understates what may hide behind an occluder), and a share ``t`` of the
-    outline on the image border ``truncation_std * t * max(length, hidden_extent)``
-    (beyond the border nothing bounds the object); below ``full_pixels``
-    visible pixels every std grows as ``sqrt(full_pixels / n)``. The defaults were
-    chosen on 150 rendered YCB scenes of the three tasks (reset seeds 1000-1149, which
-    neither the tests nor the benchmark use; wrapper-default sensor noise) so that
-    horizontal position errors are 0.75-1.25 stds (RMS z-score) in every visibility
-    band, erring on the wide side for occluded objects.
-    """
+class GeometricConfig(BoxUncertaintyConfig):
+    """Settings of the geometric translator (lengths in metres): the box-uncertainty
+    settings of :class:`~nesy_maniskill.perception.box_uncertainty.BoxUncertaintyConfig`,
+    and how boxes are measured: the ``table_height``, the ``min_pixels`` an object needs
+    to be seen, and the percentiles that make its extents robust to stray pixels."""
 
     table_height: float = 0.0
     min_pixels: int = 10
-    full_pixels: int = 150
-    base_std: float = 0.0015
-    pixel_std: float = 0.3
-    occlusion_std: float = 0.1
-    truncation_std: float = 0.3
-    hidden_extent: float = 0.15
-    snap_tol: float = 0.03
-    bottom_occluded_share: float = 0.3
     lo_percentile: float = 1.0
     hi_percentile: float = 99.0
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
                 raise ValueError(f"{f.name} must be a finite number, got {v!r}")
-        for name in ("min_pixels", "full_pixels"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
-        if self.base_std <= 0:
-            raise ValueError(f"base_std must be > 0, got {self.base_std!r}")
-        for name in ("pixel_std", "occlusion_std", "truncation_std", "hidden_extent", "snap_tol"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        if not 0.0 <= self.bottom_occluded_share <= 1.0:
-            raise ValueError(
-                f"bottom_occluded_share must lie in [0, 1], got {self.bottom_occluded_share}"
-            )
+        if not isinstance(self.min_pixels, int) or self.min_pixels < 1:
+            raise ValueError(f"min_pixels must be an integer >= 1, got {self.min_pixels!r}")
         if not 0.0 <= self.lo_percentile < self.hi_percentile <= 100.0:
             raise ValueError(
                 "need 0 <= lo_percentile < hi_percentile <= 100, got "
@@ -235,7 +210,7 @@ class GeometricTranslator(Translator):
         for name, r in raw.items():
             support, support_top = self._support(name, r, raw, sigma_d)
             gap = r["z_low"] - support_top
-            snap = gap <= cfg.snap_tol or r["low_occluded"] > cfg.bottom_occluded_share
+            snap = cfg.snaps(gap, r["low_occluded"])
             bottom = support_top if snap else r["z_low"]
             bridged = max(gap, 0.0) if snap else 0.0
             size = np.array([r["ext"][0], r["ext"][1], max(r["top"] - bottom, r["px"])])
@@ -247,19 +222,9 @@ class GeometricTranslator(Translator):
                 images.visibility(uv, r["sid"], r["count"], r["far"] + 0.01, bottom),
                 1.0 - r["occluded"],
             )
-            inflate = np.sqrt(max(1.0, cfg.full_pixels / r["count"]))
-            meas = np.sqrt(cfg.base_std**2 + (cfg.pixel_std * r["px"]) ** 2 + sigma_d**2) * inflate
-            reach = max(size[0], cfg.hidden_extent)
-            sigma_xy = float(
-                np.linalg.norm(
-                    [
-                        meas,
-                        cfg.occlusion_std * np.sqrt(1.0 - visibility) * reach,
-                        cfg.truncation_std * r["truncated"] * reach,
-                    ]
-                )
-            )
-            sigma_bottom = float(np.hypot(meas, 0.5 * bridged))
+            meas = cfg.measurement_std(r["px"], sigma_d, r["count"])
+            sigma_xy = cfg.position_std(meas, visibility, size[0], r["truncated"])
+            sigma_bottom = bottom_std(meas, bridged)
             out[name] = ObjectObservation(
                 name=name,
                 n_pixels=r["count"],

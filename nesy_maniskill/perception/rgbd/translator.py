@@ -3,7 +3,8 @@
 Segments come from :mod:`.segments`, their identities from :mod:`.identity`. Each
 segment gets an upright box with stds as the ``geometric`` translator builds them
 (top from its top face, footprint from the oriented rectangle, bottom snapped to its
-support when close or when its lower outline is hidden), with the catalogue filling
+support when close or when its lower outline is hidden; the stds from the one model
+both share, :mod:`~nesy_maniskill.perception.box_uncertainty`), with the catalogue filling
 in what the view misses: the footprint is at least the identified object's
 (``max(measured, c * catalogue)``, ``c`` the identity's confidence), and a bottom not
 snapped is pulled towards ``top - catalogue height`` with weight ``c``, its std
@@ -26,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nesy_maniskill.perception.base import Translator
+from nesy_maniskill.perception.box_uncertainty import BoxUncertaintyConfig, bottom_std
 from nesy_maniskill.perception.geometry import box_corners, convex_silhouette, project
 from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.rgbd.cloud import Cloud, CloudConfig, NoTableInView, build_cloud
@@ -43,34 +45,26 @@ from nesy_maniskill.symbolic.atoms import (
 
 
 @dataclass(frozen=True)
-class RGBDConfig:
-    """Settings of the ``rgbd`` translator (metres). The std terms mean what they mean
-    in :class:`~nesy_maniskill.perception.geometric.GeometricConfig`."""
+class RGBDConfig(BoxUncertaintyConfig):
+    """Settings of the ``rgbd`` translator (metres): the box-uncertainty settings of
+    :class:`~nesy_maniskill.perception.box_uncertainty.BoxUncertaintyConfig` (its
+    ``base_std`` floor a little wider, for the sensor's own segments and cloud), the
+    cloud and segmentation, the identity model, the identity assignment's ``miss_weight``
+    and the ``seen_mass`` of assignment an object needs to get an estimate."""
 
+    base_std: float = 0.002
     cloud: CloudConfig = field(default_factory=CloudConfig)
     segments: SegmentConfig = field(default_factory=SegmentConfig)
     identity_path: str = str(DEFAULT_PATH)
     miss_weight: float = 0.1
     seen_mass: float = 0.5
-    snap_tol: float = 0.03
-    bottom_occluded_share: float = 0.3
-    base_std: float = 0.002
-    pixel_std: float = 0.3
-    occlusion_std: float = 0.1
-    truncation_std: float = 0.3
-    hidden_extent: float = 0.15
-    full_pixels: int = 150
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not isinstance(self.cloud, CloudConfig) or not isinstance(self.segments, SegmentConfig):
             raise TypeError("cloud must be a CloudConfig and segments a SegmentConfig")
         if not (self.miss_weight > 0.0 and 0.0 < self.seen_mass < 1.0):
             raise ValueError("need miss_weight > 0 and 0 < seen_mass < 1")
-        for name in ("base_std", "snap_tol", "pixel_std", "occlusion_std", "truncation_std", "hidden_extent"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        if self.base_std <= 0 or self.full_pixels < 1:
-            raise ValueError("need base_std > 0 and full_pixels >= 1")
 
 
 @dataclass(frozen=True, eq=False)
@@ -187,7 +181,7 @@ class RGBDTranslator(Translator):
             h_std = float(np.sqrt(max(w @ (heights - h_mean) ** 2 / real, 0.0))) if real > 1e-9 else 0.0
             best = int(np.argmax(w)) if len(w) else 0
             gap = m.low - m.support
-            snap = gap <= cfg.snap_tol or m.low_occluded > cfg.bottom_occluded_share
+            snap = cfg.snaps(gap, m.low_occluded)
             if snap:
                 bottom, bridged = m.support, max(gap, 0.0)
             else:
@@ -195,20 +189,16 @@ class RGBDTranslator(Translator):
                 bridged = abs(m.low - bottom)
             ext = np.maximum(m.extents, conf * footprints[best]) if len(w) else m.extents
             height = max(m.top - bottom, m.px)
-            inflate = np.sqrt(max(1.0, cfg.full_pixels / m.n_pixels))
-            meas = np.sqrt(cfg.base_std**2 + (cfg.pixel_std * m.px) ** 2 + sigma_d**2) * inflate
+            meas = cfg.measurement_std(m.px, sigma_d, m.n_pixels)
             z0 = float(obs.cloud.table_z(m.centre_xy))
             centre = np.array([*m.centre_xy, z0 + bottom + height / 2])
             size = np.array([ext[0], ext[1], height])
             uv, _ = project(box_corners(centre, size, m.yaw), frame.intrinsics, world2cam)
             _, area = convex_silhouette(uv, frame.shape)
             vis = min(1.0 - m.occluded, m.n_pixels / area if area > 0 else 1.0)
-            reach = max(ext[0], cfg.hidden_extent)
-            sigma_xy = float(np.linalg.norm([
-                meas, cfg.occlusion_std * np.sqrt(max(1.0 - vis, 0.0)) * reach,
-                cfg.truncation_std * m.truncated * reach,
-            ]))
-            sigma_bottom = float(np.linalg.norm([meas, 0.5 * bridged, 0.0 if snap else conf * h_std]))
+            sigma_xy = cfg.position_std(meas, vis, ext[0], m.truncated)
+            # a bottom pulled towards the identity's height is as unsure as that height
+            sigma_bottom = float(np.hypot(bottom_std(meas, bridged), 0.0 if snap else conf * h_std))
             rows.append((m.centre_xy, ext, m.yaw, bottom, m.top, sigma_xy, meas, sigma_bottom))
             extras.append((tuple(float(v) for v in centre), tuple(float(v) for v in size), float(m.yaw), float(max(vis, 0.0))))
         cols = list(zip(*rows, strict=True))
