@@ -6,10 +6,10 @@ from __future__ import annotations
 import pytest
 import torch
 
+from nesy_maniskill.learning.checkpoint import MAX_BYTES
 from nesy_maniskill.perception import make_translator
 from nesy_maniskill.perception.baselines.checkpoint import FORMAT
 from nesy_maniskill.perception.baselines.translator import CHECKPOINTS
-from nesy_maniskill.perception.learned.checkpoint import MAX_BYTES
 
 
 @pytest.mark.parametrize("kind", ["ltn", "predinet"])

@@ -3,9 +3,9 @@
 import pytest
 import torch
 
+from nesy_maniskill.learning.checkpoint import CheckpointError
 from nesy_maniskill.perception.learned.checkpoint import (
     Checkpoint,
-    CheckpointError,
     load_checkpoint,
     save_checkpoint,
 )
@@ -59,31 +59,12 @@ def test_the_file_is_plain_data(saved):
     assert all(v.dtype == torch.float16 for v in data["state_dict"].values() if v.is_floating_point())
 
 
-def test_text_file_gives_a_checkpoint_error_naming_it(tmp_path):
-    """torch's unpickler fails on text with a bare KeyError (e.g. ``KeyError: 101``)."""
-    bad = tmp_path / "notes.txt"
-    bad.write_text("hello world, not a checkpoint\n")
-    with pytest.raises(CheckpointError, match=f"{bad} is not a readable torch checkpoint"):
-        load_checkpoint(bad)
-
-
-def test_truncated_file_gives_a_clear_error(saved, tmp_path):
-    bad = tmp_path / "truncated.pt"
-    bad.write_bytes(saved[1].read_bytes()[:5000])
-    with pytest.raises(CheckpointError, match="corrupted or truncated"):
-        load_checkpoint(bad)
-
-
-def test_other_files_and_versions_are_refused(tmp_path):
+def test_other_kinds_of_checkpoint_are_refused(tmp_path):
+    """Reading itself is checked in tests/learning; here: the learned translator's own tag."""
     other = tmp_path / "other.pt"
-    torch.save({"weights": torch.zeros(3)}, other)
+    torch.save({"format": "nesy-maniskill-learned-rgbd", "version": 1}, other)
     with pytest.raises(CheckpointError, match="is not a nesy-maniskill-learned-translator"):
         load_checkpoint(other)
-    torch.save({"format": "nesy-maniskill-learned-translator", "version": 99}, other)
-    with pytest.raises(CheckpointError, match="version 99"):
-        load_checkpoint(other)
-    with pytest.raises(FileNotFoundError, match="no checkpoint"):
-        load_checkpoint(tmp_path / "missing.pt")
 
 
 def test_weights_of_another_architecture_are_refused(saved, tmp_path):

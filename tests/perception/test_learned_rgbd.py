@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 import torch
 
+from nesy_maniskill.learning.checkpoint import MAX_BYTES, CheckpointError
 from nesy_maniskill.perception import make_translator
 from nesy_maniskill.perception.base import SCENE_CAMERA, capture_frame
 from nesy_maniskill.perception.learned import sensor_features, sensor_model, sensor_translator
-from nesy_maniskill.perception.learned.checkpoint import MAX_BYTES, CheckpointError, load_checkpoint
+from nesy_maniskill.perception.learned.checkpoint import load_checkpoint
 from nesy_maniskill.perception.learned.sensor_checkpoint import FORMAT, load_sensor_checkpoint
 from nesy_maniskill.perception.learned.sensor_training import MIN_CONFIDENCES
 from nesy_maniskill.perception.learned.sensor_translator import (

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import torch
 
+from nesy_maniskill.learning.checkpoint import CheckpointError
 from nesy_maniskill.perception import make_translator
 from nesy_maniskill.perception.baselines import features, translator
 from nesy_maniskill.perception.baselines.checkpoint import load_baseline, save_baseline
 from nesy_maniskill.perception.baselines.data import Batch
 from nesy_maniskill.perception.baselines.features import N_OBJECT
 from nesy_maniskill.perception.baselines.training import train_step
-from nesy_maniskill.perception.learned.checkpoint import CheckpointError
 from nesy_maniskill.perception.learned.reading import SceneDataset
 from nesy_maniskill.perception.learned.sensor_reading import sensor_scene
 from nesy_maniskill.perception.learned.sensor_translator import DEFAULT_CHECKPOINT as LEARNED_RGBD

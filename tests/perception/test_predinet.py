@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import torch
 
+from nesy_maniskill.learning.checkpoint import CheckpointError
 from nesy_maniskill.perception import make_translator
 from nesy_maniskill.perception.baselines.checkpoint import load_baseline, save_baseline
 from nesy_maniskill.perception.baselines.data import Batch
 from nesy_maniskill.perception.baselines.training import train_step
-from nesy_maniskill.perception.learned.checkpoint import CheckpointError
 from nesy_maniskill.perception.learned.reading import SceneDataset
 from nesy_maniskill.perception.learned.sensor_reading import sensor_scene
 from nesy_maniskill.symbolic.atoms import RELATIONS

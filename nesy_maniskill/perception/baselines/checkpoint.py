@@ -16,14 +16,14 @@ from typing import Any
 
 from torch import nn
 
-from nesy_maniskill.perception.baselines.ltn_model import LTNConfig, LTNRelations
-from nesy_maniskill.perception.baselines.predinet import PrediNetConfig, PrediNetRelations
-from nesy_maniskill.perception.learned.checkpoint import (
+from nesy_maniskill.learning.checkpoint import (
     CheckpointError,
     load_weights,
     read_checkpoint,
     write_checkpoint,
 )
+from nesy_maniskill.perception.baselines.ltn_model import LTNConfig, LTNRelations
+from nesy_maniskill.perception.baselines.predinet import PrediNetConfig, PrediNetRelations
 
 FORMAT = "nesy-maniskill-baseline"
 VERSION = 1

@@ -1,54 +1,54 @@
-"""Saving and loading trained translators: fp16 weights plus everything needed to use them.
+"""Saving and loading the learned translators' checkpoints (``learned`` and ``learned-rgbd``).
 
-A checkpoint is a plain dict that ``torch.load(weights_only=True)`` can read (no
-pickled classes): the format tag and version, the architecture (``model_config``), the
-input resolution, the weights in fp16 (half the size; the network runs in fp32 after
-loading), the post-hoc decision settings (per-relation thresholds, the temperature
+Both kinds are :mod:`nesy_maniskill.learning.checkpoint` files (plain dicts that
+``torch.load(weights_only=True)`` reads, no pickled classes) holding the same fields: the
+format tag and version, the architecture (``model_config``), the input resolution, the
+weights in fp16 (half the size; the network runs in fp32 after loading), the post-hoc
+decision settings fitted on validation (per-relation thresholds, the temperature
 calibrator, the On geometry check) and JSON-like metadata (training settings, data set,
-history, test metrics). Anything else (a truncated file, another kind of checkpoint, a
-state dict that does not fit the architecture) raises :class:`CheckpointError` saying
-what is wrong.
-
-The parts every checkpoint kind of the project shares live here too: writing a dict
-atomically within the shipping limit (:func:`write_checkpoint`), reading one back with its
-format, version and keys checked (:func:`read_checkpoint`), fp16 weights
-(:func:`half_weights`) and loading weights with a message that names what does not fit
-(:func:`load_weights`). ``learned-rgbd`` and the baselines use them with their own tags.
+history, test metrics). :class:`TranslatorCheckpoint` is that content loaded, and
+:func:`write_translator_checkpoint` / :func:`read_translator_checkpoint` write and read
+it for either kind, which adds its own fields (``learned-rgbd``: the identity
+calibration, :mod:`.sensor_checkpoint`) under its own format tag, so neither translator
+loads the other's file by mistake. Anything unusable raises
+:class:`~nesy_maniskill.learning.checkpoint.CheckpointError` saying what is wrong.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
+from torch import nn
 
-from nesy_maniskill.errors import UserError
+from nesy_maniskill.learning.checkpoint import (
+    CheckpointError,
+    half_weights,
+    load_weights,
+    read_checkpoint,
+    write_checkpoint,
+)
 from nesy_maniskill.perception.learned.config import ModelConfig
 from nesy_maniskill.perception.learned.model import RelationNet
 from nesy_maniskill.symbolic.calibration import Calibrator
 from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds
 
-MAX_BYTES = 25_000_000
-"""The shipping limit of a checkpoint (issues 15, 17, 18)."""
 FORMAT = "nesy-maniskill-learned-translator"
 VERSION = 1
-_KEYS = ("format", "version", "model_config", "image_size", "state_dict", "thresholds",
-         "calibrator", "on_geometry", "metadata")
-
-
-class CheckpointError(UserError, ValueError):
-    """A checkpoint that cannot be used: unreadable, of another format, or mismatched."""
+TRANSLATOR_KEYS = ("format", "version", "model_config", "image_size", "state_dict", "thresholds",
+                   "calibrator", "on_geometry", "metadata")
+"""The keys every learned translator's checkpoint holds."""
 
 
 @dataclass(frozen=True, eq=False)
-class Checkpoint:
-    """A loaded checkpoint: the network (fp32, eval mode) and its decision settings."""
+class TranslatorCheckpoint:
+    """A loaded learned-translator checkpoint: the network (fp32, eval mode), its input
+    size and its decision settings; each kind extends it with its own fields."""
 
-    model: RelationNet
+    model: nn.Module
     image_size: int
     thresholds: Thresholds | None = None
     calibrator: Calibrator | None = None
@@ -56,62 +56,22 @@ class Checkpoint:
     metadata: dict[str, Any] = field(default_factory=dict)
 
 
-def half_weights(model: torch.nn.Module) -> dict[str, torch.Tensor]:
-    """``model``'s state dict on the CPU, floating-point tensors in fp16 (half the file)."""
-    return {k: v.detach().to("cpu", torch.float16) if v.is_floating_point() else v.detach().cpu()
-            for k, v in model.state_dict().items()}
+@dataclass(frozen=True, eq=False)
+class Checkpoint(TranslatorCheckpoint):
+    """A loaded ``learned`` checkpoint (``model`` is a
+    :class:`~nesy_maniskill.perception.learned.model.RelationNet`)."""
 
 
-def write_checkpoint(path: str | Path, data: dict[str, Any], max_bytes: int = MAX_BYTES) -> Path:
-    """Write the checkpoint dict ``data`` to ``path`` (parents created) through a
-    ``.partial`` file renamed into place, so a crash never leaves half a checkpoint; its
-    ``metadata`` goes through JSON first, so only plain types reach the file (weights-only
-    loading refuses anything else, e.g. torch's own version string class). A file over
-    ``max_bytes`` is not written: a ``ValueError`` says by how much."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if "metadata" in data:
-        data = {**data, "metadata": json.loads(json.dumps(data["metadata"]))}
-    tmp = path.with_suffix(path.suffix + ".partial")
-    torch.save(data, tmp)
-    size = tmp.stat().st_size
-    if size > max_bytes:
-        tmp.unlink()
-        raise ValueError(f"checkpoint would be {size / 1e6:.1f} MB, over the {max_bytes / 1e6:.0f} MB limit")
-    tmp.replace(path)
-    return path
+C = TypeVar("C", bound=TranslatorCheckpoint)
 
 
-def read_checkpoint(path: str | Path, fmt: str, version: int, keys: tuple[str, ...]) -> dict[str, Any]:
-    """The dict a :func:`write_checkpoint` file holds, read weights-only; a missing file
-    raises ``FileNotFoundError``, anything unreadable, of another format or version, or
-    lacking one of ``keys`` raises :class:`CheckpointError` saying which."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001  (the unpickler fails on garbage in many ways, e.g. KeyError)
-        raise CheckpointError(
-            f"{path} is not a readable torch checkpoint (corrupted or truncated? another kind "
-            f"of file?): {type(e).__name__}: {e}"
-        ) from None
-    if not isinstance(data, dict) or data.get("format") != fmt:
-        got = data.get("format") if isinstance(data, dict) else type(data).__name__
-        raise CheckpointError(f"{path} is not a {fmt} checkpoint (format: {got!r})")
-    if data.get("version") != version:
-        raise CheckpointError(f"{path} has checkpoint version {data.get('version')!r}; this code reads {version}")
-    missing = [k for k in keys if k not in data]
-    if missing:
-        raise CheckpointError(f"{path} lacks {missing}")
-    return data
-
-
-def translator_fields(checkpoint: Any) -> dict[str, Any]:
-    """What the ``learned`` and ``learned-rgbd`` checkpoints share, from either loaded
-    form: architecture, input size, fp16 weights, thresholds, calibrator, On geometry and
-    metadata."""
-    return {
+def write_translator_checkpoint(path: str | Path, fmt: str, version: int, checkpoint: TranslatorCheckpoint,
+                                **own: Any) -> Path:
+    """Write ``checkpoint`` as a ``fmt`` file of ``version`` (atomically, parents created),
+    with a kind's ``own`` fields (plain data) after the shared ones."""
+    return write_checkpoint(path, {
+        "format": fmt,
+        "version": version,
         "model_config": checkpoint.model.config.to_dict(),
         "image_size": int(checkpoint.image_size),
         "state_dict": half_weights(checkpoint.model),
@@ -119,62 +79,40 @@ def translator_fields(checkpoint: Any) -> dict[str, Any]:
         "calibrator": None if checkpoint.calibrator is None else checkpoint.calibrator.to_dict(),
         "on_geometry": checkpoint.on_geometry.to_dict(),
         "metadata": checkpoint.metadata,
-    }
+        **own,
+    })
 
 
-def read_translator_fields(data: dict[str, Any], path: str | Path, extra: Callable[[], Any] = lambda: None) -> tuple:
-    """The shared fields of a read checkpoint dict as values: (model config, image size,
-    thresholds, calibrator, On geometry, ``extra()``), any invalid one raising
-    :class:`CheckpointError`; ``extra`` parses a kind's own fields under the same check."""
+def read_translator_checkpoint(path: str | Path, fmt: str, version: int, kind: type[C],
+                               network: Callable[[ModelConfig], nn.Module], device: str | torch.device = "cpu",
+                               **own: Callable[[Any], Any]) -> C:
+    """Read a :func:`write_translator_checkpoint` file of ``fmt`` and ``version`` into
+    ``kind``: the network built by ``network`` from the stored architecture, on
+    ``device``, and each of a kind's ``own`` fields parsed from its stored value by the
+    given function. Any invalid setting raises :class:`CheckpointError`."""
+    data = read_checkpoint(path, fmt, version, TRANSLATOR_KEYS + tuple(own))
     try:
-        return (
-            ModelConfig.from_dict(dict(data["model_config"])),
-            int(data["image_size"]),
-            None if data["thresholds"] is None else Thresholds.from_dict(data["thresholds"]),
-            None if data["calibrator"] is None else Calibrator.from_dict(data["calibrator"]),
-            OnGeometry(**data["on_geometry"]),
-            extra(),
-        )
+        config = ModelConfig.from_dict(dict(data["model_config"]))
+        settings = {
+            "image_size": int(data["image_size"]),
+            "thresholds": None if data["thresholds"] is None else Thresholds.from_dict(data["thresholds"]),
+            "calibrator": None if data["calibrator"] is None else Calibrator.from_dict(data["calibrator"]),
+            "on_geometry": OnGeometry(**data["on_geometry"]),
+            **{name: parse(data[name]) for name, parse in own.items()},
+        }
     except (TypeError, ValueError, KeyError) as e:
         raise CheckpointError(f"{path} has invalid settings: {e}") from None
+    model = network(config)
+    load_weights(model, data["state_dict"], path)
+    model.to(device).eval()
+    return kind(model=model, metadata=dict(data["metadata"]), **settings)
 
 
 def save_checkpoint(path: str | Path, checkpoint: Checkpoint) -> Path:
-    """Write ``checkpoint`` to ``path`` (parents created); returns the path."""
-    return write_checkpoint(path, {"format": FORMAT, "version": VERSION, **translator_fields(checkpoint)})
+    """Write the ``learned`` ``checkpoint`` to ``path`` (parents created); returns the path."""
+    return write_translator_checkpoint(path, FORMAT, VERSION, checkpoint)
 
 
 def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> Checkpoint:
     """Read a checkpoint written by :func:`save_checkpoint` (see the module docstring)."""
-    data = read_checkpoint(path, FORMAT, VERSION, _KEYS)
-    config, image_size, thresholds, calibrator, on_geometry, _ = read_translator_fields(data, path)
-    model = RelationNet(config)
-    load_weights(model, data["state_dict"], path)
-    model.to(device).eval()
-    return Checkpoint(model, image_size, thresholds, calibrator, on_geometry, dict(data["metadata"]))
-
-
-def load_weights(model: torch.nn.Module, state: Any, path: str | Path) -> None:
-    """Load ``state`` into ``model``, cast to its dtypes; weights that do not fit its
-    architecture raise :class:`CheckpointError` naming the missing, unexpected and
-    misshapen tensors."""
-    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise CheckpointError(f"{path}: state_dict is not a mapping of names to tensors")
-    own = model.state_dict()
-    missing = sorted(set(own) - set(state))
-    unexpected = sorted(set(state) - set(own))
-    shapes = [f"{k}: {tuple(state[k].shape)} vs {tuple(v.shape)}"
-              for k, v in own.items() if k in state and state[k].shape != v.shape]
-    if missing or unexpected or shapes:
-        raise CheckpointError(
-            f"{path}: weights do not fit the architecture {_architecture(model)}: "
-            f"missing {missing[:5]}{'...' if len(missing) > 5 else ''}, "
-            f"unexpected {unexpected[:5]}{'...' if len(unexpected) > 5 else ''}, "
-            f"shape mismatches {shapes[:5]}{'...' if len(shapes) > 5 else ''}"
-        )
-    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
-
-
-def _architecture(model: torch.nn.Module) -> Any:
-    config = getattr(model, "config", None)
-    return config.to_dict() if hasattr(config, "to_dict") else type(model).__name__
+    return read_translator_checkpoint(path, FORMAT, VERSION, Checkpoint, RelationNet, device)

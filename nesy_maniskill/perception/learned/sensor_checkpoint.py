@@ -1,8 +1,8 @@
 """Saving and loading ``learned-rgbd`` checkpoints (plain dicts, ``torch.load(weights_only=True)``).
 
-As :mod:`.checkpoint` for ``learned``: a format tag, the architecture, the input size, fp16
-weights, the post-hoc settings fitted on validation (relation temperatures, thresholds,
-the On geometry check, and here the identity calibration) and JSON-like metadata. Its own
+The fields every learned translator's checkpoint holds (:mod:`.checkpoint`: the
+architecture, the input size, fp16 weights, relation temperatures, thresholds, the On
+geometry check, JSON-like metadata) and here the identity calibration, under its own
 format tag, so neither translator can load the other's file by mistake.
 """
 
@@ -10,25 +10,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import torch
 
 from nesy_maniskill.perception.learned.checkpoint import (
-    load_weights,
-    read_checkpoint,
-    read_translator_fields,
-    translator_fields,
-    write_checkpoint,
+    TranslatorCheckpoint,
+    read_translator_checkpoint,
+    write_translator_checkpoint,
 )
 from nesy_maniskill.perception.learned.sensor_model import SensorRelationNet
-from nesy_maniskill.symbolic.calibration import Calibrator
-from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds
 
 FORMAT = "nesy-maniskill-learned-rgbd"
 VERSION = 1
-_KEYS = ("format", "version", "model_config", "image_size", "state_dict", "thresholds",
-         "calibrator", "identity", "on_geometry", "metadata")
 
 
 @dataclass(frozen=True)
@@ -58,32 +51,21 @@ class IdentityCalibration:
 
 
 @dataclass(frozen=True, eq=False)
-class SensorCheckpoint:
-    """A loaded ``learned-rgbd`` checkpoint: the network (fp32, eval) and its settings."""
+class SensorCheckpoint(TranslatorCheckpoint):
+    """A loaded ``learned-rgbd`` checkpoint: a
+    :class:`~nesy_maniskill.perception.learned.sensor_model.SensorRelationNet` (fp32, eval),
+    the shared settings and the identity calibration."""
 
-    model: SensorRelationNet
-    image_size: int
-    thresholds: Thresholds | None = None
-    calibrator: Calibrator | None = None
     identity: IdentityCalibration = IdentityCalibration()
-    on_geometry: OnGeometry = OnGeometry()
-    metadata: dict[str, Any] = field(default_factory=dict)
 
 
 def save_sensor_checkpoint(path: str | Path, checkpoint: SensorCheckpoint) -> Path:
     """Write ``checkpoint`` to ``path`` (atomically, parents created)."""
-    return write_checkpoint(path, {"format": FORMAT, "version": VERSION, **translator_fields(checkpoint),
-                                   "identity": checkpoint.identity.to_dict()})
+    return write_translator_checkpoint(path, FORMAT, VERSION, checkpoint, identity=checkpoint.identity.to_dict())
 
 
 def load_sensor_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> SensorCheckpoint:
     """Read a file written by :func:`save_sensor_checkpoint`; anything else raises
-    :class:`~nesy_maniskill.perception.learned.checkpoint.CheckpointError`."""
-    data = read_checkpoint(path, FORMAT, VERSION, _KEYS)
-    config, image_size, thresholds, calibrator, on_geometry, identity = read_translator_fields(
-        data, path, lambda: IdentityCalibration(**data["identity"]))
-    model = SensorRelationNet(config)
-    load_weights(model, data["state_dict"], path)
-    model.to(device).eval()
-    return SensorCheckpoint(model, image_size, thresholds, calibrator, identity, on_geometry,
-                            dict(data["metadata"]))
+    :class:`~nesy_maniskill.learning.checkpoint.CheckpointError`."""
+    return read_translator_checkpoint(path, FORMAT, VERSION, SensorCheckpoint, SensorRelationNet, device,
+                                      identity=lambda d: IdentityCalibration(**d))

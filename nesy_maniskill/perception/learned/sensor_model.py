@@ -35,10 +35,10 @@ import torch.nn.functional as F
 from scipy.optimize import linear_sum_assignment
 from torch import nn
 
+from nesy_maniskill.learning.resnet import FEATURE_DIM
 from nesy_maniskill.perception.learned.config import ModelConfig
 from nesy_maniskill.perception.learned.features import box_iou, edge_features
 from nesy_maniskill.perception.learned.model import (
-    FEATURE_DIM,
     RelationNet,
     _mlp,
     gather_slots,

@@ -35,7 +35,8 @@ import numpy as np
 import torch
 from sklearn.linear_model import LogisticRegression
 
-from nesy_maniskill.perception.learned.checkpoint import CheckpointError, load_checkpoint
+from nesy_maniskill.learning.checkpoint import CheckpointError
+from nesy_maniskill.perception.learned.checkpoint import load_checkpoint
 from nesy_maniskill.perception.learned.config import LossConfig, scaled_milestones
 from nesy_maniskill.perception.learned.evaluate import score
 from nesy_maniskill.perception.learned.losses import Targets, detection_loss, relation_loss

@@ -5,7 +5,7 @@ each observation, a recurrent network carries the episode's history, and the nex
 skill call is read off its state, trained by behaviour cloning. Ours, step by step:
 
 * the scene camera's RGB (``image_size`` px) through the project's own ResNet-18
-  (:class:`~nesy_maniskill.perception.learned.model.ResNet18`, ImageNet-style
+  (:class:`~nesy_maniskill.learning.resnet.ResNet18`, ImageNet-style
   normalisation, no torchvision); its last map (512 x 4 x 4 at 128 px) reduced per cell
   by a 1x1 convolution to :data:`REDUCED` channels, flattened and projected to ``embed``;
 * the previous call as the runner reports it (kind, object, target, success; "none"
@@ -30,7 +30,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from nesy_maniskill.perception.learned.model import FEATURE_DIM, IMAGE_MEAN, IMAGE_STD, ResNet18
+from nesy_maniskill.learning.resnet import FEATURE_DIM, IMAGE_MEAN, IMAGE_STD, ResNet18
 from nesy_maniskill.policies.end_to_end.demos import GOAL_RELATIONS, KINDS, MODEL_IDS, TABLE_ID
 
 NUM_IDS = len(MODEL_IDS)

@@ -33,7 +33,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from nesy_maniskill.perception.learned.checkpoint import (
+from nesy_maniskill.learning.checkpoint import (
     CheckpointError,
     half_weights,
     load_weights,

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from nesy_maniskill.perception.learned.checkpoint import (
+from nesy_maniskill.learning.checkpoint import (
     CheckpointError,
     load_weights,
     read_checkpoint,

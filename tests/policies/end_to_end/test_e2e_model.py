@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from nesy_maniskill.perception.learned.checkpoint import CheckpointError
+from nesy_maniskill.learning.checkpoint import CheckpointError
 from nesy_maniskill.policies.end_to_end.demos import KINDS, TABLE_ID, DemoConfig
 from nesy_maniskill.policies.end_to_end.model import NUM_IDS, NUM_TARGETS, E2EConfig, E2ENet, Steps
 from nesy_maniskill.policies.end_to_end.training import (

@@ -9,8 +9,8 @@ import torch
 
 from nesy_maniskill.eval.episode import EpisodeRequest, EpisodeSpec
 from nesy_maniskill.eval.runner import run_episode
+from nesy_maniskill.learning.checkpoint import MAX_BYTES
 from nesy_maniskill.perception.base import PerceptionFrame
-from nesy_maniskill.perception.learned.checkpoint import MAX_BYTES
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.policies import load_policy_config, make_policy, policy_class
 from nesy_maniskill.policies.end_to_end.model import E2EConfig, E2ENet

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from nesy_maniskill.perception.learned.checkpoint import CheckpointError
+from nesy_maniskill.learning.checkpoint import CheckpointError
 from nesy_maniskill.perception.learned.train import main as train_main
 from nesy_maniskill.policies.sac import features as F
 from nesy_maniskill.policies.sac.loss import sac_losses
