@@ -4,11 +4,14 @@
   (``nesy-maniskill generate-data``, :mod:`.generate`);
 * :mod:`.features` holds the computed inputs (segment boxes, 3D points, the 18 edge
   features, slot matching);
-* :mod:`.model` the network (ResNet-18 from scratch, object queries, relation GNN);
+* :mod:`.model` the network (the shared ResNet-18 of :mod:`nesy_maniskill.learning.resnet`,
+  object queries, relation GNN);
 * :mod:`.config` the settings of the network, the loss and training, with the presets;
 * :mod:`.losses` the multi-task loss; :mod:`.training` training and the post-hoc fit
   (``nesy-maniskill train``, :mod:`.train`); :mod:`.evaluate` the post-hoc fit and test scores;
-* :mod:`.checkpoint` saving and loading.
+* :mod:`.checkpoint` saving and loading (on :mod:`nesy_maniskill.learning.checkpoint`'s files);
+  :mod:`.checkpoint_translator` what both learned translators share (config, loading,
+  post-processing).
 
 The translator itself, registered as ``learned``, is
 :class:`nesy_maniskill.perception.learned.translator.LearnedTranslator` (privileged: its

@@ -21,10 +21,11 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from nesy_maniskill.perception.learned.checkpoint_translator import postprocess
 from nesy_maniskill.perception.learned.features import box_iou
 from nesy_maniskill.perception.learned.model import RelationNet, forward_matched
 from nesy_maniskill.perception.learned.reading import SceneDataset, TrainArrays
-from nesy_maniskill.perception.learned.translator import LearnedTranslator, postprocess
+from nesy_maniskill.perception.learned.translator import LearnedTranslator
 from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.seeding import derive_rng
 from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, SymbolicState

@@ -37,6 +37,7 @@ from sklearn.linear_model import LogisticRegression
 
 from nesy_maniskill.learning.checkpoint import CheckpointError
 from nesy_maniskill.perception.learned.checkpoint import load_checkpoint
+from nesy_maniskill.perception.learned.checkpoint_translator import postprocess
 from nesy_maniskill.perception.learned.config import LossConfig, scaled_milestones
 from nesy_maniskill.perception.learned.evaluate import score
 from nesy_maniskill.perception.learned.losses import Targets, detection_loss, relation_loss
@@ -65,7 +66,6 @@ from nesy_maniskill.perception.learned.sensor_translator import (
     Perception,
 )
 from nesy_maniskill.perception.learned.translator import DEFAULT_CHECKPOINT as LEARNED_CHECKPOINT
-from nesy_maniskill.perception.learned.translator import postprocess
 from nesy_maniskill.symbolic.atoms import Relation
 from nesy_maniskill.symbolic.calibration import ece, fit_calibrator
 from nesy_maniskill.symbolic.labels import paired_arrays

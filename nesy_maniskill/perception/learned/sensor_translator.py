@@ -32,12 +32,15 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
-import cv2
 import numpy as np
 import torch
 
-from nesy_maniskill.perception.base import Translator
+from nesy_maniskill.perception.learned.checkpoint_translator import (
+    CheckpointConfig,
+    CheckpointTranslator,
+)
 from nesy_maniskill.perception.learned.model import PAIR_RELATIONS, put_pair_probs
 from nesy_maniskill.perception.learned.sensor_checkpoint import (
     IdentityCalibration,
@@ -56,7 +59,6 @@ from nesy_maniskill.perception.learned.sensor_model import (
     catalogue_indices,
     relate_queries,
 )
-from nesy_maniskill.perception.learned.translator import postprocess
 from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.symbolic.atoms import (
@@ -71,33 +73,21 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "assets" / "checkpoin
 
 
 @dataclass(frozen=True)
-class LearnedRGBDConfig:
-    """``checkpoint``: a ``train-rgbd`` file (empty: the shipped one); ``calibrate`` /
-    ``validate_on``: the relation temperatures and the On check; ``min_confidence``: the
-    calibrated identity confidence below which an object is unseen (negative: the
-    checkpoint's)."""
+class LearnedRGBDConfig(CheckpointConfig):
+    """The settings of every learned translator
+    (:class:`~nesy_maniskill.perception.learned.checkpoint_translator.CheckpointConfig`;
+    ``checkpoint``: a ``train-rgbd`` file, empty for the shipped one) and
+    ``min_confidence``: the calibrated identity confidence below which an object is unseen
+    (negative: the checkpoint's)."""
 
-    checkpoint: str = ""
-    device: str = "cpu"
-    calibrate: bool = True
-    validate_on: bool = True
+    DEFAULT_CHECKPOINT: ClassVar[Path] = DEFAULT_CHECKPOINT
+
     min_confidence: float = -1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "checkpoint", str(self.checkpoint))
-        for name in ("calibrate", "validate_on"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        super().__post_init__()
         if not self.min_confidence <= 1.0:
             raise ValueError(f"min_confidence must be <= 1 (negative: the checkpoint's), got {self.min_confidence}")
-        try:
-            torch.device(self.device)
-        except (RuntimeError, TypeError):
-            raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda', got {self.device!r}") from None
-
-    @property
-    def checkpoint_path(self) -> Path:
-        return Path(self.checkpoint) if self.checkpoint else DEFAULT_CHECKPOINT
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,38 +128,18 @@ def platt(score: np.ndarray, identity: IdentityCalibration) -> np.ndarray:
     config=LearnedRGBDConfig,
     description="sensor-only learned translator: queries predict boxes and catalogue identities, box-depth GNN",
 )
-class LearnedRGBDTranslator(Translator):
+class LearnedRGBDTranslator(CheckpointTranslator):
     """SensorFrame -> detect and name objects -> relation GNN -> belief (module docstring)."""
 
     privileged = False
 
-    def __init__(self, config: LearnedRGBDConfig = LearnedRGBDConfig()) -> None:
-        path = config.checkpoint_path
-        if not path.is_file():
-            raise FileNotFoundError(
-                f"checkpoint {path} does not exist; train one with `nesy-maniskill train-rgbd` "
-                "and pass checkpoint=PATH"
-            )
-        self.config = config
-        self.use(load_sensor_checkpoint(path, config.device))
-
-    @classmethod
-    def from_checkpoint(cls, checkpoint: SensorCheckpoint,
-                        config: LearnedRGBDConfig = LearnedRGBDConfig()) -> LearnedRGBDTranslator:
-        """A translator around an in-memory checkpoint (how training evaluates itself)."""
-        self = cls.__new__(cls)
-        self.config = config
-        self.use(checkpoint)
-        return self
+    config_type = LearnedRGBDConfig
+    train_command = "train-rgbd"
+    load_checkpoint = staticmethod(load_sensor_checkpoint)
 
     def use(self, checkpoint: SensorCheckpoint) -> None:
-        """Switch to ``checkpoint`` (its network and post-hoc settings)."""
-        self.checkpoint = checkpoint
-        self.model = checkpoint.model.eval()
-        self.device = next(self.model.parameters()).device
+        super().use(checkpoint)
         self.thresholds = checkpoint.thresholds
-        self.calibrator = checkpoint.calibrator if self.config.calibrate else None
-        self.on_geometry = checkpoint.on_geometry if self.config.validate_on else None
         identity = checkpoint.identity
         if self.config.min_confidence >= 0:
             identity = dataclasses.replace(identity, min_confidence=self.config.min_confidence)
@@ -179,7 +149,7 @@ class LearnedRGBDTranslator(Translator):
     def translate(self, frame: SensorFrame) -> ProbabilisticSymbolicState:
         if not isinstance(frame, SensorFrame):
             raise TypeError(f"learned-rgbd is sensor-only and takes a SensorFrame, got {type(frame).__name__}")
-        return postprocess(self.translate_raw(frame), self.calibrator, self.on_geometry)
+        return super().translate(frame)
 
     def translate_raw(self, frame: SensorFrame) -> ProbabilisticSymbolicState:
         """The belief before the relation temperatures and the On check."""
@@ -188,11 +158,7 @@ class LearnedRGBDTranslator(Translator):
     @torch.no_grad()
     def detect(self, frame: SensorFrame) -> Detections:
         """Run the image part and build the foreground grid."""
-        size = self.checkpoint.image_size
-        rgb = frame.rgb
-        if rgb.shape[:2] != (size, size):
-            rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
-        image = torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1)))[None].to(self.device)
+        image = self.image_tensor(frame.rgb)
         feats, boxes, objectness = self.model.detect_features(self.model.features(image))
         grid = foreground_grid(frame.rgb, frame.depth, frame.intrinsics, frame.cam2world, frame.robot)
         stats = box_stats(grid, boxes[0].double().cpu().numpy())

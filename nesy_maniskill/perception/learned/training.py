@@ -211,13 +211,14 @@ def train(
 
 def fit_and_score(checkpoint: Checkpoint, ds: SceneDataset, progress: bool = True) -> Checkpoint:
     """Fit temperatures and thresholds on validation, score the test split (module doc)."""
+    from nesy_maniskill.perception.learned.checkpoint_translator import postprocess
     from nesy_maniskill.perception.learned.evaluate import (
         detection_quality,
         fit_posthoc,
         score,
         translate_scenes,
     )
-    from nesy_maniskill.perception.learned.translator import LearnedTranslator, postprocess
+    from nesy_maniskill.perception.learned.translator import LearnedTranslator
 
     t0 = time.perf_counter()
     translator = LearnedTranslator.from_checkpoint(checkpoint)

@@ -22,14 +22,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
-import cv2
 import numpy as np
 import torch
 
-from nesy_maniskill.perception.base import PerceptionFrame, Translator
+from nesy_maniskill.perception.base import PerceptionFrame
 from nesy_maniskill.perception.geometric import GeometricConfig, GeometricTranslator
 from nesy_maniskill.perception.learned.checkpoint import Checkpoint, load_checkpoint
+from nesy_maniskill.perception.learned.checkpoint_translator import (
+    CheckpointConfig,
+    CheckpointTranslator,
+)
 from nesy_maniskill.perception.learned.features import mask_points, segmentation_boxes
 from nesy_maniskill.perception.learned.model import forward_matched, put_pair_probs
 from nesy_maniskill.perception.registry import register_translator
@@ -39,8 +43,7 @@ from nesy_maniskill.symbolic.atoms import (
     Relation,
     uninformative_probs,
 )
-from nesy_maniskill.symbolic.calibration import Calibrator
-from nesy_maniskill.symbolic.thresholds import OnGeometry, Thresholds, validate_on
+from nesy_maniskill.symbolic.thresholds import Thresholds
 
 DEFAULT_CHECKPOINT = (
     Path(__file__).resolve().parents[2] / "assets" / "checkpoints" / "learned_translator.pt"
@@ -49,47 +52,21 @@ DEFAULT_CHECKPOINT = (
 
 
 @dataclass(frozen=True)
-class LearnedConfig:
-    """Settings of the learned translator.
-
-    ``checkpoint``: a file written by ``nesy-maniskill train`` (empty: the shipped one);
-    ``calibrate`` / ``validate_on``: apply the checkpoint's temperature scaling and the
-    On geometry check; ``min_pixels``: fewer segmented pixels make an object unseen.
+class LearnedConfig(CheckpointConfig):
+    """Settings of the learned translator: those of every learned translator
+    (:class:`~nesy_maniskill.perception.learned.checkpoint_translator.CheckpointConfig`:
+    ``checkpoint``, empty for the shipped one, ``device``, ``calibrate``, ``validate_on``)
+    and ``min_pixels``: fewer segmented pixels make an object unseen.
     """
 
-    checkpoint: str = ""
-    device: str = "cpu"
-    calibrate: bool = True
-    validate_on: bool = True
+    DEFAULT_CHECKPOINT: ClassVar[Path] = DEFAULT_CHECKPOINT
+
     min_pixels: int = 10
 
     def __post_init__(self) -> None:
-        if not isinstance(self.checkpoint, str | Path):
-            raise ValueError(f"checkpoint must be a path, got {self.checkpoint!r}")
-        object.__setattr__(self, "checkpoint", str(self.checkpoint))
-        for name in ("calibrate", "validate_on"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        super().__post_init__()
         if isinstance(self.min_pixels, bool) or not isinstance(self.min_pixels, int) or self.min_pixels < 1:
             raise ValueError(f"min_pixels must be an integer >= 1, got {self.min_pixels!r}")
-        try:
-            torch.device(self.device)
-        except (RuntimeError, TypeError):
-            raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda', got {self.device!r}") from None
-
-    @property
-    def checkpoint_path(self) -> Path:
-        return Path(self.checkpoint) if self.checkpoint else DEFAULT_CHECKPOINT
-
-
-def postprocess(
-    raw: ProbabilisticSymbolicState,
-    calibrator: Calibrator | None,
-    on_geometry: OnGeometry | None,
-) -> ProbabilisticSymbolicState:
-    """Calibrate, then veto geometrically impossible On atoms (``None`` skips a step)."""
-    belief = raw if calibrator is None else calibrator.apply(raw)
-    return belief if on_geometry is None else validate_on(belief, on_geometry)
 
 
 @register_translator(
@@ -97,7 +74,7 @@ def postprocess(
     config=LearnedConfig,
     description="ResNet-18 + object queries + relation GNN, slots matched to simulator segments (privileged)",
 )
-class LearnedTranslator(Translator):
+class LearnedTranslator(CheckpointTranslator):
     """RGB -> matched object slots -> relation GNN -> belief (see module docstring).
 
     A PRIVILEGED reference (``privileged = True``): its slots are matched to the
@@ -107,39 +84,16 @@ class LearnedTranslator(Translator):
 
     reads_simulator = False
     privileged = True
+    config_type = LearnedConfig
+    train_command = "train"
+    load_checkpoint = staticmethod(load_checkpoint)
 
-    def __init__(self, config: LearnedConfig = LearnedConfig()) -> None:
-        self.config = config
-        path = config.checkpoint_path
-        if not path.is_file():
-            where = "the shipped checkpoint" if not config.checkpoint else "checkpoint"
-            raise FileNotFoundError(
-                f"{where} {path} does not exist; train one with `nesy-maniskill train` "
-                "and pass checkpoint=PATH"
-            )
-        self._use(load_checkpoint(path, config.device))
-
-    @classmethod
-    def from_checkpoint(cls, checkpoint: Checkpoint, config: LearnedConfig = LearnedConfig()) -> LearnedTranslator:
-        """A translator around an in-memory checkpoint (how training evaluates itself)."""
-        self = cls.__new__(cls)
-        self.config = config
-        self._use(checkpoint)
-        return self
-
-    def _use(self, checkpoint: Checkpoint) -> None:
-        self.checkpoint = checkpoint
-        self.model = checkpoint.model.eval()
-        self.device = next(self.model.parameters()).device
+    def use(self, checkpoint: Checkpoint) -> None:
+        super().use(checkpoint)
         self.thresholds: Thresholds = checkpoint.thresholds or Thresholds()
-        self.calibrator = checkpoint.calibrator if self.config.calibrate else None
-        self.on_geometry = checkpoint.on_geometry if self.config.validate_on else None
         self.geometric = GeometricTranslator(GeometricConfig(min_pixels=self.config.min_pixels))
 
     # ------------------------------------------------------------------ translating
-    def translate(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:
-        return postprocess(self.translate_raw(frame), self.calibrator, self.on_geometry)
-
     def translate_raw(self, frame: PerceptionFrame) -> ProbabilisticSymbolicState:
         """The network's belief with estimates, before calibration and the On check."""
         names = frame.object_names
@@ -164,10 +118,7 @@ class LearnedTranslator(Translator):
 
     @torch.no_grad()
     def _relate(self, rgb: np.ndarray, boxes: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        size = self.checkpoint.image_size
-        if rgb.shape[:2] != (size, size):
-            rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
-        image = torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1)))[None].to(self.device)
+        image = self.image_tensor(rgb)
         k = len(boxes)
         out = forward_matched(
             self.model,
