@@ -70,6 +70,21 @@ def test_a_refused_pick_is_masked_until_a_closer_look(untrained):
     assert d.info["valid_actions"] == 4 + 4 + 1
 
 
+def test_sampling_follows_the_episode_seed(untrained):
+    """``greedy: false`` samples from a stream the episode's seed starts: the same seed
+    samples the same actions after other episodes, different seeds draw differently."""
+    policy = make_policy("sac", checkpoint=untrained, greedy=False)
+
+    def decisions(seed):
+        policy.reset(OBJECTS, GOAL, seed)
+        return [policy.act(_belief([])).action for _ in range(8)]
+
+    first = decisions(3)
+    others = [decisions(seed) for seed in (4, 5, 6)]
+    assert decisions(3) == first
+    assert any(other != first for other in others)
+
+
 def test_it_stops_when_the_belief_says_the_goal_holds(untrained):
     policy = make_policy("sac", checkpoint=untrained)
     policy.reset(OBJECTS, GOAL, 0)
