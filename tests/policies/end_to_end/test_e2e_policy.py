@@ -9,8 +9,8 @@ import torch
 
 from nesy_maniskill.eval.episode import EpisodeRequest, EpisodeSpec
 from nesy_maniskill.eval.runner import run_episode
+from nesy_maniskill.learning.checkpoint import MAX_BYTES
 from nesy_maniskill.perception.base import PerceptionFrame
-from nesy_maniskill.perception.learned.checkpoint import MAX_BYTES
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.policies import load_policy_config, make_policy, policy_class
 from nesy_maniskill.policies.end_to_end.model import E2EConfig, E2ENet
@@ -61,12 +61,12 @@ def test_the_policy_reads_frames_and_its_own_sensor_only_translator():
     assert load_policy_config("policies/end-to-end.yaml") == {"checkpoint": None}
     assert make_policy("end-to-end").model is None  # building reads no file; the first reset does
     with pytest.raises(FileNotFoundError, match="no end-to-end checkpoint"):
-        make_policy("end-to-end", checkpoint="/nonexistent/e2e.pt").reset(NAMES, GOAL)
+        make_policy("end-to-end", checkpoint="/nonexistent/e2e.pt").reset(NAMES, GOAL, 0)
 
 
 def test_it_acts_on_hand_made_frames_naming_the_episodes_objects(checkpoint):
     policy = make_policy("end-to-end", checkpoint=checkpoint)
-    policy.reset(NAMES, GOAL)
+    policy.reset(NAMES, GOAL, 0)
     last = None
     for t in range(4):
         policy.see(frame_of(t))
@@ -86,7 +86,7 @@ def test_the_history_changes_the_next_decision(checkpoint):
     """The LSTM carries the episode: the same frame after different histories gives different outputs."""
     a, b = make_policy("end-to-end", checkpoint=checkpoint), make_policy("end-to-end", checkpoint=checkpoint)
     for p in (a, b):
-        p.reset(NAMES, GOAL)
+        p.reset(NAMES, GOAL, 0)
     a.see(frame_of(0))
     a.act(None, None)
     a.see(frame_of(1))
@@ -100,7 +100,7 @@ def test_it_refuses_to_act_blind_or_on_privileged_frames(checkpoint):
     policy = make_policy("end-to-end", checkpoint=checkpoint)
     with pytest.raises(ValueError, match="call reset before see"):
         policy.see(frame_of(0))
-    policy.reset(NAMES, GOAL)
+    policy.reset(NAMES, GOAL, 0)
     with pytest.raises(ValueError, match="call see"):
         policy.act(None, None)
     privileged = PerceptionFrame(rgb=np.zeros((8, 8, 3), np.uint8), depth=np.zeros((8, 8), np.float32),
