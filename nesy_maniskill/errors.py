@@ -3,9 +3,9 @@
 Commands raise a :class:`UserError` (or a subclass: ``ProtocolError``,
 ``CheckpointError``, ...) with a message that names the problem and the valid choices;
 ``nesy-maniskill``'s ``main`` catches the family once and prints ``error: <message>`` as
-one line on stderr with exit status 2 (argparse's status for bad arguments), instead of
-a traceback. Anything else is a bug and keeps its traceback. This module imports nothing,
-so every part of the package can raise these errors.
+one line on stderr with exit status 2 (argparse's status for bad arguments; 130 for
+:class:`RunInterrupted`), instead of a traceback. Anything else is a bug and keeps its
+traceback. This module imports nothing, so every part of the package can raise these errors.
 """
 
 from __future__ import annotations
@@ -18,5 +18,8 @@ class UserError(Exception):
 
 
 class RunInterrupted(UserError):
-    """A run stopped by Ctrl-C; the message says what is stored and how to resume (exit
-    status 2, like every other one-line answer of the command line)."""
+    """A run stopped by Ctrl-C; the message says what is stored and how to resume (one
+    line, like every other answer of the command line, but exit status 130, 128 + SIGINT,
+    as shells and schedulers expect of an interrupted command)."""
+
+    exit_status: int = 130

@@ -11,4 +11,4 @@ export MS_SKIP_ASSET_DOWNLOAD_PROMPT=1
 if [ -z "${MS_ASSET_DIR:-}" ] && [ -d "$root/../shared/maniskill_assets" ]; then
   export MS_ASSET_DIR="$(cd "$root/../shared/maniskill_assets" && pwd)"
 fi
-exec "$python" -m nesy_maniskill.cli bench scaling "$@"
+exec "$python" -m nesy_maniskill.jobs.cli bench scaling "$@"

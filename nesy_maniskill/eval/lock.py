@@ -50,10 +50,14 @@ def holder(path: Path) -> int | None:
 def run_lock(folder: str | Path) -> Iterator[Path]:
     """Hold ``folder``'s lock for the ``with`` block (the folder is created if missing)."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / LOCK_NAME
     mine = folder / f".{LOCK_NAME}.{os.getpid()}"
-    mine.write_text(f"{os.getpid()}\n")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        mine.write_text(f"{os.getpid()}\n")
+    except OSError as e:  # below a regular file, read-only, /proc: a user's choice of --out
+        raise UserError(f"cannot make run folder {folder} ({e.strerror or e}); "
+                        "choose another --out") from None
     try:
         _take(path, mine, folder)
     finally:

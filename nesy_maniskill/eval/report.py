@@ -1,4 +1,4 @@
-"""``nesy-maniskill report RUN_DIR``: tables, comparisons and figures from a results store.
+"""Tables, comparisons and figures from a results store (``nesy-maniskill report RUN_DIR``).
 
 Everything is rebuilt from ``RUN_DIR/results.sqlite`` alone (the protocol is stored in
 it too), so a report can be regenerated at any time, also while a run is still going.
@@ -21,10 +21,8 @@ Conventions, stated once:
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -52,7 +50,6 @@ from nesy_maniskill.eval.tables import (
     paper_table,
     pooled_table,
     summarize,
-    text_table,
     verdict_table,
 )
 
@@ -404,24 +401,3 @@ def build_report(run_dir: str | Path, reference: str = REFERENCE) -> Report:
     (run_dir / "report.md").write_text(doc.markdown())
     (run_dir / "report.html").write_text(doc.html(f"Evaluation report: {name}"))
     return Report(cells, comparisons, summary, made)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="nesy-maniskill report", description="rebuild a run folder's report from its results store"
-    )
-    parser.add_argument("run_dir", type=Path, help="run folder holding results.sqlite")
-    parser.add_argument("--reference", default=REFERENCE, help="policy label compared against the others")
-    args = parser.parse_args(argv)
-    try:
-        report = build_report(args.run_dir, args.reference)
-    except FileNotFoundError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(text_table(*cell_table(report.cells)))
-    for warning in report.summary.get("warnings", []):
-        print(warning, file=sys.stderr)
-    print(f"\nreport: {args.run_dir / 'report.md'}, {args.run_dir / 'report.html'}, {args.run_dir / 'summary.json'}")
-    return 0
-
-

@@ -27,10 +27,8 @@ real pipeline (rendered scenes, translator, MRF, skills), not of a model of it:
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -38,11 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from nesy_maniskill.cli import plain
 from nesy_maniskill.eval.paper import PAPER_TAU_PLAN, PAPER_TAU_SOURCE
 from nesy_maniskill.eval.records import INFO_KINDS, action_kind
 from nesy_maniskill.eval.stats import wilson
-from nesy_maniskill.eval.store import EpisodeRow, load_rows
+from nesy_maniskill.eval.store import EpisodeRow
 
 
 # ---------------------------------------------------------------------- reduction
@@ -374,27 +371,3 @@ def findings(result: Mapping[str, Any]) -> list[str]:
     else:
         lines.append(f"MRF energy: not measured ({mrf['missing']}).")
     return lines
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="nesy-maniskill theory", description=plain(__doc__.splitlines()[0]))
-    parser.add_argument("run_dir", type=Path, help="run folder holding results.sqlite")
-    parser.add_argument("--json", metavar="PATH", type=Path, help="also write the measurements here")
-    args = parser.parse_args(argv)
-    try:
-        rows, protocol, _ = load_rows(args.run_dir)
-    except FileNotFoundError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    result = measure(rows, protocol)
-    made = figures(result, args.run_dir / "figures")
-    text = "\n".join(["# Theory experiments", "", *(f"- {line}" for line in findings(result)), ""]
-                     + [f"![{caption}](figures/{name})\n\n*{caption}*\n" for name, caption in made])
-    (args.run_dir / "theory.md").write_text(text)
-    out = stored(result)
-    (args.run_dir / "theory.json").write_text(json.dumps(out, indent=2))
-    if args.json:
-        args.json.write_text(json.dumps(out, indent=2))
-    print(text)
-    print(f"\nwritten: {args.run_dir / 'theory.md'}, {args.run_dir / 'theory.json'}")
-    return 0

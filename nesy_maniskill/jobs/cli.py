@@ -1,10 +1,11 @@
 """The nesy-maniskill command line: one entry point, one sub-command per job.
 
-Sub-commands live next to the code they drive and are imported lazily, so
-``nesy-maniskill --help`` stays fast and a sub-command pulls in only what it needs.
-Every sub-command reports a mistake the user can fix by raising a
-:class:`~nesy_maniskill.errors.UserError`; :func:`main` turns it into one line on stderr
-and its exit status (2, as argparse does for bad arguments).
+Sub-commands live in this application layer (:mod:`nesy_maniskill.jobs`), one module
+each beside this one, and are imported lazily, so ``nesy-maniskill --help`` stays fast
+and a sub-command pulls in only what it needs. Every sub-command reports a mistake the
+user can fix by raising a :class:`~nesy_maniskill.errors.UserError`; :func:`main` turns
+it into one line on stderr and its exit status (2, as argparse does for bad arguments;
+130 for a run stopped by Ctrl-C, as shells report SIGINT).
 """
 
 from __future__ import annotations
@@ -15,27 +16,22 @@ import re
 import sys
 from collections.abc import Sequence
 
-from nesy_maniskill.errors import UserError
+from nesy_maniskill.errors import RunInterrupted, UserError
 
 BENCHMARKS: dict[str, str] = {
-    "tasks": "nesy_maniskill.tasks.bench",
-    "planner": "nesy_maniskill.planning.bench",
-    "perception": "nesy_maniskill.perception.bench",
-    "skills": "nesy_maniskill.skills.bench",
-    "pomdp": "nesy_maniskill.policies.pomdp.bench",
-    "mrf": "nesy_maniskill.symbolic.bench",
-    "scaling": "nesy_maniskill.distributed.bench",  # issue 16: process pool vs Ray
+    name: f"nesy_maniskill.jobs.bench.{name}"
+    for name in ("tasks", "planner", "perception", "skills", "pomdp", "mrf", "scaling")
 }
 """``nesy-maniskill bench NAME`` -> module with ``main(argv) -> int``."""
 
 COMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("nesy_maniskill.tasks.demo", "render one scene to a PNG and print its goal and true state"),
-    "eval": ("nesy_maniskill.eval.evaluate", "run an evaluation protocol and write its report"),
-    "report": ("nesy_maniskill.eval.report", "rebuild a run folder's report from its stored results"),
-    "theory": ("nesy_maniskill.eval.theory", "measure the paper's theoretical claims on a run folder's episodes"),
-    "generate-data": ("nesy_maniskill.perception.learned.generate", "render a scene dataset for the learned translator"),
-    "train": ("nesy_maniskill.perception.learned.train", "train the learned translator, or a baseline (--model ltn|predinet), on a generated dataset"),
-    "train-rgbd": ("nesy_maniskill.perception.learned.sensor_train", "fine-tune the sensor-only learned-rgbd translator"),
+    "demo": ("nesy_maniskill.jobs.demo", "render one scene to a PNG and print its goal and true state"),
+    "eval": ("nesy_maniskill.jobs.eval", "run an evaluation protocol and write its report"),
+    "report": ("nesy_maniskill.jobs.report", "rebuild a run folder's report from its stored results"),
+    "theory": ("nesy_maniskill.jobs.theory", "measure the paper's theoretical claims on a run folder's episodes"),
+    "generate-data": ("nesy_maniskill.jobs.generate_data", "render a scene dataset for the learned translator"),
+    "train": ("nesy_maniskill.jobs.train", "train the learned translator, or a baseline (--model ltn|predinet), on a generated dataset"),
+    "train-rgbd": ("nesy_maniskill.jobs.train_rgbd", "fine-tune the sensor-only learned-rgbd translator"),
 }
 """Top-level sub-commands -> (module with ``main(argv) -> int``, help line)."""
 
@@ -96,6 +92,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UserError as e:
         print(f"error: {e}", file=sys.stderr)
         return e.exit_status
+    except KeyboardInterrupt:  # a command without a resume message of its own (eval has one)
+        print("interrupted", file=sys.stderr)
+        return RunInterrupted.exit_status
 
 
 if __name__ == "__main__":

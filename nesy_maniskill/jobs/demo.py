@@ -1,4 +1,9 @@
-"""``nesy-maniskill demo``: render one episode's scene and print its goal and true symbols."""
+"""``nesy-maniskill demo``: render one episode's scene and print its goal and true symbols.
+
+The PNG goes to ``runs/demo/<task>-<robot>-seed<N>.png`` (beside the other outputs a
+run leaves, not into the working directory) unless ``--out`` says otherwise; the last
+line printed says where it went.
+"""
 
 from __future__ import annotations
 
@@ -9,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from nesy_maniskill.cli import plain
 from nesy_maniskill.errors import UserError
+from nesy_maniskill.jobs.cli import plain
 from nesy_maniskill.registration import TASKS
 
 
@@ -43,14 +48,22 @@ def figure(human: np.ndarray, rgb: np.ndarray, seg: np.ndarray, labels: Mapping[
     return fig
 
 
+DEMO_DIR = Path("runs") / "demo"
+
+
+def default_out(task: str, robot: str, seed: int) -> Path:
+    """Where the demo's PNG goes without ``--out``."""
+    return DEMO_DIR / f"{task}-{robot}-seed{seed}.png"
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="nesy-maniskill demo", description=plain(__doc__))
+    parser = argparse.ArgumentParser(prog="nesy-maniskill demo", description=plain(__doc__.split("\n\n")[0]))
     parser.add_argument("--task", default="simple_stack", choices=list(TASKS))
     parser.add_argument("--robot", default="panda", choices=["panda", "panda_wristcam", "ur5"])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--object-set", default="auto", choices=["auto", "ycb", "primitive"])
     parser.add_argument("--num-objects", type=int, default=None)
-    parser.add_argument("--out", type=Path, default=None, help="PNG path (default: demo_<task>_<robot>_<seed>.png)")
+    parser.add_argument("--out", type=Path, default=None, help="PNG path (default: runs/demo/<task>-<robot>-seed<N>.png)")
     args = parser.parse_args(argv)
 
     import gymnasium as gym
@@ -64,6 +77,11 @@ def main(argv: list[str] | None = None) -> int:
             check_num_objects(args.num_objects)
         except ValueError as e:
             raise UserError(f"--num-objects: {e}") from None
+    out = args.out or default_out(args.task, args.robot, args.seed)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"--out {out}: cannot make its folder ({e.strerror or e})") from None
     try:
         env = gym.make(
             TASKS[args.task], robot_uids=args.robot, obs_mode="none", render_mode="rgb_array",
@@ -75,7 +93,6 @@ def main(argv: list[str] | None = None) -> int:
     base = env.unwrapped
     scene = base.capture([SCENE_CAMERA])[SCENE_CAMERA]
     human = env.render()[0].cpu().numpy()
-    out = args.out or Path(f"demo_{args.task}_{args.robot}_{args.seed}.png")
     goal = ", ".join(map(str, base.goal))
     fig = figure(
         human, scene.rgb, scene.segmentation,

@@ -7,11 +7,11 @@ Example (the paper's size; about 0.3 s a scene on one CPU core)::
 
 Rerunning the same command resumes: finished shards are kept, the rest rendered.
 ``--demos`` renders the scripted oracle's demonstrations for the ``end-to-end`` policy
-instead (:mod:`nesy_maniskill.policies.end_to_end.demos`, its own options)::
+instead (:mod:`nesy_maniskill.jobs.demos`, its own options)::
 
     nesy-maniskill generate-data --demos --episodes 150 --out runs/data/demos
 ``--backend ray [--address auto|HOST:PORT] [--actors N]`` renders the shards on Ray
-actors into the same folder (:mod:`nesy_maniskill.distributed.data_ray`).
+actors into the same folder (:mod:`nesy_maniskill.jobs.ray.data_ray`).
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ import os
 import sys
 from collections.abc import Sequence
 
-from nesy_maniskill.distributed.cluster import add_arguments as add_backend_arguments
-from nesy_maniskill.distributed.cluster import import_ray, options_from_args
 from nesy_maniskill.errors import UserError
+from nesy_maniskill.jobs.ray.cluster import add_arguments as add_backend_arguments
+from nesy_maniskill.jobs.ray.cluster import import_ray, options_from_args
 from nesy_maniskill.perception.learned.dataset import GenerationConfig, generate, render_here
 from nesy_maniskill.tasks.sensors import SENSORS
 
@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if "--demos" in argv:
-        from nesy_maniskill.policies.end_to_end.demos import main as demos_main
+        from nesy_maniskill.jobs.demos import main as demos_main
 
         return demos_main([a for a in argv if a != "--demos"])
     args = build_parser().parse_args(argv)
@@ -73,7 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         shards = render_here
         if ray is not None:  # issue 16: shards on Ray actors, manifest still written here
             import_ray()
-            from nesy_maniskill.distributed.data_ray import ray_shard_runner
+            from nesy_maniskill.jobs.ray.data_ray import ray_shard_runner
 
             shards = ray_shard_runner(ray)
         report = generate(config, args.out, progress=not args.no_progress, shards=shards)

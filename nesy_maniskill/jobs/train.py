@@ -4,8 +4,9 @@ Example (the ``cpu`` preset: about an hour on two cores for ~2,000 scenes)::
 
     nesy-maniskill train --data runs/data/cpu2k --out runs/ckpt/cpu2k.pt --config cpu --threads 1
 
-``--model end-to-end`` trains the ``end-to-end`` policy on ``generate-data --demos``
-data (:mod:`nesy_maniskill.policies.end_to_end.training`; ``--epochs``, ``--batch-size``
+``--model`` picks the trainer (:data:`TRAINERS`). ``--model end-to-end`` trains the
+``end-to-end`` policy on ``generate-data --demos`` data
+(:mod:`nesy_maniskill.policies.end_to_end.training`; ``--epochs``, ``--batch-size``
 (episodes), ``--lr``, ``--max-train-scenes`` (episodes), ``--time-limit-min``, ``--seed``).
 ``--model ltn`` / ``--model predinet`` train the baselines instead
 (:mod:`nesy_maniskill.perception.baselines.training`) on the same kind of data set, with
@@ -15,8 +16,10 @@ data (:mod:`nesy_maniskill.policies.end_to_end.training`; ``--epochs``, ``--batc
 
     nesy-maniskill train --model ltn --data runs/data/noisy1200 --out runs/ckpt/ltn.pt --threads 1
 
-The options and presets are :mod:`.config`'s settings; the training itself
-(:mod:`.training`) imports torch, so it is imported only once the options are checked.
+``--model sac`` trains the ``sac`` policy with options of its own
+(:mod:`nesy_maniskill.jobs.train_sac`). The learned translator's options and presets are
+:mod:`nesy_maniskill.perception.learned.config`'s settings; every training loop imports
+torch, so it is imported only once the options are checked.
 """
 
 from __future__ import annotations
@@ -24,16 +27,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from nesy_maniskill.errors import UserError
 from nesy_maniskill.perception.learned.config import PRESETS, TrainConfig, scaled_milestones
 
-MODELS = ("relation-net", "ltn", "predinet", "end-to-end", "sac")
-"""``--model``: the learned translator's network, or a baseline's (``end-to-end``: the
-policy network of :mod:`nesy_maniskill.policies.end_to_end`, on ``generate-data --demos``
-data; ``sac``: the policy, :mod:`nesy_maniskill.policies.sac.cli`, with options of its own)."""
+Trainer = Callable[[Sequence[str]], int]
+"""A ``--model``'s trainer: the command's arguments in, the exit status out."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="nesy-maniskill train",
         description="Train the learned translator (or, with --model, the ltn / predinet baseline) on a generated dataset.",
     )
-    p.add_argument("--model", choices=MODELS, default=MODELS[0],
+    p.add_argument("--model", choices=list(TRAINERS), default=DEFAULT_MODEL,
                    help="what to train: the learned translator's network (default) or a baseline")
     p.add_argument("--data", required=True, help="dataset directory (from generate-data)")
     p.add_argument("--out", required=True, help="checkpoint file to write")
@@ -99,7 +100,8 @@ def baseline_config(args: argparse.Namespace):
     return BaselineTrainConfig(model=args.model, permute_objects=args.permute_objects, **changes)
 
 
-def train_baseline_main(args: argparse.Namespace) -> int:
+def train_baseline(args: argparse.Namespace) -> int:
+    """``--model ltn|predinet``: a neural-symbolic baseline's translator."""
     import torch
 
     from nesy_maniskill.perception.baselines.training import train_baseline
@@ -121,41 +123,17 @@ def train_baseline_main(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    model = argparse.ArgumentParser(add_help=False)
-    model.add_argument("--model")
-    if model.parse_known_args(argv)[0].model == "sac":  # a policy, trained without a data set
-        from nesy_maniskill.policies.sac.cli import main as train_sac
+def train_translator(args: argparse.Namespace) -> int:
+    """``--model relation-net`` (the default): the learned translator."""
+    config = config_from_args(args)
+    import torch  # (here, not at the top: --help and bad options answer without it)
 
-        return train_sac(argv)
-    args = build_parser().parse_args(argv)
-    if args.threads < 0:
-        raise UserError(f"train: --threads must be >= 0, got {args.threads}")
-    if args.model == "end-to-end":
-        from nesy_maniskill.policies.end_to_end.training import main_from_args
+    from nesy_maniskill.perception.learned.training import train
 
-        try:
-            return main_from_args(args)
-        except ValueError as e:  # bad settings, or a demo set that is missing or incomplete
-            raise UserError(f"train: {e}") from None
-    if args.model != MODELS[0]:
-        try:
-            return train_baseline_main(args)
-        except ValueError as e:  # bad settings, or a dataset that is missing or incomplete
-            raise UserError(f"train: {e}") from None
-    try:
-        config = config_from_args(args)
-        import torch  # (here, not at the top: --help and bad options answer without it)
-
-        from nesy_maniskill.perception.learned.training import train
-
-        if args.threads:
-            torch.set_num_threads(args.threads)
-        result = train(config, args.data, args.out, args.device, not args.no_progress,
-                       not args.no_posthoc)
-    except ValueError as e:  # bad settings, or a dataset that is missing or incomplete
-        raise UserError(f"train: {e}") from None
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    result = train(config, args.data, args.out, args.device, not args.no_progress,
+                   not args.no_posthoc)
     meta = result.metadata
     print(f"{args.out}: best epoch {meta['best_epoch']} of {meta['epochs_run']} "
           f"({meta['stopped']}), val macro F1 {meta['best_val_f1']:.3f}, "
@@ -165,6 +143,78 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  test {rel:9s} P {s['precision']:.3f} R {s['recall']:.3f} F1 {s['f1']:.3f} "
                   f"ECE {s['ece']:.3f} (raw {s['ece_raw']:.3f}) threshold {s['threshold']:.2f}")
     return 0
+
+
+def train_end_to_end(args: argparse.Namespace) -> int:
+    """``nesy-maniskill train --model end-to-end``: the shared options that apply here."""
+    foreign = [f"--{n.replace('_', '-')}" for n in ("config", "image_size", "features_cache")
+               if getattr(args, n) is not None]
+    foreign += [flag for flag, on in (("--permute-objects", args.permute_objects),
+                                      ("--no-posthoc", args.no_posthoc), ("--device", args.device != "cpu")) if on]
+    if foreign:
+        raise ValueError(f"{foreign} do not apply to --model end-to-end")
+    names = {"epochs": "epochs", "batch_size": "batch_episodes", "lr": "lr", "seed": "seed",
+             "time_limit_min": "time_limit_min", "max_train_scenes": "max_train_episodes"}
+    import torch
+
+    from nesy_maniskill.policies.end_to_end.training import E2ETrainConfig, train_e2e
+
+    config = E2ETrainConfig(train_layer4=not args.freeze_encoder,
+                            **{ours: getattr(args, theirs) for theirs, ours in names.items()
+                               if getattr(args, theirs) is not None})
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    meta = train_e2e(config, args.data, args.out, progress=not args.no_progress)
+    val = meta["val"]
+    print(f"{args.out}: end-to-end, best epoch {meta['best_epoch']} of {meta['epochs_run']} ({meta['stopped']}), "
+          f"{meta['train_episodes']} training episodes ({meta['train_decisions']} decisions), "
+          f"{meta['train_seconds']:.0f} s; val accuracy kind {val['kind']:.3f} object {val['object']:.3f} "
+          f"target {val['target']:.3f} decision {val['decision']:.3f}")
+    return 0
+
+
+def _with_shared_options(train: Callable[[argparse.Namespace], int]) -> Trainer:
+    """A trainer of the options :func:`build_parser` declares; its ``ValueError`` (bad
+    settings, a data set that is missing or incomplete) becomes one line."""
+    def run(argv: Sequence[str]) -> int:
+        args = build_parser().parse_args(argv)
+        if args.threads < 0:
+            raise UserError(f"train: --threads must be >= 0, got {args.threads}")
+        try:
+            return train(args)
+        except ValueError as e:
+            raise UserError(f"train: {e}") from None
+
+    return run
+
+
+def _train_sac(argv: Sequence[str]) -> int:
+    from nesy_maniskill.jobs.train_sac import main as train_sac
+
+    return train_sac(argv)
+
+
+DEFAULT_MODEL = "relation-net"
+TRAINERS: dict[str, Trainer] = {
+    DEFAULT_MODEL: _with_shared_options(train_translator),
+    "ltn": _with_shared_options(train_baseline),
+    "predinet": _with_shared_options(train_baseline),
+    "end-to-end": _with_shared_options(train_end_to_end),
+    "sac": _train_sac,  # a policy trained without a data set, on options of its own
+}
+"""``--model`` -> its trainer: the learned translator's network (``relation-net``), a
+baseline translator's (``ltn``, ``predinet``), or a learning policy's (``end-to-end``:
+the policy network of :mod:`nesy_maniskill.policies.end_to_end`, on ``generate-data
+--demos`` data; ``sac``: :mod:`nesy_maniskill.jobs.train_sac`)."""
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    model = argparse.ArgumentParser(add_help=False)
+    model.add_argument("--model", default=DEFAULT_MODEL)
+    chosen = model.parse_known_args(argv)[0].model
+    # an unknown name goes to the shared parser, whose usage names the valid choices
+    return TRAINERS.get(chosen, TRAINERS[DEFAULT_MODEL])(argv)
 
 
 if __name__ == "__main__":

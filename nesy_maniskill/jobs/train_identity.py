@@ -2,7 +2,7 @@
 
 Scenes are rendered from the stacking envs (YCB objects, 3-10 per scene, a mix of the
 sensor models given by ``--sensors``, domain randomization with ``--domain-randomization``);
-each frame goes through the run-time pipeline (:func:`.translator.observe`), so the
+each frame goes through the run-time pipeline (:func:`nesy_maniskill.perception.rgbd.translator.observe`), so the
 classifier is trained on the segments it will meet, mistakes included. This module is
 the one place that reads ground truth: a segment is labelled with the catalogue model
 of the object owning at least ``--purity`` of its pixels in the simulator's
@@ -13,7 +13,7 @@ and accuracy is reported on the third, over all classes and restricted to each
 scene's own models (what the translator uses). ``--save-crops`` keeps the labelled
 crops, ``--from-crops`` refits on them without rendering::
 
-    python -m nesy_maniskill.perception.rgbd.train_identity --scenes 400 --out nesy_maniskill/assets/rgbd_identity.npz
+    python -m nesy_maniskill.jobs.train_identity --scenes 400 --out nesy_maniskill/assets/rgbd_identity.npz
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Example (what made the shipped checkpoint; data rendered through the noisy senso
     nesy-maniskill generate-data --scenes 1200 --out runs/data/noisy --sensor noisy --domain-randomization
     nesy-maniskill train-rgbd --data runs/data/noisy --out runs/ckpt/learned_rgbd.pt --threads 1
 
-Training (:mod:`.sensor_training`) imports torch, so it is imported once the options are checked.
+Training (:mod:`nesy_maniskill.perception.learned.sensor_training`) imports torch, so it is imported once the options are checked.
 """
 
 from __future__ import annotations

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from nesy_maniskill.cli import main
 from nesy_maniskill.eval.lock import LOCK_NAME, RunFolderLocked, holder, run_lock
+from nesy_maniskill.jobs.cli import main
 
 HOLD = (
     "import sys, time\n"

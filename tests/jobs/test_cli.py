@@ -1,7 +1,7 @@
 """The command line: fast help, and every mistake a new user makes answered in one line.
 
 Each bad input must end with exit status 2, one ``error: ...`` line on stderr naming the
-problem (and the valid choices), and nothing written.
+problem (and the valid choices), and nothing written; Ctrl-C ends with one line and 130.
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from nesy_maniskill.cli import BENCHMARKS, COMMANDS, main, plain
+from nesy_maniskill.jobs.cli import BENCHMARKS, COMMANDS, main, plain
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HEAVY = ("torch", "mani_skill", "sapien", "scipy.stats", "matplotlib")
 LIGHT_HELP = [[], ["eval"], ["report"], ["theory"], ["demo"], ["generate-data"], ["train"], ["train-rgbd"],
               ["bench", "tasks"], ["bench", "planner"], ["bench", "pomdp"], ["bench", "mrf"],
@@ -25,7 +25,7 @@ LIGHT_HELP = [[], ["eval"], ["report"], ["theory"], ["demo"], ["generate-data"],
 
 
 def run_cli(*args: str, cwd: Path = ROOT, timeout: int = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "nesy_maniskill.cli", *args], cwd=cwd,
+    return subprocess.run([sys.executable, "-m", "nesy_maniskill.jobs.cli", *args], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -48,7 +48,7 @@ def write_protocol(path: Path, **overrides) -> Path:
 @pytest.mark.parametrize("args", LIGHT_HELP, ids=lambda a: " ".join(a) or "top")
 def test_help_is_fast_and_plain(args):
     """``--help`` must not import ManiSkill, torch or scipy.stats (seconds each)."""
-    code = (f"import sys\nfrom nesy_maniskill.cli import main\ntry:\n    main({[*args, '--help']!r})\n"
+    code = (f"import sys\nfrom nesy_maniskill.jobs.cli import main\ntry:\n    main({[*args, '--help']!r})\n"
             "except SystemExit as e:\n    assert e.code in (0, None), e.code\n"
             f"print('HEAVY', [m for m in {HEAVY!r} if m in sys.modules])\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
@@ -106,6 +106,28 @@ def test_out_naming_a_file_is_refused(tmp_path, capsys):
     assert (tmp_path / "notes.txt").read_text() == "mine"
 
 
+@pytest.mark.parametrize("below", ["file", "proc"])
+def test_out_where_no_folder_can_be_made_is_refused(below, tmp_path, capsys):
+    """Below a regular file (NotADirectoryError) or in /proc: one line, exit 2, no traceback."""
+    protocol = write_protocol(tmp_path / "p.yaml")
+    (tmp_path / "notes.txt").write_text("mine")
+    out = tmp_path / "notes.txt" / "run" if below == "file" else Path("/proc") / "nesy-maniskill-run"
+    assert main(["eval", "--protocol", str(protocol), "--out", str(out)]) == 2
+    one_line_error(capsys, f"cannot make run folder {out}", "choose another --out")
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
+def test_ctrl_c_in_any_command_exits_130(monkeypatch, capsys):
+    from nesy_maniskill.jobs import report
+
+    def interrupted(argv):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(report, "main", interrupted)
+    assert main(["report", "runs/x"]) == 130
+    assert capsys.readouterr().err.strip() == "interrupted"
+
+
 def test_text_file_as_checkpoint_names_the_file(tmp_path, capsys):
     (tmp_path / "ckpt.txt").write_text("hello, not a checkpoint\n")
     protocol = write_protocol(tmp_path / "p.yaml", translator={"name": "learned", "settings": {"checkpoint": str(tmp_path / "ckpt.txt")}})
@@ -115,18 +137,18 @@ def test_text_file_as_checkpoint_names_the_file(tmp_path, capsys):
 
 
 def test_ctrl_c_says_what_is_stored_and_how_to_resume(tmp_path, capsys, monkeypatch):
-    """Ctrl-C during the 4th episode: three stored, one line, exit status 2; the same
-    command then resumes."""
+    """Ctrl-C during the 4th episode: three stored, one line, exit status 130 (as shells
+    report SIGINT, not 2 like a usage error); the same command then resumes."""
     monkeypatch.syspath_prepend(str(ROOT / "tests" / "eval"))
     import episode_fns
 
-    from nesy_maniskill.eval import evaluate as ev
+    from nesy_maniskill.jobs import eval as ev
 
     real = ev.evaluate
     monkeypatch.setattr(ev, "evaluate", lambda *a, **k: real(*a, **{**k, "episode_fn": episode_fns.interrupt_on_call(4)}))
     protocol = write_protocol(tmp_path / "p.yaml", trials=3, policies=["nesy", "symbolic-threshold"])
     args = ["eval", "--protocol", str(protocol), "--out", str(tmp_path / "run"), "--workers", "0", "--no-progress"]
-    assert main(args) == 2
+    assert main(args) == 130
     one_line_error(capsys, "interrupted: 3 of 6 episodes are stored in", "run the same command again to resume")
     monkeypatch.setattr(ev, "evaluate", lambda *a, **k: real(*a, **{**k, "episode_fn": episode_fns.scripted}))
     assert main(args) == 0

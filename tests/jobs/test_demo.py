@@ -1,8 +1,10 @@
-"""The demo figure: its suptitle (task, robot, seed, goal) must not cover the panel titles."""
+"""The demo: its figure's suptitle (task, robot, seed, goal) must not cover the panel titles, and
+its PNG goes to a runs folder, not into the working directory."""
 
 import numpy as np
+import pytest
 
-from nesy_maniskill.tasks.demo import figure
+from nesy_maniskill.jobs.demo import figure, main
 
 
 def test_titles_do_not_overlap():
@@ -19,3 +21,12 @@ def test_titles_do_not_overlap():
         panel = ax.title.get_window_extent(renderer)
         assert not top.overlaps(panel), (top, panel)
         assert top.y0 >= panel.y1  # the suptitle sits above every panel title
+
+
+@pytest.mark.slow
+def test_the_png_goes_to_runs_demo_and_the_last_line_says_so(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["--object-set", "primitive", "--seed", "3"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == "wrote runs/demo/simple_stack-panda-seed3.png"
+    assert [p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.png")] == [
+        "runs/demo/simple_stack-panda-seed3.png"]

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from nesy_maniskill.perception import bench
-from nesy_maniskill.perception.bench_scenes import Scene
+from nesy_maniskill.jobs.bench import perception as bench
+from nesy_maniskill.jobs.bench.perception_scenes import Scene
 from nesy_maniskill.symbolic.atoms import (
     GroundAtom,
     ProbabilisticSymbolicState,
@@ -87,7 +87,7 @@ def test_bench_refuses_bad_flags(argv, message, capsys):
 
 def test_scene_seeds_work_for_any_root_seed():
     """``bench perception --seed 777000`` died: 1e6 * (seed + 1) + counter passed 2**32."""
-    from nesy_maniskill.perception.bench_scenes import scene_seed
+    from nesy_maniskill.jobs.bench.perception_scenes import scene_seed
     from nesy_maniskill.seeding import RESET_SEED_LIMIT
 
     for root in (0, 777000, 2**32, 2**40):

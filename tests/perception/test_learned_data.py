@@ -12,6 +12,8 @@ import torch
 
 import nesy_maniskill.tasks  # noqa: F401
 from nesy_maniskill.errors import UserError
+from nesy_maniskill.jobs.generate_data import main as generate_main
+from nesy_maniskill.jobs.train import main as train_main
 from nesy_maniskill.perception import SymbolicPerceptionWrapper, make_translator
 from nesy_maniskill.perception.learned.checkpoint import (
     Checkpoint,
@@ -25,10 +27,8 @@ from nesy_maniskill.perception.learned.dataset import (
     plan_scene,
     shard_name,
 )
-from nesy_maniskill.perception.learned.generate import main as generate_main
 from nesy_maniskill.perception.learned.model import RelationNet
 from nesy_maniskill.perception.learned.reading import SceneDataset, training_indices
-from nesy_maniskill.perception.learned.train import main as train_main
 from nesy_maniskill.perception.learned.translator import (
     DEFAULT_CHECKPOINT,
     LearnedConfig,

@@ -128,7 +128,7 @@ def test_nothing_of_the_simulator_is_read():
 
 def test_the_train_command_trains_a_baseline(baseline_data, tmp_path):
     from nesy_maniskill.errors import UserError
-    from nesy_maniskill.perception.learned.train import main
+    from nesy_maniskill.jobs.train import main
 
     root, _ = baseline_data
     out, cache = tmp_path / "cli.pt", tmp_path / "features.npz"

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 import nesy_maniskill  # noqa: F401  (registers the envs)
+from nesy_maniskill.jobs.train_identity import label_segments
 from nesy_maniskill.perception.base import PerceptionFrame
 from nesy_maniskill.perception.registry import make_translator
 from nesy_maniskill.perception.rgbd.identity import CLASSES, NONE, IdentityModel, assign
-from nesy_maniskill.perception.rgbd.train_identity import label_segments
 from nesy_maniskill.perception.rgbd.translator import RGBDConfig, observe
 from nesy_maniskill.perception.sensing import SensorFrame, sensor_frame
 from nesy_maniskill.symbolic.atoms import RELATIONS

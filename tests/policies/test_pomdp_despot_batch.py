@@ -16,6 +16,7 @@ from scalar_despot import ScalarDESPOT
 from test_pomdp_stacking import OBJS, certain
 from test_pomdp_tiger import DEPTH, DISCOUNT, tiger_agent
 
+from nesy_maniskill.jobs.bench.pomdp import blurred_belief
 from nesy_maniskill.planning.random_problems import random_problem
 from nesy_maniskill.policies.pomdp import (
     DESPOT,
@@ -24,7 +25,6 @@ from nesy_maniskill.policies.pomdp import (
     StackingModelConfig,
     StackingWorld,
 )
-from nesy_maniskill.policies.pomdp.bench import blurred_belief
 from nesy_maniskill.policies.pomdp.despot import STEP_DRAWS
 from nesy_maniskill.policies.pomdp.framework import POMDP, Draws
 from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP

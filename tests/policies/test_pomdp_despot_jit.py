@@ -21,6 +21,7 @@ import test_pomdp_policy as pol
 from scalar_despot import ScalarDESPOT
 from test_pomdp_despot_batch import _assert_same_search, _stacking
 
+from nesy_maniskill.jobs.bench.pomdp import blurred_belief
 from nesy_maniskill.planning.random_problems import random_problem
 from nesy_maniskill.policies.pomdp import (
     DESPOT,
@@ -29,7 +30,6 @@ from nesy_maniskill.policies.pomdp import (
     ParticleBelief,
     StackingModelConfig,
 )
-from nesy_maniskill.policies.pomdp.bench import blurred_belief
 from nesy_maniskill.policies.pomdp.despot import STEP_DRAWS, _Root
 from nesy_maniskill.policies.pomdp.despot_search import Search
 from nesy_maniskill.policies.pomdp.framework import Draws

@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from nesy_maniskill.jobs.bench.pomdp import main as bench_main
 from nesy_maniskill.planning import plan
 from nesy_maniskill.policies import load_policy_config
 from nesy_maniskill.policies.pomdp import (
@@ -15,7 +16,6 @@ from nesy_maniskill.policies.pomdp import (
     POMCPPolicy,
     StackingModelConfig,
 )
-from nesy_maniskill.policies.pomdp.bench import main as bench_main
 from nesy_maniskill.policies.pomdp.stacking_models import StackingPOMDP
 from nesy_maniskill.symbolic import (
     ActionKind,

@@ -7,6 +7,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from nesy_maniskill.jobs.bench.pomdp import blurred_belief
 from nesy_maniskill.planning import apply, plan
 from nesy_maniskill.planning.random_problems import random_problem
 from nesy_maniskill.planning.search import PlanStatus
@@ -19,7 +20,6 @@ from nesy_maniskill.policies.pomdp import (
     StackingWorld,
     on_confusion_rates,
 )
-from nesy_maniskill.policies.pomdp.bench import blurred_belief
 from nesy_maniskill.policies.pomdp.stacking_models import FAILED, StackingPOMDP
 from nesy_maniskill.policies.pomdp.stacking_world import HELD, TABLE_ID
 from nesy_maniskill.symbolic import (

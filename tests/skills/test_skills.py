@@ -18,8 +18,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import nesy_maniskill  # noqa: E402,F401
+from nesy_maniskill.jobs.bench.skills import main as bench_main  # noqa: E402
 from nesy_maniskill.skills import Failure, SkillConfig, SkillLibrary  # noqa: E402
-from nesy_maniskill.skills.bench import main as bench_main  # noqa: E402
 from nesy_maniskill.skills.oracle import true_estimates  # noqa: E402
 from nesy_maniskill.skills.push import scene_camera_xy  # noqa: E402
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction  # noqa: E402

@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from nesy_maniskill.cli import plain
+from nesy_maniskill.jobs.cli import plain
 from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState
 from nesy_maniskill.symbolic.mrf import BPConfig, build_mrf, loopy_bp
 from nesy_maniskill.symbolic.mrf_measures import conditional_entropies

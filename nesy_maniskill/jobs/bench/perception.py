@@ -6,7 +6,7 @@ ideal|noisy|stereo``, ``--domain-randomization``, ``--camera-size``; at ``ideal`
 wrapper's default sensor noise is added, as the perceiver does), ``--scenes`` per
 object-count band (3-4, 5-6, 7-10 objects; each reset draws its object count in the band
 that lacks the most scenes, its reset seed derived from ``--seed`` and the reset's number
-by :func:`~nesy_maniskill.perception.bench_scenes.scene_seed`, away from the small seeds
+by :func:`~nesy_maniskill.jobs.bench.perception_scenes.scene_seed`, away from the small seeds
 the tests and the translators' tuning used). Each translator reads the same frames: a
 privileged one (``privileged``, printed beside its numbers) the frame with the
 simulator's segmentation, a sensor-only one the
@@ -41,8 +41,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from nesy_maniskill.cli import plain
-from nesy_maniskill.perception.bench_scenes import BANDS, Scene, collect
+from nesy_maniskill.jobs.bench.perception_scenes import BANDS, Scene, collect
+from nesy_maniskill.jobs.cli import plain
 from nesy_maniskill.perception.registry import (
     available_translators,
     make_translator,

@@ -1,5 +1,5 @@
 """The scenes of ``nesy-maniskill bench perception``: rendering them through the env's
-sensor model and translating each with every translator (see :mod:`.bench`).
+sensor model and translating each with every translator (see :mod:`.perception`).
 
 Every translator reads the same capture: a privileged one as a :class:`PerceptionFrame`
 (the env attached only for those that read the simulator), a sensor-only one as the

@@ -8,7 +8,7 @@ solver's simulations (POMCP) or trials (DESPOT, K = ``--scenarios`` scenarios, 5
 default as in Ye et al.) per second of search and the whole decision's milliseconds
 (particle sampling included), averaged over the problems; the figures come from the
 decisions' ``info`` (``sims``, ``search_ms``), as the runner stores them.
-Run ``python -m nesy_maniskill.policies.pomdp.bench --help`` (or ``nesy-maniskill bench
+Run ``python -m nesy_maniskill.jobs.bench.pomdp --help`` (or ``nesy-maniskill bench
 pomdp``) for the budgets.
 """
 
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nesy_maniskill.cli import plain
+from nesy_maniskill.jobs.cli import plain
 from nesy_maniskill.planning.random_problems import random_problem
 from nesy_maniskill.policies.pomdp.policy import DESPOTPolicy, POMCPPolicy
 from nesy_maniskill.seeding import derive_seed

@@ -24,10 +24,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from nesy_maniskill.distributed.cluster import RayOptions
 from nesy_maniskill.eval.evaluate import evaluate
 from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.eval.store import DB_NAME, ResultStore
+from nesy_maniskill.jobs.ray.cluster import RayOptions
 
 DEFAULT_PROTOCOL = Path(__file__).resolve().parents[2] / "eval" / "smoke.yaml"
 SETTINGS: dict[str, tuple[int, RayOptions | None]] = {
@@ -108,7 +108,7 @@ def as_json(rows: Sequence[Measurement]) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from nesy_maniskill.cli import plain
+    from nesy_maniskill.jobs.cli import plain
 
     p = argparse.ArgumentParser(prog="nesy-maniskill bench scaling", description=plain(__doc__.splitlines()[0]))
     p.add_argument("--protocol", type=Path, default=DEFAULT_PROTOCOL, help="protocol YAML (default: smoke)")

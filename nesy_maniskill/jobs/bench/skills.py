@@ -10,7 +10,7 @@ recorded and the run goes on. When no grasp of an object can be planned, the ora
 pushes it once away from its nearest neighbour and tries again (``push_calls``); the
 failed pick still counts.
 
-Run: ``python -m nesy_maniskill.skills.bench --seeds 10 --robots panda,ur5 --json out.json``.
+Run: ``python -m nesy_maniskill.jobs.bench.skills --seeds 10 --robots panda,ur5 --json out.json``.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from nesy_maniskill.cli import plain
+from nesy_maniskill.jobs.cli import plain
 from nesy_maniskill.skills.config import SkillConfig
 from nesy_maniskill.skills.oracle import next_move, true_estimates
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction

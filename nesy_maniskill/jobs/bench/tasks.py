@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nesy_maniskill.cli import plain
+from nesy_maniskill.jobs.cli import plain
 from nesy_maniskill.registration import TASKS
 
 

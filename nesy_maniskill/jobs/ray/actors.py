@@ -24,7 +24,7 @@ from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass
 from typing import Any, Generic, Protocol, TypeVar
 
-from nesy_maniskill.distributed.cluster import import_ray
+from nesy_maniskill.jobs.ray.cluster import import_ray
 
 T = TypeVar("T")
 ATTEMPTS = 2

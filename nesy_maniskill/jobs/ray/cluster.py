@@ -34,7 +34,7 @@ ASSET_VARIABLES = ("MS_ASSET_DIR", "MS_SKIP_ASSET_DOWNLOAD_PROMPT")
 DEFAULT_RECYCLE_EVERY = 100
 """Episodes (or shards) an actor runs before it is replaced: ManiSkill #902, Vulkan
 resources leak over long multi-process RGB runs, and a fresh process frees them."""
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
+PROJECT_ROOT = Path(__file__).resolve().parents[3]
 WORKING_DIR_EXCLUDES = [".git", ".venv", "runs", "docs/results", "**/__pycache__", "*.sqlite", "*.h5"]
 """What a cluster's ``working_dir`` leaves behind: environments, results and data."""
 
@@ -123,7 +123,7 @@ def runtime_env(address: str | None) -> dict[str, Any]:
         env["working_dir"] = str(PROJECT_ROOT)
         env["excludes"] = WORKING_DIR_EXCLUDES
     else:  # an installed package: ship the package itself
-        env["py_modules"] = [str(Path(__file__).resolve().parents[1])]
+        env["py_modules"] = [str(Path(__file__).resolve().parents[2])]
     return env
 
 

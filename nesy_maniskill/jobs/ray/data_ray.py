@@ -21,8 +21,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from nesy_maniskill.distributed.actors import Fifo, run_on_actors
-from nesy_maniskill.distributed.cluster import RayOptions, connect
+from nesy_maniskill.jobs.ray.actors import Fifo, run_on_actors
+from nesy_maniskill.jobs.ray.cluster import RayOptions, connect
 from nesy_maniskill.perception.learned.dataset import (
     GenerationConfig,
     ShardRunner,
@@ -63,7 +63,7 @@ def ray_shard_runner(
 ) -> ShardRunner:
     """A :data:`~nesy_maniskill.perception.learned.dataset.ShardRunner` on Ray actors
     (``local_actors``: those of a local Ray, default one per CPU of this machine;
-    ``on_dispatch``: :func:`~nesy_maniskill.distributed.actors.run_on_actors`' test hook)."""
+    ``on_dispatch``: :func:`~nesy_maniskill.jobs.ray.actors.run_on_actors`' test hook)."""
 
     def run(config: GenerationConfig, out: Path, todo: list[int], advance: Callable[[int], None]) -> None:
         failed: list[str] = []

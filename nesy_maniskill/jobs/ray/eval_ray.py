@@ -7,7 +7,10 @@ of built worlds is closed after a crash) with the run's
 jobs come from the pool's (task, robot) groups, so an actor keeps reusing the env it
 built. The driver (:func:`nesy_maniskill.eval.evaluate.evaluate`) stores each row as
 it arrives, as it does for the pool; the backend does not enter the config hash, so a
-run folder resumes on either backend.
+run folder resumes on either backend. :class:`RayBackend` is the backend ``eval`` asks
+for by name (``ray``, registered through the ``nesy_maniskill.backends`` entry point of
+this project's pyproject, :mod:`nesy_maniskill.eval.backends`); ``eval``'s command line
+builds it with the user's :class:`~nesy_maniskill.jobs.ray.cluster.RayOptions`.
 """
 
 from __future__ import annotations
@@ -15,11 +18,10 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
-from nesy_maniskill.distributed.actors import run_on_actors
-from nesy_maniskill.distributed.cluster import RayOptions, connect
+from nesy_maniskill.eval.backends import register_backend
 from nesy_maniskill.eval.pool import (
     DEFAULT_EPISODE_FN,
     EpisodeFn,
@@ -32,6 +34,8 @@ from nesy_maniskill.eval.pool import (
 )
 from nesy_maniskill.eval.protocol import Job
 from nesy_maniskill.eval.store import EpisodeRow
+from nesy_maniskill.jobs.ray.actors import run_on_actors
+from nesy_maniskill.jobs.ray.cluster import RayOptions, connect, import_ray
 
 
 class EpisodeActor:
@@ -108,3 +112,19 @@ def run_jobs_ray(
             group_of=job_group,
             on_dispatch=on_dispatch,
         )
+
+
+@register_backend("ray")
+@dataclass(frozen=True)
+class RayBackend:
+    """``--backend ray``: the run's episodes on Ray actors (``workers``: the actors of a
+    local Ray when ``options.actors`` is unset)."""
+
+    options: RayOptions = RayOptions()
+
+    def check(self) -> None:
+        import_ray()
+
+    def run(self, jobs: Sequence[Job], on_row: Callable[[EpisodeRow], None], ctx: RunContext,
+            workers: int, episode_fn: str | EpisodeFn) -> None:
+        run_jobs_ray(jobs, on_row, ctx, self.options, episode_fn=episode_fn, local_actors=max(workers, 1))

@@ -1,13 +1,13 @@
 """The learned neural-symbolic translator: data set, network, losses, training, checkpoints.
 
 * :mod:`.dataset` renders scenes of our stacking env into HDF5 shards with labels
-  (``nesy-maniskill generate-data``, :mod:`.generate`);
+  (``nesy-maniskill generate-data``, :mod:`nesy_maniskill.jobs.generate_data`);
 * :mod:`.features` holds the computed inputs (segment boxes, 3D points, the 18 edge
   features, slot matching);
 * :mod:`.model` the network (ResNet-18 from scratch, object queries, relation GNN);
 * :mod:`.config` the settings of the network, the loss and training, with the presets;
 * :mod:`.losses` the multi-task loss; :mod:`.training` training and the post-hoc fit
-  (``nesy-maniskill train``, :mod:`.train`); :mod:`.evaluate` the post-hoc fit and test scores;
+  (``nesy-maniskill train``, :mod:`nesy_maniskill.jobs.train`); :mod:`.evaluate` the post-hoc fit and test scores;
 * :mod:`.checkpoint` saving and loading.
 
 The translator itself, registered as ``learned``, is
@@ -16,6 +16,6 @@ slots are matched to the simulator's segments). Its sensor-only sibling ``learne
 (:class:`nesy_maniskill.perception.learned.sensor_translator.LearnedRGBDTranslator`) lives
 in the ``sensor_*`` modules: network with identity head (:mod:`.sensor_model`), box-depth
 features (:mod:`.sensor_features`), reading (:mod:`.sensor_reading`), fine-tuning
-(:mod:`.sensor_training`, ``nesy-maniskill train-rgbd``: :mod:`.sensor_train`) and
+(:mod:`.sensor_training`, ``nesy-maniskill train-rgbd``: :mod:`nesy_maniskill.jobs.train_rgbd`) and
 checkpoints (:mod:`.sensor_checkpoint`). See ``docs/learned_translator.md``.
 """

@@ -381,7 +381,7 @@ def render_shard(env: Any, config: GenerationConfig, out: Path, k: int,
 
 ShardRunner = Callable[[GenerationConfig, Path, list[int], Callable[[int], None]], None]
 """Renders shards ``todo`` into ``out`` calling ``advance(n)`` for n more scenes: here, or
-on Ray actors (:func:`nesy_maniskill.distributed.data_ray.ray_shard_runner`)."""
+on Ray actors (:func:`nesy_maniskill.jobs.ray.data_ray.ray_shard_runner`)."""
 
 
 def render_here(config: GenerationConfig, out: Path, todo: list[int],

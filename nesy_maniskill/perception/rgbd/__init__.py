@@ -9,12 +9,12 @@ The pipeline, one module per stage:
   the table-parallel surface levels the catalogue heights allow, and by colour;
 * :mod:`.measures`: each segment's top, bottom, support, footprint and occlusion;
 * :mod:`.features` / :mod:`.identity`: a calibrated appearance classifier over the
-  catalogue models (trained offline by :mod:`.train_identity` on rendered crops) and a
+  catalogue models (trained offline by :mod:`nesy_maniskill.jobs.train_identity` on rendered crops) and a
   soft segment-to-object assignment;
 * :mod:`.translator`: boxes with stds per segment, relation probabilities marginalised
   over the identity assignment.
 
-Only :mod:`.train_identity` (offline, making training data) reads the simulator's
-segmentation; the run-time modules see a
+Only the offline trainer :mod:`nesy_maniskill.jobs.train_identity` (making training data)
+reads the simulator's segmentation; the modules here see a
 :class:`~nesy_maniskill.perception.sensing.SensorFrame` and nothing else.
 """

@@ -3,7 +3,7 @@
 The classifier is a multinomial logistic regression over the features of
 :mod:`.features` (standardised), with one class per catalogue model and a ``none``
 class for segments that are no object (arm remnants, table edges). It is trained
-offline (:mod:`.train_identity`) and shipped as plain arrays in an ``.npz`` (no
+offline (:mod:`nesy_maniskill.jobs.train_identity`) and shipped as plain arrays in an ``.npz`` (no
 pickle); its temperature was fitted on held-out crops (Guo et al., 2017, "On
 Calibration of Modern Neural Networks"). At run time its probabilities are restricted
 to the episode's models (and ``none``) and renormalised.
@@ -76,7 +76,7 @@ class IdentityModel:
         if not path.is_file():
             raise FileNotFoundError(
                 f"no identity model at {path}; train one with "
-                "`python -m nesy_maniskill.perception.rgbd.train_identity --out PATH`"
+                "`python -m nesy_maniskill.jobs.train_identity --out PATH`"
             )
         with np.load(path, allow_pickle=False) as data:
             return cls(

@@ -1,4 +1,4 @@
-"""``nesy-maniskill train --model end-to-end``: behaviour cloning of the oracle's demonstrations.
+"""Behaviour cloning of the oracle's demonstrations (``nesy-maniskill train --model end-to-end``).
 
 The paper's end-to-end baseline is trained by imitation ("ResNet + LSTM imitation"); so
 is ours: cross-entropy on the three heads (kind on every decision, object where the
@@ -21,7 +21,6 @@ every epoch; the best epoch by whole-decision accuracy is kept.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from dataclasses import asdict, dataclass
@@ -301,27 +300,3 @@ def load_e2e_checkpoint(path: str | Path) -> tuple[E2ENet, dict[str, Any]]:
     model = E2ENet(config)
     load_weights(model, data["state_dict"], path)
     return model.eval(), metadata
-
-
-def main_from_args(args: argparse.Namespace) -> int:
-    """``nesy-maniskill train --model end-to-end``: the shared options that apply here."""
-    foreign = [f"--{n.replace('_', '-')}" for n in ("config", "image_size", "features_cache")
-               if getattr(args, n) is not None]
-    foreign += [flag for flag, on in (("--permute-objects", args.permute_objects),
-                                      ("--no-posthoc", args.no_posthoc), ("--device", args.device != "cpu")) if on]
-    if foreign:
-        raise ValueError(f"{foreign} do not apply to --model end-to-end")
-    names = {"epochs": "epochs", "batch_size": "batch_episodes", "lr": "lr", "seed": "seed",
-             "time_limit_min": "time_limit_min", "max_train_scenes": "max_train_episodes"}
-    config = E2ETrainConfig(train_layer4=not args.freeze_encoder,
-                            **{ours: getattr(args, theirs) for theirs, ours in names.items()
-                               if getattr(args, theirs) is not None})
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    meta = train_e2e(config, args.data, args.out, progress=not args.no_progress)
-    val = meta["val"]
-    print(f"{args.out}: end-to-end, best epoch {meta['best_epoch']} of {meta['epochs_run']} ({meta['stopped']}), "
-          f"{meta['train_episodes']} training episodes ({meta['train_decisions']} decisions), "
-          f"{meta['train_seconds']:.0f} s; val accuracy kind {val['kind']:.3f} object {val['object']:.3f} "
-          f"target {val['target']:.3f} decision {val['decision']:.3f}")
-    return 0

@@ -5,6 +5,6 @@ results fixed by the spec, so a test knows every row a run must store. The folde
 import sys
 from pathlib import Path
 
-_EVAL_TESTS = str(Path(__file__).resolve().parents[1] / "eval")
+_EVAL_TESTS = str(Path(__file__).resolve().parents[2] / "eval")
 if _EVAL_TESTS not in sys.path:
     sys.path.insert(0, _EVAL_TESTS)

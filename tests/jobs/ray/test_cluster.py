@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 from episode_fns import make_protocol
 
-from nesy_maniskill.cli import main as cli_main
-from nesy_maniskill.distributed.cluster import (
+from nesy_maniskill.jobs.cli import main as cli_main
+from nesy_maniskill.jobs.ray.cluster import (
     INSTALL_HINT,
     PROJECT_ROOT,
     RayOptions,

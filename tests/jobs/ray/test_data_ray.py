@@ -8,8 +8,8 @@ import h5py
 import numpy as np
 import pytest
 
-from nesy_maniskill.distributed.cluster import RayOptions
-from nesy_maniskill.distributed.data_ray import ray_shard_runner
+from nesy_maniskill.jobs.ray.cluster import RayOptions
+from nesy_maniskill.jobs.ray.data_ray import ray_shard_runner
 from nesy_maniskill.perception.learned.dataset import (
     GenerationConfig,
     generate,

@@ -11,12 +11,12 @@ import episode_fns
 import pytest
 from episode_fns import make_protocol
 
-from nesy_maniskill.distributed.cluster import RayOptions
-from nesy_maniskill.distributed.eval_ray import run_jobs_ray
 from nesy_maniskill.eval.evaluate import evaluate
 from nesy_maniskill.eval.pool import RunContext
 from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.eval.store import DB_NAME, ResultStore
+from nesy_maniskill.jobs.ray.cluster import RayOptions
+from nesy_maniskill.jobs.ray.eval_ray import run_jobs_ray
 
 ray = pytest.importorskip("ray")
 ROOT = Path(__file__).resolve().parents[2]

@@ -8,14 +8,13 @@ import h5py
 import numpy as np
 import pytest
 
-from nesy_maniskill.cli import main as cli_main
+from nesy_maniskill.jobs.cli import main as cli_main
+from nesy_maniskill.jobs.demos import generate_demos, make_env
 from nesy_maniskill.policies.end_to_end.demos import (
     KINDS,
     MODEL_IDS,
     DemoConfig,
     action_of,
-    generate_demos,
-    make_env,
     shard_name,
 )
 from nesy_maniskill.policies.end_to_end.training import (

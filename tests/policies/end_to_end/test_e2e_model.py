@@ -128,7 +128,7 @@ def test_reading_a_folder_without_demos_says_so(tmp_path):
 
 
 def test_the_train_command_checks_its_options_and_data(tmp_path, capsys):
-    from nesy_maniskill.cli import main as cli_main
+    from nesy_maniskill.jobs.cli import main as cli_main
 
     base = ["train", "--model", "end-to-end", "--data", str(tmp_path), "--out", str(tmp_path / "e2e.pt")]
     assert cli_main([*base, "--config", "cpu"]) != 0

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
+from nesy_maniskill.jobs.train import main as train_main
 from nesy_maniskill.perception.learned.checkpoint import CheckpointError
-from nesy_maniskill.perception.learned.train import main as train_main
 from nesy_maniskill.policies.sac import features as F
 from nesy_maniskill.policies.sac.loss import sac_losses
 from nesy_maniskill.policies.sac.model_env import ModelEnv

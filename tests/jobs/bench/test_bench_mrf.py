@@ -2,8 +2,8 @@ import json
 
 import numpy as np
 
+from nesy_maniskill.jobs.bench.mrf import main, noisy_belief, tower_scene
 from nesy_maniskill.symbolic.atoms import Relation
-from nesy_maniskill.symbolic.bench import main, noisy_belief, tower_scene
 from nesy_maniskill.symbolic.predicates import relation_matrices
 
 

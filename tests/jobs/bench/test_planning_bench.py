@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from nesy_maniskill.planning import bench
+from nesy_maniskill.jobs.bench import planner as bench
 
 
 def test_bench_prints_a_table_and_writes_the_json_layout(tmp_path, capsys):

@@ -1,6 +1,6 @@
 """The scaling benchmark's table: rates from wall times, medians over rounds."""
 
-from nesy_maniskill.distributed.bench import SETTINGS, Measurement, table
+from nesy_maniskill.jobs.bench.scaling import SETTINGS, Measurement, table
 
 
 def test_table_rates_and_medians():
@@ -17,7 +17,7 @@ def test_table_rates_and_medians():
 
 
 def test_json_holds_the_tables_figures():
-    from nesy_maniskill.distributed.bench import as_json
+    from nesy_maniskill.jobs.bench.scaling import as_json
 
     rows = [Measurement("pool, 2 workers", 8, 0, 80.0, 1.0, 2.0, {}, 2, 4.0),
             Measurement("pool, 2 workers", 8, 1, 160.0, 1.5, 3.0, {}, 2, 2.0)]
