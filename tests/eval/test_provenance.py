@@ -14,6 +14,7 @@ from nesy_maniskill.eval.evaluate import evaluate
 from nesy_maniskill.eval.protocol import Protocol, ProtocolError
 from nesy_maniskill.eval.provenance import COMMIT_KEY, git_commit, mixed_commits_warning, realise
 from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore, load_rows
+from nesy_maniskill.jobs.report import main as report_main
 from nesy_maniskill.tasks import objects
 
 pytestmark = pytest.mark.filterwarnings("ignore:YCB models not found")
@@ -106,7 +107,7 @@ def test_the_report_warns_when_a_run_mixes_commits(tmp_path, capsys):
                (json.dumps({**json.loads(versions), COMMIT_KEY: "0" * 40}), rid))
     db.commit()
     db.close()
-    assert report_mod.main([str(tmp_path)]) == 0
+    assert report_main([str(tmp_path)]) == 0
     assert "mixes code from 2 commits" in capsys.readouterr().err
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["warnings"] and "000000000000" in summary["warnings"][0]

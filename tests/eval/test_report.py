@@ -14,6 +14,7 @@ from nesy_maniskill.eval.evaluate import evaluate
 from nesy_maniskill.eval.paper import PAPER_SUCCESS
 from nesy_maniskill.eval.stats import compare_success, wilson
 from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore
+from nesy_maniskill.jobs.report import main as report_main
 
 ROW_KEYS = ["task", "robot", "policy", "trials", "success_rate", "ci95", "mean_actions", "sd_actions",
             "info_ratio", "plan_ms_median", "plan_ms_p95", "errors"]
@@ -114,7 +115,7 @@ def test_report_rebuilds_from_the_store_alone(run_dir, tmp_path, capsys):
         (run_dir / name).unlink()
     for fig in (run_dir / "figures").iterdir():
         fig.unlink()
-    assert report_mod.main([str(run_dir)]) == 0
+    assert report_main([str(run_dir)]) == 0
     assert json.loads((run_dir / "summary.json").read_text()) == before
     assert (run_dir / "figures" / "success.png").is_file() and (run_dir / "report.html").is_file()
     out = capsys.readouterr().out
@@ -131,7 +132,7 @@ def test_a_variant_only_run_names_its_variant_and_has_no_paper_rows(tmp_path):
 
 
 def test_missing_store_is_a_clear_error(tmp_path, capsys):
-    assert report_mod.main([str(tmp_path)]) == 2
+    assert report_main([str(tmp_path)]) == 2
     assert "no results store" in capsys.readouterr().err
 
 

@@ -11,10 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from nesy_maniskill.eval.evaluate import evaluate, main
+from nesy_maniskill.eval.evaluate import evaluate
 from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.eval.protocol_parts import VideoEntry
 from nesy_maniskill.eval.store import DB_NAME, ResultStore
+from nesy_maniskill.jobs.eval import main
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -16,7 +16,7 @@ from nesy_maniskill.eval.pool import RunContext
 from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.eval.store import DB_NAME, ResultStore
 from nesy_maniskill.jobs.ray.cluster import RayOptions
-from nesy_maniskill.jobs.ray.eval_ray import run_jobs_ray
+from nesy_maniskill.jobs.ray.eval_ray import RayBackend, run_jobs_ray
 
 ray = pytest.importorskip("ray")
 ROOT = Path(__file__).resolve().parents[2]
@@ -42,7 +42,7 @@ def test_smoke_episodes_on_ray_match_the_process_pool(tmp_path):
     assert len(protocol.jobs()) == 2
     pool = evaluate(protocol, tmp_path / "pool", workers=2, progress=False, report=False)
     on_ray = evaluate(protocol, tmp_path / "ray", progress=False, report=False,
-                      ray=RayOptions(actors=2))
+                      backend=RayBackend(RayOptions(actors=2)))
     assert pool.ran == on_ray.ran == 2 and pool.errors == on_ray.errors == 0
     by_pool = {r.key: r for r in _rows(tmp_path / "pool")}
     by_ray = {r.key: r for r in _rows(tmp_path / "ray")}
@@ -129,7 +129,7 @@ def test_a_pool_run_resumes_on_ray_without_losing_or_repeating_an_episode(tmp_pa
                  progress=False, report=False)
     assert len(_rows(tmp_path)) == 8
     resumed = evaluate(protocol, tmp_path, episode_fn="episode_fns:scripted", progress=False,
-                       report=False, ray=RayOptions(actors=2))
+                       report=False, backend=RayBackend(RayOptions(actors=2)))
     assert resumed.skipped == 8 and resumed.ran == 16  # only the missing ones ran
     rows = _rows(tmp_path)
     assert sorted(r.key for r in rows) == sorted(j.key for j in protocol.jobs())
@@ -149,7 +149,7 @@ def test_ctrl_c_stops_a_ray_run_with_what_finished_stored_and_the_pool_resumes_i
     monkeypatch.setattr(ResultStore, "add", add_then_ctrl_c)
     with pytest.raises(KeyboardInterrupt):
         evaluate(protocol, tmp_path, episode_fn="episode_fns:scripted", progress=False, report=False,
-                 ray=RayOptions(actors=2))
+                 backend=RayBackend(RayOptions(actors=2)))
     monkeypatch.undo()
     assert not ray.is_initialized()  # shut down on the way out
     assert len(_rows(tmp_path)) == 8
