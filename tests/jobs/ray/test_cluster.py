@@ -52,7 +52,7 @@ def test_runtime_env_is_cheap_locally_and_ships_the_project_to_a_cluster(monkeyp
     local = runtime_env(None)
     assert set(local) == {"env_vars"}  # no packaging, the workers share this venv
     paths = local["env_vars"]["PYTHONPATH"].split(":")
-    assert str(Path(__file__).resolve().parents[1] / "eval") in paths  # this process's test folder
+    assert str(Path(__file__).resolve().parents[2] / "eval") in paths  # this process's test folder
     assert not any(p.startswith(sys.prefix) for p in paths)  # not the venv's own paths
     cluster = runtime_env("auto")
     assert cluster["env_vars"] == {"MS_ASSET_DIR": "/data/maniskill", "MS_SKIP_ASSET_DOWNLOAD_PROMPT": "1"}

@@ -19,7 +19,7 @@ from nesy_maniskill.jobs.ray.cluster import RayOptions
 from nesy_maniskill.jobs.ray.eval_ray import RayBackend, run_jobs_ray
 
 ray = pytest.importorskip("ray")
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _rows(out):
