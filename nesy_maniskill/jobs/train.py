@@ -100,7 +100,7 @@ def baseline_config(args: argparse.Namespace):
     return BaselineTrainConfig(model=args.model, permute_objects=args.permute_objects, **changes)
 
 
-def train_baseline(args: argparse.Namespace) -> int:
+def train_baseline_translator(args: argparse.Namespace) -> int:
     """``--model ltn|predinet``: a neural-symbolic baseline's translator."""
     import torch
 
@@ -197,8 +197,8 @@ def _train_sac(argv: Sequence[str]) -> int:
 DEFAULT_MODEL = "relation-net"
 TRAINERS: dict[str, Trainer] = {
     DEFAULT_MODEL: _with_shared_options(train_translator),
-    "ltn": _with_shared_options(train_baseline),
-    "predinet": _with_shared_options(train_baseline),
+    "ltn": _with_shared_options(train_baseline_translator),
+    "predinet": _with_shared_options(train_baseline_translator),
     "end-to-end": _with_shared_options(train_end_to_end),
     "sac": _train_sac,  # a policy trained without a data set, on options of its own
 }
