@@ -54,10 +54,6 @@ def register_backend(name: str, replace: bool = False) -> Callable[[B], B]:
     return decorate
 
 
-def backend_names() -> list[str]:
-    return _REGISTRY.names()
-
-
 def make_backend(backend: str | Backend) -> Backend:
     """A backend object as it is, or the registered one of that name with its defaults."""
     return _REGISTRY.get(backend)() if isinstance(backend, str) else backend

@@ -1,7 +1,7 @@
 """Evaluating a protocol (``nesy-maniskill eval``, :mod:`nesy_maniskill.jobs.eval`).
 
-:func:`evaluate` runs every episode of a protocol that its run folder does not hold yet, writing each
-row the moment it ends, then rebuilds the report there and prints the summary table.
+:func:`evaluate` runs every episode of a protocol that its run folder does not hold yet,
+writing each row the moment it ends, then rebuilds the report there.
 Re-running the same command resumes a killed run; so does a changed protocol, which runs
 only the episodes whose specs have no stored row yet (an added policy, a re-tuned one;
 see :func:`nesy_maniskill.eval.store.open_run`). One ``eval`` at a time holds a

@@ -24,10 +24,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from nesy_maniskill.eval.backends import DEFAULT_BACKEND
 from nesy_maniskill.eval.evaluate import evaluate
 from nesy_maniskill.eval.protocol import Protocol
 from nesy_maniskill.eval.store import DB_NAME, ResultStore
 from nesy_maniskill.jobs.ray.cluster import RayOptions
+from nesy_maniskill.jobs.ray.eval_ray import RayBackend
 
 DEFAULT_PROTOCOL = Path(__file__).resolve().parents[2] / "eval" / "smoke.yaml"
 SETTINGS: dict[str, tuple[int, RayOptions | None]] = {
@@ -64,7 +66,8 @@ def measure(protocol: Protocol, label: str, workers: int, ray: RayOptions | None
     out = root / label.replace(", ", "-").replace(" ", "_")
     load = os.getloadavg()[0]
     t0 = time.perf_counter()
-    result = evaluate(protocol, out, workers=workers, progress=False, report=False, ray=ray)
+    backend = DEFAULT_BACKEND if ray is None else RayBackend(ray)
+    result = evaluate(protocol, out, workers=workers, progress=False, report=False, backend=backend)
     wall = time.perf_counter() - t0
     with ResultStore(out / DB_NAME) as store:
         rows = store.rows()
