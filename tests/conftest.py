@@ -29,7 +29,7 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
     """Skip ``ycb`` tests before their fixtures build an env, where the models are missing."""
     if item.get_closest_marker("ycb") is None:
         return
-    from nesy_maniskill.tasks.objects import ycb_available, ycb_dir
+    from nesy_maniskill.tasks.assets import ycb_available, ycb_dir
 
     if not ycb_available():
         pytest.skip(f"{YCB_SKIP_REASON} under {ycb_dir()} (set MS_ASSET_DIR or run "

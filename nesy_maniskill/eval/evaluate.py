@@ -82,7 +82,7 @@ def evaluate(
         raise UserError(f"--out {out} is a file; it must name a run folder (new or from an earlier run)")
     protocol.check_runnable()
     if protocol.object_set == "auto" and episode_fn == DEFAULT_EPISODE_FN:
-        from nesy_maniskill.tasks.objects import resolve_object_set
+        from nesy_maniskill.tasks.assets import resolve_object_set
 
         resolve_object_set("auto")  # a missing-YCB warning here, once; the workers inherit its silence
     with run_lock(out), open_run(out, protocol) as store:

@@ -26,7 +26,7 @@ COMMIT_KEY = "git_commit"
 
 def realise(protocol: Protocol) -> Protocol:
     """``protocol`` with the object set this machine builds for it filled in."""
-    from nesy_maniskill.tasks.objects import resolve_object_set
+    from nesy_maniskill.tasks.assets import resolve_object_set
 
     try:
         return replace(protocol, realised_object_set=resolve_object_set(protocol.object_set))

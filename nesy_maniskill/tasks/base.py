@@ -40,6 +40,7 @@ from transforms3d.euler import euler2quat
 
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
 from nesy_maniskill.symbolic.predicates import TOUCH_GAP, ground_truth_state, relation_matrices
+from nesy_maniskill.tasks.assets import build_object, resolve_object_set
 from nesy_maniskill.tasks.capture import (
     HUMAN_CAMERA,
     SCENE_CAMERA,
@@ -48,7 +49,7 @@ from nesy_maniskill.tasks.capture import (
     RobotBody,
 )
 from nesy_maniskill.tasks.config import DEFAULT_CAMERA_SIZE, ROBOTS
-from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec, build_object, resolve_object_set
+from nesy_maniskill.tasks.objects import CATALOGUE, ObjectSpec
 from nesy_maniskill.tasks.robots import OBSERVE_KEYFRAME
 from nesy_maniskill.tasks.robots.body import RobotSurface
 from nesy_maniskill.tasks.scenes import (

@@ -10,16 +10,15 @@ alike, and ground truth needs nothing but pose and size.
 Only objects that rest stably and have flat tops are in the catalogue (the mug and
 cups are left out). Whether an object can be picked is decided by its smallest
 horizontal side against :data:`MAX_GRASP_WIDTH`, so scenes do not depend on the robot.
+
+This module is the catalogue alone (plain data, no simulator): policies and perception
+read it like a robot's object database. Where the YCB models are installed and how an
+actor is built from a spec is :mod:`nesy_maniskill.tasks.assets`.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import warnings
 from dataclasses import dataclass
-from functools import cache
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -30,7 +29,9 @@ OBJECT_SETS: tuple[str, ...] = ("ycb", "primitive", "auto")
 MAX_GRASP_WIDTH = 0.07
 """Widest side a gripper can close on, with margin: Panda opens 8 cm (the UR5 uses the same hand)."""
 
-_Y90 = (float(np.cos(np.pi / 4)), 0.0, float(np.sin(np.pi / 4)), 0.0)  # wxyz, +90 deg about y
+Y90 = (float(np.cos(np.pi / 4)), 0.0, float(np.sin(np.pi / 4)), 0.0)  # wxyz, +90 deg about y
+"""A quarter turn about y (wxyz): the rest frame of the boxes that lie on a long side, and
+how SAPIEN's x-axis cylinders are stood upright."""
 _ID = (1.0, 0.0, 0.0, 0.0)
 
 
@@ -75,101 +76,15 @@ class ObjectSpec:
 
 CATALOGUE: tuple[ObjectSpec, ...] = (
     ObjectSpec("002_master_chef_can", "cylinder", (0.1025, 0.1024, 0.1402), _ID, (0.20, 0.35, 0.70), 367.9),
-    ObjectSpec("003_cracker_box", "box", (0.2134, 0.1639, 0.0718), _Y90, (0.80, 0.15, 0.10), 179.8),
-    ObjectSpec("004_sugar_box", "box", (0.1760, 0.0933, 0.0479), _Y90, (0.95, 0.85, 0.30), 787.1),
+    ObjectSpec("003_cracker_box", "box", (0.2134, 0.1639, 0.0718), Y90, (0.80, 0.15, 0.10), 179.8),
+    ObjectSpec("004_sugar_box", "box", (0.1760, 0.0933, 0.0479), Y90, (0.95, 0.85, 0.30), 787.1),
     ObjectSpec("005_tomato_soup_can", "cylinder", (0.0679, 0.0677, 0.1019), _ID, (0.70, 0.20, 0.15), 1000.8),
     ObjectSpec("007_tuna_fish_can", "cylinder", (0.0856, 0.0855, 0.0335), _ID, (0.35, 0.45, 0.65), 937.4),
     ObjectSpec("008_pudding_box", "box", (0.1127, 0.0897, 0.0389), _ID, (0.55, 0.35, 0.20), 539.2),
     ObjectSpec("009_gelatin_box", "box", (0.0729, 0.0891, 0.0301), _ID, (0.85, 0.25, 0.30), 550.4),
     ObjectSpec("010_potted_meat_can", "box", (0.1015, 0.0573, 0.0835), _ID, (0.25, 0.35, 0.75), 890.9),
-    ObjectSpec("036_wood_block", "box", (0.2060, 0.0899, 0.0905), _Y90, (0.80, 0.65, 0.45), 456.8),
+    ObjectSpec("036_wood_block", "box", (0.2060, 0.0899, 0.0905), Y90, (0.80, 0.65, 0.45), 456.8),
     ObjectSpec("061_foam_brick", "box", (0.0520, 0.0776, 0.0512), _ID, (0.85, 0.10, 0.10), 143.7),
     ObjectSpec("077_rubiks_cube", "box", (0.0581, 0.0590, 0.0579), _ID, (0.20, 0.60, 0.30), 500.3),
 )
 SPECS: dict[str, ObjectSpec] = {s.model_id: s for s in CATALOGUE}
-
-
-def ycb_dir() -> Path:
-    """Where ManiSkill looks for its YCB asset (``$MS_ASSET_DIR/data/assets/mani_skill2_ycb``)."""
-    from mani_skill import ASSET_DIR
-
-    return Path(ASSET_DIR) / "assets" / "mani_skill2_ycb"
-
-
-@cache
-def ycb_available() -> bool:
-    """True when every catalogue model is installed where ManiSkill's YCB builder reads it."""
-    root = ycb_dir()
-    info = root / "info_pick_v0.json"
-    if not info.is_file():
-        return False
-    models = json.loads(info.read_text())
-    return all(
-        s.model_id in models and (root / "models" / s.model_id / "collision.ply").is_file()
-        for s in CATALOGUE
-    )
-
-
-def resolve_object_set(object_set: str) -> Literal["ycb", "primitive"]:
-    """Turn the user's choice into what will be built; ``auto`` warns once when it falls back."""
-    if object_set not in OBJECT_SETS:
-        raise ValueError(f"unknown object_set {object_set!r}; valid choices: {list(OBJECT_SETS)}")
-    if object_set == "primitive":
-        return "primitive"
-    if ycb_available():
-        return "ycb"
-    if object_set == "ycb":
-        raise FileNotFoundError(
-            f"object_set='ycb' but the YCB models are not installed under {ycb_dir()}; run "
-            "`python -m mani_skill.utils.download_asset ycb` or set MS_ASSET_DIR, "
-            "or use object_set='primitive'"
-        )
-    _warn_fallback()
-    return "primitive"
-
-
-FALLBACK_WARNED = "NESY_MANISKILL_YCB_FALLBACK_WARNED"
-"""Set in the environment once the fallback was reported, so that processes started from
-this one (an evaluation's workers) do not report it again: once per run, not per worker."""
-
-
-@cache
-def _warn_fallback() -> None:
-    if os.environ.get(FALLBACK_WARNED):
-        return
-    os.environ[FALLBACK_WARNED] = "1"
-    warnings.warn(
-        f"YCB models not found under {ycb_dir()}; using primitive stand-ins with YCB "
-        "dimensions (object_set='auto'). Install them with "
-        "`python -m mani_skill.utils.download_asset ycb` or set MS_ASSET_DIR.",
-        stacklevel=3,
-    )
-
-
-def build_object(scene, spec: ObjectSpec, object_set: Literal["ycb", "primitive"], name: str, initial_pose):
-    """Build one actor whose frame is the spec's rest frame (box centre, sides along x/y)."""
-    import sapien
-
-    builder = scene.create_actor_builder()
-    material = sapien.pysapien.physx.PhysxMaterial(static_friction=1.0, dynamic_friction=0.8, restitution=0.0)
-    half = spec.half_size
-    if object_set == "ycb":
-        local = sapien.Pose(q=list(spec.rest_quat))
-        model = ycb_dir() / "models" / spec.model_id
-        builder.add_multiple_convex_collisions_from_file(
-            filename=str(model / "collision.ply"), pose=local, material=material, density=spec.density
-        )
-        builder.add_visual_from_file(filename=str(model / "textured.obj"), pose=local)
-    else:
-        render_mat = sapien.render.RenderMaterial(base_color=[*spec.color, 1.0], roughness=0.6)
-        if spec.shape == "box":
-            builder.add_box_collision(half_size=half, material=material, density=spec.density)
-            builder.add_box_visual(half_size=half, material=render_mat)
-        else:
-            # SAPIEN cylinders run along x: turn them so the axis is z.
-            up = sapien.Pose(q=list(_Y90))
-            radius = float(max(half[0], half[1]))
-            builder.add_cylinder_collision(pose=up, radius=radius, half_length=float(half[2]), material=material, density=spec.density)
-            builder.add_cylinder_visual(pose=up, radius=radius, half_length=float(half[2]), material=render_mat)
-    builder.initial_pose = initial_pose
-    return builder.build(name=name)

@@ -15,7 +15,7 @@ from nesy_maniskill.eval.protocol import Protocol, ProtocolError
 from nesy_maniskill.eval.provenance import COMMIT_KEY, git_commit, mixed_commits_warning, realise
 from nesy_maniskill.eval.store import DB_NAME, PROTOCOL_NAME, ResultStore, load_run
 from nesy_maniskill.jobs.report import main as report_main
-from nesy_maniskill.tasks import objects
+from nesy_maniskill.tasks import assets
 
 pytestmark = pytest.mark.filterwarnings("ignore:YCB models not found")
 
@@ -25,7 +25,7 @@ def run(protocol, out, **kw):
 
 
 def without_ycb(monkeypatch):
-    monkeypatch.setattr(objects, "ycb_available", lambda: False)
+    monkeypatch.setattr(assets, "ycb_available", lambda: False)
 
 
 def test_realising_auto_fixes_the_set_in_specs_and_hash(monkeypatch):
@@ -34,7 +34,7 @@ def test_realising_auto_fixes_the_set_in_specs_and_hash(monkeypatch):
     prim = realise(auto)
     assert prim.realised_object_set == "primitive"
     assert {j.spec.env.object_set for j in prim.jobs()} == {"primitive"}
-    monkeypatch.setattr(objects, "ycb_available", lambda: True)
+    monkeypatch.setattr(assets, "ycb_available", lambda: True)
     ycb = realise(auto)
     assert {j.spec.env.object_set for j in ycb.jobs()} == {"ycb"}
     assert len({auto.config_hash, prim.config_hash, ycb.config_hash}) == 3
@@ -56,7 +56,7 @@ def test_a_run_started_without_ycb_is_not_resumed_with_it(tmp_path, monkeypatch,
     assert saved["object_set"] == "auto" and saved["realised_object_set"] == "primitive"
     assert Protocol.load(tmp_path / PROTOCOL_NAME).config_hash == realise(make_protocol(object_set="auto")).config_hash
     assert run(make_protocol(object_set="auto"), tmp_path, report=False).ran == 0  # same machine resumes
-    monkeypatch.setattr(objects, "ycb_available", lambda: True)
+    monkeypatch.setattr(assets, "ycb_available", lambda: True)
     with_ycb = run(make_protocol(object_set="auto"), tmp_path, report=False)
     assert with_ycb.ran == 24 and with_ycb.skipped == 0  # no primitive-set row counts for YCB scenes
     assert "(realised_object_set: 'primitive' -> 'ycb'); 0 of 24 stored episodes still count" in capsys.readouterr().err

@@ -12,8 +12,8 @@ import torch
 import nesy_maniskill  # noqa: F401
 from nesy_maniskill.symbolic import Clear, On, Touching
 from nesy_maniskill.tasks import TASKS
+from nesy_maniskill.tasks.assets import FALLBACK_WARNED
 from nesy_maniskill.tasks.capture import SCENE_CAMERA, WRIST_CAMERA
-from nesy_maniskill.tasks.objects import FALLBACK_WARNED
 from nesy_maniskill.tasks.robots import OBSERVE_KEYFRAME
 
 OBS_MODES = ["none", "state", "state_dict", "sensor_data", "rgb", "depth", "segmentation", "rgb+depth+segmentation"]
@@ -259,7 +259,7 @@ def test_missing_ycb_is_reported_once_per_run(tmp_path):
     """A process that inherits the 'already warned' mark (an eval worker) stays silent."""
     code = (
         "import os, warnings, gymnasium as gym, nesy_maniskill\n"
-        "from nesy_maniskill.tasks.objects import FALLBACK_WARNED, resolve_object_set\n"
+        "from nesy_maniskill.tasks.assets import FALLBACK_WARNED, resolve_object_set\n"
         "with warnings.catch_warnings(record=True) as w:\n"
         "    warnings.simplefilter('always')\n"
         "    assert resolve_object_set('auto') == 'primitive'\n"
