@@ -33,6 +33,7 @@ FX = SIZE / 2 / np.tan(np.deg2rad(55) / 2)
 K = np.array([[FX, 0, SIZE / 2], [0, FX, SIZE / 2], [0, 0, 1.0]])
 BOX, CAN, BIG = "008_pudding_box", "005_tomato_soup_can", "003_cracker_box"
 CONFIG = PoseFitConfig(shape_source="primitive")
+SUPPORT_STD = 0.001
 
 
 def look_at(eye, target) -> np.ndarray:
@@ -92,9 +93,10 @@ def on_table(model, x, y, yaw=0.0):
     return model, np.array([x, y, SPECS[model].size[2] / 2]), yaw
 
 
-def fit_scene(objects, eye, rng=None, target=(0.0, 0.0, 0.03), config=CONFIG):
+def fit_scene(objects, eye, rng=None, target=(0.0, 0.0, 0.03), config=CONFIG, support_error=0.0):
     """Render (with the noisy sensor's depth when ``rng`` is given), take object 0's
-    points and fit its model from a box-estimate start."""
+    points and fit its model from a box-estimate start (its support measured
+    ``support_error`` too high)."""
     cam = look_at(eye, target)
     depth, owner = render(objects, cam)
     if rng is not None:
@@ -105,10 +107,13 @@ def fit_scene(objects, eye, rng=None, target=(0.0, 0.0, 0.03), config=CONFIG):
     points = pts[seg]
     centre, _, yaw = oriented_footprint(points[:, :2])
     rng_m = float(np.median(depth[seg]))
+    # the table's height as measured, to SUPPORT_STD (noise-free views: exactly)
+    support = support_error + (0.0 if rng is None else float(rng.normal(0.0, SUPPORT_STD)))
     return fit_pose(
         points, model_shape(SPECS[objects[0][0]], "primitive"), DepthView(depth, K, cam),
-        centre_xy=centre, yaw=yaw, support_z=0.0, top_z=float(np.percentile(points[:, 2], 98)),
-        depth_sigma=float(axial_sigma(rng_m, DepthNoiseConfig())), pixel_size=rng_m / FX, config=config,
+        centre_xy=centre, yaw=yaw, support_z=support, top_z=float(np.percentile(points[:, 2], 98)),
+        depth_sigma=float(axial_sigma(rng_m, DepthNoiseConfig())), pixel_size=rng_m / FX,
+        support_std=SUPPORT_STD, config=config,
     )
 
 
@@ -158,9 +163,13 @@ def test_the_95_percent_region_holds_the_true_position_about_95_percent_of_the_t
     assert 0.90 <= np.mean(inside) <= 0.98
 
 
-def test_one_flat_face_seen_from_above_pins_height_not_position():
+@pytest.mark.parametrize("support_error", [0.0, -0.03])
+def test_one_flat_face_seen_from_above_pins_height_not_position(support_error):
+    """Straight down on a large box only its top face is seen: the height is known (from
+    the support it rests on, or, where the measured support is wrong, from the face), the
+    position along the face is not."""
     truth = on_table(BIG, 0.0, 0.0, 0.3)
-    fit = fit_scene([truth], (0.0, 0.0, 0.5), target=(0.0, 0.0, 0.0))
+    fit = fit_scene([truth], (0.0, 0.0, 0.5), target=(0.0, 0.0, 0.0), support_error=support_error)
     var = np.diag(fit.covariance)
     assert min(var[0], var[1]) > 100 * var[2]
     assert abs(fit.position[2] - truth[1][2]) < 1e-3

@@ -54,33 +54,48 @@ _Z = np.array([0.0, 0.0, 1.0])
 
 @dataclass(frozen=True)
 class PoseFitConfig:
-    """Settings of :func:`fit_pose` (metres, radians)."""
+    """Settings of :func:`fit_pose` (metres, radians). The covariance terms were set on
+    synthetic draws (tests) and on 20 scenes per sensor level (noisy, stereo, noisy at
+    112 px, all with domain randomization) so that the 95 % region holds the truth
+    90-98 % of the time."""
 
-    downsampling: float = 0.004
-    max_correspondence: float = 0.025
-    min_correspondence: float = 0.01
-    rounds: int = 8
+    # registration (small_gicp PLANE_ICP; its defaults are LiDAR-scale)
+    downsampling: float = 0.004  # voxel of the segment's points
+    max_points: int = 400  # more after downsampling: coarser voxels (a large face)
+    min_points: int = 8  # fewer after downsampling: no fit
+    model_spacing: float = 0.005  # model surface sampling
+    max_correspondence: float = 0.025  # first round; shrinks by 0.7 a round ...
+    min_correspondence: float = 0.01  # ... down to this
+    rounds: int = 6  # rounds of ``iterations_per_round``, each reduced to upright
     iterations_per_round: int = 3
     normal_neighbours: int = 10
-    facing_change: float = 0.02
-    converged_step: float = 2e-4
+    converged_step: float = 2e-4  # m (+ 0.05 m per radian of yaw) between rounds
+    camera_grid: float = 0.05  # lattice of camera positions the facing sets are built for
+    facing_change: float = 0.03  # share of changed facing points that rebuilds the target
+    # starts and scoring
+    height_agreement: float = 0.01  # support and top disagree by more: also a free-height start
+    support_margin: float = 0.05  # score a free height needs over resting on the support
     inlier_distance: float = 0.008
-    free_space_tolerance: float = 0.01
-    min_points: int = 8
-    max_points: int = 400
-    correlation: float = 2.0
-    full_points: int = 60
-    floor_std: float = 0.0005
-    pixel_floor: float = 0.35
-    occlusion_std: float = 0.05
-    truncation_std: float = 0.2
-    prior_std_xy: float = 0.03
-    prior_std_z: float = 0.03
+    free_space_tolerance: float = 0.01  # + 3 depth sigmas: seen past a model point by more
+    search_free: float = 0.1  # free-space share of the best fit that widens the search ...
+    search_radius: float = 0.5  # ... to 8 starts this share of the short side around it
+    # covariance
+    correlation: float = 2.0  # neighbouring points are not independent: H counts them this much less
+    full_points: int = 60  # fewer inliers: covariance scaled by full_points / inliers
+    floor_std: float = 0.0005  # model and calibration error, every axis
+    pixel_floor: float = 0.2  # pixels: x, y of edges the plane fit does not see
+    occlusion_std: float = 0.05  # x shares of the outline hidden ...
+    truncation_std: float = 0.2  # ... and cut by the border, of the model's long side
+    free_space_std: float = 1.0  # x free-space share, of the long side
+    outlier_std: float = 0.5  # x share of segment points not explained, of the long side
+    support_std: float = 0.002  # height of a measured support (table plane, lower top)
+    prior_std_xy: float = 0.03  # where the view says nothing (one flat face) ...
+    prior_std_z: float = 0.03  # ... the start's uncertainty stands
     shape_source: ShapeSource = "auto"
 
     def __post_init__(self) -> None:
         for name in ("downsampling", "max_correspondence", "min_correspondence", "inlier_distance",
-                     "correlation", "prior_std_xy", "prior_std_z"):
+                     "correlation", "prior_std_xy", "prior_std_z", "camera_grid"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("rounds", "iterations_per_round", "min_points", "max_points", "full_points"):
@@ -104,7 +119,7 @@ class DepthView:
 
     @property
     def world2cam(self) -> np.ndarray:
-        return np.linalg.inv(self.cam2world)
+        return _rigid_inverse(self.cam2world)
 
     @property
     def camera(self) -> np.ndarray:
@@ -150,6 +165,15 @@ def yaw_difference(a: float, b: float, period: float) -> float:
     return float((a - b + period / 2) % period - period / 2)
 
 
+def _rigid_inverse(t: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4x4 transform (transpose and turn back; also far cheaper than
+    a general inverse, which costs milliseconds under OpenMP's idle threads)."""
+    out = np.eye(4)
+    out[:3, :3] = t[:3, :3].T
+    out[:3, 3] = -t[:3, :3].T @ t[:3, 3]
+    return out
+
+
 def _pose(centre: np.ndarray, yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     pose = np.eye(4)
@@ -158,19 +182,30 @@ def _pose(centre: np.ndarray, yaw: float) -> np.ndarray:
     return pose
 
 
-def _upright(pose: np.ndarray, has_yaw: bool) -> np.ndarray:
-    """The pose with its rotation reduced to a turn about the world's up axis."""
+def _upright(pose: np.ndarray, has_yaw: bool, rest_z: float | None) -> np.ndarray:
+    """The pose with its rotation reduced to a turn about the world's up axis, and its
+    height set to ``rest_z`` when it rests on a known support."""
     yaw = float(np.arctan2(pose[1, 0], pose[0, 0])) if has_yaw else 0.0
-    return _pose(pose[:3, 3], yaw)
+    centre = pose[:3, 3].copy()
+    if rest_z is not None:
+        centre[2] = rest_z
+    return _pose(centre, yaw)
 
 
 def _yaw_of(pose: np.ndarray) -> float:
     return float(np.arctan2(pose[1, 0], pose[0, 0]))
 
 
-def _facing(model: ModelShape, pose: np.ndarray, camera: np.ndarray) -> np.ndarray:
-    """(M,) bool: the model points whose outward normal faces the camera at ``pose``."""
+def _camera_cell(pose: np.ndarray, camera: np.ndarray, grid: float) -> tuple[int, int, int]:
+    """The camera's position in the model's frame, on a ``grid``-metre lattice: the
+    facing set is computed from the lattice point, so nearby poses share one target."""
     cam_local = pose[:3, :3].T @ (camera - pose[:3, 3])
+    return tuple(int(v) for v in np.round(cam_local / grid))
+
+
+def _facing(model: ModelShape, cell: tuple[int, int, int], grid: float) -> np.ndarray:
+    """(M,) bool: the model points whose outward normal faces a camera at ``cell``."""
+    cam_local = np.asarray(cell, dtype=float) * grid
     return np.einsum("ij,ij->i", model.normals, cam_local - model.points) > 0
 
 
@@ -187,20 +222,16 @@ class _Target:
     kdtree: cKDTree
 
 
-@lru_cache(maxsize=512)
-def _cached_target(model: ModelShape, packed: bytes, neighbours: int) -> _Target:
-    mask = np.unpackbits(np.frombuffer(packed, dtype=np.uint8), count=len(model.points)).astype(bool)
+@lru_cache(maxsize=1024)
+def _target(model: ModelShape, cell: tuple[int, int, int], grid: float, neighbours: int) -> _Target:
+    """The model's surface facing a camera at lattice point ``cell``, built once per
+    model and cell (a few ms: a fit mostly stays in one or two cells, scenes repeat them)."""
+    mask = _facing(model, cell, grid)
     pts, nrm = model.points[mask], model.normals[mask]
     cloud = small_gicp.PointCloud(pts)
     tree = small_gicp.KdTree(cloud)
     small_gicp.estimate_normals(cloud, tree, neighbours)
     return _Target(mask, pts, nrm, cloud, tree, cKDTree(pts))
-
-
-def _target(model: ModelShape, mask: np.ndarray, neighbours: int) -> _Target:
-    """The target of one facing set, built once per model and set (a few ms each: a
-    box has few distinct sets, and scenes repeat them)."""
-    return _cached_target(model, np.packbits(mask).tobytes(), neighbours)
 
 
 def _to_pose_params(h6: np.ndarray, centre: np.ndarray) -> np.ndarray:
@@ -221,37 +252,68 @@ class _Candidate:
     h4: np.ndarray
     converged: bool
     target: _Target
+    resting: bool
 
 
 def _refine(
     model: ModelShape, source: small_gicp.PointCloud, start: np.ndarray, camera: np.ndarray,
-    config: PoseFitConfig,
+    rest_z: float | None, config: PoseFitConfig,
 ) -> _Candidate:
-    """Upright point-to-plane ICP of the segment onto the model's camera-facing points.
-    The facing set is chosen again after each round, kept while it changes by less than
-    ``facing_change`` of its points (a can's curved side changes a little every round)."""
+    """Upright point-to-plane ICP of the segment onto the model's camera-facing points,
+    the facing part chosen again after each round (kept while it changes by less than
+    ``facing_change`` of its points: building a target is the costly step); with
+    ``rest_z``, the height stays there (the model rests on its support)."""
     has_yaw = model.yaw_period > 0
     pose, converged, h4 = start, False, np.zeros((4, 4))
-    target = _target(model, _facing(model, pose, camera), config.normal_neighbours)
+    grid, nb = config.camera_grid, config.normal_neighbours
+    cell = _camera_cell(pose, camera, grid)
+    target = _target(model, cell, grid, nb)
     for k in range(config.rounds):
         corr = max(config.min_correspondence, config.max_correspondence * 0.7**k)
         result = small_gicp.align(
-            target.cloud, source, target.tree, init_T_target_source=np.linalg.inv(pose),
+            target.cloud, source, target.tree, init_T_target_source=_rigid_inverse(pose),
             registration_type="PLANE_ICP", max_correspondence_distance=corr,
             max_iterations=config.iterations_per_round,
         )
-        new = _upright(np.linalg.inv(result.T_target_source), has_yaw)
+        new = _upright(_rigid_inverse(np.asarray(result.T_target_source)), has_yaw, rest_z)
         h4 = _to_pose_params(np.asarray(result.H), new[:3, 3])
         turn = abs(yaw_difference(_yaw_of(new), _yaw_of(pose), 2 * np.pi))
         step = float(np.linalg.norm(new[:3, 3] - pose[:3, 3])) + 0.05 * turn
         pose = new
-        mask = _facing(model, pose, camera)
-        if np.count_nonzero(mask != target.mask) > config.facing_change * max(len(target.points), 1):
-            target = _target(model, mask, config.normal_neighbours)
-        elif step < config.converged_step and corr <= config.min_correspondence * 1.0001:
+        moved = _camera_cell(pose, camera, grid)
+        if moved != cell:
+            cell = moved
+            changed = np.count_nonzero(_facing(model, cell, grid) != target.mask)
+            if changed > config.facing_change * len(target.points):
+                target = _target(model, cell, grid, nb)
+                continue
+        if step < config.converged_step and corr <= config.min_correspondence * 1.0001:
             converged = True
             break
-    return _Candidate(pose, h4, converged, target)
+    return _Candidate(pose, h4, converged, target, rest_z is not None)
+
+
+@dataclass(frozen=True)
+class _Scored:
+    candidate: _Candidate
+    score: float
+    share: float
+    rms: float
+    free: float
+    inliers: int
+
+
+def _scored(cand: _Candidate, src: np.ndarray, view: DepthView, tol: float, config: PoseFitConfig) -> _Scored:
+    """A refined candidate's inlier share, point-to-plane rms, free-space share and score."""
+    rot, t = cand.pose[:3, :3], cand.pose[:3, 3]
+    local = (src - t) @ rot  # the segment in the model's frame
+    dist, nn = cand.target.kdtree.query(local)
+    inl = dist < config.inlier_distance
+    res = np.einsum("ij,ij->i", local[inl] - cand.target.points[nn[inl]], cand.target.normals[nn[inl]])
+    rms = float(np.sqrt(np.mean(res**2))) if inl.any() else float("inf")
+    free = _free_space_share(cand.target.points @ rot.T + t, view, tol)
+    share = float(inl.mean())
+    return _Scored(cand, share * (1.0 - free), share, rms, free, int(inl.sum()))
 
 
 def _free_space_share(world_pts: np.ndarray, view: DepthView, tolerance: float) -> float:
@@ -282,6 +344,7 @@ def fit_pose(
     top_z: float,
     depth_sigma: float,
     pixel_size: float,
+    support_std: float | None = None,
     occluded: float = 0.0,
     truncated: float = 0.0,
     config: PoseFitConfig = PoseFitConfig(),
@@ -291,9 +354,11 @@ def fit_pose(
     The start is today's box estimate: its footprint centre ``centre_xy`` and long-side
     ``yaw``, the world heights of the surface it stands on (``support_z``) and of its
     measured top (``top_z``). ``depth_sigma`` is the sensor's depth noise std at the
-    segment's range and ``pixel_size`` a pixel's footprint there (m); ``occluded`` and ``truncated`` the shares of its outline hidden by
-    nearer things and cut by the image border. None with fewer than ``min_points``
-    points after downsampling."""
+    segment's range and ``pixel_size`` a pixel's footprint there (m); ``support_std``
+    the std of the support's measured height (``config.support_std`` when None);
+    ``occluded`` and ``truncated`` the shares of its outline hidden by nearer things and
+    cut by the image border. None with fewer than ``min_points`` points after
+    downsampling."""
     pts = np.asarray(points, dtype=np.float64)
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     if len(pts) < config.min_points:
@@ -306,36 +371,42 @@ def fit_pose(
     if len(src) < config.min_points:
         return None
     half_h = model.size[2] / 2
-    heights = [support_z + half_h]
-    if abs(top_z - half_h - heights[0]) > 0.005:
-        heights.append(top_z - half_h)
+    # resting on the support (height held), and, where the measured top disagrees (the
+    # support may be wrong: an unseen object below), free from the top
+    starts: list[tuple[float, float | None]] = [(support_z + half_h, support_z + half_h)]
+    if abs(top_z - half_h - starts[0][0]) > config.height_agreement:
+        starts.append((top_z - half_h, None))
     if model.yaw_period > 0:
         along = yaw if model.size[0] >= model.size[1] else yaw - np.pi / 2
         yaws = [along, along + np.pi / 2]
     else:
         yaws = [0.0]
     tol = config.free_space_tolerance + 3 * depth_sigma
-    best: tuple[float, _Candidate, float, float, float, int] | None = None
-    for z in heights:
-        for y0 in yaws:
-            start = _pose(np.array([centre_xy[0], centre_xy[1], z]), y0)
-            cand = _refine(model, source, start, view.camera, config)
-            rot, t = cand.pose[:3, :3], cand.pose[:3, 3]
-            local = (src - t) @ rot  # the segment in the model's frame
-            dist, nn = cand.target.kdtree.query(local)
-            inl = dist < config.inlier_distance
-            res = np.einsum("ij,ij->i", local[inl] - cand.target.points[nn[inl]], cand.target.normals[nn[inl]])
-            facing_w = cand.target.points @ rot.T + t
-            rms = float(np.sqrt(np.mean(res**2))) if inl.any() else float("inf")
-            free = _free_space_share(facing_w, view, tol)
-            share = float(inl.mean())
-            score = share * (1.0 - free)
-            if best is None or score > best[0]:
-                best = (score, cand, share, rms, free, int(inl.sum()))
+    best: _Scored | None = None
+
+    def search(offsets: list[np.ndarray]) -> None:
+        nonlocal best
+        for z, rest_z in starts:
+            for y0 in yaws:
+                for off in offsets:
+                    start = _pose(np.array([centre_xy[0] + off[0], centre_xy[1] + off[1], z]), y0)
+                    cand = _scored(_refine(model, source, start, view.camera, rest_z, config), src, view, tol, config)
+                    # a free height must do clearly better than resting on the measured support
+                    margin = config.support_margin if best and best.candidate.resting and not cand.candidate.resting else 0.0
+                    if best is None or cand.score > best.score + margin:
+                        best = cand
+
+    search([np.zeros(2)])
+    if best is not None and best.free > config.search_free:
+        # the model sits partly where the sensor saw empty space: the start was off (a
+        # box estimate's centre can be several cm towards the camera); try around it
+        r = config.search_radius * float(min(model.size[0], model.size[1]))
+        search([r * np.array([np.cos(a), np.sin(a)]) for a in np.arange(8) * np.pi / 4])
     if best is None:
         return None
-    score, cand, share, rms, free, n_in = best
-    cov = _covariance(cand, model, n_in, rms, depth_sigma, pixel_size, occluded, truncated, config)
+    cand, share, rms, free, n_in, score = best.candidate, best.share, best.rms, best.free, best.inliers, best.score
+    s_std = config.support_std if support_std is None else support_std
+    cov = _covariance(cand, model, n_in, share, rms, free, depth_sigma, pixel_size, s_std, occluded, truncated, config)
     fit_yaw = yaw_difference(_yaw_of(cand.pose), 0.0, model.yaw_period)
     cov.setflags(write=False)
     return PoseFit(
@@ -355,18 +426,35 @@ def fit_pose(
 
 
 def _covariance(
-    cand: _Candidate, model: ModelShape, n_inliers: int, rms: float, depth_sigma: float,
-    pixel_size: float, occluded: float, truncated: float, config: PoseFitConfig,
+    cand: _Candidate, model: ModelShape, n_inliers: int, share: float, rms: float, free: float,
+    depth_sigma: float, pixel_size: float, support_std: float, occluded: float, truncated: float,
+    config: PoseFitConfig,
 ) -> np.ndarray:
     """(4, 4) covariance over (x, y, z, yaw) (see the module doc)."""
     sigma2 = max(rms if np.isfinite(rms) else 0.0, depth_sigma, 1e-4) ** 2
     yaw_prior = model.yaw_period / np.sqrt(12.0) if model.yaw_period > 0 else np.pi
     prior = np.diag(1.0 / np.array([config.prior_std_xy, config.prior_std_xy, config.prior_std_z, yaw_prior]) ** 2)
     info = cand.h4 / (sigma2 * config.correlation) + prior
-    cov = np.linalg.inv(0.5 * (info + info.T))
+    info = 0.5 * (info + info.T)
+    if cand.resting:
+        # the height was held at the support's: (x, y, yaw) are known given it, and the
+        # height as well as the support is (its measurement's noise, the table's or the
+        # lower object's top)
+        held = [0, 1, 3]
+        cov = np.zeros((4, 4))
+        cov[np.ix_(held, held)] = np.linalg.inv(info[np.ix_(held, held)])
+        cov[2, 2] = support_std**2
+    else:
+        cov = np.linalg.inv(info)
     cov *= max(1.0, config.full_points / max(n_inliers, 1))
     reach = float(max(model.size[0], model.size[1]))
-    extra_xy = (config.occlusion_std * occluded * reach) ** 2 + (config.truncation_std * truncated * reach) ** 2
+    # a hidden or cut-off outline, a model partly where the sensor saw empty space, or
+    # segment points it does not explain (a segment that is not all of one object): the
+    # fit may be off by that share of its size
+    extra_xy = (
+        (config.occlusion_std * occluded * reach) ** 2 + (config.truncation_std * truncated * reach) ** 2
+        + (config.free_space_std * free * reach) ** 2 + (config.outlier_std * (1.0 - share) * reach) ** 2
+    )
     floor_xy = config.floor_std**2 + (config.pixel_floor * pixel_size) ** 2  # edges: to a fraction of a pixel
     cov[:3, :3] += np.diag([floor_xy + extra_xy] * 2 + [config.floor_std**2])
     if model.yaw_period == 0:
@@ -384,7 +472,7 @@ def fit_segment(
     ground = float(cloud.table_z(np.asarray(measure.centre_xy)))
     return fit_pose(
         cloud.points[measure.rows, measure.cols],
-        model_shape(spec, config.shape_source),
+        model_shape(spec, config.shape_source, config.model_spacing),
         DepthView.of(frame),
         centre_xy=np.asarray(measure.centre_xy),
         yaw=measure.yaw,
