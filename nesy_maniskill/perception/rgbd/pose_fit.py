@@ -6,11 +6,15 @@ widens. The object's shape is known from the catalogue, so the pose is what plac
 shape where the depth says its visible surface is, and the hidden lower parts come from
 the model.
 
-How (the choices measured on a prototype, issue 29):
+How (the choices measured on a prototype and on rgbd's own segments, issue 29):
 
 * **Upright on its support**: objects rest upright, so the pose is (x, y, z, yaw).
-  Height starts from the measured support (bottom on it) and from the measured top (top
-  face where it is seen); the better-scoring fit is kept.
+  The first hypothesis rests on the measured support (the table or the object below):
+  its height is held at ``support + height / 2``. Where the measured top disagrees (by
+  more than ``height_agreement``: the support may be wrong, an unseen object below), a
+  free-height start from the top is tried too, and wins only by ``support_margin``.
+  Holding the height made stereo's bled and smoothed segments fit far better than
+  letting the top face pull it.
 * **Coarse yaw from the box estimate**: the footprint's long side, matched to either
   horizontal model axis (two starts; a box is the same turned by pi, so two cover every
   case); a cylinder has no yaw.
@@ -22,12 +26,18 @@ How (the choices measured on a prototype, issue 29):
   the model, times one less the share of the model's visible points that would sit where
   the depth image sees *past* them (empty space in front of a farther surface). A
   product, so a fit that drifts off the object cannot buy inliers with free space.
+  Where even the best fit sits partly in free space, the start was off (today's boxes
+  lean several cm towards the camera on large objects): 8 more starts around it.
 * **Covariance** over (x, y, z, yaw) from small_gicp's Hessian ``H`` of the final
   alignment (unit-weight Gauss-Newton, over a perturbation of the segment's points),
   carried to the pose's parameters and scaled by ``sigma^2`` (the larger of the
-  residual rms and the sensor's depth noise), inflated for correlated pixels, for few
-  points and for a hidden or cut-off outline, with a weak prior where the view says
-  nothing: one flat face seen from above pins z and leaves x, y (and yaw) to the prior.
+  residual rms and the sensor's depth noise), inflated for correlated pixels and for
+  few points, with floors (model error; edges to a fraction of a pixel, which a plane
+  fit does not see) and terms of the object's size times the shares of its outline
+  hidden or cut off, of the model in free space and of the segment unexplained (a
+  segment that is not all of one object). Where the height rests on the support, it
+  carries the support's noise. A weak prior stands where the view says nothing: one
+  flat face seen from above pins the height and leaves x, y (and yaw) to the prior.
 
 Nothing here reads segmentation, poses or the env: points, the depth image with its
 calibration, and the catalogue.
@@ -383,25 +393,27 @@ def fit_pose(
         yaws = [0.0]
     tol = config.free_space_tolerance + 3 * depth_sigma
     best: _Scored | None = None
+    best_start: tuple[float, float | None, float] | None = None
 
-    def search(offsets: list[np.ndarray]) -> None:
-        nonlocal best
-        for z, rest_z in starts:
-            for y0 in yaws:
+    def search(heights: list[tuple[float, float | None]], turns: list[float], offsets: list[np.ndarray]) -> None:
+        nonlocal best, best_start
+        for z, rest_z in heights:
+            for y0 in turns:
                 for off in offsets:
                     start = _pose(np.array([centre_xy[0] + off[0], centre_xy[1] + off[1], z]), y0)
                     cand = _scored(_refine(model, source, start, view.camera, rest_z, config), src, view, tol, config)
                     # a free height must do clearly better than resting on the measured support
                     margin = config.support_margin if best and best.candidate.resting and not cand.candidate.resting else 0.0
                     if best is None or cand.score > best.score + margin:
-                        best = cand
+                        best, best_start = cand, (z, rest_z, y0)
 
-    search([np.zeros(2)])
-    if best is not None and best.free > config.search_free:
+    search(starts, yaws, [np.zeros(2)])
+    if best is not None and best_start is not None and best.free > config.search_free:
         # the model sits partly where the sensor saw empty space: the start was off (a
         # box estimate's centre can be several cm towards the camera); try around it
         r = config.search_radius * float(min(model.size[0], model.size[1]))
-        search([r * np.array([np.cos(a), np.sin(a)]) for a in np.arange(8) * np.pi / 4])
+        ring = [r * np.array([np.cos(a), np.sin(a)]) for a in np.arange(8) * np.pi / 4]
+        search([best_start[:2]], yaws, ring)
     if best is None:
         return None
     cand, share, rms, free, n_in, score = best.candidate, best.share, best.rms, best.free, best.inliers, best.score
