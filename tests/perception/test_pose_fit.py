@@ -196,3 +196,18 @@ def test_too_few_points_give_no_fit():
     fit = fit_pose(np.zeros((3, 3)), model_shape(SPECS[BOX], "primitive"), view, centre_xy=np.zeros(2),
                    yaw=0.0, support_z=0.0, top_z=0.04, depth_sigma=0.001, pixel_size=0.003, config=CONFIG)
     assert fit is None
+
+
+@pytest.mark.parametrize("source", ["primitive", "ycb"])
+def test_model_surfaces_span_the_catalogue_size_in_the_rest_frame(source):
+    from nesy_maniskill.tasks.objects import CATALOGUE, ycb_available
+
+    if source == "ycb" and not ycb_available():
+        pytest.skip("YCB models not installed (MS_ASSET_DIR)")
+    for spec in CATALOGUE:
+        shape = model_shape(spec, source)
+        lo, hi = shape.points.min(axis=0), shape.points.max(axis=0)
+        np.testing.assert_allclose(hi - lo, spec.size, atol=0.003)
+        np.testing.assert_allclose((hi + lo) / 2, 0.0, atol=0.002)
+        outward = np.einsum("ij,ij->i", shape.normals, shape.points) > 0
+        assert outward.mean() > 0.9 and shape.yaw_period == (np.pi if spec.shape == "box" else 0.0)
