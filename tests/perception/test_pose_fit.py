@@ -211,3 +211,27 @@ def test_model_surfaces_span_the_catalogue_size_in_the_rest_frame(source):
         np.testing.assert_allclose((hi + lo) / 2, 0.0, atol=0.002)
         outward = np.einsum("ij,ij->i", shape.normals, shape.points) > 0
         assert outward.mean() > 0.9 and shape.yaw_period == (np.pi if spec.shape == "box" else 0.0)
+
+
+def test_small_gicps_hessian_is_carried_to_the_pose_parameters():
+    """small_gicp's H is over a perturbation of the segment's points; carried to the
+    model's (x, y, z, yaw) it must be the point-to-plane Gauss-Newton Hessian of those."""
+    import small_gicp
+    from scipy.spatial import cKDTree
+
+    from nesy_maniskill.perception.rgbd.pose_fit import _pose, _rigid_inverse, _to_pose_params
+
+    shape = model_shape(SPECS[BOX], "primitive", 0.003)
+    pose = _pose(np.array([0.3, -0.2, 0.05]), 0.4)
+    source = shape.points[shape.points[:, 2] > -0.01][::3] @ pose[:3, :3].T + pose[:3, 3]
+    target = small_gicp.PointCloud(shape.points)
+    tree = small_gicp.KdTree(target)
+    small_gicp.estimate_normals(target, tree, 10)
+    result = small_gicp.align(target, small_gicp.PointCloud(source), tree, init_T_target_source=_rigid_inverse(pose),
+                              registration_type="PLANE_ICP", max_correspondence_distance=0.01, max_iterations=1)
+    h4 = _to_pose_params(np.asarray(result.H), pose[:3, 3])
+    world = shape.points @ pose[:3, :3].T + pose[:3, 3]
+    _, nn = cKDTree(world).query(source)
+    n = shape.normals[nn] @ pose[:3, :3].T
+    jac = np.column_stack([n, np.einsum("ij,ij->i", n, np.cross([0.0, 0.0, 1.0], world[nn] - pose[:3, 3]))])
+    np.testing.assert_allclose(h4, jac.T @ jac, rtol=0.1, atol=0.02 * np.abs(jac.T @ jac).max())
