@@ -200,7 +200,8 @@ def test_too_few_points_give_no_fit():
 
 @pytest.mark.parametrize("source", ["primitive", "ycb"])
 def test_model_surfaces_span_the_catalogue_size_in_the_rest_frame(source):
-    from nesy_maniskill.tasks.objects import CATALOGUE, ycb_available
+    from nesy_maniskill.tasks.assets import ycb_available
+    from nesy_maniskill.tasks.objects import CATALOGUE
 
     if source == "ycb" and not ycb_available():
         pytest.skip("YCB models not installed (MS_ASSET_DIR)")

@@ -5,7 +5,7 @@ normals, in the rest frame of :mod:`nesy_maniskill.tasks.objects` (centred on th
 box centre, sides along x/y, upright). Two sources give the same frame:
 
 * ``ycb``: the YCB mesh the env loads (``textured.obj`` under
-  :func:`~nesy_maniskill.tasks.objects.ycb_dir`, turned by the spec's ``rest_quat``),
+  :func:`~nesy_maniskill.tasks.assets.ycb_dir`, turned by the spec's ``rest_quat``),
   so the rounded edges of a can or the bevel of a box are where the sensor sees them;
 * ``primitive``: the box or cylinder of the spec's size, what the env builds when
   the models are not installed.
@@ -22,7 +22,8 @@ from typing import Literal
 
 import numpy as np
 
-from nesy_maniskill.tasks.objects import ObjectSpec, ycb_available, ycb_dir
+from nesy_maniskill.tasks.assets import ycb_available, ycb_dir
+from nesy_maniskill.tasks.objects import ObjectSpec
 
 ShapeSource = Literal["ycb", "primitive", "auto"]
 SHAPE_SOURCES: tuple[str, ...] = ("ycb", "primitive", "auto")
