@@ -170,6 +170,21 @@ def test_maniskill_wrappers_work(tmp_path):
     assert list(tmp_path.glob("*.h5")) and list(tmp_path.glob("*.mp4"))
 
 
+def test_maniskill_vector_wrapper_works_on_a_default_env():
+    """ManiSkill 3.0.1's vector wrapper takes its gymnasium >= 1.1 path only where
+    ``gym.__version__ > "1.0.0"``; on exactly 1.0.0 it calls ``VectorEnv.__init__`` with
+    arguments and fails (the reason for the gymnasium pin in pyproject.toml)."""
+    from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
+
+    env = ManiSkillVectorEnv(gym.make("NeSySimpleStack-v1", num_objects=3, obs_mode="state"))
+    obs, info = env.reset(seed=0)
+    assert env.num_envs == 1 and obs.shape == (1, *env.single_observation_space.shape)
+    obs, reward, terminated, truncated, info = env.step(torch.as_tensor(env.action_space.sample()))
+    assert obs.shape[0] == reward.shape[0] == terminated.shape[0] == truncated.shape[0] == 1
+    assert "success" in info
+    env.close()
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
