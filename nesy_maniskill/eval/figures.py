@@ -326,13 +326,56 @@ def tau_sweep(points: Sequence[Mapping[str, float]], fit: Mapping[str, float], p
     return _save(fig, path)
 
 
+def _label(ax: Any, x: float, y: float, name: str) -> None:
+    ax.text(x, y, name, color="white", fontsize=7, va="bottom",
+            bbox={"facecolor": "black", "alpha": 0.5, "pad": 1, "lw": 0})
+
+
+def _depth_title(added_noise: Sequence[float] | None) -> str:
+    """The depth panel's title: where the perceiver added its stand-in sensor noise to an
+    ideal render (``sensor="ideal"``), say so, since the exact render shows no speckle."""
+    if not added_noise or not any(added_noise):
+        return "depth"
+    _, depth_std, dropout = added_noise
+    return (f"depth: ideal render + stand-in sensor noise\n"
+            f"({depth_std * 1000:g} mm std, {dropout:.0%} dropped; perception/noise.py)")
+
+
+def _estimated_boxes(
+    ax: Any, estimates: Mapping[str, tuple[Sequence[float], Sequence[float], float]],
+    intrinsics: np.ndarray, cam2world: np.ndarray, shape: tuple[int, int],
+) -> None:
+    """Draw each estimated object (centre, size, yaw about the world's z axis, in metres)
+    as the 12 edges of its box projected through the camera (OpenCV convention: z forward)."""
+    signs = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+    edges = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
+    world2cam = np.linalg.inv(np.asarray(cam2world, dtype=np.float64))
+    colours = plt.get_cmap("tab10")
+    for k, (name, (centre, size, yaw)) in enumerate(sorted(estimates.items())):
+        c, s = np.cos(yaw), np.sin(yaw)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        corners = np.asarray(centre) + (signs * np.asarray(size)) @ rot.T
+        cam = corners @ world2cam[:3, :3].T + world2cam[:3, 3]
+        if np.any(cam[:, 2] <= 1e-6):
+            continue  # behind the camera: not in the picture
+        uv = cam @ np.asarray(intrinsics, dtype=np.float64).T
+        uv = uv[:, :2] / uv[:, 2:]
+        for i, j in edges:
+            ax.plot(uv[[i, j], 0], uv[[i, j], 1], color=colours(k % 10), lw=1)
+        _label(ax, uv[:, 0].min(), uv[:, 1].min() - 2, name)
+    ax.set_xlim(-0.5, shape[1] - 0.5)
+    ax.set_ylim(shape[0] - 0.5, -0.5)
+
+
 def pipeline(
     frame: Mapping[str, Any], belief: ProbabilisticSymbolicState, truth: SymbolicState | None,
     decisions: Sequence[Mapping[str, Any]], title: str, path: Path,
 ) -> Path:
-    """One episode through the pipeline: the scene camera's RGB, depth and segmentation
-    with each object's box and name, the first belief's On / Clear confidences, and the
-    plan the policy made followed by the actions it took (information actions marked)."""
+    """One episode through the pipeline: the scene camera's RGB, depth (with the noise the
+    perceiver added, if any) and segmentation with each object's box and name (for a
+    sensor-only translator, which sees no segmentation: the boxes it estimated), the first
+    belief's On / Clear confidences, and the plan the policy made followed by the actions
+    it took (information actions marked)."""
     from nesy_maniskill.symbolic.atoms import Relation
 
     truth_arr = truth_arrays(truth) if truth is not None and tuple(truth.objects) == tuple(belief.objects) else None
@@ -347,17 +390,24 @@ def pipeline(
     near = shown[shown < 2.5]  # the table and what stands on it, not the far background
     lo, hi = np.percentile(near, [1, 99]) if near.size else (0.0, 1.0)
     fig.colorbar(ax.imshow(shown, cmap="magma", vmin=lo, vmax=hi), ax=ax, shrink=0.8, label="depth (m)")
-    ax.set_title("depth")
+    ax.set_title(_depth_title(frame.get("added_noise")), fontsize=9)
     ax = fig.add_subplot(grid[0, 2])
-    ax.imshow(np.ma.masked_equal(inst, 0), cmap="tab10", interpolation="nearest")
-    for k, name in enumerate(names):
-        ys, xs = np.nonzero(inst == k + 1)
-        if len(xs):
-            ax.add_patch(plt.Rectangle((xs.min() - 0.5, ys.min() - 0.5), xs.max() - xs.min() + 1,
-                                       ys.max() - ys.min() + 1, fill=False, ec="black", lw=1))
-            ax.text(xs.min(), ys.min() - 2, name, color="white", fontsize=7, va="bottom",
-                    bbox={"facecolor": "black", "alpha": 0.5, "pad": 1, "lw": 0})
-    ax.set_title("simulator segmentation" if inst.any() else "no segmentation (sensor-only translator)")
+    if inst.any():
+        ax.imshow(np.ma.masked_equal(inst, 0), cmap="tab10", interpolation="nearest")
+        for k, name in enumerate(names):
+            ys, xs = np.nonzero(inst == k + 1)
+            if len(xs):
+                ax.add_patch(plt.Rectangle((xs.min() - 0.5, ys.min() - 0.5), xs.max() - xs.min() + 1,
+                                           ys.max() - ys.min() + 1, fill=False, ec="black", lw=1))
+                _label(ax, xs.min(), ys.min() - 2, name)
+        ax.set_title("simulator segmentation")
+    elif frame.get("estimates") and frame.get("intrinsics") is not None:
+        ax.imshow(rgb, alpha=0.6)
+        _estimated_boxes(ax, frame["estimates"], frame["intrinsics"], frame["cam2world"], rgb.shape[:2])
+        ax.set_title("what the sensor-only translator found\n(its estimated boxes, projected)", fontsize=9)
+    else:
+        ax.imshow(np.ma.masked_equal(inst, 0), cmap="tab10", interpolation="nearest")
+        ax.set_title("no segmentation (sensor-only translator)")
     for a in fig.axes:
         a.set_xticks([])
         a.set_yticks([])

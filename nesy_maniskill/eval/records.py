@@ -38,6 +38,7 @@ from nesy_maniskill.symbolic.actions import ActionKind
 from nesy_maniskill.symbolic.atoms import (
     RELATIONS,
     GroundAtom,
+    ObjectEstimate,
     ProbabilisticSymbolicState,
     Relation,
     SymbolicState,
@@ -128,26 +129,49 @@ def belief_pairs(
     return out
 
 
-def save_frame(frame: Any, path: str | Path) -> Path:
+def save_frame(
+    frame: Any, path: str | Path, estimates: Mapping[str, ObjectEstimate] | None = None,
+    added_noise: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> Path:
     """Write the images a translator saw, compactly: RGB, depth in float16 metres, and an
-    instance map (0: none, k + 1: ``names[k]``). A sensor-only translator's
-    :class:`~nesy_maniskill.perception.sensing.SensorFrame` has no segmentation, so its
-    instance map is all 0 (the figure says so) rather than one taken from the simulator
-    behind the translator's back."""
+    instance map (0: none, k + 1: ``names[k]``), with the camera's calibration.
+
+    A sensor-only translator's :class:`~nesy_maniskill.perception.sensing.SensorFrame` has
+    no segmentation, so its instance map is all 0 rather than one taken from the simulator
+    behind the translator's back; the figure draws what the translator found instead, its
+    ``estimates`` (each object's centre, size and yaw), projected with the calibration.
+    ``added_noise`` is the stand-in sensor noise the perceiver added to an ideal render
+    (RGB std in intensity levels, depth std in metres, depth dropout fraction; all 0 where
+    the env's own sensor model made the noise), so the figure can say why depth is speckled.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     instance = np.zeros(np.asarray(frame.depth).shape, dtype=np.uint8)
     for k, seg_id in enumerate(getattr(frame, "seg_ids", ())):
         instance[frame.segmentation == seg_id] = k + 1
+    found = list((estimates or {}).values())
+    boxes = np.array([[*e.position, *e.size, e.yaw] for e in found], dtype=np.float32).reshape(-1, 7)
     tmp = path.with_suffix(".tmp.npz")
     np.savez_compressed(tmp, rgb=frame.rgb, depth=frame.depth.astype(np.float16), instance=instance,
-                        names=np.array(frame.object_names))
+                        names=np.array(frame.object_names), intrinsics=np.asarray(frame.intrinsics),
+                        cam2world=np.asarray(frame.cam2world), estimate_names=np.array([e.name for e in found]),
+                        estimate_boxes=boxes, added_noise=np.asarray(added_noise, dtype=np.float64))
     tmp.replace(path)
     return path
 
 
 def load_frame(path: str | Path) -> dict[str, Any]:
-    """``{"rgb", "depth", "instance", "names"}`` as written by :func:`save_frame`."""
+    """``{"rgb", "depth", "instance", "names", "intrinsics", "cam2world", "estimates",
+    "added_noise"}`` as written by :func:`save_frame`; ``estimates`` maps a name to its
+    ``(centre, size, yaw)``. Frames written before the calibration, estimates and noise
+    were kept read back with ``None``, ``{}`` and ``None`` for them."""
     with np.load(path) as data:
-        return {"rgb": data["rgb"], "depth": data["depth"].astype(np.float32), "instance": data["instance"],
-                "names": tuple(str(n) for n in data["names"])}
+        frame = {"rgb": data["rgb"], "depth": data["depth"].astype(np.float32), "instance": data["instance"],
+                 "names": tuple(str(n) for n in data["names"]), "intrinsics": None, "cam2world": None,
+                 "estimates": {}, "added_noise": None}
+        if "estimate_boxes" in data:
+            frame["intrinsics"], frame["cam2world"] = data["intrinsics"], data["cam2world"]
+            frame["estimates"] = {str(n): (tuple(b[:3]), tuple(b[3:6]), float(b[6]))
+                                  for n, b in zip(data["estimate_names"], data["estimate_boxes"], strict=True)}
+            frame["added_noise"] = tuple(float(v) for v in data["added_noise"])
+    return frame
