@@ -39,7 +39,10 @@ from nesy_maniskill.symbolic.labels import paired_arrays
 from nesy_maniskill.symbolic.thresholds import precision_recall_f1
 
 SCENES, SHARD, SEED = 6, 3, 5
-TINY = GenerationConfig(scenes=SCENES, shard_size=SHARD, seed=SEED, val_fraction=0.2, test_fraction=0.2)
+# Primitive objects: shards, labels, resumption and training work the same on either set,
+# and these tests then run without the optional YCB models too.
+TINY = GenerationConfig(scenes=SCENES, shard_size=SHARD, seed=SEED, val_fraction=0.2,
+                        test_fraction=0.2, object_set="primitive")
 
 
 def test_scene_plans_follow_the_balance_and_the_seed():
@@ -102,7 +105,8 @@ def test_generation_resumes_only_missing_shards(tiny, capsys):
         for k, v in before.items():
             np.testing.assert_array_equal(f[k][:], v)
     with pytest.raises(UserError, match="different settings"):
-        generate_main(["--out", str(tiny), "--scenes", str(SCENES + 1), "--no-progress"])
+        generate_main(["--out", str(tiny), "--scenes", str(SCENES + 1), "--object-set", "primitive",
+                       "--no-progress"])
 
 
 @pytest.mark.slow
