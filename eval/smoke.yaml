@@ -1,4 +1,4 @@
-# Smoke protocol: every part of the evaluator on a few short episodes (minutes on 2 CPU cores).
+# Smoke protocol: every part of the evaluator on a few short episodes (seconds on 2 CPU cores).
 #   nesy-maniskill eval --protocol eval/smoke.yaml
 name: smoke
 description: >
@@ -17,4 +17,7 @@ num_objects: 3
 trials: 2
 seed_base: 0
 max_actions: 12
-workers: 2
+# In this process: for 8 short episodes the start-up of worker processes (ManiSkill, torch
+# and an env each) costs more than they save; measured on 2 cores, 14 s here against 30 s
+# with 2 workers. Larger protocols keep 2 (or --workers N).
+workers: 0
