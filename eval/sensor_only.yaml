@@ -16,6 +16,6 @@ domain_randomization: true
 object_set: auto
 num_objects: 3
 trials: 1
-seed_base: 0
-max_actions: 12
+seed_base: 1
+max_actions: 20
 workers: 0  # one episode: a worker process would only add its start-up
