@@ -82,9 +82,9 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     perceiver.reseed(spec.seed)
     percept = perceiver.perceive()
     if request.frame_path is not None:
-        noise = perceiver.noise
+        noise = percept.added_noise
         save_frame(percept.frame, request.frame_path, percept.evidence.estimates,
-                   (noise.rgb_std, noise.depth_std, noise.depth_dropout))
+                   (0.0, 0.0, 0.0) if noise is None else (noise.rgb_std, noise.depth_std, noise.depth_dropout))
     perception_ms = [percept.ms_total]
     policy.reset(base.object_names, base.goal, spec.seed)
 

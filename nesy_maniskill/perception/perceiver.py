@@ -55,6 +55,9 @@ class Percept:
     ms_capture: float
     ms_translate: float
     ms_mrf: float
+    added_noise: SensorNoise | None = None
+    """The stand-in noise the perceiver added to the frame (an exact render's), ``None``
+    where the sensor model made the images' errors itself: a figure says why depth is speckled."""
 
     @property
     def camera(self) -> str:
@@ -202,6 +205,9 @@ class Perceiver:
 
     def _percept(self, camera: str, capture: CameraCapture | None, use_mrf: bool) -> Percept:
         t0 = time.perf_counter()
+        if capture is None:
+            self._check_camera(camera)
+            capture = self.env.capture((camera,))[camera]
         frame = self.frame(camera, capture)
         t1 = time.perf_counter()
         evidence = self.translator.translate(frame)
@@ -215,6 +221,7 @@ class Perceiver:
         return Percept(
             belief=belief, frame=frame, evidence=evidence, mrf=report, translator=self.translator.name,
             ms_capture=1000 * (t1 - t0), ms_translate=1000 * (t2 - t1), ms_mrf=1000 * (t3 - t2),
+            added_noise=self.noise if capture.sensor.exact else None,
         )
 
     def _check_camera(self, camera: str) -> None:
