@@ -198,13 +198,10 @@ def test_too_few_points_give_no_fit():
     assert fit is None
 
 
-@pytest.mark.parametrize("source", ["primitive", "ycb"])
+@pytest.mark.parametrize("source", ["primitive", pytest.param("ycb", marks=pytest.mark.ycb)])
 def test_model_surfaces_span_the_catalogue_size_in_the_rest_frame(source):
-    from nesy_maniskill.tasks.assets import ycb_available
     from nesy_maniskill.tasks.objects import CATALOGUE
 
-    if source == "ycb" and not ycb_available():
-        pytest.skip("YCB models not installed (MS_ASSET_DIR)")
     for spec in CATALOGUE:
         shape = model_shape(spec, source)
         lo, hi = shape.points.min(axis=0), shape.points.max(axis=0)
