@@ -1,7 +1,9 @@
 """Train the ``rgbd`` identity classifier offline on rendered crops.
 
-Scenes are rendered from the stacking envs (YCB objects, 3-10 per scene, a mix of the
-sensor models given by ``--sensors``, domain randomization with ``--domain-randomization``);
+Scenes are rendered from the stacking envs (3-10 objects per scene of the looks given
+by ``--object-set``: the YCB models or their flat-coloured primitive stand-ins, one model
+each, :data:`~nesy_maniskill.perception.rgbd.identity.MODEL_PATHS`; a mix of the sensor
+models given by ``--sensors``, domain randomization with ``--domain-randomization``);
 each frame goes through the run-time pipeline (:func:`nesy_maniskill.perception.rgbd.translator.observe`), so the
 classifier is trained on the segments it will meet, mistakes included. This module is
 the one place that reads ground truth: a segment is labelled with the catalogue model
@@ -13,7 +15,8 @@ and accuracy is reported on the third, over all classes and restricted to each
 scene's own models (what the translator uses). ``--save-crops`` keeps the labelled
 crops, ``--from-crops`` refits on them without rendering::
 
-    python -m nesy_maniskill.jobs.train_identity --scenes 400 --out nesy_maniskill/assets/rgbd_identity.npz
+    python -m nesy_maniskill.jobs.train_identity --scenes 390 --sensors ideal,noisy,stereo --domain-randomization
+    python -m nesy_maniskill.jobs.train_identity --object-set primitive --scenes 390 --sensors ideal,noisy,stereo --domain-randomization
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 from scipy.special import log_softmax
 
-from nesy_maniskill.perception.rgbd.identity import CLASSES, DEFAULT_PATH, NONE, IdentityModel
+from nesy_maniskill.perception.rgbd.identity import CLASSES, MODEL_PATHS, NONE, IdentityModel
 from nesy_maniskill.perception.rgbd.translator import RGBDConfig, observe
 from nesy_maniskill.perception.sensing import sensor_frame
 from nesy_maniskill.seeding import derive_seed
@@ -78,24 +81,24 @@ def label_segments(obs, segmentation: np.ndarray, ids: dict[str, int], specs: di
     return out
 
 
-def _make_env(sensor: str, domain_randomization: bool):
+def _make_env(sensor: str, domain_randomization: bool, object_set: str):
     os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
     from nesy_maniskill.tasks.config import EnvConfig, make_env
 
-    world = EnvConfig(task="simple_stack", object_set="ycb", num_objects=(3, 10), sensor=sensor,
+    world = EnvConfig(task="simple_stack", object_set=object_set, num_objects=(3, 10), sensor=sensor,
                       domain_randomization=domain_randomization)
     return make_env(world, obs_mode="none")
 
 
 def render_crops(
     scenes: int, sensors: tuple[str, ...], seed: int, domain_randomization: bool,
-    purity: float = 0.8, config: RGBDConfig | None = None,
+    purity: float = 0.8, config: RGBDConfig | None = None, object_set: str = "ycb",
 ) -> Crops:
-    """Render ``scenes`` scenes (sensors in turn) and label their segments."""
+    """Render ``scenes`` scenes of ``object_set`` (sensors in turn) and label their segments."""
     config = RGBDConfig() if config is None else config
     xs, ys, sc, models, used = [], [], [], [], []
     # domain randomization goes with the real sensor models, not with exact renders
-    envs = {s: _make_env(s, domain_randomization and not sensor_model(s).exact) for s in sensors}
+    envs = {s: _make_env(s, domain_randomization and not sensor_model(s).exact, object_set) for s in sensors}
     try:
         for i in range(scenes):
             sensor = sensors[i % len(sensors)]
@@ -210,7 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--purity", type=float, default=0.8)
     parser.add_argument("--C", type=float, default=1.0, help="inverse L2 strength of the regression")
-    parser.add_argument("--out", default=str(DEFAULT_PATH))
+    parser.add_argument("--object-set", choices=tuple(MODEL_PATHS), default="ycb",
+                        help="the looks to fit: the YCB models (installed) or their primitive stand-ins")
+    parser.add_argument("--out", help="where the model goes (default: the shipped one for --object-set)")
     parser.add_argument("--save-crops", help="also write the labelled crops here (.npz)")
     parser.add_argument("--from-crops", help="refit on crops saved by --save-crops instead of rendering")
     args = parser.parse_args(argv)
@@ -223,12 +228,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.from_crops:
         crops = load_crops(args.from_crops)
     else:
-        crops = render_crops(args.scenes, sensors, args.seed, args.domain_randomization, args.purity)
+        crops = render_crops(args.scenes, sensors, args.seed, args.domain_randomization, args.purity,
+                             object_set=args.object_set)
     if args.save_crops:
         save_crops(crops, args.save_crops)
     model, report = fit(crops, args.seed, args.C)
-    model.save(args.out)
-    report.update(scenes=args.scenes, sensors=list(sensors), seconds=time.perf_counter() - t0, out=args.out)
+    out = args.out or str(MODEL_PATHS[args.object_set])
+    model.save(out)
+    report.update(object_set=args.object_set, scenes=args.scenes, sensors=list(sensors),
+                  seconds=time.perf_counter() - t0, out=out)
     print(json.dumps(report, indent=2))
     return 0
 

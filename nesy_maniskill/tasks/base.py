@@ -24,6 +24,7 @@ varies the lights and the scene camera's pose per episode, from the same seed.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -375,8 +376,9 @@ class NeSyStackEnv(BaseEnv):
 
     def catalogue(self) -> tuple[ObjectSpec, ...]:
         """The catalogue entries of this episode's objects, in name order: what a robot is
-        told about the objects it may meet (names, shapes, sizes, looks), not where they are."""
-        return tuple(self.object_specs[n] for n in self.object_names)
+        told about the objects it may meet (names, shapes, sizes, looks), not where they are.
+        The looks are those of the objects this env built (``object_set``)."""
+        return tuple(replace(self.object_specs[n], looks=self.object_set) for n in self.object_names)
 
     def robot_body(self) -> RobotBody:
         """The robot's joint positions and its collision surface posed by its own forward

@@ -25,6 +25,8 @@ import numpy as np
 
 ObjectSet = Literal["ycb", "primitive", "auto"]
 OBJECT_SETS: tuple[str, ...] = ("ycb", "primitive", "auto")
+Looks = Literal["ycb", "primitive"]
+"""How an object appears: the YCB model's mesh and texture, or its stand-in's flat ``color``."""
 
 MAX_GRASP_WIDTH = 0.07
 """Widest side a gripper can close on, with margin: Panda opens 8 cm (the UR5 uses the same hand)."""
@@ -37,7 +39,12 @@ _ID = (1.0, 0.0, 0.0, 0.0)
 
 @dataclass(frozen=True)
 class ObjectSpec:
-    """One stackable object: YCB id, shape of its primitive stand-in, rest-frame size."""
+    """One stackable object: YCB id, shape of its primitive stand-in, rest-frame size.
+
+    ``looks`` says which of the two the entry describes, as a robot's object database
+    knows what its objects look like: :data:`CATALOGUE` lists the YCB models, and an env
+    built with the stand-ins hands out its entries with ``looks="primitive"``
+    (``NeSyStackEnv.catalogue``), so an appearance model can be chosen for them."""
 
     model_id: str
     shape: Literal["box", "cylinder"]
@@ -45,6 +52,11 @@ class ObjectSpec:
     rest_quat: tuple[float, float, float, float]  # wxyz: YCB model frame -> rest frame
     color: tuple[float, float, float]
     density: float  # kg / m^3, as in ManiSkill's YCB metadata
+    looks: Looks = "ycb"
+
+    def __post_init__(self) -> None:
+        if self.looks not in ("ycb", "primitive"):
+            raise ValueError(f"looks must be 'ycb' or 'primitive', got {self.looks!r}")
 
     @property
     def half_size(self) -> np.ndarray:

@@ -1,5 +1,6 @@
 """The ``rgbd`` translator on rendered YCB scenes: identity accuracy on held-out crops,
-relation F1 against the simulator's truth, and that nothing but the sensors is read.
+relation F1 against the simulator's truth, and that nothing but the sensors is read; on
+the primitive stand-ins, that it reads them with their own identity model as well.
 
 One env for the module (shader compilation costs ~20 s); the scenes' reset seeds are
 not among the identity classifier's training seeds (``derive_seed(0, "rgbd-identity-crops", i)``).
@@ -18,7 +19,13 @@ import nesy_maniskill  # noqa: F401  (registers the envs)
 from nesy_maniskill.jobs.train_identity import label_segments
 from nesy_maniskill.perception.base import PerceptionFrame
 from nesy_maniskill.perception.registry import make_translator
-from nesy_maniskill.perception.rgbd.identity import CLASSES, NONE, IdentityModel, assign
+from nesy_maniskill.perception.rgbd.identity import (
+    CLASSES,
+    MODEL_PATHS,
+    NONE,
+    IdentityModel,
+    assign,
+)
 from nesy_maniskill.perception.rgbd.translator import RGBDConfig, observe
 from nesy_maniskill.perception.sensing import SensorFrame, sensor_frame
 from nesy_maniskill.symbolic.atoms import RELATIONS
@@ -147,8 +154,45 @@ def test_rgbd_is_sensor_only_and_says_so():
         tr.translate(frame)
 
 
-def test_identity_model_round_trips_without_pickle(tmp_path):
-    model = IdentityModel.load()
+def test_the_stand_ins_are_read_with_their_own_identity_model(primitive_env):
+    """Without the YCB models a newcomer gets the flat-coloured stand-ins: the catalogue
+    says so, and rgbd names and relates them from the sensors as it does the YCB models."""
+    tr = make_translator("rgbd")
+    beliefs, truths, right, found, total = [], [], 0, 0, 0
+    for seed in SEEDS:
+        primitive_env.reset(seed=seed)
+        base = primitive_env.unwrapped
+        cap = base.capture(("base_camera",))["base_camera"]
+        frame = sensor_frame(primitive_env, cap)
+        assert tr.identity(frame) is tr.identities["primitive"]
+        beliefs.append(tr.translate(frame))
+        truths.append(base.symbolic_state())
+        ids = base.object_segmentation_ids()
+        total += len(frame.object_names)
+        for name, mask in tr.identified(frame).items():
+            found += 1
+            right += np.bincount(cap.segmentation[mask].ravel()).argmax() == ids[name]
+    assert found >= 0.9 * total and right >= 0.95 * found, (right, found, total)
+    pairs = paired_arrays(beliefs, truths)
+    p = np.concatenate([a for a, _ in pairs.values()])
+    y = np.concatenate([b for _, b in pairs.values()])
+    assert precision_recall_f1(p > 0.5, y)[2] >= 0.9
+
+
+def test_the_identity_model_is_chosen_by_the_catalogues_looks(primitive_env):
+    primitive_env.reset(seed=SEEDS[0])
+    frame = sensor_frame(primitive_env, primitive_env.unwrapped.capture(("base_camera",))["base_camera"])
+    tr = make_translator("rgbd")
+    as_ycb = tuple(dataclasses.replace(s, looks="ycb") for s in frame.catalogue)
+    assert tr.identity(dataclasses.replace(frame, catalogue=as_ycb)) is tr.identities["ycb"]
+    mixed = (as_ycb[0], *frame.catalogue[1:])
+    with pytest.raises(ValueError, match="mixes looks"):
+        tr.identity(dataclasses.replace(frame, catalogue=mixed))
+
+
+@pytest.mark.parametrize("looks", sorted(MODEL_PATHS))
+def test_identity_model_round_trips_without_pickle(tmp_path, looks):
+    model = IdentityModel.load(MODEL_PATHS[looks])
     path = tmp_path / "id.npz"
     model.save(path)
     with np.load(path, allow_pickle=False) as data:

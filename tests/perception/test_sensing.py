@@ -27,6 +27,7 @@ def test_a_sensor_frame_has_no_segmentation_poses_or_env(primitive_env, capture)
     assert not any(hasattr(frame, a) for a in ("segmentation", "seg_ids", "env"))
     assert frame.object_names == base.object_names
     assert [s.model_id for s in frame.catalogue] == [base.object_specs[n].model_id for n in base.object_names]
+    assert {s.looks for s in frame.catalogue} == {"primitive"}  # what the robot is told it will see
     fields = dict(
         rgb=capture.rgb, depth=capture.depth, intrinsics=capture.intrinsics,
         cam2world=capture.cam2world, object_names=base.object_names,

@@ -81,10 +81,11 @@ def detector_arrays(dataset: SceneDataset, indices: Sequence[int], detector: RGB
 
 def cache_key(dataset: SceneDataset, detector: RGBDTranslator) -> str:
     """What the arrays of a data set depend on: its manifest, the detector's settings and
-    its identity model's bytes (a digest)."""
+    its identity models' bytes (a digest)."""
     h = hashlib.sha256((dataset.root / MANIFEST).read_bytes())
     h.update(repr(detector.config).encode())
-    h.update(Path(detector.config.identity_path).read_bytes())
+    for path in (detector.config.identity_path, detector.config.primitive_identity_path):
+        h.update(Path(path).read_bytes())
     return h.hexdigest()
 
 

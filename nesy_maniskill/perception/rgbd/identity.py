@@ -27,7 +27,12 @@ from nesy_maniskill.tasks.objects import CATALOGUE
 
 NONE = "none"
 CLASSES: tuple[str, ...] = (*(s.model_id for s in CATALOGUE), NONE)
-DEFAULT_PATH = Path(__file__).resolve().parents[2] / "assets" / "rgbd_identity.npz"
+_ASSETS = Path(__file__).resolve().parents[2] / "assets"
+DEFAULT_PATH = _ASSETS / "rgbd_identity.npz"
+MODEL_PATHS: dict[str, Path] = {"ycb": DEFAULT_PATH, "primitive": _ASSETS / "rgbd_identity_primitive.npz"}
+"""The shipped model per catalogue looks (:attr:`~nesy_maniskill.tasks.objects.ObjectSpec.looks`):
+the YCB models' textures and the stand-ins' flat colours are different distributions, so each
+has its own fit, and a robot picks the one for the objects its database says it will meet."""
 
 
 @dataclass(frozen=True, eq=False)

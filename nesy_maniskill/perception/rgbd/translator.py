@@ -32,7 +32,7 @@ from nesy_maniskill.perception.geometry import box_corners, convex_silhouette, p
 from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.rgbd.cloud import Cloud, CloudConfig, NoTableInView, build_cloud
 from nesy_maniskill.perception.rgbd.features import N_FEATURES, segment_features
-from nesy_maniskill.perception.rgbd.identity import DEFAULT_PATH, IdentityModel, assign
+from nesy_maniskill.perception.rgbd.identity import MODEL_PATHS, IdentityModel, assign
 from nesy_maniskill.perception.rgbd.measures import SegmentMeasure, measure_segments
 from nesy_maniskill.perception.rgbd.segments import SegmentConfig, segment
 from nesy_maniskill.perception.sensing import SensorFrame
@@ -49,13 +49,15 @@ class RGBDConfig(BoxUncertaintyConfig):
     """Settings of the ``rgbd`` translator (metres): the box-uncertainty settings of
     :class:`~nesy_maniskill.perception.box_uncertainty.BoxUncertaintyConfig` (its
     ``base_std`` floor a little wider, for the sensor's own segments and cloud), the
-    cloud and segmentation, the identity model, the identity assignment's ``miss_weight``
-    and the ``seen_mass`` of assignment an object needs to get an estimate."""
+    cloud and segmentation, the identity models (one per catalogue looks: the YCB models'
+    and the primitive stand-ins'), the identity assignment's ``miss_weight`` and the
+    ``seen_mass`` of assignment an object needs to get an estimate."""
 
     base_std: float = 0.002
     cloud: CloudConfig = field(default_factory=CloudConfig)
     segments: SegmentConfig = field(default_factory=SegmentConfig)
-    identity_path: str = str(DEFAULT_PATH)
+    identity_path: str = str(MODEL_PATHS["ycb"])
+    primitive_identity_path: str = str(MODEL_PATHS["primitive"])
     miss_weight: float = 0.1
     seen_mass: float = 0.5
 
@@ -107,7 +109,10 @@ class RGBDTranslator(Translator):
 
     def __init__(self, config: RGBDConfig = RGBDConfig()) -> None:
         self.config = config
-        self.identity = IdentityModel.load(config.identity_path)
+        self.identities = {
+            "ycb": IdentityModel.load(config.identity_path),
+            "primitive": IdentityModel.load(config.primitive_identity_path),
+        }
 
     def translate(self, frame: SensorFrame) -> ProbabilisticSymbolicState:
         if not isinstance(frame, SensorFrame):
@@ -161,7 +166,15 @@ class RGBDTranslator(Translator):
         models = tuple(s.model_id for s in frame.catalogue)
         if not obs.segments:
             return obs, np.zeros((0, len(models)))
-        return obs, assign(self.identity.probabilities(obs.features, models), self.config.miss_weight)
+        return obs, assign(self.identity(frame).probabilities(obs.features, models), self.config.miss_weight)
+
+    def identity(self, frame: SensorFrame) -> IdentityModel:
+        """The identity model for the looks the frame's catalogue says its objects have (a
+        robot knows its object database, not which pixels are whose)."""
+        looks = {s.looks for s in frame.catalogue} or {"ycb"}
+        if len(looks) > 1:
+            raise ValueError(f"the catalogue mixes looks {sorted(looks)}; rgbd has one identity model per looks")
+        return self.identities[looks.pop()]
 
     def _boxes(self, frame: SensorFrame, obs: Observation, q: np.ndarray):
         """Segment boxes with stds (or None without segments) and, per segment, the
