@@ -3,7 +3,8 @@
 name: smoke
 description: >
   One task, one robot, the four registered NeSy-family policies, two paired seeds,
-  three objects (YCB when installed) and a short action budget.
+  three objects (YCB when installed, else their primitive stand-ins) and a short action
+  budget, perceived from the noisy sensor by the sensor-only rgbd translator.
 tasks: [simple_stack]
 robots: [panda]
 policies:
@@ -11,7 +12,10 @@ policies:
   - {name: nesy-noinfo, config: policies/nesy.yaml}
   - {name: symbolic-threshold, config: policies/nesy.yaml}
   - {name: oracle, config: policies/nesy.yaml}
-translator: geometric
+# Perception from the sensors alone, as a real robot has it: rgbd picks its identity
+# model by the looks the catalogue says (YCB or stand-ins); oracle reads the true state.
+translator: rgbd
+sensor: noisy
 object_set: auto
 num_objects: 3
 trials: 2
