@@ -89,3 +89,13 @@ class BoxUncertaintyConfig:
 def bottom_std(meas: float, bridged: float) -> float:
     """The bottom's std: the measurement std and half the gap the snap bridged."""
     return float(np.hypot(meas, 0.5 * bridged))
+
+
+def box_covariance(sigma_xy: float, sigma_top: float, sigma_bottom: float, length: float) -> np.ndarray:
+    """The (4, 4) covariance over (x, y, z, yaw) of a box with these stds whose long
+    side is ``length``: x and y independent with ``sigma_xy``; the centre height, the
+    mean of top and bottom, with half their stds in quadrature; the yaw of a side whose
+    two ends each move by ``sigma_xy`` across it, ``sqrt(2) sigma_xy / length``, at most
+    a uniform turn's modulo pi (the box is the same turned by half a turn)."""
+    yaw = min(np.sqrt(2.0) * sigma_xy / max(length, 1e-6), np.pi / np.sqrt(12.0))
+    return np.diag([sigma_xy**2, sigma_xy**2, (sigma_top**2 + sigma_bottom**2) / 4, yaw**2])

@@ -32,7 +32,11 @@ import numpy as np
 from scipy import ndimage
 
 from nesy_maniskill.perception.base import PerceptionFrame, Translator
-from nesy_maniskill.perception.box_uncertainty import BoxUncertaintyConfig, bottom_std
+from nesy_maniskill.perception.box_uncertainty import (
+    BoxUncertaintyConfig,
+    bottom_std,
+    box_covariance,
+)
 from nesy_maniskill.perception.geometry import (
     backproject_pixels,
     box_corners,
@@ -145,7 +149,10 @@ class GeometricTranslator(Translator):
                 else:
                     probs[rel][np.ix_(idx, idx)] = p
         estimates = {
-            o.name: ObjectEstimate(o.name, o.centre, o.size, o.yaw, o.visibility)
+            o.name: ObjectEstimate(
+                o.name, o.centre, o.size, o.yaw, o.visibility,
+                box_covariance(o.sigma_xy, o.sigma_top, o.sigma_bottom, o.size[0]),
+            )
             for o in observations.values()
         }
         return ProbabilisticSymbolicState(names, probs, estimates)

@@ -19,7 +19,8 @@ logit of every atom (true atoms start at ``+confidence``, false ones at ``-confi
    atom's objects, so atoms about hidden objects move toward 0.5.
 
 Symmetric relations get one flip and one noise draw per unordered pair. Object
-estimates are the true boxes with Gaussian position noise of ``position_std`` metres.
+estimates are the true boxes with Gaussian position noise of ``position_std`` metres
+per axis, and say so: their covariance is that noise's (the yaw stays exact).
 With ``confidence = inf`` and no noise, ``noisy`` returns exactly the oracle's belief.
 """
 
@@ -41,6 +42,7 @@ from nesy_maniskill.symbolic.atoms import (
     ProbabilisticSymbolicState,
     Relation,
     SymbolicState,
+    diagonal_covariance,
 )
 from nesy_maniskill.symbolic.labels import truth_arrays
 
@@ -191,14 +193,14 @@ class NoisyTranslator(Translator):
                 np.fill_diagonal(p, 0.0)
             probs[rel] = p
         if cfg.position_std > 0:
+            std = cfg.position_std
             estimates = {
                 name: replace(
                     est,
                     position=tuple(
-                        float(x)
-                        for x in np.asarray(est.position)
-                        + self.rng.normal(0.0, cfg.position_std, 3)
+                        float(x) for x in np.asarray(est.position) + self.rng.normal(0.0, std, 3)
                     ),
+                    covariance=diagonal_covariance(std, std, std, 0.0),
                 )
                 for name, est in estimates.items()
             }

@@ -14,8 +14,9 @@ import numpy as np
 
 from nesy_maniskill.perception.base import PerceptionFrame
 from nesy_maniskill.perception.geometry import convex_silhouette, project
-from nesy_maniskill.symbolic.atoms import ObjectEstimate
+from nesy_maniskill.symbolic.atoms import ObjectEstimate, diagonal_covariance
 
+_EXACT = diagonal_covariance(0.0, 0.0, 0.0, 0.0)
 _RIM = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
 
 
@@ -52,7 +53,8 @@ def true_visibility(env: Any, frame: PerceptionFrame) -> dict[str, float]:
 
 
 def true_estimates(env: Any, frame: PerceptionFrame) -> dict[str, ObjectEstimate]:
-    """True centre, size and yaw of every frame object, with measured visibility."""
+    """True centre, size and yaw of every frame object, with measured visibility and a
+    zero covariance (the truth is exact)."""
     base = env.unwrapped if hasattr(env, "unwrapped") else env
     vis = true_visibility(base, frame)
     poses = base.object_poses()
@@ -61,5 +63,7 @@ def true_estimates(env: Any, frame: PerceptionFrame) -> dict[str, ObjectEstimate
         pose = poses[name]
         size = tuple(float(s) for s in base.object_specs[name].size)
         yaw = float(np.arctan2(pose[1, 0], pose[0, 0]))
-        out[name] = ObjectEstimate(name, tuple(float(v) for v in pose[:3, 3]), size, yaw, vis[name])
+        out[name] = ObjectEstimate(
+            name, tuple(float(v) for v in pose[:3, 3]), size, yaw, vis[name], _EXACT
+        )
     return out

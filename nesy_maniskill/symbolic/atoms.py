@@ -151,15 +151,85 @@ class SymbolicState:
         return ", ".join(str(a) for a in self) or "(empty)"
 
 
+Covariance = tuple[tuple[float, float, float, float], ...]
+"""A 4x4 covariance over an estimate's (x, y, z, yaw), as a tuple of rows (frozen, hashable)."""
+
+POSE_AXES: tuple[str, ...] = ("x", "y", "z", "yaw")
+CHI2_95_3D = 7.814727903251178
+"""The 95 % quantile of the chi-square distribution with 3 degrees of freedom: a position
+lies inside a Gaussian's 95 % region where its squared Mahalanobis distance is below it."""
+EXACT_STD = 1e-6
+"""The std (m) a zero covariance is read with in the region test: exact to a micrometre
+(a point estimate has no region; the truth it came from lies inside)."""
+
+
+def pose_covariance(cov: object) -> Covariance:
+    """``cov`` (any 4x4 array-like over (x, y, z, yaw)) as a :data:`Covariance`: finite,
+    symmetrised, with non-negative variances."""
+    arr = np.asarray(cov, dtype=np.float64)
+    if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"a pose covariance is a finite 4x4 array over {POSE_AXES}, got shape {arr.shape}")
+    arr = 0.5 * (arr + arr.T)
+    if np.any(np.diag(arr) < 0):
+        raise ValueError(f"a pose covariance needs variances >= 0, got {np.diag(arr)}")
+    return tuple(tuple(float(v) for v in row) for row in arr)  # type: ignore[return-value]
+
+
+def diagonal_covariance(std_x: float, std_y: float, std_z: float, std_yaw: float) -> Covariance:
+    """Independent errors of the stated stds (m, m, m, rad)."""
+    return pose_covariance(np.diag(np.square([std_x, std_y, std_z, std_yaw])))
+
+
 @dataclass(frozen=True)
 class ObjectEstimate:
-    """What perception believes about one object (never the simulator's truth)."""
+    """What perception believes about one object (never the simulator's truth).
+
+    ``size`` is the box's full extents along its own axes, turned by ``yaw`` about the
+    world's up axis; a box is the same turned by half a turn, so ``yaw`` means the same
+    modulo pi (a shape with no yaw, a cylinder, carries an uninformative yaw variance).
+    ``covariance`` is the 4x4 covariance of the error of (x, y, z, yaw) (yaw's modulo pi,
+    the box symmetry); ``None`` means the translator states none (unknown, not zero: the
+    ``oracle``'s exact estimate has the zero matrix). Any 4x4 array-like is accepted and
+    stored as a :data:`Covariance` (tuple rows), so estimates stay frozen and hashable.
+    """
 
     name: str
     position: tuple[float, float, float]
     size: tuple[float, float, float]
     yaw: float = 0.0
     visibility: float = 1.0  # fraction of the object's expected pixels that were seen
+    covariance: Covariance | None = None
+
+    def __post_init__(self) -> None:
+        if self.covariance is not None:
+            object.__setattr__(self, "covariance", pose_covariance(self.covariance))
+
+    @property
+    def covariance_matrix(self) -> np.ndarray | None:
+        """The covariance as a (4, 4) array (a copy), None where unknown."""
+        return None if self.covariance is None else np.array(self.covariance)
+
+    @property
+    def position_std(self) -> tuple[float, float, float] | None:
+        """The stds of x, y and z (m), None where the covariance is unknown."""
+        if self.covariance is None:
+            return None
+        return tuple(float(np.sqrt(self.covariance[k][k])) for k in range(3))  # type: ignore[return-value]
+
+    def position_mahalanobis2(self, point: Sequence[float]) -> float | None:
+        """The squared Mahalanobis distance of ``point`` from the estimated position
+        (variances floored at :data:`EXACT_STD` squared), None where the covariance is unknown."""
+        if self.covariance is None:
+            return None
+        cov = np.array(self.covariance)[:3, :3] + EXACT_STD**2 * np.eye(3)
+        d = np.asarray(point, dtype=np.float64) - np.asarray(self.position, dtype=np.float64)
+        return float(d @ np.linalg.solve(cov, d))
+
+    def within_95(self, point: Sequence[float]) -> bool | None:
+        """Whether ``point`` lies inside the estimate's 95 % position region (an
+        ellipsoid over x, y, z), None where the covariance is unknown."""
+        d2 = self.position_mahalanobis2(point)
+        return None if d2 is None else d2 <= CHI2_95_3D
 
 
 @dataclass(frozen=True)

@@ -41,3 +41,12 @@ def test_the_stds_grow_with_what_is_hidden():
     assert cfg.position_std(meas, 0.5, 0.05, 0.0) > seen and cfg.position_std(meas, 1.0, 0.05, 0.2) > seen
     assert bottom_std(meas, 0.0) == pytest.approx(meas) and bottom_std(meas, 0.02) > meas
     assert cfg.snaps(gap=0.01, low_occluded=0.0) and cfg.snaps(0.1, 0.5) and not cfg.snaps(0.1, 0.0)
+
+
+def test_a_box_covariance_holds_its_stds_and_a_yaw_from_its_long_side():
+    from nesy_maniskill.perception.box_uncertainty import box_covariance
+
+    cov = box_covariance(0.004, 0.002, 0.006, 0.1)
+    np.testing.assert_allclose(np.sqrt(np.diag(cov))[:3], [0.004, 0.004, np.hypot(0.002, 0.006) / 2])
+    assert np.sqrt(cov[3, 3]) == pytest.approx(np.sqrt(2) * 0.004 / 0.1)
+    assert np.sqrt(box_covariance(0.05, 0.0, 0.0, 0.01)[3, 3]) == pytest.approx(np.pi / np.sqrt(12))  # no better than a guess

@@ -68,6 +68,10 @@ def test_positions_within_two_centimetres(stack, primitive_env):
         assert sorted(est.size[:2]) == pytest.approx(sorted(spec.size[:2]), abs=0.015)
         assert est.size[2] == pytest.approx(spec.size[2], abs=0.01)
     obs = translator.observe(frame)
+    for name in (scene.top, scene.base, scene.far):  # the covariance is the box stds'
+        std = belief.estimates[name].position_std
+        o = obs[name]
+        assert std == pytest.approx((o.sigma_xy, o.sigma_xy, np.hypot(o.sigma_top, o.sigma_bottom) / 2))
     assert obs[scene.top].support == scene.base
     assert obs[scene.base].support == "table"
 

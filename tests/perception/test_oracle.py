@@ -40,6 +40,7 @@ def test_oracle_equals_ground_truth(scene, primitive_env):
         assert est.position == pytest.approx((lo[k] + hi[k]) / 2, abs=1e-5)
         assert est.size == pytest.approx(primitive_env.unwrapped.object_specs[name].size)
         assert 0.0 <= est.visibility <= 1.0
+        assert not np.any(est.covariance_matrix)  # the truth is exact: a zero covariance
 
 
 def test_simulator_readers_refuse_frames_without_the_env(scene):
@@ -144,6 +145,8 @@ def test_noisy_positions_carry_the_configured_noise(scene):
         ]
     )
     assert errs.std() == pytest.approx(0.01, rel=0.15)
+    est = next(iter(tr.translate(frame).estimates.values()))
+    np.testing.assert_allclose(est.covariance_matrix, np.diag([1e-4, 1e-4, 1e-4, 0.0]))  # its stated noise
 
 
 def test_noise_with_matched_spread_is_calibrated_on_a_balanced_relation(scene):

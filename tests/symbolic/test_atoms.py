@@ -75,3 +75,31 @@ def test_probabilistic_state_validates_shapes_and_range():
         ProbabilisticSymbolicState(b.objects, bad)
     with pytest.raises(KeyError, match="unknown object"):
         b.prob(On("a", "zz"))
+
+
+def test_an_estimate_carries_a_frozen_covariance_with_its_95_percent_region():
+    from nesy_maniskill.symbolic.atoms import CHI2_95_3D, ObjectEstimate, diagonal_covariance
+
+    unknown = ObjectEstimate("o", (0.0, 0.0, 0.0), (0.05,) * 3)
+    assert unknown.covariance is None and unknown.position_std is None and unknown.within_95((0, 0, 0)) is None
+    cov = np.diag([0.01**2, 0.02**2, 0.005**2, 0.1**2])
+    est = ObjectEstimate("o", (0.1, 0.2, 0.03), (0.05,) * 3, covariance=cov)
+    assert isinstance(est.covariance, tuple) and hash(est) == hash(ObjectEstimate("o", (0.1, 0.2, 0.03), (0.05,) * 3, covariance=cov))
+    assert est.position_std == pytest.approx((0.01, 0.02, 0.005))
+    np.testing.assert_allclose(est.covariance_matrix, cov)
+    assert est.covariance == diagonal_covariance(0.01, 0.02, 0.005, 0.1)
+    rng = np.random.default_rng(0)
+    draws = rng.multivariate_normal(est.position, cov[:3, :3], 4000)
+    assert np.mean([est.within_95(p) for p in draws]) == pytest.approx(0.95, abs=0.015)
+    assert est.position_mahalanobis2((0.1 + 0.02, 0.2, 0.03)) == pytest.approx(4.0) and 4.0 < CHI2_95_3D
+    exact = ObjectEstimate("o", (0.1, 0.2, 0.03), (0.05,) * 3, covariance=np.zeros((4, 4)))
+    assert exact.within_95((0.1, 0.2, 0.03)) and not exact.within_95((0.1, 0.2, 0.031))
+
+
+@pytest.mark.parametrize("cov, message", [(np.eye(3), "4x4"), (np.full((4, 4), np.nan), "finite"),
+                                          (-np.eye(4), ">= 0")])
+def test_malformed_covariances_are_refused(cov, message):
+    from nesy_maniskill.symbolic.atoms import ObjectEstimate
+
+    with pytest.raises(ValueError, match=message):
+        ObjectEstimate("o", (0.0, 0.0, 0.0), (0.05,) * 3, covariance=cov)
