@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from nesy_maniskill.perception.rgbd.features import N_FEATURES as N_APPEARANCE
-from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
+from nesy_maniskill.perception.rgbd.translator import RGBDConfig, RGBDTranslator
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.tasks.objects import CATALOGUE
 
@@ -51,7 +51,12 @@ class ObjectFeatures:
 
     features: np.ndarray  # (N, N_OBJECT) float32, zero rows for unseen objects
     seen: np.ndarray  # (N,) bool
-    estimates: tuple  # per object: (centre, size, yaw, visibility), or None when unseen
+    estimates: tuple  # per object: (centre, size, yaw, visibility, covariance), or None when unseen
+
+
+DETECTOR = RGBDConfig(fit=False)
+"""The detector the baselines read: ``rgbd`` with its measured boxes, not the model fit,
+as the shipped checkpoints were trained on (a fitted detector changes their inputs)."""
 
 
 def object_features(frame: SensorFrame, detector: RGBDTranslator) -> ObjectFeatures:
@@ -66,7 +71,7 @@ def object_features(frame: SensorFrame, detector: RGBDTranslator) -> ObjectFeatu
         if boxes is None or mass[j] < detector.config.seen_mass:
             continue
         s = int(np.argmax(q[:, j]))
-        centre, _, _, vis = extras[s]
+        centre, _, _, vis, _ = extras[s]
         yaw = float(boxes.yaw[s])
         bottom, top = float(boxes.bottom[s]), float(boxes.top[s])
         geometry = [centre[0], centre[1], bottom, top, top - bottom, *boxes.extents[s],

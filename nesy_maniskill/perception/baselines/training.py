@@ -33,6 +33,7 @@ from nesy_maniskill.perception.baselines.data import (
     DetectorArrays,
     split_arrays,
 )
+from nesy_maniskill.perception.baselines.features import DETECTOR
 from nesy_maniskill.perception.learned.reading import SceneDataset
 from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
 from nesy_maniskill.symbolic.atoms import Relation
@@ -122,7 +123,7 @@ def train_baseline(config: BaselineTrainConfig, data: str | Path, out: str | Pat
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
     dataset = SceneDataset(data)
-    detector = RGBDTranslator()
+    detector = RGBDTranslator(DETECTOR)
     train_idx = dataset.split("train")
     if config.max_train_scenes:
         train_idx = train_idx[:config.max_train_scenes]
@@ -161,7 +162,7 @@ def train_baseline(config: BaselineTrainConfig, data: str | Path, out: str | Pat
         "train_config": dataclasses.asdict(config),
         "dataset": {"path": str(data), "generation": dataset.config.to_dict(),
                     "scenes": {name: 0 if a is None else len(a) for name, a in splits.items()}},
-        "detector": "rgbd (default RGBDConfig, shipped identity model)",
+        "detector": "rgbd (measured boxes: baselines.features.DETECTOR, shipped identity model)",
         "features_seconds": features_s,  # ~0 when read from the cache
         "train_seconds": time.perf_counter() - t_train,
         "epochs_run": len(history), "best_epoch": best_epoch, "stopped": stopped, "history": history,

@@ -23,7 +23,7 @@ import torch
 from nesy_maniskill.perception.base import Translator
 from nesy_maniskill.perception.baselines.checkpoint import load_baseline
 from nesy_maniskill.perception.baselines.data import PAIR_RELATIONS
-from nesy_maniskill.perception.baselines.features import object_features
+from nesy_maniskill.perception.baselines.features import DETECTOR, object_features
 from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.rgbd.translator import RGBDTranslator
 from nesy_maniskill.perception.sensing import SensorFrame
@@ -78,7 +78,7 @@ class RelationalBaseline(Translator):
         self.config = config
         self.thresholded = config.deterministic
         self.model, self.metadata = load_baseline(path, expect=self.kind)
-        self.detector = RGBDTranslator()
+        self.detector = RGBDTranslator(DETECTOR)
 
     @torch.no_grad()
     def translate(self, frame: SensorFrame) -> ProbabilisticSymbolicState:

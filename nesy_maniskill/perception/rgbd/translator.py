@@ -1,6 +1,20 @@
 """The ``rgbd`` translator: relation beliefs from the sensors alone.
 
-Segments come from :mod:`.segments`, their identities from :mod:`.identity`. Each
+Segments come from :mod:`.segments`, their identities from :mod:`.identity`.
+
+**Model fit (the default, ``fit=True``).** Each identified segment (an object of its
+identity distribution carries at least ``fit_min_weight``) is fitted with the catalogue
+model of every object its distribution names that strongly (:mod:`.pose_fit`: the YCB
+mesh or its primitive, upright on the measured support, point-to-plane ICP), and the
+best-scoring fit stands: its position and yaw, and the catalogue size blended with the
+measured one by the identity's weight on that model (``c catalogue + (1 - c) measured``;
+the hidden lower parts come from the model, not from the visible outline). The
+estimate's covariance is the fit's; the relations' stds come from it (``sigma_xy`` the
+rms of the x and y stds, ``sigma_top`` / ``sigma_bottom`` the height's std), widened by
+what the size blend leaves open (half of ``(1 - c)`` times the measured-vs-catalogue
+difference, and half the spread of the heights under the identity distribution).
+
+**Measured box (unidentified segments, a failed fit, or ``fit=False``).** The
 segment gets an upright box with stds as the ``geometric`` translator builds them
 (top from its top face, footprint from the oriented rectangle, bottom snapped to its
 support when close or when its lower outline is hidden; the stds from the one model
@@ -8,7 +22,8 @@ both share, :mod:`~nesy_maniskill.perception.box_uncertainty`), with the catalog
 in what the view misses: the footprint is at least the identified object's
 (``max(measured, c * catalogue)``, ``c`` the identity's confidence), and a bottom not
 snapped is pulled towards ``top - catalogue height`` with weight ``c``, its std
-including the spread of the height under the identity distribution.
+including the spread of the height under the identity distribution; its covariance
+is :func:`~nesy_maniskill.perception.box_uncertainty.box_covariance` of those stds.
 
 Relation probabilities over segments ``R = soft_relations(boxes)`` are carried to
 the objects through the soft assignment ``Q`` (segments x objects)::
@@ -27,13 +42,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nesy_maniskill.perception.base import Translator
-from nesy_maniskill.perception.box_uncertainty import BoxUncertaintyConfig, bottom_std
+from nesy_maniskill.perception.box_uncertainty import (
+    BoxUncertaintyConfig,
+    bottom_std,
+    box_covariance,
+)
 from nesy_maniskill.perception.geometry import box_corners, convex_silhouette, project
 from nesy_maniskill.perception.registry import register_translator
 from nesy_maniskill.perception.rgbd.cloud import Cloud, CloudConfig, NoTableInView, build_cloud
 from nesy_maniskill.perception.rgbd.features import N_FEATURES, segment_features
 from nesy_maniskill.perception.rgbd.identity import DEFAULT_PATH, IdentityModel, assign
 from nesy_maniskill.perception.rgbd.measures import SegmentMeasure, measure_segments
+from nesy_maniskill.perception.rgbd.pose_fit import PoseFit, PoseFitConfig, fit_segment
 from nesy_maniskill.perception.rgbd.segments import SegmentConfig, segment
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.perception.soft_relations import BoxEstimates, soft_relations
@@ -50,7 +70,10 @@ class RGBDConfig(BoxUncertaintyConfig):
     :class:`~nesy_maniskill.perception.box_uncertainty.BoxUncertaintyConfig` (its
     ``base_std`` floor a little wider, for the sensor's own segments and cloud), the
     cloud and segmentation, the identity model, the identity assignment's ``miss_weight``
-    and the ``seen_mass`` of assignment an object needs to get an estimate."""
+    and the ``seen_mass`` of assignment an object needs to get an estimate; whether
+    identified segments are ``fit`` with their catalogue models (``pose_fit`` its
+    settings) and the weight ``fit_min_weight`` an object of a segment's identity
+    distribution needs for its model to be tried."""
 
     base_std: float = 0.002
     cloud: CloudConfig = field(default_factory=CloudConfig)
@@ -58,13 +81,20 @@ class RGBDConfig(BoxUncertaintyConfig):
     identity_path: str = str(DEFAULT_PATH)
     miss_weight: float = 0.1
     seen_mass: float = 0.5
+    fit: bool = True
+    pose_fit: PoseFitConfig = field(default_factory=PoseFitConfig)
+    fit_min_weight: float = 0.2
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not isinstance(self.cloud, CloudConfig) or not isinstance(self.segments, SegmentConfig):
             raise TypeError("cloud must be a CloudConfig and segments a SegmentConfig")
+        if not isinstance(self.pose_fit, PoseFitConfig) or not isinstance(self.fit, bool):
+            raise TypeError("pose_fit must be a PoseFitConfig and fit a bool")
         if not (self.miss_weight > 0.0 and 0.0 < self.seen_mass < 1.0):
             raise ValueError("need miss_weight > 0 and 0 < seen_mass < 1")
+        if not 0.0 < self.fit_min_weight <= 1.0:
+            raise ValueError(f"fit_min_weight must lie in (0, 1], got {self.fit_min_weight!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,8 +161,7 @@ class RGBDTranslator(Translator):
             if mass[j] < self.config.seen_mass:
                 continue
             s = int(np.argmax(q[:, j]))
-            centre, size, yaw, vis = extras[s]
-            estimates[name] = ObjectEstimate(name, centre, size, yaw, vis)
+            estimates[name] = ObjectEstimate(name, *extras[s])
         return ProbabilisticSymbolicState(names, probs, estimates)
 
     def identified(self, frame: SensorFrame) -> dict[str, np.ndarray]:
@@ -149,7 +178,7 @@ class RGBDTranslator(Translator):
     def evidence(self, frame: SensorFrame) -> tuple[Observation, np.ndarray, BoxEstimates | None, list]:
         """What the relations are computed from: the observation, the soft assignment Q
         (segments x objects), the segment boxes (None without segments) and per segment
-        the estimate's (centre, size, yaw, visibility). The learned baselines
+        the estimate's (centre, size, yaw, visibility, covariance). The learned baselines
         (:mod:`nesy_maniskill.perception.baselines`) read their object proposals here."""
         obs, q = self._identify(frame)
         boxes, extras = self._boxes(frame, obs, q)
@@ -165,42 +194,19 @@ class RGBDTranslator(Translator):
 
     def _boxes(self, frame: SensorFrame, obs: Observation, q: np.ndarray):
         """Segment boxes with stds (or None without segments) and, per segment, the
-        estimate's world centre, size, yaw and visibility."""
-        cfg = self.config
+        estimate's world centre, size, yaw, visibility and covariance (see the module doc)."""
         if not obs.segments:
             return None, []
         heights, footprints = catalogue_sizes(frame)
-        sigma_d = obs.cloud.sigma_depth
-        world2cam = frame.world2cam
         rows, extras = [], []
         for s, m in enumerate(obs.segments):
-            w = q[s]
-            real = float(w.sum())
-            conf = float(w.max()) if real > 0 else 0.0
-            h_mean = float(w @ heights / real) if real > 1e-9 else m.height
-            h_std = float(np.sqrt(max(w @ (heights - h_mean) ** 2 / real, 0.0))) if real > 1e-9 else 0.0
-            best = int(np.argmax(w)) if len(w) else 0
-            gap = m.low - m.support
-            snap = cfg.snaps(gap, m.low_occluded)
-            if snap:
-                bottom, bridged = m.support, max(gap, 0.0)
-            else:
-                bottom = (1 - conf) * m.low + conf * max(m.support, m.top - heights[best])
-                bridged = abs(m.low - bottom)
-            ext = np.maximum(m.extents, conf * footprints[best]) if len(w) else m.extents
-            height = max(m.top - bottom, m.px)
-            meas = cfg.measurement_std(m.px, sigma_d, m.n_pixels)
-            z0 = float(obs.cloud.table_z(m.centre_xy))
-            centre = np.array([*m.centre_xy, z0 + bottom + height / 2])
-            size = np.array([ext[0], ext[1], height])
-            uv, _ = project(box_corners(centre, size, m.yaw), frame.intrinsics, world2cam)
-            _, area = convex_silhouette(uv, frame.shape)
-            vis = min(1.0 - m.occluded, m.n_pixels / area if area > 0 else 1.0)
-            sigma_xy = cfg.position_std(meas, vis, ext[0], m.truncated)
-            # a bottom pulled towards the identity's height is as unsure as that height
-            sigma_bottom = float(np.hypot(bottom_std(meas, bridged), 0.0 if snap else conf * h_std))
-            rows.append((m.centre_xy, ext, m.yaw, bottom, m.top, sigma_xy, meas, sigma_bottom))
-            extras.append((tuple(float(v) for v in centre), tuple(float(v) for v in size), float(m.yaw), float(max(vis, 0.0))))
+            fitted = self._fit(frame, obs, m, q[s]) if self.config.fit else None
+            row, extra = (
+                self._fitted_box(frame, obs, m, q[s], heights, *fitted) if fitted is not None
+                else self._measured_box(frame, obs, m, q[s], heights, footprints)
+            )
+            rows.append(row)
+            extras.append(extra)
         cols = list(zip(*rows, strict=True))
         boxes = BoxEstimates(
             centre_xy=np.array(cols[0]), extents=np.array(cols[1]), yaw=np.array(cols[2]),
@@ -208,3 +214,90 @@ class RGBDTranslator(Translator):
             sigma_top=np.array(cols[6]), sigma_bottom=np.array(cols[7]),
         )
         return boxes, extras
+
+    def _fit(self, frame: SensorFrame, obs: Observation, m: SegmentMeasure, w: np.ndarray) -> tuple[PoseFit, float] | None:
+        """The best-scoring fit of the catalogue models the segment's identity
+        distribution ``w`` names with at least ``fit_min_weight`` (the most probable
+        first), and the identity's weight on the fitted model; None where none is
+        named so strongly or no fit succeeds."""
+        cfg = self.config
+        weight: dict[str, float] = {}
+        for j in np.argsort(-w):
+            weight[frame.catalogue[j].model_id] = weight.get(frame.catalogue[j].model_id, 0.0) + float(w[j])
+        best: PoseFit | None = None
+        tried: set[str] = set()
+        for j in np.argsort(-w):
+            spec = frame.catalogue[j]
+            if w[j] < cfg.fit_min_weight or spec.model_id in tried:
+                continue
+            tried.add(spec.model_id)
+            fit = fit_segment(m, obs.cloud, frame, spec, cfg.pose_fit)
+            if fit is not None and (best is None or fit.score > best.score):
+                best = fit
+        return None if best is None else (best, min(weight[best.model_id], 1.0))
+
+    def _fitted_box(self, frame: SensorFrame, obs: Observation, m: SegmentMeasure, w: np.ndarray,
+                    heights: np.ndarray, fit: PoseFit, c: float) -> tuple[tuple, tuple]:
+        """A fitted segment's relation row and estimate (see the module doc)."""
+        cfg = self.config
+        cat = np.asarray(fit.size)
+        # the measured footprint (long, short) along the model's axes
+        seen = m.extents if cat[0] >= cat[1] else m.extents[::-1]
+        footprint = c * cat[:2] + (1.0 - c) * np.asarray(seen)
+        height = c * cat[2] + (1.0 - c) * max(m.height, m.px)
+        size = np.array([*footprint, height])
+        centre = np.asarray(fit.position)
+        z0 = float(obs.cloud.table_z(centre[:2]))
+        bottom, top = centre[2] - z0 - height / 2, centre[2] - z0 + height / 2
+        real = float(w.sum())
+        h_mean = float(w @ heights / real) if real > 1e-9 else height
+        h_spread = float(np.sqrt(max(w @ (heights - h_mean) ** 2 / real, 0.0))) if real > 1e-9 else 0.0
+        cov = np.array(fit.covariance)
+        cov[3, 3] = min(cov[3, 3], np.pi**2 / 12)  # yaw modulo pi: no less known than a uniform turn
+        blend_xy = 0.5 * (1.0 - c) * float(np.max(np.abs(np.asarray(seen) - cat[:2])))
+        sigma_xy = float(np.hypot(np.sqrt((cov[0, 0] + cov[1, 1]) / 2), blend_xy))
+        sigma_z = float(np.hypot(np.sqrt(cov[2, 2]), 0.5 * h_spread))
+        sigma_h = max(float(np.hypot(sigma_z, 0.5 * (1.0 - c) * abs(m.height - cat[2]))), cfg.base_std)
+        vis = self._visibility(frame, m, centre, size, fit.yaw)
+        row = (centre[:2], footprint, fit.yaw, bottom, top, max(sigma_xy, cfg.base_std), sigma_h, sigma_h)
+        extra = (tuple(float(v) for v in centre), tuple(float(v) for v in size), float(fit.yaw), vis, cov)
+        return row, extra
+
+    def _measured_box(self, frame: SensorFrame, obs: Observation, m: SegmentMeasure, w: np.ndarray,
+                      heights: np.ndarray, footprints: np.ndarray) -> tuple[tuple, tuple]:
+        """A segment's box drawn around its points (see the module doc)."""
+        cfg = self.config
+        real = float(w.sum())
+        conf = float(w.max()) if real > 0 else 0.0
+        h_mean = float(w @ heights / real) if real > 1e-9 else m.height
+        h_std = float(np.sqrt(max(w @ (heights - h_mean) ** 2 / real, 0.0))) if real > 1e-9 else 0.0
+        best = int(np.argmax(w)) if len(w) else 0
+        gap = m.low - m.support
+        snap = cfg.snaps(gap, m.low_occluded)
+        if snap:
+            bottom, bridged = m.support, max(gap, 0.0)
+        else:
+            bottom = (1 - conf) * m.low + conf * max(m.support, m.top - heights[best])
+            bridged = abs(m.low - bottom)
+        ext = np.maximum(m.extents, conf * footprints[best]) if len(w) else m.extents
+        height = max(m.top - bottom, m.px)
+        meas = cfg.measurement_std(m.px, obs.cloud.sigma_depth, m.n_pixels)
+        z0 = float(obs.cloud.table_z(m.centre_xy))
+        centre = np.array([*m.centre_xy, z0 + bottom + height / 2])
+        size = np.array([ext[0], ext[1], height])
+        vis = self._visibility(frame, m, centre, size, m.yaw)
+        sigma_xy = cfg.position_std(meas, vis, ext[0], m.truncated)
+        # a bottom pulled towards the identity's height is as unsure as that height
+        sigma_bottom = float(np.hypot(bottom_std(meas, bridged), 0.0 if snap else conf * h_std))
+        row = (m.centre_xy, ext, m.yaw, bottom, m.top, sigma_xy, meas, sigma_bottom)
+        cov = box_covariance(sigma_xy, meas, sigma_bottom, float(ext[0]))
+        extra = (tuple(float(v) for v in centre), tuple(float(v) for v in size), float(m.yaw), vis, cov)
+        return row, extra
+
+    @staticmethod
+    def _visibility(frame: SensorFrame, m: SegmentMeasure, centre: np.ndarray, size: np.ndarray, yaw: float) -> float:
+        """The segment's pixels over the estimated box's silhouette, at most the share
+        of its outline not hidden."""
+        uv, _ = project(box_corners(centre, size, yaw), frame.intrinsics, frame.world2cam)
+        _, area = convex_silhouette(uv, frame.shape)
+        return float(max(min(1.0 - m.occluded, m.n_pixels / area if area > 0 else 1.0), 0.0))

@@ -1,0 +1,79 @@
+"""The model fit wired into ``rgbd``: on synthetic noisy depth of three catalogue objects
+(ray-cast as in :mod:`test_pose_fit`), the fitted estimates sit where the objects are,
+carry the catalogue's size and a covariance whose 95 % region holds the truth, and beat
+the boxes drawn around the visible points. Identities are given (the identity classifier
+knows the YCB looks, not these flat colours): the test is of the geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_pose_fit import EYE, SPECS, K, look_at, on_table, render
+
+from nesy_maniskill.perception.rgbd.pose_fit import PoseFitConfig
+from nesy_maniskill.perception.rgbd.translator import RGBDConfig, RGBDTranslator, observe
+from nesy_maniskill.perception.sensing import SensorFrame
+from nesy_maniskill.tasks.capture import RobotBody
+from nesy_maniskill.tasks.sensors.depth_noise import DepthNoiseConfig, noisy_depth
+
+OBJECTS = [on_table("008_pudding_box", 0.02, 0.03, 0.7), on_table("005_tomato_soup_can", -0.1, -0.08),
+           on_table("003_cracker_box", 0.12, -0.1, 0.3)]
+CONFIDENCE = 0.95
+
+
+@pytest.fixture(scope="module")
+def frame():
+    cam = look_at(EYE, (0.0, 0.0, 0.03))
+    depth, owner = render(OBJECTS, cam)
+    rgb = np.full((*owner.shape, 3), 120, np.uint8)
+    for k, colour in enumerate([(200, 200, 60), (180, 40, 40), (40, 40, 180)]):
+        rgb[owner == k + 1] = colour
+    depth = noisy_depth(depth, rgb, K, np.random.default_rng(0), DepthNoiseConfig())
+    return SensorFrame(
+        rgb=rgb, depth=depth, intrinsics=K, cam2world=cam, object_names=("o0", "o1", "o2"),
+        catalogue=tuple(SPECS[o[0]] for o in OBJECTS), robot=RobotBody(np.zeros(9), np.array([[3.0, 3.0, 3.0]]), 0.008),
+    )
+
+
+class _Told(RGBDTranslator):
+    """``rgbd`` told each segment's identity (the object whose centre is nearest), at CONFIDENCE."""
+
+    def _identify(self, frame):
+        obs = observe(frame, self.config)
+        q = np.zeros((len(obs.segments), len(OBJECTS)))
+        for s, m in enumerate(obs.segments):
+            q[s, np.argmin([np.linalg.norm(m.centre_xy - o[1][:2]) for o in OBJECTS])] = CONFIDENCE
+        return obs, q
+
+
+def _estimates(frame, fit: bool):
+    tr = _Told(RGBDConfig(fit=fit, pose_fit=PoseFitConfig(shape_source="primitive")))
+    return tr.translate(frame).estimates
+
+
+def test_fitted_estimates_are_where_the_objects_are_with_the_catalogue_size(frame):
+    fitted, boxes = _estimates(frame, True), _estimates(frame, False)
+    assert set(fitted) == {"o0", "o1", "o2"}
+    err_fit, err_box = [], []
+    for k, (model, centre, _) in enumerate(OBJECTS):
+        est = fitted[f"o{k}"]
+        err_fit.append(np.linalg.norm(np.asarray(est.position) - centre))
+        err_box.append(np.linalg.norm(np.asarray(boxes[f"o{k}"].position) - centre))
+        # the catalogue's size, weighted by the identity's confidence
+        assert np.max(np.abs(np.asarray(est.size) - SPECS[model].size)) < 0.05 * 0.05 + 1e-3
+        assert est.within_95(centre) and est.covariance_matrix.shape == (4, 4)
+    assert max(err_fit) < 0.006 and np.median(err_fit) < np.median(err_box)
+
+
+def test_without_the_fit_the_boxes_keep_their_box_stds(frame):
+    for est in _estimates(frame, False).values():
+        cov = est.covariance_matrix
+        assert cov[0, 0] == cov[1, 1] > 0 and not np.any(cov - np.diag(np.diag(cov)))
+
+
+def test_an_unidentified_segment_keeps_its_measured_box(frame):
+    """No identity above ``fit_min_weight``: nothing is fitted, the box is what the points say."""
+    tr = _Told(RGBDConfig(fit_min_weight=0.99, pose_fit=PoseFitConfig(shape_source="primitive")))
+    plain = _estimates(frame, False)
+    for name, est in tr.translate(frame).estimates.items():
+        assert est == plain[name]
