@@ -15,6 +15,12 @@ of looks makes an atom certain enough that later contrary evidence is ignored.
 An atom is observed in the second look only if all its objects were: listed in the
 observation and, where it has an estimate, seen (visibility above
 ``min_visibility``). Unobserved atoms keep the prior probability unchanged.
+
+Object geometry fuses by precision (:func:`fuse_estimates`): two looks that state their
+covariance are two Gaussians over (x, y, z, yaw), and their product weighs each by its
+information, so a close wrist view's millimetres are not diluted by a far scene view's
+centimetres. Yaw is compared modulo the box symmetry (a box turned by half a turn, or by
+a quarter with its sides swapped, is the same box).
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nesy_maniskill.symbolic.atoms import (
+    EXACT_STD,
     RELATIONS,
     ObjectEstimate,
     ProbabilisticSymbolicState,
@@ -79,16 +86,27 @@ def observed_objects(
 
 
 def fuse_estimates(first: ObjectEstimate, second: ObjectEstimate) -> ObjectEstimate:
-    """Visibility-weighted average of position and size.
+    """One estimate from two looks at the same object.
 
-    Yaw is taken from the more visible look rather than averaged: box yaws are only
-    defined up to the box's symmetry, so the mean of two equivalent angles can be wrong.
+    Where both state a covariance: the precision-weighted (Kalman) mean and covariance
+    over (x, y, z, yaw), the second look's yaw (and sides, where its footprint's long
+    side lies along the other axis) first expressed in the first's terms modulo the box
+    symmetry; variances are floored at :data:`~nesy_maniskill.symbolic.atoms.EXACT_STD`
+    squared, so an exact (zero) covariance wins outright. Sizes are averaged with the
+    same weights as the positions (the inverse mean position variance).
+
+    Where either does not (its uncertainty is unknown, so the two cannot be weighed by
+    precision): the visibility-weighted average of position and size, the yaw of the
+    more visible look (the mean of two equivalent angles can be wrong), and no covariance.
+
     The fused visibility is the better of the two. Two unseen looks keep the first.
     """
     if first.name != second.name:
         raise ValueError(
             f"cannot fuse estimates of different objects {first.name!r}, {second.name!r}"
         )
+    if first.covariance is not None and second.covariance is not None:
+        return _fuse_gaussians(first, second)
     w1, w2 = max(first.visibility, 0.0), max(second.visibility, 0.0)
     if w1 + w2 == 0:
         return first
@@ -102,6 +120,43 @@ def fuse_estimates(first: ObjectEstimate, second: ObjectEstimate) -> ObjectEstim
         size=mix(first.size, second.size),
         yaw=first.yaw if w1 >= w2 else second.yaw,
         visibility=max(first.visibility, second.visibility),
+    )
+
+
+def _wrap(angle: float, period: float = math.pi) -> float:
+    """``angle`` modulo ``period``, in [-period/2, period/2)."""
+    return float((angle + period / 2) % period - period / 2)
+
+
+def _in_terms_of(reference: ObjectEstimate, other: ObjectEstimate) -> tuple[float, tuple[float, ...]]:
+    """``other``'s yaw and size describing its box along ``reference``'s axes: turned by
+    a quarter turn (sides swapped) where its long side lies along the other axis, then
+    its yaw taken within a quarter turn of the reference's (a box is the same turned by
+    half a turn)."""
+    yaw, size = other.yaw, tuple(other.size)
+    if (reference.size[0] >= reference.size[1]) != (size[0] >= size[1]):
+        yaw, size = yaw + math.pi / 2, (size[1], size[0], size[2])
+    return reference.yaw + _wrap(yaw - reference.yaw), size
+
+
+def _fuse_gaussians(first: ObjectEstimate, second: ObjectEstimate) -> ObjectEstimate:
+    yaw2, size2 = _in_terms_of(first, second)
+    floor = EXACT_STD**2 * np.eye(4)
+    c1, c2 = np.array(first.covariance) + floor, np.array(second.covariance) + floor
+    m1 = np.array([*first.position, first.yaw])
+    m2 = np.array([*second.position, yaw2])
+    i1, i2 = np.linalg.inv(c1), np.linalg.inv(c2)
+    cov = np.linalg.inv(i1 + i2)
+    mean = cov @ (i1 @ m1 + i2 @ m2)
+    w1, w2 = 1.0 / np.trace(c1[:3, :3]), 1.0 / np.trace(c2[:3, :3])
+    size = tuple(float((w1 * a + w2 * b) / (w1 + w2)) for a, b in zip(first.size, size2, strict=True))
+    return ObjectEstimate(
+        name=first.name,
+        position=tuple(float(v) for v in mean[:3]),
+        size=size,
+        yaw=_wrap(float(mean[3])),
+        visibility=max(first.visibility, second.visibility),
+        covariance=cov,
     )
 
 

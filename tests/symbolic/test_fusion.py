@@ -112,6 +112,45 @@ def test_estimates_are_visibility_weighted():
         fuse_estimates(a, ObjectEstimate("p", (0, 0, 0), (1, 1, 1)))
 
 
+def _gaussian(x: float, std: float, yaw: float = 0.3, size=(0.08, 0.04, 0.05)) -> ObjectEstimate:
+    cov = np.diag([std**2, std**2, (std / 2) ** 2, (10 * std) ** 2])
+    return ObjectEstimate("o", (x, 0.1, 0.03), size, yaw=yaw, visibility=0.5, covariance=cov)
+
+
+def test_two_gaussians_fuse_by_precision_the_sharper_winning():
+    """A wrist view from 20 cm (1 mm) and a scene view from 70 cm (7 mm): the fused mean
+    lies between, near the sharp one, and is surer than either."""
+    far, near = _gaussian(0.0, 0.007, yaw=0.35), _gaussian(0.02, 0.001, yaw=0.30)
+    for f in (fuse_estimates(far, near), fuse_estimates(near, far)):
+        w = (1 / 0.001**2) / (1 / 0.001**2 + 1 / 0.007**2)
+        assert f.position[0] == pytest.approx(0.02 * w, abs=1e-6) and 0.0 < f.position[0] < 0.02
+        assert f.position[0] > 0.019 and f.yaw == pytest.approx(0.30 * w + 0.35 * (1 - w), abs=1e-5)
+        assert f.position_std[0] < 0.001 and f.position_std[0] == pytest.approx((1 / 0.001**2 + 1 / 0.007**2) ** -0.5, rel=1e-3)
+        np.testing.assert_allclose(f.size, near.size)
+
+
+@pytest.mark.parametrize("turn, swap", [(np.pi, False), (-np.pi, False), (np.pi / 2, True)])
+def test_a_box_turned_by_half_a_turn_is_the_same_estimate(turn, swap):
+    """Yaw is modulo the box symmetry: turned by pi (or by pi/2 with its sides named the
+    other way round) the second look is the same box, and fusing it only sharpens."""
+    a = _gaussian(0.0, 0.004, yaw=1.5)
+    size = (a.size[1], a.size[0], a.size[2]) if swap else a.size
+    b = ObjectEstimate("o", a.position, size, yaw=a.yaw + turn, visibility=0.5, covariance=a.covariance)
+    f = fuse_estimates(a, b)
+    np.testing.assert_allclose(f.position, a.position, atol=1e-9)
+    np.testing.assert_allclose(f.size, a.size)
+    assert abs(((f.yaw - a.yaw) + np.pi / 2) % np.pi - np.pi / 2) < 1e-9
+    np.testing.assert_allclose(f.covariance_matrix, a.covariance_matrix / 2, atol=1e-10)
+
+
+def test_an_exact_estimate_wins_and_unknown_uncertainty_falls_back_to_visibility():
+    exact = ObjectEstimate("o", (0.1, 0.0, 0.0), (0.04,) * 3, covariance=np.zeros((4, 4)))
+    assert fuse_estimates(_gaussian(0.0, 0.01), exact).position == pytest.approx(exact.position, abs=1e-6)
+    unknown = ObjectEstimate("o", (0.4, 0.1, 0.03), (0.08, 0.04, 0.05), visibility=0.5)
+    f = fuse_estimates(_gaussian(0.0, 0.001), unknown)
+    assert f.covariance is None and f.position[0] == pytest.approx(0.2)
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [
