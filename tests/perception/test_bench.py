@@ -30,6 +30,7 @@ ENTRY_KEYS = {
     "ms_per_translation",
     "identity_accuracy",
     "privileged",
+    "geometry",
 }
 
 
@@ -68,6 +69,16 @@ def test_bench_writes_the_documented_layout(primitive_env, tmp_path, capsys):
     assert "sensor ideal" in out
     assert oracle["overall"]["f1"] == 1.0 and oracle["ece"] < 1e-3
     assert data["extras"]["oracle"]["position_error_m"]["mean"] < 1e-4
+    for entry in data["translators"].values():
+        g = entry["geometry"]
+        assert set(g) == {"position_error_m", "visible_position_error_m", "yaw_error_deg", "size_error_m",
+                          "coverage_95", "n_with_covariance"}
+        assert {"median", "p90", "max", "within_1cm"} <= set(g["position_error_m"])
+        assert 0.0 <= g["coverage_95"] <= 1.0 and g["n_with_covariance"] == g["position_error_m"]["n"]
+    geo = data["translators"]["oracle"]["geometry"]
+    assert geo["position_error_m"]["max"] < 1e-4 and geo["size_error_m"]["median"] < 1e-6
+    assert geo["yaw_error_deg"]["median"] < 0.1
+    assert "cov95" in out
 
 
 @pytest.mark.parametrize(

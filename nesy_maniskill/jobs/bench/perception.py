@@ -18,8 +18,15 @@ calibrated, MRF-refined beliefs; everything reported is measured on the test par
 * precision / recall / F1 (micro-averaged over atoms) overall, per relation and per band;
 * ECE / MCE / Brier of the final beliefs, and ECE of the MRF-refined beliefs before
   calibration; the mean MRF energy decrease (BP report) of the final beliefs;
-* ms per translation (the translator alone; capture, with its stereo renders, is timed
-  apart), and the mean position error of the object estimates against the true box centres;
+* ms per translation (the translator alone, fitting included; capture, with its stereo
+  renders, is timed apart);
+* the estimates' geometry (``translators.NAME.geometry``, over all scenes: estimates are
+  not fitted on the validation part): position error against the true box centres
+  (median, p90, max, share within 1 cm; of all estimates and of the objects at least
+  90 % visible), the boxes' yaw error modulo their symmetry, the size error of objects
+  named right and ``coverage_95``, the share of true centres inside the estimate's 95 %
+  region (of the estimates that state a covariance), scored as
+  :mod:`~nesy_maniskill.perception.estimate_scores` says;
 * identity accuracy: the share of the objects a translator reports (gives an estimate
   for) whose estimate lies nearer the named object's true centre than any other object's
   (a sensor-only translator has to name what it found; a privileged one is told).
@@ -43,6 +50,7 @@ import numpy as np
 
 from nesy_maniskill.jobs.bench.perception_scenes import BANDS, Scene, collect
 from nesy_maniskill.jobs.cli import plain
+from nesy_maniskill.perception.estimate_scores import VISIBLE, geometry_summary
 from nesy_maniskill.perception.registry import (
     available_translators,
     make_translator,
@@ -222,9 +230,10 @@ def evaluate(
         "ms_per_translation": float(np.mean([s.ms[name] for s in val + test])),
         "identity_accuracy": _identity_accuracy([s.identities[name] for s in val + test]),
         "privileged": bool(privileged),
+        "geometry": geometry_summary([e for s in val + test for e in s.errors[name]]),
     }
-    errors = np.array([e for s in val + test for e in s.errors[name]]).reshape(-1, 2)
-    visible = errors[errors[:, 1] >= 0.9, 0]
+    errors = np.array([(e.position_error, e.visibility) for s in val + test for e in s.errors[name]]).reshape(-1, 2)
+    visible = errors[errors[:, 1] >= VISIBLE, 0]
     paper_rel = [r for r in RELATIONS if r.value in PAPER_RELATIONS]
     extras = {
         "overall_paper_relations": _prf(final_test, test_truth, thresholds, paper_rel),
@@ -295,12 +304,40 @@ def _table(results: dict, extras: dict) -> str:
         + f" {'':>5} {'':>5} {'':>5} {PAPER['ece']:6.3f}"
         + "   (learned translator; overall over On/LeftOf/CloseTo/Clear)"
     )
+    lines.append(_geometry_table(results))
     for name in results:
         o = extras[name]["overall_paper_relations"]
         lines.append(
             f"{name}: F1 over the paper's four relations {o['f1']:.2f}; "
             f"position error of visible objects (>= 90 %): "
             f"{extras[name]['position_error_visible_m'].get('mean', float('nan')):.4f} m"
+        )
+    return "\n".join(lines)
+
+
+def _geometry_table(results: dict) -> str:
+    """Per translator: position error (mm: median / p90 / max, share within 1 cm), the
+    same for the objects at least 90 % visible, yaw (deg) and size (mm) error medians,
+    and coverage of the 95 % region."""
+
+    def mm(block: dict, key: str) -> str:
+        return f"{1000 * block[key]:6.1f}" if key in block else f"{'-':>6}"
+
+    head = (
+        f"{'geometry':<12} {'med':>6} {'p90':>6} {'max':>6} {'<1cm':>5} | {'vis med':>7} {'p90':>6} {'<1cm':>5}"
+        f" | {'yaw_deg':>7} {'size_mm':>7} {'cov95':>5}"
+    )
+    lines = ["", head, "-" * len(head)]
+    for name, r in results.items():
+        g = r["geometry"]
+        pos, vis = g["position_error_m"], g["visible_position_error_m"]
+        yaw, size = g["yaw_error_deg"], g["size_error_m"]
+        cov = g["coverage_95"]
+        lines.append(
+            f"{name:<12} {mm(pos, 'median')} {mm(pos, 'p90')} {mm(pos, 'max')} {pos.get('within_1cm', float('nan')):5.2f}"
+            f" | {mm(vis, 'median'):>7} {mm(vis, 'p90')} {vis.get('within_1cm', float('nan')):5.2f}"
+            f" | {yaw.get('median', float('nan')):7.1f} {mm(size, 'median'):>7} "
+            + (f"{cov:5.2f}" if cov is not None else f"{'-':>5}")
         )
     return "\n".join(lines)
 

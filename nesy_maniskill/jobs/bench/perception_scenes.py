@@ -4,7 +4,8 @@ sensor model and translating each with every translator (see :mod:`.perception`)
 Every translator reads the same capture: a privileged one as a :class:`PerceptionFrame`
 (the env attached only for those that read the simulator), a sensor-only one as the
 :class:`SensorFrame` of the same images. Ground truth (poses, segmentation) is read here
-only to score: the true state, visibility, position errors and identities.
+only to score: the true state, visibility, the estimates' geometry
+(:mod:`~nesy_maniskill.perception.estimate_scores`) and identities.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import time
 import numpy as np
 
 from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame, Translator
+from nesy_maniskill.perception.estimate_scores import EstimateScore, score_estimate
 from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.seeding import derive_rng, derive_seed
@@ -35,7 +37,7 @@ class Scene:
     truth: SymbolicState
     raw: dict[str, ProbabilisticSymbolicState]
     ms: dict[str, float]
-    errors: dict[str, list[tuple[float, float]]]  # translator -> (error m, true visibility)
+    errors: dict[str, list[EstimateScore]]  # translator -> its estimates' geometry scores
     identities: dict[str, tuple[int, int]]  # translator -> (correctly named, reported)
 
 
@@ -73,15 +75,23 @@ def _band_of(n: int) -> str | None:
     return None
 
 
-def _position_errors(
-    belief: ProbabilisticSymbolicState, env, vis: dict[str, float]
-) -> list[tuple[float, float]]:
+def _scores(belief: ProbabilisticSymbolicState, env, vis: dict[str, float]) -> list[EstimateScore]:
+    """The geometry scores of every estimate against its object's true box (centre of
+    the bounding box, yaw of the pose, catalogue size and shape); an estimate is named
+    right when its object's true centre is the nearest of the scene's to it."""
     lo, hi = env.object_boxes()
-    centres = dict(zip(env.object_names, (lo + hi) / 2, strict=True))
-    return [
-        (float(np.linalg.norm(np.asarray(est.position) - centres[name])), vis[name])
-        for name, est in belief.estimates.items()
-    ]
+    centres = (lo + hi) / 2
+    names = list(env.object_names)
+    poses = env.object_poses()
+    out = []
+    for name, est in belief.estimates.items():
+        k = names.index(name)
+        spec = env.object_specs[name]
+        rot = poses[name][:3, :3]
+        nearest = int(np.argmin(np.linalg.norm(centres - np.asarray(est.position), axis=1)))
+        out.append(score_estimate(est, centres[k], float(np.arctan2(rot[1, 0], rot[0, 0])), spec.size,
+                                  spec.shape, vis[name], nearest == k))
+    return out
 
 
 def _identities(belief: ProbabilisticSymbolicState, env) -> tuple[int, int]:
@@ -171,7 +181,7 @@ def collect(
             t0 = time.perf_counter()
             raw[name] = tr.translate(f)
             ms[name] = 1000 * (time.perf_counter() - t0)
-            errors[name] = _position_errors(raw[name], base, vis)
+            errors[name] = _scores(raw[name], base, vis)
             identities[name] = _identities(raw[name], base)
         scenes.append(Scene(band, truth, raw, ms, errors, identities))
         done = len(scenes)
