@@ -77,3 +77,26 @@ def test_an_unidentified_segment_keeps_its_measured_box(frame):
     plain = _estimates(frame, False)
     for name, est in tr.translate(frame).estimates.items():
         assert est == plain[name]
+
+
+def test_a_close_view_dominates_a_far_one_when_fused():
+    """The same box fitted from 70 cm and from 25 cm (noisy depth; the close view sees
+    two of its sides: one face seen from above would pin only the height): fused by
+    precision, the estimate follows the close view, and is no less sure than it."""
+    from test_pose_fit import fit_scene
+
+    from nesy_maniskill.symbolic.atoms import ObjectEstimate
+    from nesy_maniskill.symbolic.fusion import fuse_estimates
+
+    truth = on_table("008_pudding_box", 0.0, 0.0, 0.4)
+    rng = np.random.default_rng(5)
+    looks = {}
+    for name, eye in (("far", (0.1, -0.45, 0.55)), ("near", (-0.1, -0.15, 0.2))):
+        fit = fit_scene([truth], eye, rng, target=(0.0, 0.0, 0.02))
+        looks[name] = ObjectEstimate("o", fit.position, fit.size, fit.yaw, 1.0, fit.covariance)
+    far, near = looks["far"], looks["near"]
+    assert np.trace(near.covariance_matrix[:3, :3]) < np.trace(far.covariance_matrix[:3, :3])
+    fused = fuse_estimates(far, near)
+    to_near = np.linalg.norm(np.subtract(fused.position, near.position))
+    assert to_near < 0.5 * np.linalg.norm(np.subtract(far.position, near.position)) + 1e-4
+    assert np.trace(fused.covariance_matrix[:3, :3]) <= np.trace(near.covariance_matrix[:3, :3])
