@@ -40,7 +40,7 @@ def look_closer(
     carry_z = arm.carry_z({**others, obj: box}, hang)
     q0 = arm.driver.arm_qpos()
     attempts: list[PlanResult] = []
-    for pose in _view_poses(arm, box):
+    for pose in view_poses(arm, box):
         segs, res = arm.transit(q0, pose, carry_z)
         attempts.append(res)
         if res.ok:
@@ -55,7 +55,7 @@ def look_closer(
     return SkillResult(arm.done(run), capture=capture)
 
 
-def _view_poses(arm: Arm, box: Box) -> list[sapien.Pose]:
+def view_poses(arm: Arm, box: Box) -> list[sapien.Pose]:
     """TCP poses that put the wrist camera over the object, looking at its top centre:
     straight down, higher straight down, then tilted towards the robot; of eight camera
     rolls each, the two nearest the current wrist turn."""

@@ -31,6 +31,7 @@ ENTRY_KEYS = {
     "identity_accuracy",
     "privileged",
     "geometry",
+    "wrist",
 }
 
 
@@ -139,3 +140,36 @@ def test_a_thresholded_translator_is_scored_as_it_is():
     assert entry["mrf_energy_decrease"] == 0.0 and extras["thresholds"] == {r: 0.5 for r in extras["thresholds"]}
     calibrated, _ = bench.evaluate("t", val, test, use_mrf=True, privileged=False, thresholded=False)
     assert calibrated["ece"] != pytest.approx(entry["ece"])  # the default path does fit a calibration
+
+
+def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path):
+    """``--wrist 1``: one object per scene seen by the wrist camera from ``view_height``
+    above its top (the arm set there and back, nothing else moved), its estimate scored
+    under ``translators.NAME.wrist``."""
+    import gymnasium as gym
+
+    from nesy_maniskill.jobs.bench.perception_wrist import WristViewer
+    from nesy_maniskill.skills.config import SkillConfig
+
+    env = gym.make("NeSySimpleStack-v1", obs_mode="none", object_set="primitive", num_objects=(3, 10),
+                   control_mode="pd_joint_pos")
+    try:
+        env.reset(seed=0)
+        base = env.unwrapped
+        before, poses = base.agent.robot.get_qpos().clone(), base.object_poses()
+        view = WristViewer(env).capture(base.object_names[0])
+        lo, hi = base.object_boxes()
+        centre = (lo[0] + hi[0]) / 2
+        np.testing.assert_allclose(view.cam2world[:3, 3], [centre[0], centre[1], hi[0][2] + SkillConfig().view_height], atol=2e-3)
+        assert bool((base.agent.robot.get_qpos() == before).all())
+        assert all(np.allclose(poses[n], p) for n, p in base.object_poses().items())
+        path = tmp_path / "wrist.json"
+        argv = ["--scenes", "2", "--translators", "geometric,oracle", "--task", "simple_stack", "--wrist", "1",
+                "--json", str(path)]
+        assert bench.main(argv, envs={"simple_stack": env}) == 0
+    finally:
+        env.close()
+    data = json.loads(path.read_text())
+    oracle, geometric = data["translators"]["oracle"]["wrist"], data["translators"]["geometric"]["wrist"]
+    assert oracle["position_error_m"]["n"] >= 4 and oracle["position_error_m"]["max"] < 1e-4
+    assert geometric["position_error_m"]["n"] >= 4 and geometric["position_error_m"]["median"] > 0.0

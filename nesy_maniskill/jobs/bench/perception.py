@@ -26,7 +26,10 @@ calibrated, MRF-refined beliefs; everything reported is measured on the test par
   90 % visible), the boxes' yaw error modulo their symmetry, the size error of objects
   named right and ``coverage_95``, the share of true centres inside the estimate's 95 %
   region (of the estimates that state a covariance), scored as
-  :mod:`~nesy_maniskill.perception.estimate_scores` says;
+  :mod:`~nesy_maniskill.perception.estimate_scores` says; with ``--wrist K`` the same
+  block under ``translators.NAME.wrist`` for the looked-at object's estimate from the
+  wrist view ``look_closer`` takes of K objects per scene
+  (:mod:`~nesy_maniskill.jobs.bench.perception_wrist`);
 * identity accuracy: the share of the objects a translator reports (gives an estimate
   for) whose estimate lies nearer the named object's true centre than any other object's
   (a sensor-only translator has to name what it found; a privileged one is told).
@@ -126,11 +129,20 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument(
         "--depth-dropout", type=float, default=0.01, help="fraction of depth pixels lost, ideal only"
     )
+    p.add_argument(
+        "--wrist",
+        type=int,
+        default=0,
+        metavar="K",
+        help="also score the wrist view of K objects per scene, taken where look_closer would take it (default 0: none)",
+    )
     p.add_argument("--no-mrf", action="store_true", help="score translator output without the MRF")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON")
     args = p.parse_args(argv)
     if args.camera_size < 32:
         p.error(f"--camera-size must be at least 32 pixels, got {args.camera_size}")
+    if args.wrist < 0:
+        p.error(f"--wrist must be >= 0, got {args.wrist}")
     if args.scenes < 2:
         p.error("--scenes must be at least 2 (one validation and one test scene per band)")
     if not 0.0 < args.calibration_split < 1.0:
@@ -231,6 +243,7 @@ def evaluate(
         "identity_accuracy": _identity_accuracy([s.identities[name] for s in val + test]),
         "privileged": bool(privileged),
         "geometry": geometry_summary([e for s in val + test for e in s.errors[name]]),
+        "wrist": geometry_summary([e for s in val + test for e in s.wrist.get(name, [])]),
     }
     errors = np.array([(e.position_error, e.visibility) for s in val + test for e in s.errors[name]]).reshape(-1, 2)
     visible = errors[errors[:, 1] >= VISIBLE, 0]
@@ -316,25 +329,26 @@ def _table(results: dict, extras: dict) -> str:
 
 
 def _geometry_table(results: dict) -> str:
-    """Per translator: position error (mm: median / p90 / max, share within 1 cm), the
-    same for the objects at least 90 % visible, yaw (deg) and size (mm) error medians,
-    and coverage of the 95 % region."""
+    """Per translator (and its wrist views, where measured): position error (mm: median /
+    p90 / max, share within 1 cm), the same for the objects at least 90 % visible, yaw
+    (deg) and size (mm) error medians, and coverage of the 95 % region."""
 
     def mm(block: dict, key: str) -> str:
         return f"{1000 * block[key]:6.1f}" if key in block else f"{'-':>6}"
 
     head = (
-        f"{'geometry':<12} {'med':>6} {'p90':>6} {'max':>6} {'<1cm':>5} | {'vis med':>7} {'p90':>6} {'<1cm':>5}"
+        f"{'geometry':<16} {'med':>6} {'p90':>6} {'max':>6} {'<1cm':>5} | {'vis med':>7} {'p90':>6} {'<1cm':>5}"
         f" | {'yaw_deg':>7} {'size_mm':>7} {'cov95':>5}"
     )
     lines = ["", head, "-" * len(head)]
-    for name, r in results.items():
-        g = r["geometry"]
+    rows = [(name, r["geometry"]) for name, r in results.items()]
+    rows += [(f"{name} wrist", r["wrist"]) for name, r in results.items() if r["wrist"]["position_error_m"]["n"]]
+    for name, g in rows:
         pos, vis = g["position_error_m"], g["visible_position_error_m"]
         yaw, size = g["yaw_error_deg"], g["size_error_m"]
         cov = g["coverage_95"]
         lines.append(
-            f"{name:<12} {mm(pos, 'median')} {mm(pos, 'p90')} {mm(pos, 'max')} {pos.get('within_1cm', float('nan')):5.2f}"
+            f"{name:<16} {mm(pos, 'median')} {mm(pos, 'p90')} {mm(pos, 'max')} {pos.get('within_1cm', float('nan')):5.2f}"
             f" | {mm(vis, 'median'):>7} {mm(vis, 'p90')} {vis.get('within_1cm', float('nan')):5.2f}"
             f" | {yaw.get('median', float('nan')):7.1f} {mm(size, 'median'):>7} "
             + (f"{cov:5.2f}" if cov is not None else f"{'-':>5}")

@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from nesy_maniskill.jobs.bench.perception_wrist import WristViewer
 from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame, Translator
 from nesy_maniskill.perception.estimate_scores import EstimateScore, score_estimate
 from nesy_maniskill.perception.noise import SensorNoise
@@ -39,6 +40,8 @@ class Scene:
     ms: dict[str, float]
     errors: dict[str, list[EstimateScore]]  # translator -> its estimates' geometry scores
     identities: dict[str, tuple[int, int]]  # translator -> (correctly named, reported)
+    wrist: dict[str, list[EstimateScore]] = dataclasses.field(default_factory=dict)
+    """translator -> the scores of the looked-at objects' estimates from their wrist views"""
 
 
 def _make_envs(
@@ -47,11 +50,13 @@ def _make_envs(
     sensor: str = DEFAULT_SENSOR,
     domain_randomization: bool = False,
     camera_size: int = DEFAULT_CAMERA_SIZE,
+    skills: bool = False,
 ) -> dict[str, object]:
     os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
     from mani_skill.utils.registration import REGISTERED_ENVS
 
     import nesy_maniskill  # noqa: F401  (registers the envs)
+    from nesy_maniskill.skills.driver import CONTROL_MODE
     from nesy_maniskill.tasks.config import EnvConfig, make_env
     from nesy_maniskill.tasks.scenes import MAX_OBJECTS, GoalTemplate
     from nesy_maniskill.tasks.stacking import TASKS
@@ -64,7 +69,9 @@ def _make_envs(
             task=name, object_set=object_set, num_objects=(max(3, n_vars), MAX_OBJECTS), sensor=sensor,
             domain_randomization=domain_randomization, camera_size=camera_size,
         )
-        envs[name] = make_env(world, obs_mode="none")
+        # the wrist views put the arm where the skills would: their control mode
+        control = {"control_mode": CONTROL_MODE} if skills else {}
+        envs[name] = make_env(world, obs_mode="none", **control)
     return envs
 
 
@@ -108,6 +115,22 @@ def _identities(belief: ProbabilisticSymbolicState, env) -> tuple[int, int]:
     return int(correct), len(reported)
 
 
+def _frames(capture, base, stand_in: SensorNoise, rng) -> tuple[PerceptionFrame, PerceptionFrame, SensorFrame]:
+    """One capture as every translator may read it: the privileged frame with the env,
+    without it, and the sensor frame of the same (noisy) images; on an exact render the
+    stand-in noise is drawn from ``rng``."""
+    frame = PerceptionFrame.from_capture(capture, base.object_names, base.object_segmentation_ids(), env=base)
+    if capture.sensor.exact:
+        frame = stand_in.apply(frame, rng)
+    sensed = SensorFrame.from_capture(capture, base.object_names, base.catalogue())
+    return frame, dataclasses.replace(frame, env=None), sensed.with_images(rgb=frame.rgb, depth=frame.depth)
+
+
+def _frame_for(tr: Translator, frames: tuple[PerceptionFrame, PerceptionFrame, SensorFrame]):
+    frame, blind, sensed = frames
+    return (frame if tr.reads_simulator else blind) if tr.privileged else sensed
+
+
 def collect(
     args: argparse.Namespace, translators: dict[str, Translator], envs: dict | None = None
 ) -> tuple[list[Scene], dict]:
@@ -122,7 +145,8 @@ def collect(
     owned = envs is None
     envs = (
         _make_envs(
-            args.task, args.object_set, args.sensor, args.domain_randomization, args.camera_size
+            args.task, args.object_set, args.sensor, args.domain_randomization, args.camera_size,
+            skills=args.wrist > 0,
         )
         if envs is None
         else envs
@@ -131,6 +155,8 @@ def collect(
     # on exact renders (ideal) the wrapper's noise stands in for a sensor; a sensor model brings its own
     stand_in = SensorNoise(args.rgb_noise, args.depth_noise, args.depth_dropout)
     rng = derive_rng(args.seed)  # the sensor noise: the same stream as default_rng(seed)
+    wrist_rng = derive_rng(args.seed, "perception-bench-wrist")  # apart: scenes repeat with or without
+    viewers: dict[str, WristViewer] = {}
     need = {band: args.scenes for band in BANDS}
     scenes: list[Scene] = []
     counter, resets, ms_reset = 0, 0, 0.0
@@ -165,25 +191,32 @@ def collect(
         t0 = time.perf_counter()
         capture = base.capture((SCENE_CAMERA,))[SCENE_CAMERA]
         (warmup if first_capture else captures).append(time.perf_counter() - t0)
-        frame = PerceptionFrame.from_capture(
-            capture, base.object_names, base.object_segmentation_ids(), env=base
-        )
-        if capture.sensor.exact:
-            frame = stand_in.apply(frame, rng)
-        blind = dataclasses.replace(frame, env=None)
-        sensed = SensorFrame.from_capture(capture, base.object_names, base.catalogue())
-        sensed = sensed.with_images(rgb=frame.rgb, depth=frame.depth)  # the same noise
+        frames = _frames(capture, base, stand_in, rng)
         truth = base.symbolic_state()
-        vis = true_visibility(base, frame)
+        vis = true_visibility(base, frames[0])
         raw, ms, errors, identities = {}, {}, {}, {}
         for name, tr in translators.items():
-            f = (frame if tr.reads_simulator else blind) if tr.privileged else sensed
             t0 = time.perf_counter()
-            raw[name] = tr.translate(f)
+            raw[name] = tr.translate(_frame_for(tr, frames))
             ms[name] = 1000 * (time.perf_counter() - t0)
             errors[name] = _scores(raw[name], base, vis)
             identities[name] = _identities(raw[name], base)
-        scenes.append(Scene(band, truth, raw, ms, errors, identities))
+        wrist: dict[str, list[EstimateScore]] = {name: [] for name in translators}
+        if args.wrist > 0:
+            viewer = viewers.setdefault(task, WristViewer(env))
+            objects = list(base.object_names)
+            for k in range(min(args.wrist, len(objects))):
+                target = objects[(counter + k) % len(objects)]
+                view = viewer.capture(target)
+                if view is None:
+                    continue
+                close = _frames(view, base, stand_in, wrist_rng)
+                close_vis = true_visibility(base, close[0])
+                for name, tr in translators.items():
+                    seen = tr.translate(_frame_for(tr, close))
+                    wrist[name] += [sc for sc, est in zip(_scores(seen, base, close_vis), seen.estimates, strict=True)
+                                    if est == target]
+        scenes.append(Scene(band, truth, raw, ms, errors, identities, wrist))
         done = len(scenes)
         if done % 50 == 0:
             print(f"  {done}/{3 * args.scenes} scenes", file=sys.stderr, flush=True)

@@ -1,0 +1,53 @@
+"""The wrist views of ``nesy-maniskill bench perception --wrist K``: ``look_closer``'s
+capture, measured on its own.
+
+For up to K objects of each scene the wrist camera is put where the ``look_closer`` skill
+would put it (its first viewpoint inverse kinematics reaches: straight down from
+``view_height`` above the object's top, then higher, then tilted towards the robot;
+:func:`~nesy_maniskill.skills.look.view_poses`) by setting the arm's joints, without a
+simulation step, so nothing else in the scene moves; the view is captured through the
+env's sensor model and the joints are set back. The viewpoint is planned on the object's
+true box: the view the skill takes from a perfect estimate, so what is measured is the
+close view's own reading, not the scene view's error carried into where to look.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from nesy_maniskill.skills.geometry import Box
+from nesy_maniskill.skills.library import SkillLibrary
+from nesy_maniskill.skills.look import view_poses
+from nesy_maniskill.skills.oracle import true_estimates
+from nesy_maniskill.tasks.capture import WRIST_CAMERA, CameraCapture
+
+
+class WristViewer:
+    """Captures of the wrist camera at ``look_closer``'s viewpoints, for one env (in the
+    skills' control mode, :data:`~nesy_maniskill.skills.driver.CONTROL_MODE`)."""
+
+    def __init__(self, env) -> None:
+        self.env = env
+        self.library = SkillLibrary(env)
+
+    def capture(self, name: str) -> CameraCapture | None:
+        """The wrist view of object ``name`` (see the module doc), None where no viewpoint is reachable."""
+        arm = self.library.arm
+        robot = arm.driver.agent.robot
+        box = Box.from_estimate(true_estimates(self.env)[name])
+        start = robot.get_qpos().clone()
+        q0 = arm.driver.arm_qpos()
+        for pose in view_poses(arm, box):
+            solutions = arm.planner.ik(pose, q0)
+            if solutions:
+                break
+        else:
+            return None
+        q = start.clone()
+        q[0, : arm.robot.arm_dof] = torch.as_tensor(np.asarray(solutions[0]), dtype=q.dtype)
+        try:
+            robot.set_qpos(q)
+            return self.env.unwrapped.capture((WRIST_CAMERA,))[WRIST_CAMERA]
+        finally:
+            robot.set_qpos(start)
