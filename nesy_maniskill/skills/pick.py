@@ -94,7 +94,7 @@ def _plan_grasp(
         for angle in angles:
             unrolled = sapien.Pose([box.center[0], box.center[1], tcp_z], tilted_quat(angle, tilt))
             grasp = unrolled * sapien.Pose(q=[np.cos(roll / 2), np.sin(roll / 2), 0.0, 0.0])
-            pre = sapien.Pose([box.center[0], box.center[1], max(box.top + hand.tip_below_tcp + cfg.approach, tcp_z)], grasp.q)
+            pre = _pregrasp(arm, box, grasp.q, tcp_z)
             segs, res = arm.transit(q0, pre, approach_z)
             attempts.append(res)
             if not res.ok:
@@ -110,6 +110,20 @@ def _plan_grasp(
             run.info["grasp"] = {"depth": depth, "tilt": tilt, "roll": roll, "closing_angle": angle, "tcp_z": tcp_z}
             return segs, down, lift, unrolled, angle, tcp_z - box.bottom
     return None
+
+
+def _pregrasp(arm: Arm, box: Box, q: Sequence[float], tcp_z: float) -> sapien.Pose:
+    """The pose above a grasp (TCP height ``tcp_z``, orientation ``q``) the hand descends from."""
+    return sapien.Pose([box.center[0], box.center[1], max(box.top + arm.robot.hand.tip_below_tcp + arm.config.approach, tcp_z)], q)
+
+
+def pregrasp_poses(arm: Arm, box: Box) -> list[sapien.Pose]:
+    """The pre-grasp poses :func:`pick` tries first: straight down at the full grasp depth,
+    one per closing angle that fits the hand (nearest the wrist's turn first)."""
+    cfg, hand = arm.config, arm.robot.hand
+    angles = grasp_angles(box, closing_angle(arm.driver.tcp_pose()), hand.max_opening - cfg.width_margin)
+    tcp_z = grasp_tcp_height(box, hand.tip_below_tcp, cfg.grasp_depth)
+    return [_pregrasp(arm, box, tilted_quat(angle, 0.0), tcp_z) for angle in angles]
 
 
 def _lift(arm: Arm, start_q: np.ndarray, pose: sapien.Pose) -> Trajectory | None:

@@ -32,6 +32,7 @@ ENTRY_KEYS = {
     "privileged",
     "geometry",
     "wrist",
+    "wrist_pregrasp",
 }
 
 
@@ -144,8 +145,8 @@ def test_a_thresholded_translator_is_scored_as_it_is():
 
 def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path):
     """``--wrist 1``: one object per scene seen by the wrist camera from ``view_height``
-    above its top (the arm set there and back, nothing else moved), its estimate scored
-    under ``translators.NAME.wrist``."""
+    above its top (the arm set there and back, nothing else moved) and from the pre-grasp
+    pose, its estimates scored under ``translators.NAME.wrist`` and ``wrist_pregrasp``."""
     import gymnasium as gym
 
     from nesy_maniskill.jobs.bench.perception_wrist import WristViewer
@@ -173,3 +174,4 @@ def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path
     oracle, geometric = data["translators"]["oracle"]["wrist"], data["translators"]["geometric"]["wrist"]
     assert oracle["position_error_m"]["n"] >= 4 and oracle["position_error_m"]["max"] < 1e-4
     assert geometric["position_error_m"]["n"] >= 4 and geometric["position_error_m"]["median"] > 0.0
+    assert data["translators"]["oracle"]["wrist_pregrasp"]["position_error_m"]["n"] >= 1  # graspable, reachable ones

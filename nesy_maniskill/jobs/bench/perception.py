@@ -28,7 +28,8 @@ calibrated, MRF-refined beliefs; everything reported is measured on the test par
   region (of the estimates that state a covariance), scored as
   :mod:`~nesy_maniskill.perception.estimate_scores` says; with ``--wrist K`` the same
   block under ``translators.NAME.wrist`` for the looked-at object's estimate from the
-  wrist view ``look_closer`` takes of K objects per scene
+  wrist view ``look_closer`` takes of K objects per scene, and under ``wrist_pregrasp``
+  from the pre-grasp pose ``pick`` descends from
   (:mod:`~nesy_maniskill.jobs.bench.perception_wrist`);
 * identity accuracy: the share of the objects a translator reports (gives an estimate
   for) whose estimate lies nearer the named object's true centre than any other object's
@@ -134,7 +135,7 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
         type=int,
         default=0,
         metavar="K",
-        help="also score the wrist view of K objects per scene, taken where look_closer would take it (default 0: none)",
+        help="also score the wrist views of K objects per scene, where look_closer looks and where pick descends from (default 0: none)",
     )
     p.add_argument("--no-mrf", action="store_true", help="score translator output without the MRF")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON")
@@ -243,7 +244,8 @@ def evaluate(
         "identity_accuracy": _identity_accuracy([s.identities[name] for s in val + test]),
         "privileged": bool(privileged),
         "geometry": geometry_summary([e for s in val + test for e in s.errors[name]]),
-        "wrist": geometry_summary([e for s in val + test for e in s.wrist.get(name, [])]),
+        "wrist": geometry_summary([e for s in val + test for e in s.wrist.get("look", {}).get(name, [])]),
+        "wrist_pregrasp": geometry_summary([e for s in val + test for e in s.wrist.get("pregrasp", {}).get(name, [])]),
     }
     errors = np.array([(e.position_error, e.visibility) for s in val + test for e in s.errors[name]]).reshape(-1, 2)
     visible = errors[errors[:, 1] >= VISIBLE, 0]
@@ -342,7 +344,8 @@ def _geometry_table(results: dict) -> str:
     )
     lines = ["", head, "-" * len(head)]
     rows = [(name, r["geometry"]) for name, r in results.items()]
-    rows += [(f"{name} wrist", r["wrist"]) for name, r in results.items() if r["wrist"]["position_error_m"]["n"]]
+    for key, label in (("wrist", "wrist"), ("wrist_pregrasp", "pregrasp")):
+        rows += [(f"{name} {label}", r[key]) for name, r in results.items() if r[key]["position_error_m"]["n"]]
     for name, g in rows:
         pos, vis = g["position_error_m"], g["visible_position_error_m"]
         yaw, size = g["yaw_error_deg"], g["size_error_m"]

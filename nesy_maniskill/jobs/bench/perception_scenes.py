@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from nesy_maniskill.jobs.bench.perception_wrist import WristViewer
+from nesy_maniskill.jobs.bench.perception_wrist import VIEWPOINTS, WristViewer
 from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame, Translator
 from nesy_maniskill.perception.estimate_scores import EstimateScore, score_estimate
 from nesy_maniskill.perception.noise import SensorNoise
@@ -40,8 +40,9 @@ class Scene:
     ms: dict[str, float]
     errors: dict[str, list[EstimateScore]]  # translator -> its estimates' geometry scores
     identities: dict[str, tuple[int, int]]  # translator -> (correctly named, reported)
-    wrist: dict[str, list[EstimateScore]] = dataclasses.field(default_factory=dict)
-    """translator -> the scores of the looked-at objects' estimates from their wrist views"""
+    wrist: dict[str, dict[str, list[EstimateScore]]] = dataclasses.field(default_factory=dict)
+    """viewpoint (``look``, ``pregrasp``) -> translator -> the scores of the looked-at
+    objects' estimates from their wrist views"""
 
 
 def _make_envs(
@@ -201,21 +202,22 @@ def collect(
             ms[name] = 1000 * (time.perf_counter() - t0)
             errors[name] = _scores(raw[name], base, vis)
             identities[name] = _identities(raw[name], base)
-        wrist: dict[str, list[EstimateScore]] = {name: [] for name in translators}
+        wrist = {v: {name: [] for name in translators} for v in VIEWPOINTS}
         if args.wrist > 0:
             viewer = viewers.setdefault(task, WristViewer(env))
             objects = list(base.object_names)
             for k in range(min(args.wrist, len(objects))):
                 target = objects[(counter + k) % len(objects)]
-                view = viewer.capture(target)
-                if view is None:
-                    continue
-                close = _frames(view, base, stand_in, wrist_rng)
-                close_vis = true_visibility(base, close[0])
-                for name, tr in translators.items():
-                    seen = tr.translate(_frame_for(tr, close))
-                    wrist[name] += [sc for sc, est in zip(_scores(seen, base, close_vis), seen.estimates, strict=True)
-                                    if est == target]
+                for viewpoint in VIEWPOINTS:
+                    view = viewer.capture(target, viewpoint)
+                    if view is None:
+                        continue
+                    close = _frames(view, base, stand_in, wrist_rng)
+                    close_vis = true_visibility(base, close[0])
+                    for name, tr in translators.items():
+                        seen = tr.translate(_frame_for(tr, close))
+                        scores = zip(_scores(seen, base, close_vis), seen.estimates, strict=True)
+                        wrist[viewpoint][name] += [sc for sc, est in scores if est == target]
         scenes.append(Scene(band, truth, raw, ms, errors, identities, wrist))
         done = len(scenes)
         if done % 50 == 0:
