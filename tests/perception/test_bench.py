@@ -30,6 +30,9 @@ ENTRY_KEYS = {
     "ms_per_translation",
     "identity_accuracy",
     "privileged",
+    "geometry",
+    "wrist",
+    "wrist_pregrasp",
 }
 
 
@@ -68,6 +71,16 @@ def test_bench_writes_the_documented_layout(primitive_env, tmp_path, capsys):
     assert "sensor ideal" in out
     assert oracle["overall"]["f1"] == 1.0 and oracle["ece"] < 1e-3
     assert data["extras"]["oracle"]["position_error_m"]["mean"] < 1e-4
+    for entry in data["translators"].values():
+        g = entry["geometry"]
+        assert set(g) == {"position_error_m", "visible_position_error_m", "yaw_error_deg", "size_error_m",
+                          "coverage_95", "n_with_covariance"}
+        assert {"median", "p90", "max", "within_1cm"} <= set(g["position_error_m"])
+        assert 0.0 <= g["coverage_95"] <= 1.0 and g["n_with_covariance"] == g["position_error_m"]["n"]
+    geo = data["translators"]["oracle"]["geometry"]
+    assert geo["position_error_m"]["max"] < 1e-4 and geo["size_error_m"]["median"] < 1e-6
+    assert geo["yaw_error_deg"]["median"] < 0.1
+    assert "cov95" in out
 
 
 @pytest.mark.parametrize(
@@ -128,3 +141,37 @@ def test_a_thresholded_translator_is_scored_as_it_is():
     assert entry["mrf_energy_decrease"] == 0.0 and extras["thresholds"] == {r: 0.5 for r in extras["thresholds"]}
     calibrated, _ = bench.evaluate("t", val, test, use_mrf=True, privileged=False, thresholded=False)
     assert calibrated["ece"] != pytest.approx(entry["ece"])  # the default path does fit a calibration
+
+
+def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path):
+    """``--wrist 1``: one object per scene seen by the wrist camera from ``view_height``
+    above its top (the arm set there and back, nothing else moved) and from the pre-grasp
+    pose, its estimates scored under ``translators.NAME.wrist`` and ``wrist_pregrasp``."""
+    import gymnasium as gym
+
+    from nesy_maniskill.jobs.bench.perception_wrist import WristViewer
+    from nesy_maniskill.skills.config import SkillConfig
+
+    env = gym.make("NeSySimpleStack-v1", obs_mode="none", object_set="primitive", num_objects=(3, 10),
+                   control_mode="pd_joint_pos")
+    try:
+        env.reset(seed=0)
+        base = env.unwrapped
+        before, poses = base.agent.robot.get_qpos().clone(), base.object_poses()
+        view = WristViewer(env).capture(base.object_names[0])
+        lo, hi = base.object_boxes()
+        centre = (lo[0] + hi[0]) / 2
+        np.testing.assert_allclose(view.cam2world[:3, 3], [centre[0], centre[1], hi[0][2] + SkillConfig().view_height], atol=2e-3)
+        assert bool((base.agent.robot.get_qpos() == before).all())
+        assert all(np.allclose(poses[n], p) for n, p in base.object_poses().items())
+        path = tmp_path / "wrist.json"
+        argv = ["--scenes", "2", "--translators", "geometric,oracle", "--task", "simple_stack", "--wrist", "1",
+                "--json", str(path)]
+        assert bench.main(argv, envs={"simple_stack": env}) == 0
+    finally:
+        env.close()
+    data = json.loads(path.read_text())
+    oracle, geometric = data["translators"]["oracle"]["wrist"], data["translators"]["geometric"]["wrist"]
+    assert oracle["position_error_m"]["n"] >= 4 and oracle["position_error_m"]["max"] < 1e-4
+    assert geometric["position_error_m"]["n"] >= 4 and geometric["position_error_m"]["median"] > 0.0
+    assert data["translators"]["oracle"]["wrist_pregrasp"]["position_error_m"]["n"] >= 1  # graspable, reachable ones

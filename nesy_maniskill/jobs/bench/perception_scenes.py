@@ -4,7 +4,8 @@ sensor model and translating each with every translator (see :mod:`.perception`)
 Every translator reads the same capture: a privileged one as a :class:`PerceptionFrame`
 (the env attached only for those that read the simulator), a sensor-only one as the
 :class:`SensorFrame` of the same images. Ground truth (poses, segmentation) is read here
-only to score: the true state, visibility, position errors and identities.
+only to score: the true state, visibility, the estimates' geometry
+(:mod:`~nesy_maniskill.perception.estimate_scores`) and identities.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ import time
 
 import numpy as np
 
+from nesy_maniskill.jobs.bench.perception_wrist import VIEWPOINTS, WristViewer
 from nesy_maniskill.perception.base import SCENE_CAMERA, PerceptionFrame, Translator
+from nesy_maniskill.perception.estimate_scores import EstimateScore, score_estimate
 from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.seeding import derive_rng, derive_seed
@@ -35,8 +38,11 @@ class Scene:
     truth: SymbolicState
     raw: dict[str, ProbabilisticSymbolicState]
     ms: dict[str, float]
-    errors: dict[str, list[tuple[float, float]]]  # translator -> (error m, true visibility)
+    errors: dict[str, list[EstimateScore]]  # translator -> its estimates' geometry scores
     identities: dict[str, tuple[int, int]]  # translator -> (correctly named, reported)
+    wrist: dict[str, dict[str, list[EstimateScore]]] = dataclasses.field(default_factory=dict)
+    """viewpoint (``look``, ``pregrasp``) -> translator -> the scores of the looked-at
+    objects' estimates from their wrist views"""
 
 
 def _make_envs(
@@ -45,11 +51,13 @@ def _make_envs(
     sensor: str = DEFAULT_SENSOR,
     domain_randomization: bool = False,
     camera_size: int = DEFAULT_CAMERA_SIZE,
+    skills: bool = False,
 ) -> dict[str, object]:
     os.environ.setdefault("MS_SKIP_ASSET_DOWNLOAD_PROMPT", "1")
     from mani_skill.utils.registration import REGISTERED_ENVS
 
     import nesy_maniskill  # noqa: F401  (registers the envs)
+    from nesy_maniskill.skills.driver import CONTROL_MODE
     from nesy_maniskill.tasks.config import EnvConfig, make_env
     from nesy_maniskill.tasks.scenes import MAX_OBJECTS, GoalTemplate
     from nesy_maniskill.tasks.stacking import TASKS
@@ -62,7 +70,9 @@ def _make_envs(
             task=name, object_set=object_set, num_objects=(max(3, n_vars), MAX_OBJECTS), sensor=sensor,
             domain_randomization=domain_randomization, camera_size=camera_size,
         )
-        envs[name] = make_env(world, obs_mode="none")
+        # the wrist views put the arm where the skills would: their control mode
+        control = {"control_mode": CONTROL_MODE} if skills else {}
+        envs[name] = make_env(world, obs_mode="none", **control)
     return envs
 
 
@@ -73,15 +83,23 @@ def _band_of(n: int) -> str | None:
     return None
 
 
-def _position_errors(
-    belief: ProbabilisticSymbolicState, env, vis: dict[str, float]
-) -> list[tuple[float, float]]:
+def _scores(belief: ProbabilisticSymbolicState, env, vis: dict[str, float]) -> list[EstimateScore]:
+    """The geometry scores of every estimate against its object's true box (centre of
+    the bounding box, yaw of the pose, catalogue size and shape); an estimate is named
+    right when its object's true centre is the nearest of the scene's to it."""
     lo, hi = env.object_boxes()
-    centres = dict(zip(env.object_names, (lo + hi) / 2, strict=True))
-    return [
-        (float(np.linalg.norm(np.asarray(est.position) - centres[name])), vis[name])
-        for name, est in belief.estimates.items()
-    ]
+    centres = (lo + hi) / 2
+    names = list(env.object_names)
+    poses = env.object_poses()
+    out = []
+    for name, est in belief.estimates.items():
+        k = names.index(name)
+        spec = env.object_specs[name]
+        rot = poses[name][:3, :3]
+        nearest = int(np.argmin(np.linalg.norm(centres - np.asarray(est.position), axis=1)))
+        out.append(score_estimate(est, centres[k], float(np.arctan2(rot[1, 0], rot[0, 0])), spec.size,
+                                  spec.shape, vis[name], nearest == k))
+    return out
 
 
 def _identities(belief: ProbabilisticSymbolicState, env) -> tuple[int, int]:
@@ -98,6 +116,22 @@ def _identities(belief: ProbabilisticSymbolicState, env) -> tuple[int, int]:
     return int(correct), len(reported)
 
 
+def _frames(capture, base, stand_in: SensorNoise, rng) -> tuple[PerceptionFrame, PerceptionFrame, SensorFrame]:
+    """One capture as every translator may read it: the privileged frame with the env,
+    without it, and the sensor frame of the same (noisy) images; on an exact render the
+    stand-in noise is drawn from ``rng``."""
+    frame = PerceptionFrame.from_capture(capture, base.object_names, base.object_segmentation_ids(), env=base)
+    if capture.sensor.exact:
+        frame = stand_in.apply(frame, rng)
+    sensed = SensorFrame.from_capture(capture, base.object_names, base.catalogue())
+    return frame, dataclasses.replace(frame, env=None), sensed.with_images(rgb=frame.rgb, depth=frame.depth)
+
+
+def _frame_for(tr: Translator, frames: tuple[PerceptionFrame, PerceptionFrame, SensorFrame]):
+    frame, blind, sensed = frames
+    return (frame if tr.reads_simulator else blind) if tr.privileged else sensed
+
+
 def collect(
     args: argparse.Namespace, translators: dict[str, Translator], envs: dict | None = None
 ) -> tuple[list[Scene], dict]:
@@ -112,7 +146,8 @@ def collect(
     owned = envs is None
     envs = (
         _make_envs(
-            args.task, args.object_set, args.sensor, args.domain_randomization, args.camera_size
+            args.task, args.object_set, args.sensor, args.domain_randomization, args.camera_size,
+            skills=args.wrist > 0,
         )
         if envs is None
         else envs
@@ -121,6 +156,8 @@ def collect(
     # on exact renders (ideal) the wrapper's noise stands in for a sensor; a sensor model brings its own
     stand_in = SensorNoise(args.rgb_noise, args.depth_noise, args.depth_dropout)
     rng = derive_rng(args.seed)  # the sensor noise: the same stream as default_rng(seed)
+    wrist_rng = derive_rng(args.seed, "perception-bench-wrist")  # apart: scenes repeat with or without
+    viewers: dict[str, WristViewer] = {}
     need = {band: args.scenes for band in BANDS}
     scenes: list[Scene] = []
     counter, resets, ms_reset = 0, 0, 0.0
@@ -155,25 +192,33 @@ def collect(
         t0 = time.perf_counter()
         capture = base.capture((SCENE_CAMERA,))[SCENE_CAMERA]
         (warmup if first_capture else captures).append(time.perf_counter() - t0)
-        frame = PerceptionFrame.from_capture(
-            capture, base.object_names, base.object_segmentation_ids(), env=base
-        )
-        if capture.sensor.exact:
-            frame = stand_in.apply(frame, rng)
-        blind = dataclasses.replace(frame, env=None)
-        sensed = SensorFrame.from_capture(capture, base.object_names, base.catalogue())
-        sensed = sensed.with_images(rgb=frame.rgb, depth=frame.depth)  # the same noise
+        frames = _frames(capture, base, stand_in, rng)
         truth = base.symbolic_state()
-        vis = true_visibility(base, frame)
+        vis = true_visibility(base, frames[0])
         raw, ms, errors, identities = {}, {}, {}, {}
         for name, tr in translators.items():
-            f = (frame if tr.reads_simulator else blind) if tr.privileged else sensed
             t0 = time.perf_counter()
-            raw[name] = tr.translate(f)
+            raw[name] = tr.translate(_frame_for(tr, frames))
             ms[name] = 1000 * (time.perf_counter() - t0)
-            errors[name] = _position_errors(raw[name], base, vis)
+            errors[name] = _scores(raw[name], base, vis)
             identities[name] = _identities(raw[name], base)
-        scenes.append(Scene(band, truth, raw, ms, errors, identities))
+        wrist = {v: {name: [] for name in translators} for v in VIEWPOINTS}
+        if args.wrist > 0:
+            viewer = viewers.setdefault(task, WristViewer(env))
+            objects = list(base.object_names)
+            for k in range(min(args.wrist, len(objects))):
+                target = objects[(counter + k) % len(objects)]
+                for viewpoint in VIEWPOINTS:
+                    view = viewer.capture(target, viewpoint)
+                    if view is None:
+                        continue
+                    close = _frames(view, base, stand_in, wrist_rng)
+                    close_vis = true_visibility(base, close[0])
+                    for name, tr in translators.items():
+                        seen = tr.translate(_frame_for(tr, close))
+                        scores = zip(_scores(seen, base, close_vis), seen.estimates, strict=True)
+                        wrist[viewpoint][name] += [sc for sc, est in scores if est == target]
+        scenes.append(Scene(band, truth, raw, ms, errors, identities, wrist))
         done = len(scenes)
         if done % 50 == 0:
             print(f"  {done}/{3 * args.scenes} scenes", file=sys.stderr, flush=True)
