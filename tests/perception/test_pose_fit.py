@@ -233,3 +233,12 @@ def test_small_gicps_hessian_is_carried_to_the_pose_parameters():
     n = shape.normals[nn] @ pose[:3, :3].T
     jac = np.column_stack([n, np.einsum("ij,ij->i", n, np.cross([0.0, 0.0, 1.0], world[nn] - pose[:3, 3]))])
     np.testing.assert_allclose(h4, jac.T @ jac, rtol=0.1, atol=0.02 * np.abs(jac.T @ jac).max())
+
+
+def test_auto_shape_follows_the_catalogue_looks():
+    """Stand-ins are fitted as the boxes and cylinders the env built, even where the YCB
+    meshes are installed: the catalogue entry, not the disk, says what the object is."""
+    from dataclasses import replace
+
+    spec = replace(SPECS["005_tomato_soup_can"], looks="primitive")
+    assert model_shape(spec, "auto").source == "primitive"

@@ -10,7 +10,8 @@ box centre, sides along x/y, upright). Two sources give the same frame:
 * ``primitive``: the box or cylinder of the spec's size, what the env builds when
   the models are not installed.
 
-``auto`` takes the mesh where the models are installed. Models are built once per
+``auto`` takes the shape of what the catalogue entry says the object is (``spec.looks``: the
+env built YCB models or stand-ins), the mesh only where the models are installed. Models are built once per
 process (the largest mesh takes ~2 s to load).
 """
 
@@ -110,7 +111,7 @@ def model_shape(spec: ObjectSpec, source: ShapeSource = "auto", spacing: float =
         raise ValueError(f"unknown shape source {source!r}; valid choices: {list(SHAPE_SOURCES)}")
     if not spacing > 0:
         raise ValueError(f"spacing must be > 0, got {spacing!r}")
-    use = "ycb" if source == "ycb" or (source == "auto" and ycb_available()) else "primitive"
+    use = "ycb" if source == "ycb" or (source == "auto" and spec.looks == "ycb" and ycb_available()) else "primitive"
     half = spec.half_size
     if use == "ycb":
         if not ycb_available():
