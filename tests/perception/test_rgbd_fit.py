@@ -73,7 +73,7 @@ def test_without_the_fit_the_boxes_keep_their_box_stds(frame):
 
 def test_an_unidentified_segment_keeps_its_measured_box(frame):
     """No identity above ``fit_min_weight``: nothing is fitted, the box is what the points say."""
-    tr = _Told(RGBDConfig(fit_min_weight=0.99, pose_fit=PoseFitConfig(shape_source="primitive")))
+    tr = _Told(RGBDConfig(fit=True, fit_min_weight=0.99, pose_fit=PoseFitConfig(shape_source="primitive")))
     plain = _estimates(frame, False)
     for name, est in tr.translate(frame).estimates.items():
         assert est == plain[name]
@@ -100,3 +100,37 @@ def test_a_close_view_dominates_a_far_one_when_fused():
     to_near = np.linalg.norm(np.subtract(fused.position, near.position))
     assert to_near < 0.5 * np.linalg.norm(np.subtract(far.position, near.position)) + 1e-4
     assert np.trace(fused.covariance_matrix[:3, :3]) <= np.trace(near.covariance_matrix[:3, :3])
+
+
+@pytest.mark.slow
+@pytest.mark.ycb
+@pytest.mark.xfail(strict=True, reason="issue 29: the middle object of a three-high tower fits inside the "
+                   "object above it (its segment bleeds into it), so On reads false with confidence; "
+                   "why fit=False is the default")
+def test_the_fit_keeps_a_three_high_tower_standing_in_the_belief():
+    """The smoke protocol's Simple Stack, seed 1, after the oracle built its tower (a soup can
+    on a Rubik's cube on a sugar box): the fitted belief must say what the boxes say."""
+    from nesy_maniskill.eval.episode import EpisodeRequest
+    from nesy_maniskill.eval.protocol import Protocol
+    from nesy_maniskill.eval.runner import run_episode
+    from nesy_maniskill.perception import Perceiver, make_translator
+    from nesy_maniskill.symbolic.atoms import Relation
+
+    job = next(j for j in Protocol.load("eval/smoke.yaml").jobs() if j.spec.policy == "oracle" and j.spec.seed == 1)
+    cache: dict = {}
+    assert run_episode(EpisodeRequest(job.spec), cache).success
+    env = cache["env"].unwrapped
+    truth = {str(a) for a in env.symbolic_state()}
+    try:
+        for fit in (False, True):
+            perceiver = Perceiver(cache["env"], make_translator("rgbd", fit=fit))
+            perceiver.reseed(1)
+            belief = perceiver.perceive().evidence
+            on = belief.probs[Relation.ON]
+            names = belief.objects
+            for a in ("On(o1, o2)", "On(o2, o0)"):
+                assert a in truth
+                top, below = a[3:-1].split(", ")
+                assert on[names.index(top), names.index(below)] > 0.5, (fit, a)
+    finally:
+        cache["env"].close()

@@ -2,7 +2,7 @@
 
 Segments come from :mod:`.segments`, their identities from :mod:`.identity`.
 
-**Model fit (the default, ``fit=True``).** Each identified segment (an object of its
+**Model fit (``fit=True``; off by default for now).** Each identified segment (an object of its
 identity distribution carries at least ``fit_min_weight``) is fitted with the catalogue
 model of every object its distribution names that strongly (:mod:`.pose_fit`: the YCB
 mesh or its primitive, upright on the measured support, point-to-plane ICP), and the
@@ -14,7 +14,13 @@ rms of the x and y stds, ``sigma_top`` / ``sigma_bottom`` the height's std), wid
 what the size blend leaves open (half of ``(1 - c)`` times the measured-vs-catalogue
 difference, and half the spread of the heights under the identity distribution).
 
-**Measured box (unidentified segments, a failed fit, or ``fit=False``).** The
+The fit is not yet the default: on a tower of three (the smoke protocol's Simple Stack, seed
+1: a soup can on a Rubik's cube on a sugar box) the middle object's segment takes in part of
+the can above it, and its fit settles inside the can with a 1 mm height std, so every On of
+the tower reads false with confidence (``tests/perception/test_rgbd_fit.py``, the xfail case);
+the measured boxes get that tower right.
+
+**Measured box (unidentified segments, a failed fit, or ``fit=False``, the default).** The
 segment gets an upright box with stds as the ``geometric`` translator builds them
 (top from its top face, footprint from the oriented rectangle, bottom snapped to its
 support when close or when its lower outline is hidden; the stds from the one model
@@ -83,7 +89,7 @@ class RGBDConfig(BoxUncertaintyConfig):
     primitive_identity_path: str = str(MODEL_PATHS["primitive"])
     miss_weight: float = 0.1
     seen_mass: float = 0.5
-    fit: bool = True
+    fit: bool = False  # the model fit, opt-in until the stacked case in the module doc is solved
     pose_fit: PoseFitConfig = field(default_factory=PoseFitConfig)
     fit_min_weight: float = 0.2
 
