@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nesy_maniskill.symbolic.atoms import ObjectEstimate
+from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
 
 SQUARE_RATIO = 0.1
 VISIBLE = 0.9
@@ -55,7 +55,7 @@ def yaw_error_deg(est: ObjectEstimate, true_yaw: float, true_size: Sequence[floa
     long_side, short_side = max(true_size[:2]), min(true_size[:2])
     period = math.pi / 2 if long_side - short_side < SQUARE_RATIO * long_side else math.pi
     d = _long_side_yaw(est.yaw, est.size) - _long_side_yaw(true_yaw, true_size)
-    return abs(math.degrees((d + period / 2) % period - period / 2))
+    return abs(math.degrees(wrap_angle(d, period)))
 
 
 def size_error(est: ObjectEstimate, true_size: Sequence[float]) -> float:

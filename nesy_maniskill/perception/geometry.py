@@ -11,6 +11,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from nesy_maniskill.symbolic.atoms import wrap_angle
 from nesy_maniskill.tasks.scenes import rect_corners
 
 #: Points in object-local box coordinates of the 8 corners of a unit box (+-0.5).
@@ -138,7 +139,7 @@ def oriented_footprint(
     if ext[1] > ext[0]:
         ext = ext[::-1]
         yaw += np.pi / 2
-    yaw = float((yaw + np.pi / 2) % np.pi - np.pi / 2)
+    yaw = wrap_angle(yaw, np.pi)
     if yaw <= -np.pi / 2 + 1e-12:
         yaw += np.pi
     return centre, ext, yaw

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import sapien
 
-from nesy_maniskill.symbolic.atoms import ObjectEstimate
+from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
 from nesy_maniskill.tasks.scenes import rect_corners
 
 SQUARE_TOL = 0.01
@@ -66,11 +66,6 @@ class Box:
 
     def moved(self, center: Sequence[float], yaw: float | None = None) -> Box:
         return Box(tuple(map(float, center)), self.size, self.yaw if yaw is None else float(yaw))
-
-
-def wrap_angle(a: float) -> float:
-    """Angle in [-pi, pi)."""
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 def top_down_quat(closing_angle: float) -> np.ndarray:

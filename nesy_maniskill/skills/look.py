@@ -13,11 +13,11 @@ import sapien
 
 from nesy_maniskill.skills.arm import Arm
 from nesy_maniskill.skills.config import Failure
-from nesy_maniskill.skills.geometry import Box, closing_angle, look_at_pose, unit2, wrap_angle
+from nesy_maniskill.skills.geometry import Box, closing_angle, look_at_pose, unit2
 from nesy_maniskill.skills.motion import PlanResult
 from nesy_maniskill.skills.result import SkillResult
 from nesy_maniskill.symbolic.actions import ActionKind, SymbolicAction
-from nesy_maniskill.symbolic.atoms import ObjectEstimate
+from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
 from nesy_maniskill.tasks.capture import WRIST_CAMERA
 
 

@@ -15,11 +15,10 @@ from nesy_maniskill.skills.geometry import (
     grasp_angles,
     grasp_tcp_height,
     tilted_quat,
-    wrap_angle,
 )
 from nesy_maniskill.skills.motion import PlanResult, Trajectory
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
-from nesy_maniskill.symbolic.atoms import ObjectEstimate
+from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
 
 
 def pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None = None) -> ActionOutcome:

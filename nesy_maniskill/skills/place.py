@@ -15,11 +15,10 @@ from nesy_maniskill.skills.geometry import (
     free_table_spots,
     place_offsets,
     place_yaws,
-    wrap_angle,
 )
 from nesy_maniskill.skills.motion import PlanResult, Trajectory
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
-from nesy_maniskill.symbolic.atoms import ObjectEstimate
+from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
 
 TABLE_TRIES = 4
 """How many spread-out table spots ``place(x, table)`` tries before it gives up."""

@@ -175,6 +175,14 @@ def pose_covariance(cov: object) -> Covariance:
     return tuple(tuple(float(v) for v in row) for row in arr)  # type: ignore[return-value]
 
 
+def wrap_angle(angle: float, period: float = 2 * np.pi) -> float:
+    """``angle`` modulo ``period``, in [-period/2, period/2): a turn by default, pi for a
+    box's yaw (the same box a half turn on), 0 for a shape without yaw (a cylinder: 0)."""
+    if period <= 0:
+        return 0.0
+    return float((angle + period / 2) % period - period / 2)
+
+
 def diagonal_covariance(std_x: float, std_y: float, std_z: float, std_yaw: float) -> Covariance:
     """Independent errors of the stated stds (m, m, m, rad)."""
     return pose_covariance(np.diag(np.square([std_x, std_y, std_z, std_yaw])))

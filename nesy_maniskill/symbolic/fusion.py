@@ -36,6 +36,7 @@ from nesy_maniskill.symbolic.atoms import (
     RELATIONS,
     ObjectEstimate,
     ProbabilisticSymbolicState,
+    wrap_angle,
 )
 
 
@@ -123,11 +124,6 @@ def fuse_estimates(first: ObjectEstimate, second: ObjectEstimate) -> ObjectEstim
     )
 
 
-def _wrap(angle: float, period: float = math.pi) -> float:
-    """``angle`` modulo ``period``, in [-period/2, period/2)."""
-    return float((angle + period / 2) % period - period / 2)
-
-
 def _in_terms_of(reference: ObjectEstimate, other: ObjectEstimate) -> tuple[float, tuple[float, ...]]:
     """``other``'s yaw and size describing its box along ``reference``'s axes: turned by
     a quarter turn (sides swapped) where its long side lies along the other axis, then
@@ -136,7 +132,7 @@ def _in_terms_of(reference: ObjectEstimate, other: ObjectEstimate) -> tuple[floa
     yaw, size = other.yaw, tuple(other.size)
     if (reference.size[0] >= reference.size[1]) != (size[0] >= size[1]):
         yaw, size = yaw + math.pi / 2, (size[1], size[0], size[2])
-    return reference.yaw + _wrap(yaw - reference.yaw), size
+    return reference.yaw + wrap_angle(yaw - reference.yaw, math.pi), size
 
 
 def _fuse_gaussians(first: ObjectEstimate, second: ObjectEstimate) -> ObjectEstimate:
@@ -154,7 +150,7 @@ def _fuse_gaussians(first: ObjectEstimate, second: ObjectEstimate) -> ObjectEsti
         name=first.name,
         position=tuple(float(v) for v in mean[:3]),
         size=size,
-        yaw=_wrap(float(mean[3])),
+        yaw=wrap_angle(float(mean[3]), math.pi),
         visibility=max(first.visibility, second.visibility),
         covariance=cov,
     )

@@ -19,11 +19,11 @@ from nesy_maniskill.perception.rgbd.pose_fit import (
     PoseFitConfig,
     fit_pose,
     fit_segment,
-    yaw_difference,
 )
 from nesy_maniskill.perception.rgbd.shapes import model_shape
 from nesy_maniskill.perception.rgbd.translator import RGBDConfig, observe
 from nesy_maniskill.perception.sensing import SensorFrame
+from nesy_maniskill.symbolic.atoms import wrap_angle
 from nesy_maniskill.tasks.capture import RobotBody
 from nesy_maniskill.tasks.objects import SPECS
 from nesy_maniskill.tasks.sensors.depth_noise import DepthNoiseConfig, axial_sigma, noisy_depth
@@ -127,7 +127,7 @@ def test_a_noise_free_view_gives_the_pose_to_a_millimetre(model):
     assert np.linalg.norm(np.array(fit.position) - truth[1]) < 1e-3
     assert abs(fit.position[2] - truth[1][2]) < 5e-4  # the hidden bottom comes from the model
     if SPECS[model].shape == "box":
-        assert abs(np.degrees(yaw_difference(fit.yaw, 0.5, np.pi))) < 1.0
+        assert abs(np.degrees(wrap_angle(fit.yaw - 0.5, np.pi))) < 1.0
     else:
         assert fit.yaw == 0.0 and fit.covariance[3, 3] == pytest.approx(np.pi**2 / 3)
     assert fit.size == SPECS[model].size and fit.inlier_share > 0.95 and fit.converged
@@ -147,7 +147,7 @@ def test_a_box_turned_by_half_a_turn_is_the_same_estimate():
     a = fit_scene([on_table(BOX, 0.0, 0.0, 0.4)], EYE)
     b = fit_scene([on_table(BOX, 0.0, 0.0, 0.4 + np.pi)], EYE)
     np.testing.assert_allclose(a.position, b.position, atol=1e-6)
-    assert yaw_difference(a.yaw, b.yaw, np.pi) == pytest.approx(0.0, abs=1e-6)
+    assert wrap_angle(a.yaw - b.yaw, np.pi) == pytest.approx(0.0, abs=1e-6)
     assert -np.pi / 2 <= a.yaw < np.pi / 2
 
 

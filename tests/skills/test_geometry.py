@@ -17,10 +17,9 @@ from nesy_maniskill.skills.geometry import (
     push_path,
     tilted_quat,
     top_down_quat,
-    wrap_angle,
 )
 from nesy_maniskill.skills.motion import time_parameterize
-from nesy_maniskill.symbolic.atoms import ObjectEstimate
+from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
 from nesy_maniskill.tasks.scenes import rects_overlap
 
 REGION = ((-0.22, 0.15), (-0.30, 0.30))

@@ -57,6 +57,7 @@ from nesy_maniskill.perception.rgbd.cloud import Cloud
 from nesy_maniskill.perception.rgbd.measures import SegmentMeasure
 from nesy_maniskill.perception.rgbd.shapes import ModelShape, ShapeSource, model_shape
 from nesy_maniskill.perception.sensing import SensorFrame
+from nesy_maniskill.symbolic.atoms import wrap_angle
 from nesy_maniskill.tasks.objects import ObjectSpec
 
 _Z = np.array([0.0, 0.0, 1.0])
@@ -165,14 +166,6 @@ class PoseFit:
     @property
     def position_covariance(self) -> np.ndarray:
         return self.covariance[:3, :3]
-
-
-def yaw_difference(a: float, b: float, period: float) -> float:
-    """Signed ``a - b`` modulo ``period`` (in [-period/2, period/2)); 0 for ``period`` 0
-    (a shape without yaw)."""
-    if period <= 0:
-        return 0.0
-    return float((a - b + period / 2) % period - period / 2)
 
 
 def _rigid_inverse(t: np.ndarray) -> np.ndarray:
@@ -287,7 +280,7 @@ def _refine(
         )
         new = _upright(_rigid_inverse(np.asarray(result.T_target_source)), has_yaw, rest_z)
         h4 = _to_pose_params(np.asarray(result.H), new[:3, 3])
-        turn = abs(yaw_difference(_yaw_of(new), _yaw_of(pose), 2 * np.pi))
+        turn = abs(wrap_angle(_yaw_of(new) - _yaw_of(pose)))
         step = float(np.linalg.norm(new[:3, 3] - pose[:3, 3])) + 0.05 * turn
         pose = new
         moved = _camera_cell(pose, camera, grid)
@@ -419,7 +412,7 @@ def fit_pose(
     cand, share, rms, free, n_in, score = best.candidate, best.share, best.rms, best.free, best.inliers, best.score
     s_std = config.support_std if support_std is None else support_std
     cov = _covariance(cand, model, n_in, share, rms, free, depth_sigma, pixel_size, s_std, occluded, truncated, config)
-    fit_yaw = yaw_difference(_yaw_of(cand.pose), 0.0, model.yaw_period)
+    fit_yaw = wrap_angle(_yaw_of(cand.pose), model.yaw_period)
     cov.setflags(write=False)
     return PoseFit(
         model_id=model.model_id,
