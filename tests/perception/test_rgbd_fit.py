@@ -104,9 +104,6 @@ def test_a_close_view_dominates_a_far_one_when_fused():
 
 @pytest.mark.slow
 @pytest.mark.ycb
-@pytest.mark.xfail(strict=True, reason="issue 29: the middle object of a three-high tower fits inside the "
-                   "object above it (its segment bleeds into it), so On reads false with confidence; "
-                   "why fit=False is the default")
 def test_the_fit_keeps_a_three_high_tower_standing_in_the_belief():
     """The smoke protocol's Simple Stack, seed 1, after the oracle built its tower (a soup can
     on a Rubik's cube on a sugar box): the fitted belief must say what the boxes say."""

@@ -4,7 +4,7 @@ top-face shape and how much of its outline is hidden.
 Heights are above the fitted table plane. The *support* of a segment is the highest
 surface under it below its lowest point: the top of another segment whose footprint
 holds its centre (grown by half its short side, beyond which it would tip over), else
-the table (0). The outline tests follow :mod:`nesy_maniskill.perception.geometric`:
+the table (0); ``support_label`` says which (0: the table). The outline tests follow :mod:`nesy_maniskill.perception.geometric`:
 an outline pixel is occluded when its neighbour outside the segment is a nearer
 candidate pixel standing higher than the segment's lowest point, or the image border.
 """
@@ -42,6 +42,7 @@ class SegmentMeasure:
     occluded: float  # share of the outline hidden by nearer things or the border
     low_occluded: float  # the same along the lowest 1.5 cm
     truncated: float  # share of the outline on the image border
+    support_label: int = 0  # the segment it stands on, 0: the table
 
     @property
     def n_pixels(self) -> int:
@@ -135,13 +136,13 @@ def measure_segments(
         ))
     out = []
     for r in raw:
-        support = 0.0
+        support, below = 0.0, 0
         for q in raw:
             if q is r or q["top"] > r["low"] + 0.015 or q["top"] <= support:
                 continue
             axes = np.array([[np.cos(q["yaw"]), np.sin(q["yaw"])], [-np.sin(q["yaw"]), np.cos(q["yaw"])]])
             local = np.abs(axes @ (r["centre_xy"] - q["centre_xy"]))
             if np.all(local <= q["extents"] / 2 + r["extents"].min() / 2):
-                support = q["top"]
-        out.append(SegmentMeasure(support=support, **r))
+                support, below = q["top"], q["label"]
+        out.append(SegmentMeasure(support=support, support_label=below, **r))
     return out

@@ -14,7 +14,10 @@ How (the choices measured on a prototype and on rgbd's own segments, issue 29):
   more than ``height_agreement``: the support may be wrong, an unseen object below), a
   free-height start from the top is tried too, and wins only by ``support_margin``.
   Holding the height made stereo's bled and smoothed segments fit far better than
-  letting the top face pull it.
+  letting the top face pull it. A segment taller than the model whose lowest point
+  reaches down to its support is not tried free: it has taken in part of what stands on
+  it (a tower's middle object bleeding into the one above), and the object rests where
+  its own lower points are, not inside its neighbour.
 * **Coarse yaw from the box estimate**: the footprint's long side, matched to either
   horizontal model axis (two starts; a box is the same turned by pi, so two cover every
   case); a cylinder has no yaw.
@@ -345,6 +348,7 @@ def fit_pose(
     yaw: float,
     support_z: float,
     top_z: float,
+    low_z: float | None = None,
     depth_sigma: float,
     pixel_size: float,
     support_std: float | None = None,
@@ -356,7 +360,8 @@ def fit_pose(
 
     The start is today's box estimate: its footprint centre ``centre_xy`` and long-side
     ``yaw``, the world heights of the surface it stands on (``support_z``) and of its
-    measured top (``top_z``). ``depth_sigma`` is the sensor's depth noise std at the
+    measured top (``top_z``) and, where known, of its lowest point (``low_z``).
+    ``depth_sigma`` is the sensor's depth noise std at the
     segment's range and ``pixel_size`` a pixel's footprint there (m); ``support_std``
     the std of the support's measured height (``config.support_std`` when None);
     ``occluded`` and ``truncated`` the shares of its outline hidden by nearer things and
@@ -377,7 +382,12 @@ def fit_pose(
     # resting on the support (height held), and, where the measured top disagrees (the
     # support may be wrong: an unseen object below), free from the top
     starts: list[tuple[float, float | None]] = [(support_z + half_h, support_z + half_h)]
-    if abs(top_z - half_h - starts[0][0]) > config.height_agreement:
+    # ... unless the segment is taller than the model and reaches down to the support:
+    # then it took in part of what stands on it (see the module doc)
+    overgrown = low_z is not None and (
+        top_z - low_z > model.size[2] + config.height_agreement and low_z - support_z < half_h
+    )
+    if abs(top_z - half_h - starts[0][0]) > config.height_agreement and not overgrown:
         starts.append((top_z - half_h, None))
     if model.yaw_period > 0:
         along = yaw if model.size[0] >= model.size[1] else yaw - np.pi / 2
@@ -470,19 +480,25 @@ def _covariance(
 
 def fit_segment(
     measure: SegmentMeasure, cloud: Cloud, frame: SensorFrame, spec: ObjectSpec,
-    config: PoseFitConfig = PoseFitConfig(),
+    config: PoseFitConfig = PoseFitConfig(), support: tuple[float, float] | None = None,
 ) -> PoseFit | None:
     """:func:`fit_pose` of catalogue model ``spec`` to one of ``rgbd``'s segments,
-    started from its measures (footprint, yaw, support and top above the table plane)."""
+    started from its measures (footprint, yaw, support and top above the table plane).
+    ``support`` replaces the measured support by a (world height, std): the fitted top
+    of the object it stands on, which the model knows better than the lower segment's
+    outline (its top face may have taken in part of this one)."""
     ground = float(cloud.table_z(np.asarray(measure.centre_xy)))
+    support_z, support_std = (ground + measure.support, None) if support is None else support
     return fit_pose(
         cloud.points[measure.rows, measure.cols],
         model_shape(spec, config.shape_source, config.model_spacing),
         DepthView.of(frame),
         centre_xy=np.asarray(measure.centre_xy),
         yaw=measure.yaw,
-        support_z=ground + measure.support,
+        support_z=support_z,
+        support_std=support_std,
         top_z=ground + measure.top,
+        low_z=ground + measure.low,
         depth_sigma=cloud.sigma_depth,
         pixel_size=measure.px,
         occluded=measure.occluded,

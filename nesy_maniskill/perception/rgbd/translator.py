@@ -2,7 +2,7 @@
 
 Segments come from :mod:`.segments`, their identities from :mod:`.identity`.
 
-**Model fit (``fit=True``; off by default for now).** Each identified segment (an object of its
+**Model fit (``fit=True``, the default).** Each identified segment (an object of its
 identity distribution carries at least ``fit_min_weight``) is fitted with the catalogue
 model of every object its distribution names that strongly (:mod:`.pose_fit`: the YCB
 mesh or its primitive, upright on the measured support, point-to-plane ICP), and the
@@ -14,13 +14,14 @@ rms of the x and y stds, ``sigma_top`` / ``sigma_bottom`` the height's std), wid
 what the size blend leaves open (half of ``(1 - c)`` times the measured-vs-catalogue
 difference, and half the spread of the heights under the identity distribution).
 
-The fit is not yet the default: on a tower of three (the smoke protocol's Simple Stack, seed
-1: a soup can on a Rubik's cube on a sugar box) the middle object's segment takes in part of
-the can above it, and its fit settles inside the can with a 1 mm height std, so every On of
-the tower reads false with confidence (``tests/perception/test_rgbd_fit.py``, the xfail case);
-the measured boxes get that tower right.
+Segments are fitted bottom-up: one standing on another rests on the lower one's *fitted*
+top (with its std), not on the lower segment's outline. In a tower the segments bleed
+into each other at the seams (the smoke protocol's Simple Stack, seed 1: a soup can on a
+Rubik's cube on a sugar box, the cube's segment reaching 4 cm up the can), so the measured
+tops are where the seams are and the models are where the objects are
+(``tests/perception/test_rgbd_fit.py``).
 
-**Measured box (unidentified segments, a failed fit, or ``fit=False``, the default).** The
+**Measured box (unidentified segments, a failed fit, or ``fit=False``).** The
 segment gets an upright box with stds as the ``geometric`` translator builds them
 (top from its top face, footprint from the oriented rectangle, bottom snapped to its
 support when close or when its lower outline is hidden; the stds from the one model
@@ -89,7 +90,7 @@ class RGBDConfig(BoxUncertaintyConfig):
     primitive_identity_path: str = str(MODEL_PATHS["primitive"])
     miss_weight: float = 0.1
     seen_mass: float = 0.5
-    fit: bool = False  # the model fit, opt-in until the stacked case in the module doc is solved
+    fit: bool = True
     pose_fit: PoseFitConfig = field(default_factory=PoseFitConfig)
     fit_min_weight: float = 0.2
 
@@ -217,15 +218,20 @@ class RGBDTranslator(Translator):
         if not obs.segments:
             return None, []
         heights, footprints = catalogue_sizes(frame)
-        rows, extras = [], []
-        for s, m in enumerate(obs.segments):
-            fitted = self._fit(frame, obs, m, q[s]) if self.config.fit else None
-            row, extra = (
+        rows: list = [None] * len(obs.segments)
+        extras: list = [None] * len(obs.segments)
+        fitted_top: dict[int, tuple[float, float]] = {}  # segment label -> world top, std
+        # bottom-up, so that each segment rests on the fitted top of the one below it
+        for s in sorted(range(len(obs.segments)), key=lambda k: (obs.segments[k].support, obs.segments[k].low)):
+            m = obs.segments[s]
+            fitted = self._fit(frame, obs, m, q[s], fitted_top.get(m.support_label)) if self.config.fit else None
+            if fitted is not None:
+                fit = fitted[0]
+                fitted_top[m.label] = (fit.position[2] + fit.size[2] / 2, float(np.sqrt(fit.covariance[2, 2])))
+            rows[s], extras[s] = (
                 self._fitted_box(frame, obs, m, q[s], heights, *fitted) if fitted is not None
                 else self._measured_box(frame, obs, m, q[s], heights, footprints)
             )
-            rows.append(row)
-            extras.append(extra)
         cols = list(zip(*rows, strict=True))
         boxes = BoxEstimates(
             centre_xy=np.array(cols[0]), extents=np.array(cols[1]), yaw=np.array(cols[2]),
@@ -234,11 +240,13 @@ class RGBDTranslator(Translator):
         )
         return boxes, extras
 
-    def _fit(self, frame: SensorFrame, obs: Observation, m: SegmentMeasure, w: np.ndarray) -> tuple[PoseFit, float] | None:
+    def _fit(self, frame: SensorFrame, obs: Observation, m: SegmentMeasure, w: np.ndarray,
+             support: tuple[float, float] | None) -> tuple[PoseFit, float] | None:
         """The best-scoring fit of the catalogue models the segment's identity
         distribution ``w`` names with at least ``fit_min_weight`` (the most probable
-        first), and the identity's weight on the fitted model; None where none is
-        named so strongly or no fit succeeds."""
+        first), resting on ``support`` (the fitted top of the segment below, world height
+        and std; None: the measured support), and the identity's weight on the fitted
+        model; None where none is named so strongly or no fit succeeds."""
         cfg = self.config
         weight: dict[str, float] = {}
         for j in np.argsort(-w):
@@ -250,7 +258,7 @@ class RGBDTranslator(Translator):
             if w[j] < cfg.fit_min_weight or spec.model_id in tried:
                 continue
             tried.add(spec.model_id)
-            fit = fit_segment(m, obs.cloud, frame, spec, cfg.pose_fit)
+            fit = fit_segment(m, obs.cloud, frame, spec, cfg.pose_fit, support)
             if fit is not None and (best is None or fit.score > best.score):
                 best = fit
         return None if best is None else (best, min(weight[best.model_id], 1.0))
