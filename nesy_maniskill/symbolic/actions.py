@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
+from nesy_maniskill.symbolic.atoms import ObjectEstimate
+
 TABLE = "table"
 """The name of the table surface in actions and PDDL problems (never an object name)."""
 
@@ -68,3 +70,23 @@ class ActionOutcome:
     seconds: float = 0.0
     failure: str | None = None  # e.g. "unreachable", "grasp_slipped", "collision", "planning_timeout"
     info: dict = field(default_factory=dict, compare=False)
+
+
+@dataclass(frozen=True)
+class Moved:
+    """An object a skill moved, and where the skill left it as the skill knows it.
+
+    ``resting`` is the commanded resting pose (what the skill aimed for, known without
+    reading the simulator) with the covariance of the skill's execution error; ``None``
+    where the skill can state no resting pose: it lifted the object into the hand, or a
+    motion that had started failed on the way. Perception carries it between views
+    (:mod:`nesy_maniskill.perception.tracking`); this plain value is what lets the skills
+    report it without perception importing the skills.
+    """
+
+    name: str
+    resting: ObjectEstimate | None = None
+
+    def __post_init__(self) -> None:
+        if self.resting is not None and self.resting.name != self.name:
+            raise ValueError(f"the resting pose of {self.name!r} names {self.resting.name!r}")

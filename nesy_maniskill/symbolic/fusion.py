@@ -20,7 +20,9 @@ Object geometry fuses by precision (:func:`fuse_estimates`): two looks that stat
 covariance are two Gaussians over (x, y, z, yaw), and their product weighs each by its
 information, so a close wrist view's millimetres are not diluted by a far scene view's
 centimetres. Yaw is compared modulo the box symmetry (a box turned by half a turn, or by
-a quarter with its sides swapped, is the same box).
+a quarter with its sides swapped, is the same box). Whether two such estimates describe
+the same pose at all is their squared Mahalanobis distance (:func:`estimate_distance2`),
+the gate a tracker tests before fusing.
 """
 
 from __future__ import annotations
@@ -122,6 +124,26 @@ def fuse_estimates(first: ObjectEstimate, second: ObjectEstimate) -> ObjectEstim
         yaw=first.yaw if w1 >= w2 else second.yaw,
         visibility=max(first.visibility, second.visibility),
     )
+
+
+def estimate_distance2(first: ObjectEstimate, second: ObjectEstimate) -> float | None:
+    """How far apart two estimates of one object lie, in their joint uncertainty.
+
+    The squared Mahalanobis distance of their difference over (x, y, z, yaw) under the
+    sum of their covariances (variances floored as :func:`fuse_estimates` floors them),
+    ``second``'s yaw first expressed in ``first``'s terms modulo the box symmetry; where
+    both describe the same pose it is chi-square distributed with 4 degrees of freedom,
+    which is what a gate before :func:`fuse_estimates` tests. None where either states no
+    covariance (the two cannot be weighed).
+    """
+    if first.name != second.name:
+        raise ValueError(f"cannot compare estimates of different objects {first.name!r}, {second.name!r}")
+    if first.covariance is None or second.covariance is None:
+        return None
+    yaw2, _ = _in_terms_of(first, second)
+    cov = np.array(first.covariance) + np.array(second.covariance) + 2 * EXACT_STD**2 * np.eye(4)
+    d = np.array([*second.position, yaw2]) - np.array([*first.position, first.yaw])
+    return float(d @ np.linalg.solve(cov, d))
 
 
 def _in_terms_of(reference: ObjectEstimate, other: ObjectEstimate) -> tuple[float, tuple[float, ...]]:

@@ -12,6 +12,7 @@ from nesy_maniskill.symbolic.atoms import (
 )
 from nesy_maniskill.symbolic.fusion import (
     FusionConfig,
+    estimate_distance2,
     fuse,
     fuse_all,
     fuse_estimates,
@@ -149,6 +150,19 @@ def test_an_exact_estimate_wins_and_unknown_uncertainty_falls_back_to_visibility
     unknown = ObjectEstimate("o", (0.4, 0.1, 0.03), (0.08, 0.04, 0.05), visibility=0.5)
     f = fuse_estimates(_gaussian(0.0, 0.001), unknown)
     assert f.covariance is None and f.position[0] == pytest.approx(0.2)
+
+
+def test_the_distance_of_two_estimates_weighs_their_difference_by_both_covariances():
+    """Two looks 1 cm apart in x, each 5 mm std: the difference's variance is their sum,
+    so the squared distance is 0.01**2 / (2 * 0.005**2) = 2; a box turned by half a turn
+    is no farther; without a covariance there is nothing to weigh."""
+    a, b = _gaussian(0.0, 0.005), _gaussian(0.01, 0.005)
+    assert estimate_distance2(a, b) == pytest.approx(2.0, rel=1e-6)
+    turned = ObjectEstimate("o", b.position, b.size, yaw=b.yaw + np.pi, visibility=0.5, covariance=b.covariance)
+    assert estimate_distance2(a, turned) == pytest.approx(2.0, rel=1e-6)
+    assert estimate_distance2(a, ObjectEstimate("o", b.position, b.size)) is None
+    with pytest.raises(ValueError, match="different objects"):
+        estimate_distance2(a, ObjectEstimate("p", b.position, b.size, covariance=b.covariance))
 
 
 @pytest.mark.parametrize(
