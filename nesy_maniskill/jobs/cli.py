@@ -20,7 +20,7 @@ from nesy_maniskill.errors import RunInterrupted, UserError
 
 BENCHMARKS: dict[str, str] = {
     name: f"nesy_maniskill.jobs.bench.{name}"
-    for name in ("tasks", "planner", "perception", "skills", "pomdp", "mrf", "scaling")
+    for name in ("tasks", "planner", "perception", "skills", "placement", "pomdp", "mrf", "scaling")
 }
 """``nesy-maniskill bench NAME`` -> module with ``main(argv) -> int``."""
 

@@ -51,3 +51,10 @@ class SkillConfig:
     park_position: tuple[float, float, float] = (-0.30, 0.0, 0.45)
     table_region: tuple[tuple[float, float], tuple[float, float]] = TABLE_REGION
     step_through_env: bool = False
+    # The execution error of the resting pose a place / push reports (stds of x, y, z in m,
+    # yaw in rad): the RMS error against the true resting pose measured by `bench placement`
+    # (docs/results/placement.json: 146 places, 45 pushes, Panda and UR5, YCB, true poses
+    # as estimates), rounded up and the same along x and y: places 2.7 / 1.8 / 1.0 mm and
+    # 4.7 deg, pushes 7.1 / 10.8 / 0.1 mm and 11.8 deg.
+    place_std: tuple[float, float, float, float] = (0.003, 0.003, 0.001, 0.087)
+    push_std: tuple[float, float, float, float] = (0.011, 0.011, 0.001, 0.21)

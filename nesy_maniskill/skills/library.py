@@ -6,7 +6,9 @@
 :mod:`~nesy_maniskill.skills.push`, :mod:`~nesy_maniskill.skills.look`) and maps a
 :class:`SymbolicAction` to one of them (:meth:`SkillLibrary.execute`). Skills act on
 estimates, never raise for physical failures (they report them in the outcome), and
-raise only for misuse (unknown names, contradictory arguments).
+raise only for misuse (unknown names, contradictory arguments). Every skill hands back a
+:class:`~nesy_maniskill.skills.result.SkillResult`: the outcome for the policy, and for
+perception the view it rendered or where it put the object it moved.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from nesy_maniskill.skills.place import place, place_on_table
 from nesy_maniskill.skills.push import push, push_obstacle
 from nesy_maniskill.skills.result import SkillResult
 from nesy_maniskill.skills.robots import RobotConfig
-from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
+from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate
 
 
@@ -45,21 +47,21 @@ class SkillLibrary:
         """The env's score once the scene has come to rest (see :meth:`Driver.settle_and_evaluate`)."""
         return self.driver.settle_and_evaluate()
 
-    def pick(self, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None = None) -> ActionOutcome:
+    def pick(self, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None = None) -> SkillResult:
         """See :func:`nesy_maniskill.skills.pick.pick`."""
         return pick(self.arm, obj, estimate, obstacles)
 
     def place(
         self, obj: str, on: ObjectEstimate | None = None, at: Sequence[float] | None = None,
         obstacles: Mapping[str, ObjectEstimate] | None = None,
-    ) -> ActionOutcome:
+    ) -> SkillResult:
         """See :func:`nesy_maniskill.skills.place.place`."""
         return place(self.arm, obj, on, at, obstacles)
 
     def push(
         self, obj: str, estimate: ObjectEstimate, direction: Sequence[float], distance: float,
         obstacles: Mapping[str, ObjectEstimate] | None = None, hidden: str = TABLE,
-    ) -> ActionOutcome:
+    ) -> SkillResult:
         """See :func:`nesy_maniskill.skills.push.push`."""
         return push(self.arm, obj, estimate, direction, distance, obstacles, hidden)
 
@@ -73,7 +75,8 @@ class SkillLibrary:
         ``pick(x)``, ``place(x, y)`` (on y's estimate), ``place(x, table)`` (a free table
         spot, :func:`~nesy_maniskill.skills.place.place_on_table`), ``look_closer(x)``
         (the result carries the wrist view) and ``push_obstacle(o, x)`` (o pushed
-        sideways off the scene camera's line of sight to x).
+        sideways off the scene camera's line of sight to x). Pick, place and push report
+        the object they moved (``SkillResult.moved``).
         """
         unknown = [a for a in action.located_args if a not in estimates]
         if unknown:
@@ -82,11 +85,9 @@ class SkillLibrary:
         if kind is ActionKind.LOOK_CLOSER:
             return look_closer(self.arm, args[0], estimates[args[0]], estimates)
         if kind is ActionKind.PICK:
-            outcome = pick(self.arm, args[0], estimates[args[0]], estimates)
-        elif kind is ActionKind.PUSH_OBSTACLE:
-            outcome = push_obstacle(self.arm, args[0], args[1], estimates)
-        elif args[1] == TABLE:
-            outcome = place_on_table(self.arm, args[0], estimates)
-        else:
-            outcome = place(self.arm, args[0], on=estimates[args[1]], obstacles=estimates)
-        return SkillResult(outcome)
+            return pick(self.arm, args[0], estimates[args[0]], estimates)
+        if kind is ActionKind.PUSH_OBSTACLE:
+            return push_obstacle(self.arm, args[0], args[1], estimates)
+        if args[1] == TABLE:
+            return place_on_table(self.arm, args[0], estimates)
+        return place(self.arm, args[0], on=estimates[args[1]], obstacles=estimates)

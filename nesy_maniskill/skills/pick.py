@@ -17,18 +17,25 @@ from nesy_maniskill.skills.geometry import (
     tilted_quat,
 )
 from nesy_maniskill.skills.motion import PlanResult, Trajectory
+from nesy_maniskill.skills.result import SkillResult
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
 
 
-def pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None = None) -> ActionOutcome:
+def pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None = None) -> SkillResult:
     """Top-down grasp across the estimate's shortest side, then lift clear of everything.
 
     ``obstacles`` are the other objects' estimates (collision boxes). The grasp closes
     ``grasp_depth`` below the top of tall objects and at mid-height of flat ones. When no
     grasp can be planned because the hand would hit neighbours, ``info["blocked_by"]``
-    names them (a caller may push the object away from them and try again).
+    names them (a caller may push the object away from them and try again). Once the arm
+    has moved, the object is reported moved to no stated place: lifted into the hand, or
+    perhaps nudged by a grasp that missed.
     """
+    return SkillResult.moving(_pick(arm, obj, estimate, obstacles), obj)
+
+
+def _pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None) -> ActionOutcome:
     run = arm.start(SymbolicAction(ActionKind.PICK, (obj,)))
     cfg, robot, driver = arm.config, arm.robot, arm.driver
     box, others, refused = arm.approach_checks(run, obj, estimate, obstacles)

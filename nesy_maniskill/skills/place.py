@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 
 import numpy as np
 import sapien
 
 from nesy_maniskill.skills.arm import Arm, Held, Run
-from nesy_maniskill.skills.config import Failure
+from nesy_maniskill.skills.config import Failure, SkillConfig
 from nesy_maniskill.skills.geometry import (
     Box,
     closing_angle,
@@ -17,6 +18,7 @@ from nesy_maniskill.skills.geometry import (
     place_yaws,
 )
 from nesy_maniskill.skills.motion import PlanResult, Trajectory
+from nesy_maniskill.skills.result import SkillResult
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
 
@@ -31,21 +33,31 @@ def place(
     on: ObjectEstimate | None = None,
     at: Sequence[float] | None = None,
     obstacles: Mapping[str, ObjectEstimate] | None = None,
-) -> ActionOutcome:
+) -> SkillResult:
     """Put the held object down on a target object (``on``) or on the table (``at``).
 
     ``on``: the target's estimate; the object is lowered until its bottom is
     ``release_gap`` above the target's estimated top (position.z + size.z / 2), with its
     long side along the target's. ``at``: a table position (x, y) or (x, y, yaw). The
-    hand then opens and rises by ``retreat``.
+    hand then opens and rises by ``retreat``. A placement that succeeds reports where it
+    put the object (:func:`resting_estimate`).
     """
+    outcome, resting = _place(arm, obj, on, at, obstacles)
+    return SkillResult.moving(outcome, obj, resting)
+
+
+def _place(
+    arm: Arm, obj: str, on: ObjectEstimate | None, at: Sequence[float] | None,
+    obstacles: Mapping[str, ObjectEstimate] | None,
+) -> tuple[ActionOutcome, ObjectEstimate | None]:
+    """:func:`place`'s outcome and, where it succeeded, the placed object's resting estimate."""
     if (on is None) == (at is None):
         raise ValueError("place needs exactly one of on= (a target estimate) or at= (a table x, y[, yaw])")
     target_name = TABLE if on is None else on.name
     run = arm.start(SymbolicAction(ActionKind.PLACE, (obj, target_name)))
     failure = arm.holding_failure(obj)
     if failure is not None:
-        return arm.done(run, failure, holding=None if arm.held is None else arm.held.name)
+        return arm.done(run, failure, holding=None if arm.held is None else arm.held.name), None
     held = arm.held
     others = arm.boxes({n: e for n, e in (obstacles or {}).items() if n not in (obj, target_name)})
     held_yaw = wrap_angle(closing_angle(arm.driver.tcp_pose()) + held.yaw_offset)
@@ -62,21 +74,21 @@ def place(
         turns = [held_yaw, wrap_angle(held_yaw + np.pi / 2), wrap_angle(held_yaw - np.pi / 2)]
         yaws = [float(at[2])] if len(at) == 3 else turns
     if arm.beyond_reach([spots[0][0], spots[0][1], surface]):
-        return arm.done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"])
+        return arm.done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"]), None
     arm.planner.set_obstacles(others)
     attempts: list[PlanResult] = []
     plan = _plan_release(arm, run, held, target_name, surface, spots, yaws, others, attempts)
     if plan is None:
-        return arm.plan_failed(run, attempts)
+        return arm.plan_failed(run, attempts), None
     segs, down, release, placed = plan
     run.info["methods"] = [s.method for s in segs]
     if not arm.execute(segs, run):
-        return arm.done(run, Failure.COLLISION)
+        return arm.done(run, Failure.COLLISION), None
     # Touching down a little early (an estimate a bit high) stops the arm: that is fine.
     run.info["touched_down_early"] = not arm.execute([down], run)
     if not arm.driver.grasping(obj):
         arm.let_go()
-        return arm.done(run, Failure.GRASP_SLIPPED)
+        return arm.done(run, Failure.GRASP_SLIPPED), None
     arm.driver.set_gripper(arm.robot.gripper_open, arm.config.open_steps)
     arm.let_go()
     # The object now stands where it was put: an obstacle for the way out.
@@ -84,7 +96,26 @@ def place(
     with arm.planner.ignoring([obj]):
         arm.retreat(release, run)
     arm.park(run)
-    return arm.done(run)
+    return arm.done(run), resting_estimate(arm.config, held, placed, surface, on)
+
+
+def resting_estimate(
+    config: SkillConfig, held: Held, placed: Box, surface: float, support: ObjectEstimate | None,
+) -> ObjectEstimate:
+    """Where a placement leaves the object, as the skill knows it (never read from the
+    simulator): the released box come down onto the surface it was lowered to (the
+    target's estimated top, or the table), its size the one the hand believes it holds.
+
+    The covariance is the placement's measured execution error
+    (:attr:`~nesy_maniskill.skills.config.SkillConfig.place_std`) and, the resting height
+    being the support's estimated top, the support's own height variance on z. The
+    visibility is 0: no camera has seen it there yet.
+    """
+    cov = np.diag(np.square(np.asarray(config.place_std, dtype=np.float64)))
+    if support is not None and support.covariance is not None:
+        cov[2, 2] += support.covariance[2][2]
+    position = (placed.center[0], placed.center[1], surface + held.size[2] / 2)
+    return ObjectEstimate(held.name, position, held.size, placed.yaw, visibility=0.0, covariance=cov)
 
 
 def _plan_release(
@@ -143,16 +174,16 @@ def table_spots(arm: Arm, obj: str, estimates: Mapping[str, ObjectEstimate]) -> 
     return free_table_spots(box, others, arm.config.table_region, prefer=held.picked_at)
 
 
-def place_on_table(arm: Arm, obj: str, estimates: Mapping[str, ObjectEstimate]) -> ActionOutcome:
+def place_on_table(arm: Arm, obj: str, estimates: Mapping[str, ObjectEstimate]) -> SkillResult:
     """``place(obj, table)``: up to :data:`TABLE_TRIES` spread-out free spots, nearest the
     pick first, until one is placed or fails for another reason than planning."""
     run = arm.start(SymbolicAction(ActionKind.PLACE, (obj, TABLE)))
     failure = arm.holding_failure(obj)
     if failure is not None:
-        return arm.done(run, failure)
+        return SkillResult(arm.done(run, failure))
     spots = table_spots(arm, obj, estimates)
     if not spots:
-        return arm.done(run, Failure.NO_FREE_SPOT)
+        return SkillResult(arm.done(run, Failure.NO_FREE_SPOT))
     tries: list[tuple[float, float]] = []
     for spot in spots:
         if all(np.hypot(spot[0] - t[0], spot[1] - t[1]) > SPOT_SPREAD for t in tries):
@@ -160,8 +191,11 @@ def place_on_table(arm: Arm, obj: str, estimates: Mapping[str, ObjectEstimate]) 
         if len(tries) == TABLE_TRIES:
             break
     for spot in tries:
-        outcome = place(arm, obj, at=spot, obstacles=estimates)
+        # Only attempts that never moved the arm are followed by another, so the last
+        # one's report of what moved is the call's.
+        result = place(arm, obj, at=spot, obstacles=estimates)
+        outcome = result.outcome
         if outcome.success or outcome.failure not in (Failure.UNREACHABLE, Failure.PLANNING_TIMEOUT):
             break
     run.info.update(outcome.info, spot=spot)
-    return arm.done(run, None if outcome.success else outcome.failure)
+    return replace(result, outcome=arm.done(run, None if outcome.success else outcome.failure))

@@ -12,7 +12,7 @@ import numpy as np
 import sapien
 
 from nesy_maniskill.skills.arm import Arm
-from nesy_maniskill.skills.config import Failure
+from nesy_maniskill.skills.config import Failure, SkillConfig
 from nesy_maniskill.skills.geometry import (
     Box,
     closing_angle,
@@ -22,6 +22,7 @@ from nesy_maniskill.skills.geometry import (
     unit2,
 )
 from nesy_maniskill.skills.motion import PlanResult, Trajectory
+from nesy_maniskill.skills.result import SkillResult
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate
 from nesy_maniskill.tasks.capture import SCENE_CAMERA
@@ -35,36 +36,61 @@ def push(
     distance: float,
     obstacles: Mapping[str, ObjectEstimate] | None = None,
     hidden: str = TABLE,
-) -> ActionOutcome:
+) -> SkillResult:
     """Push the object ``distance`` along a horizontal ``direction`` with the closed fingers.
 
     The outcome's action is ``push_obstacle(obj, hidden)``: the object the push is meant
-    to uncover (the table when the push is for its own sake).
+    to uncover (the table when the push is for its own sake). A push that succeeds
+    reports where it aimed to leave the object (:func:`pushed_estimate`).
     """
+    outcome, resting = _push(arm, obj, estimate, direction, distance, obstacles, hidden)
+    return SkillResult.moving(outcome, obj, resting)
+
+
+def _push(
+    arm: Arm, obj: str, estimate: ObjectEstimate, direction: Sequence[float], distance: float,
+    obstacles: Mapping[str, ObjectEstimate] | None, hidden: str,
+) -> tuple[ActionOutcome, ObjectEstimate | None]:
+    """:func:`push`'s outcome and, where it succeeded, the pushed object's resting estimate."""
     run = arm.start(SymbolicAction(ActionKind.PUSH_OBSTACLE, (obj, hidden)))
     cfg, planner, driver = arm.config, arm.planner, arm.driver
     box, others, refused = arm.approach_checks(run, obj, estimate, obstacles)
     if refused is not None:
-        return refused
+        return refused, None
     d = unit2(direction)
     end_box = box.moved([box.center[0] + d[0] * distance, box.center[1] + d[1] * distance, box.center[2]])
     attempts: list[PlanResult] = []
     plan = _plan_stroke(arm, obj, box, others, d, distance, attempts)
     if plan is None:
-        return arm.plan_failed(run, attempts)
+        return arm.plan_failed(run, attempts), None
     segs, stroke, end = plan
     run.info["methods"] = [s.method for s in segs]
     driver.set_gripper(arm.robot.gripper_closed, cfg.close_steps)
     if not arm.execute(segs, run):
         driver.set_gripper(arm.robot.gripper_open, cfg.open_steps)
-        return arm.done(run, Failure.COLLISION)
+        return arm.done(run, Failure.COLLISION), None
     pushed = arm.execute([stroke], run)
     planner.set_obstacles({**others, obj: end_box})
     with planner.ignoring([obj]):
         arm.retreat(end, run)
     driver.set_gripper(arm.robot.gripper_open, cfg.open_steps)
     arm.park(run)
-    return arm.done(run, None if pushed else Failure.COLLISION)
+    if not pushed:
+        return arm.done(run, Failure.COLLISION), None
+    return arm.done(run), pushed_estimate(cfg, estimate, end_box)
+
+
+def pushed_estimate(config: SkillConfig, estimate: ObjectEstimate, end: Box) -> ObjectEstimate:
+    """Where a push leaves the object, as the skill knows it (never read from the
+    simulator): its box slid to the stroke's commanded end, with the push's measured
+    execution error (:attr:`~nesy_maniskill.skills.config.SkillConfig.push_std`) added to
+    the estimate's own covariance where it states one (a push moves the error along with
+    the object). The visibility is 0: no camera has seen it there yet.
+    """
+    cov = np.diag(np.square(np.asarray(config.push_std, dtype=np.float64)))
+    if estimate.covariance is not None:
+        cov += np.asarray(estimate.covariance)
+    return ObjectEstimate(estimate.name, end.center, estimate.size, end.yaw, visibility=0.0, covariance=cov)
 
 
 def _plan_stroke(
@@ -97,7 +123,7 @@ def _plan_stroke(
     return None
 
 
-def push_obstacle(arm: Arm, obstacle: str, hidden: str, estimates: Mapping[str, ObjectEstimate]) -> ActionOutcome:
+def push_obstacle(arm: Arm, obstacle: str, hidden: str, estimates: Mapping[str, ObjectEstimate]) -> SkillResult:
     """``push_obstacle(obstacle, hidden)``: push ``obstacle`` sideways off the scene
     camera's line of sight to ``hidden``, as far as :func:`push_aside` says."""
     direction, distance = push_aside(

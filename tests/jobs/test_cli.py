@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[2]
 HEAVY = ("torch", "mani_skill", "sapien", "scipy.stats", "matplotlib")
 LIGHT_HELP = [[], ["eval"], ["report"], ["theory"], ["demo"], ["generate-data"], ["train"], ["train-rgbd"],
               ["bench", "tasks"], ["bench", "planner"], ["bench", "pomdp"], ["bench", "mrf"],
-              ["bench", "skills"], ["bench"]]
+              ["bench", "skills"], ["bench", "placement"], ["bench"]]
 """Sub-commands whose ``--help`` imports none of :data:`HEAVY`."""
 
 

@@ -22,7 +22,7 @@ from nesy_maniskill.jobs.bench.skills import main as bench_main  # noqa: E402
 from nesy_maniskill.skills import Failure, SkillConfig, SkillLibrary  # noqa: E402
 from nesy_maniskill.skills.oracle import true_estimates  # noqa: E402
 from nesy_maniskill.skills.push import scene_camera_xy  # noqa: E402
-from nesy_maniskill.symbolic.actions import TABLE, ActionKind, SymbolicAction  # noqa: E402
+from nesy_maniskill.symbolic.actions import TABLE, ActionKind, Moved, SymbolicAction  # noqa: E402
 from nesy_maniskill.symbolic.atoms import On, Relation  # noqa: E402
 from nesy_maniskill.tasks.capture import SCENE_CAMERA, WRIST_CAMERA, CameraCapture  # noqa: E402
 
@@ -69,27 +69,42 @@ def test_pick_lifts_the_object_into_the_grasp(scene):
     z0 = scene.pos(a)[2]
     est = true_estimates(scene.env)
     t0 = int(scene.env.unwrapped.elapsed_steps[0])
-    out = lib.pick(a, est[a], est)
+    result = lib.pick(a, est[a], est)
+    out = result.outcome
     assert out.success, out
+    assert result.moved == Moved(a)  # in the hand: moved, to no resting pose
     assert out.action == SymbolicAction(ActionKind.PICK, (a,)) and out.steps > 0 and out.seconds > 0
     assert int(scene.env.unwrapped.elapsed_steps[0]) - t0 == out.steps
     assert scene.pos(a)[2] - z0 > 0.05
     assert lib.driver.grasping(a) and scene.env.unwrapped.holding() == a
     again = lib.pick(a, est[a], est)
-    assert not again.success and again.failure == Failure.ALREADY_HOLDING and again.steps == 0
+    assert not again.outcome.success and again.outcome.failure == Failure.ALREADY_HOLDING and again.outcome.steps == 0
+    assert again.moved is None  # refused before the arm moved: nothing moved
 
 
 def test_place_leaves_it_on_the_target(scene):
     lib, a, b = scene.reset()
     est = true_estimates(scene.env)
-    assert lib.pick(a, est[a], est).success
+    assert lib.pick(a, est[a], est).outcome.success
     far = lib.place(a, at=(2.0, 0.0), obstacles=est)
-    assert not far.success and far.failure == Failure.UNREACHABLE and far.steps == 0
-    out = lib.place(a, on=est[b], obstacles=est)
+    assert not far.outcome.success and far.outcome.failure == Failure.UNREACHABLE and far.outcome.steps == 0
+    assert far.moved is None
+    result = lib.execute(SymbolicAction(ActionKind.PLACE, (a, b)), est)
+    out = result.outcome
     assert out.success, out
     lib.driver.wait(10)
     assert On(a, b) in scene.env.unwrapped.symbolic_state()
     assert lib.held is None and scene.env.unwrapped.holding() is None
+    # The commanded resting pose, from the estimates alone: where the release was aimed,
+    # come down onto b's estimated top, with the placement's execution covariance.
+    rest = result.moved.resting
+    assert result.moved.name == a and rest.name == a and rest.visibility == 0.0
+    release = out.info["release"]
+    np.testing.assert_allclose(rest.position[:2], release["xy"])
+    assert rest.position[2] == pytest.approx(est[b].position[2] + est[b].size[2] / 2 + est[a].size[2] / 2)
+    assert rest.yaw == release["yaw"] and rest.size == est[a].size
+    np.testing.assert_allclose(rest.covariance_matrix, np.diag(np.square(SkillConfig().place_std)))
+    assert np.linalg.norm(scene.pos(a) - np.asarray(rest.position)) < 0.01  # and the object rests there
 
 
 def test_place_on_the_table_finds_a_free_spot(scene):
@@ -101,6 +116,8 @@ def test_place_on_the_table_finds_a_free_spot(scene):
     out = result.outcome
     assert out.success, out
     assert result.capture is None  # only look_closer renders
+    rest = result.moved.resting
+    np.testing.assert_allclose(rest.position, (*out.info["spot"], est[a].size[2] / 2), atol=1e-9)
     lib.driver.wait(10)
     u = scene.env.unwrapped
     assert not any(atom.args[0] == a for atom in u.symbolic_state().of(Relation.ON))
@@ -115,13 +132,17 @@ def test_push_moves_the_object_along_the_direction(scene):
     est = true_estimates(scene.env)
     start = scene.pos(b)
     direction = -start[:2] / np.linalg.norm(start[:2])  # towards the middle of the table
-    out = lib.push(b, est[b], direction, 0.06, est)
+    result = lib.push(b, est[b], direction, 0.06, est)
+    out = result.outcome
     assert out.success, out
     assert out.action == SymbolicAction(ActionKind.PUSH_OBSTACLE, (b, TABLE))
     lib.driver.wait(5)
     moved = scene.pos(b)[:2] - start[:2]
     assert moved @ direction > 0.02
     assert abs(scene.pos(b)[2] - start[2]) < 0.01  # slid, not tipped or lifted
+    rest = result.moved.resting  # commanded: the estimate slid by the push's distance
+    np.testing.assert_allclose(rest.position, (*(np.asarray(est[b].position[:2]) + 0.06 * direction), est[b].position[2]))
+    assert np.linalg.norm(scene.pos(b)[:2] - np.asarray(rest.position[:2])) < 0.03
 
 
 def test_push_obstacle_moves_it_sideways_off_the_cameras_line(scene):
@@ -161,15 +182,15 @@ def test_unreachable_and_misuse_are_results_or_clear_errors(scene):
     lib, a, b = scene.reset()
     est = true_estimates(scene.env)
     far = dataclasses.replace(est[a], position=(2.0, 0.0, est[a].position[2]))
-    out = lib.pick(a, far, est)
+    out = lib.pick(a, far, est).outcome
     assert not out.success and out.failure == Failure.UNREACHABLE and out.steps == 0
     # within the coarse reach bound, so inverse kinematics has to find out
     off_table = dataclasses.replace(est[a], position=(0.38, 0.3, est[a].position[2]))
-    out = lib.pick(a, off_table, est)
+    out = lib.pick(a, off_table, est).outcome
     assert not out.success and out.failure == Failure.UNREACHABLE and out.steps == 0, out
     wide = dataclasses.replace(est[a], size=(0.12, 0.12, est[a].size[2]))
-    assert lib.pick(a, wide, est).failure == Failure.TOO_WIDE
-    assert lib.place(a, on=est[b], obstacles=est).failure == Failure.NOT_HOLDING
+    assert lib.pick(a, wide, est).outcome.failure == Failure.TOO_WIDE
+    assert lib.place(a, on=est[b], obstacles=est).outcome.failure == Failure.NOT_HOLDING
     assert lib.execute(SymbolicAction(ActionKind.PLACE, (a, TABLE)), est).outcome.failure == Failure.NOT_HOLDING
     with pytest.raises(ValueError, match="no estimate"):
         lib.execute(SymbolicAction(ActionKind.PICK, ("nope",)), est)
@@ -183,7 +204,7 @@ def test_stepping_through_env_step_works_too(scene):
     lib = SkillLibrary(scene.env, config=SkillConfig(step_through_env=True, park=False))
     a, _ = scene.a_b()
     est = true_estimates(scene.env)
-    out = lib.pick(a, est[a], est)
+    out = lib.pick(a, est[a], est).outcome
     assert out.success, out
     assert scene.env.unwrapped.holding() == a
 

@@ -100,7 +100,7 @@ def _nudge(env, lib: SkillLibrary, obj: str, blockers: set[str]) -> CallRecord |
         d = d / max(1e-6, float(np.linalg.norm(d)))
         if np.linalg.norm(here + 0.06 * d - base) > np.linalg.norm(here - base) + 0.01:
             continue
-        out = lib.push(obj, est[obj], d, 0.06, est)
+        out = lib.push(obj, est[obj], d, 0.06, est).outcome
         if out.steps > 0 or out.failure not in PLANNING_FAILURES:
             break
     return None if out is None else CallRecord("push", out.success, out.failure, out.steps, out.seconds)
