@@ -35,6 +35,7 @@ _HOMES = {
     "available_translators": "registry",
     "make_translator": "registry",
     "register_translator": "registry",
+    "Tracker": "tracking",
     "BeliefSpace": "wrapper",
     "SymbolicPerceptionWrapper": "wrapper",
 }
