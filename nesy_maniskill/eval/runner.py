@@ -3,9 +3,13 @@
 The runner is the only place where the three meet, and every hop is a typed value:
 the :class:`~nesy_maniskill.perception.perceiver.Perceiver` returns a ``Percept``, the
 policy a ``Decision`` for the percept's belief and the last ``ActionOutcome``, the skills
-a :class:`~nesy_maniskill.skills.result.SkillResult` whose outcome goes to the policy and
+a :class:`~nesy_maniskill.skills.result.SkillResult` whose outcome goes to the policy,
 whose capture (``look_closer``'s wrist view) goes to the perceiver, which fuses it into
-the belief. Envs and perceivers are built once per worker and kept in its cache.
+the belief, and whose report of the object it moved goes to the episode's
+:class:`~nesy_maniskill.perception.tracking.Tracker`, which carries the commanded pose
+into every later belief until a view says otherwise. The belief a policy acts on, and
+that the skills are handed, is the tracked one, whatever the policy. Envs and perceivers
+are built once per worker and kept in its cache.
 
 The simulator's state is read only to score the episode (the env's verdict after every
 executed action and at the end), and to store the true state beside the first belief
@@ -26,6 +30,7 @@ from nesy_maniskill.eval.episode import (
     Verdict,
 )
 from nesy_maniskill.eval.records import save_frame, to_jsonable
+from nesy_maniskill.perception.tracking import Tracker
 from nesy_maniskill.skills.result import SkillResult
 from nesy_maniskill.symbolic.actions import ActionOutcome
 
@@ -88,6 +93,10 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     perception_ms = [percept.ms_total]
     policy.reset(base.object_names, base.goal, spec.seed)
 
+    # The belief a policy acts on and the skills move to: the percept's, with the poses the
+    # skills commanded carried in (the percept itself stays perception's own, so a close
+    # look fuses into the views alone and the tracker counts each source once).
+    tracker, belief = Tracker(), percept.belief
     decisions: list[DecisionRecord] = []
     actions = info_actions = 0
     last: ActionOutcome | None = None
@@ -98,7 +107,7 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
         success_once = success_once or bool(base.evaluate()["success"][0])  # scoring only
         if policy.reads_frames:  # a policy that acts from pixels sees the sensor frame
             policy.see(percept.frame)
-        decision = policy.act(percept.belief, last)
+        decision = policy.act(belief, last)
         info = to_jsonable({**decision.info, **scoring, **_mrf_energies(percept)})
         scoring = {}
         if decision.action is None:
@@ -107,15 +116,17 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
             break
         action = decision.action
         try:
-            result = skills.execute(action, percept.belief.estimates)
+            result = skills.execute(action, belief.estimates)
         except ValueError as e:  # an action the skills cannot even attempt (e.g. unknown object)
             result = SkillResult(ActionOutcome(action, False, failure=f"invalid_action: {e}"))
         actions += 1
         info_actions += action.kind.informative
+        tracker = tracker.moved(result.moved)
         if result.capture is not None:  # look_closer's wrist view, for perception only
             percept = perceiver.look_closer(percept.belief, result.capture)
         else:
             percept = perceiver.perceive()
+        tracker, belief = tracker.perceived(percept.belief)
         perception_ms.append(percept.ms_total)
         decisions.append(DecisionRecord(
             str(action), decision.reason, decision.plan_ms, decision.uncertainty,
