@@ -52,14 +52,16 @@ class Cloud:
     """One frame's pixels in the world: ``points`` (H, W, 3) world points (NaN without
     depth), ``height`` (H, W) above the table plane (NaN without depth), ``candidate``
     (H, W) pixels that may belong to an object, ``sigma_depth`` the measured per-pixel
-    depth noise, ``margin`` (H, W) the height above the plane from which each pixel is a
-    candidate,
+    depth noise, ``spread`` (H, W) the table's robust height spread at each pixel's depth
+    (stereo's disparity steps, which the per-pixel noise misses), ``margin`` (H, W) the
+    height above the plane from which each pixel is a candidate,
     ``plane`` (normal (3,), offset) with ``height = normal . p + offset``."""
 
     points: np.ndarray
     height: np.ndarray
     candidate: np.ndarray
     sigma_depth: float
+    spread: np.ndarray
     margin: np.ndarray
     normal: np.ndarray
     offset: float
@@ -158,7 +160,8 @@ def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Clou
     height = points @ normal + offset  # NaN without depth
     table = (np.abs(np.nan_to_num(height, nan=np.inf)) < config.inlier_tol).astype(np.int32)
     sigma = depth_noise_std(depth, table, np.array([1]))
-    margin = config.base_margin + config.noise_margin * np.maximum(sigma, _table_spread(depth, height, valid))
+    spread = _table_spread(depth, height, valid)
+    margin = config.base_margin + config.noise_margin * np.maximum(sigma, spread)
     if frame.catalogue:  # never so high that the lowest object could not show above it
         margin = np.minimum(margin, 0.5 * min(spec.size[2] for spec in frame.catalogue))
     with np.errstate(invalid="ignore"):
@@ -175,4 +178,4 @@ def build_cloud(frame: SensorFrame, config: CloudConfig = CloudConfig()) -> Clou
         keep = candidate.copy()
         keep[candidate] = ~np.isfinite(d)
         candidate = keep
-    return Cloud(points, height, candidate, float(sigma), margin, normal, offset)
+    return Cloud(points, height, candidate, float(sigma), spread, margin, normal, offset)

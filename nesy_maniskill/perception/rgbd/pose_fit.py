@@ -75,7 +75,7 @@ class PoseFitConfig:
 
     # registration (small_gicp PLANE_ICP; its defaults are LiDAR-scale)
     downsampling: float = 0.004  # voxel of the segment's points
-    max_points: int = 400  # more after downsampling: coarser voxels (a large face)
+    max_points: int = 200  # more after downsampling: coarser voxels (a large face)
     min_points: int = 8  # fewer after downsampling: no fit
     model_spacing: float = 0.005  # model surface sampling
     max_correspondence: float = 0.025  # first round; shrinks by 0.7 a round ...
@@ -84,7 +84,7 @@ class PoseFitConfig:
     iterations_per_round: int = 3
     normal_neighbours: int = 10
     converged_step: float = 2e-4  # m (+ 0.05 m per radian of yaw) between rounds
-    camera_grid: float = 0.05  # lattice of camera positions the facing sets are built for
+    camera_step: float = 0.2  # lattice of camera directions (rad) and log-ranges the facing sets are built for
     facing_change: float = 0.03  # share of changed facing points that rebuilds the target
     # starts and scoring
     height_agreement: float = 0.01  # support and top disagree by more: also a free-height start
@@ -92,7 +92,9 @@ class PoseFitConfig:
     inlier_distance: float = 0.008
     free_space_tolerance: float = 0.01  # + 3 depth sigmas: seen past a model point by more
     search_free: float = 0.1  # free-space share of the best fit that widens the search ...
-    search_radius: float = 0.5  # ... to 8 starts this share of the short side around it
+    search_radius: float = 0.5  # ... to 8 starts this share of the short side around it,
+    search_rounds: int = 2  # each refined this many rounds, the best ``search_keep`` ...
+    search_keep: int = 2  # ... of them to the end
     # covariance
     correlation: float = 2.0  # neighbouring points are not independent: H counts them this much less
     full_points: int = 60  # fewer inliers: covariance scaled by full_points / inliers
@@ -100,19 +102,21 @@ class PoseFitConfig:
     pixel_floor: float = 0.2  # pixels: x, y of edges the plane fit does not see
     occlusion_std: float = 0.05  # x shares of the outline hidden ...
     truncation_std: float = 0.2  # ... and cut by the border, of the model's long side
-    free_space_std: float = 1.0  # x free-space share, of the long side
-    outlier_std: float = 0.5  # x share of segment points not explained, of the long side
+    free_space_std: float = 0.5  # x free-space share, of the long side
+    outlier_std: float = 0.25  # x share of segment points not explained, of the long side
     support_std: float = 0.002  # height of a measured support (table plane, lower top)
+    surface_offset: float = 1.0  # x depth sigma: the whole seen surface may sit off along the view ray
     prior_std_xy: float = 0.03  # where the view says nothing (one flat face) ...
     prior_std_z: float = 0.03  # ... the start's uncertainty stands
     shape_source: ShapeSource = "auto"
 
     def __post_init__(self) -> None:
         for name in ("downsampling", "max_correspondence", "min_correspondence", "inlier_distance",
-                     "correlation", "prior_std_xy", "prior_std_z", "camera_grid"):
+                     "correlation", "prior_std_xy", "prior_std_z", "camera_step"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("rounds", "iterations_per_round", "min_points", "max_points", "full_points"):
+        for name in ("rounds", "iterations_per_round", "min_points", "max_points", "full_points",
+                     "search_rounds", "search_keep"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
         if self.min_correspondence > self.max_correspondence:
@@ -202,16 +206,21 @@ def _yaw_of(pose: np.ndarray) -> float:
     return float(np.arctan2(pose[1, 0], pose[0, 0]))
 
 
-def _camera_cell(pose: np.ndarray, camera: np.ndarray, grid: float) -> tuple[int, int, int]:
-    """The camera's position in the model's frame, on a ``grid``-metre lattice: the
-    facing set is computed from the lattice point, so nearby poses share one target."""
-    cam_local = pose[:3, :3].T @ (camera - pose[:3, 3])
-    return tuple(int(v) for v in np.round(cam_local / grid))
+def _camera_cell(pose: np.ndarray, camera: np.ndarray, step: float) -> tuple[int, int, int]:
+    """The camera's position in the model's frame on a spherical lattice (azimuth and
+    elevation in ``step`` radians, log-range in ``step``): the facing set is computed
+    from the lattice point, so nearby poses, and the many scenes that see an object from
+    about the same direction and range, share one target."""
+    x, y, z = pose[:3, :3].T @ (camera - pose[:3, 3])
+    r = max(float(np.sqrt(x * x + y * y + z * z)), 1e-6)
+    return (round(np.arctan2(y, x) / step), round(np.arcsin(np.clip(z / r, -1.0, 1.0)) / step),
+            round(np.log(r) / step))
 
 
-def _facing(model: ModelShape, cell: tuple[int, int, int], grid: float) -> np.ndarray:
+def _facing(model: ModelShape, cell: tuple[int, int, int], step: float) -> np.ndarray:
     """(M,) bool: the model points whose outward normal faces a camera at ``cell``."""
-    cam_local = np.asarray(cell, dtype=float) * grid
+    az, el, r = (v * step for v in cell)
+    cam_local = np.exp(r) * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     return np.einsum("ij,ij->i", model.normals, cam_local - model.points) > 0
 
 
@@ -228,11 +237,12 @@ class _Target:
     kdtree: cKDTree
 
 
-@lru_cache(maxsize=1024)
-def _target(model: ModelShape, cell: tuple[int, int, int], grid: float, neighbours: int) -> _Target:
+@lru_cache(maxsize=8192)
+def _target(model: ModelShape, cell: tuple[int, int, int], step: float, neighbours: int) -> _Target:
     """The model's surface facing a camera at lattice point ``cell``, built once per
-    model and cell (a few ms: a fit mostly stays in one or two cells, scenes repeat them)."""
-    mask = _facing(model, cell, grid)
+    model and cell (about 2 ms, the normals' estimate most of it: a fit mostly stays in
+    one or two cells, and scenes repeat them)."""
+    mask = _facing(model, cell, step)
     pts, nrm = model.points[mask], model.normals[mask]
     cloud = small_gicp.PointCloud(pts)
     tree = small_gicp.KdTree(cloud)
@@ -263,18 +273,20 @@ class _Candidate:
 
 def _refine(
     model: ModelShape, source: small_gicp.PointCloud, start: np.ndarray, camera: np.ndarray,
-    rest_z: float | None, config: PoseFitConfig,
+    rest_z: float | None, config: PoseFitConfig, rounds: range | None = None,
 ) -> _Candidate:
     """Upright point-to-plane ICP of the segment onto the model's camera-facing points,
     the facing part chosen again after each round (kept while it changes by less than
     ``facing_change`` of its points: building a target is the costly step); with
-    ``rest_z``, the height stays there (the model rests on its support)."""
+    ``rest_z``, the height stays there (the model rests on its support). ``rounds`` (of
+    the correspondence schedule; all by default) lets a search refine many starts a
+    little and carry on with the best."""
     has_yaw = model.yaw_period > 0
     pose, converged, h4 = start, False, np.zeros((4, 4))
-    grid, nb = config.camera_grid, config.normal_neighbours
-    cell = _camera_cell(pose, camera, grid)
-    target = _target(model, cell, grid, nb)
-    for k in range(config.rounds):
+    lattice, nb = config.camera_step, config.normal_neighbours
+    cell = _camera_cell(pose, camera, lattice)
+    target = _target(model, cell, lattice, nb)
+    for k in range(config.rounds) if rounds is None else rounds:
         corr = max(config.min_correspondence, config.max_correspondence * 0.7**k)
         result = small_gicp.align(
             target.cloud, source, target.tree, init_T_target_source=_rigid_inverse(pose),
@@ -286,12 +298,12 @@ def _refine(
         turn = abs(wrap_angle(_yaw_of(new) - _yaw_of(pose)))
         step = float(np.linalg.norm(new[:3, 3] - pose[:3, 3])) + 0.05 * turn
         pose = new
-        moved = _camera_cell(pose, camera, grid)
+        moved = _camera_cell(pose, camera, lattice)
         if moved != cell:
             cell = moved
-            changed = np.count_nonzero(_facing(model, cell, grid) != target.mask)
+            changed = np.count_nonzero(_facing(model, cell, lattice) != target.mask)
             if changed > config.facing_change * len(target.points):
-                target = _target(model, cell, grid, nb)
+                target = _target(model, cell, lattice, nb)
                 continue
         if step < config.converged_step and corr <= config.min_correspondence * 1.0001:
             converged = True
@@ -396,32 +408,41 @@ def fit_pose(
         yaws = [0.0]
     tol = config.free_space_tolerance + 3 * depth_sigma
     best: _Scored | None = None
-    best_start: tuple[float, float | None, float] | None = None
+    best_start: tuple[float, float | None] | None = None
 
-    def search(heights: list[tuple[float, float | None]], turns: list[float], offsets: list[np.ndarray]) -> None:
-        nonlocal best, best_start
-        for z, rest_z in heights:
-            for y0 in turns:
-                for off in offsets:
-                    start = _pose(np.array([centre_xy[0] + off[0], centre_xy[1] + off[1], z]), y0)
-                    cand = _scored(_refine(model, source, start, view.camera, rest_z, config), src, view, tol, config)
-                    # a free height must do clearly better than resting on the measured support
-                    margin = config.support_margin if best and best.candidate.resting and not cand.candidate.resting else 0.0
-                    if best is None or cand.score > best.score + margin:
-                        best, best_start = cand, (z, rest_z, y0)
-
-    search(starts, yaws, [np.zeros(2)])
+    for z, rest_z in starts:
+        for y0 in yaws:
+            start = _pose(np.array([centre_xy[0], centre_xy[1], z]), y0)
+            cand = _scored(_refine(model, source, start, view.camera, rest_z, config), src, view, tol, config)
+            # a free height must do clearly better than resting on the measured support
+            margin = config.support_margin if best and best.candidate.resting and not cand.candidate.resting else 0.0
+            if best is None or cand.score > best.score + margin:
+                best, best_start = cand, (z, rest_z)
     if best is not None and best_start is not None and best.free > config.search_free:
         # the model sits partly where the sensor saw empty space: the start was off (a
-        # box estimate's centre can be several cm towards the camera); try around it
+        # box estimate's centre can be several cm towards the camera); try around it,
+        # each start a few rounds, the most promising to the end
+        z, rest_z = best_start
         r = config.search_radius * float(min(model.size[0], model.size[1]))
-        ring = [r * np.array([np.cos(a), np.sin(a)]) for a in np.arange(8) * np.pi / 4]
-        search([best_start[:2]], yaws, ring)
+        coarse = range(min(config.search_rounds, config.rounds))
+        tried = []
+        for a in np.arange(8) * np.pi / 4:
+            for y0 in yaws:
+                start = _pose(np.array([centre_xy[0] + r * np.cos(a), centre_xy[1] + r * np.sin(a), z]), y0)
+                tried.append(_scored(_refine(model, source, start, view.camera, rest_z, config, coarse), src, view, tol, config))
+        tried.sort(key=lambda c: -c.score)
+        for cand in tried[: config.search_keep]:
+            done = _refine(model, source, cand.candidate.pose, view.camera, rest_z, config,
+                           range(len(coarse), config.rounds))
+            scored = _scored(done, src, view, tol, config)
+            if scored.score > best.score:
+                best = scored
     if best is None:
         return None
     cand, share, rms, free, n_in, score = best.candidate, best.share, best.rms, best.free, best.inliers, best.score
     s_std = config.support_std if support_std is None else support_std
-    cov = _covariance(cand, model, n_in, share, rms, free, depth_sigma, pixel_size, s_std, occluded, truncated, config)
+    cov = _covariance(cand, model, n_in, share, rms, free, depth_sigma, pixel_size, s_std, occluded, truncated,
+                      view.camera, config)
     fit_yaw = wrap_angle(_yaw_of(cand.pose), model.yaw_period)
     cov.setflags(write=False)
     return PoseFit(
@@ -443,7 +464,7 @@ def fit_pose(
 def _covariance(
     cand: _Candidate, model: ModelShape, n_inliers: int, share: float, rms: float, free: float,
     depth_sigma: float, pixel_size: float, support_std: float, occluded: float, truncated: float,
-    config: PoseFitConfig,
+    camera: np.ndarray, config: PoseFitConfig,
 ) -> np.ndarray:
     """(4, 4) covariance over (x, y, z, yaw) (see the module doc)."""
     sigma2 = max(rms if np.isfinite(rms) else 0.0, depth_sigma, 1e-4) ** 2
@@ -472,6 +493,15 @@ def _covariance(
     )
     floor_xy = config.floor_std**2 + (config.pixel_floor * pixel_size) ** 2  # edges: to a fraction of a pixel
     cov[:3, :3] += np.diag([floor_xy + extra_xy] * 2 + [config.floor_std**2])
+    # the sensor's error is correlated over a surface (stereo's matching windows and
+    # disparity steps, a depth camera's bias at a range): all the seen points may sit
+    # off together along the view ray, which no number of points averages out; a height
+    # held on the support keeps only the ray's horizontal part
+    ray = cand.pose[:3, 3] - camera
+    ray = ray / max(float(np.linalg.norm(ray)), 1e-9)
+    if cand.resting:
+        ray[2] = 0.0
+    cov[:3, :3] += (config.surface_offset * depth_sigma) ** 2 * np.outer(ray, ray)
     if model.yaw_period == 0:
         cov[3, :], cov[:, 3] = 0.0, 0.0
         cov[3, 3] = np.pi**2 / 3  # uniform over a full turn: a cylinder has no yaw
@@ -499,7 +529,8 @@ def fit_segment(
         support_std=support_std,
         top_z=ground + measure.top,
         low_z=ground + measure.low,
-        depth_sigma=cloud.sigma_depth,
+        # the per-pixel noise, or the table's spread at the segment's depth where larger
+        depth_sigma=max(cloud.sigma_depth, float(np.median(cloud.spread[measure.rows, measure.cols]))),
         pixel_size=measure.px,
         occluded=measure.occluded,
         truncated=measure.truncated,
