@@ -28,7 +28,10 @@ class BoxUncertaintyConfig:
     length understates what may hide behind an occluder), and a share ``t`` of the
     outline on the image border ``truncation_std * t * max(length, hidden_extent)``
     (beyond the border nothing bounds the object); below ``full_pixels`` visible pixels
-    every std grows as ``sqrt(full_pixels / n)``. A bottom within ``snap_tol`` of the
+    every std grows as ``sqrt(full_pixels / n)``. The camera never sees an object's far
+    side, so a box drawn round the seen points leans towards the camera by a share of its
+    depth: ``far_side_std`` times the footprint's mean side is added along the horizontal
+    view direction (:func:`box_covariance`). A bottom within ``snap_tol`` of the
     support under it, or whose lowest outline is hidden for more than
     ``bottom_occluded_share``, snaps down to that support. The defaults were chosen on
     150 rendered YCB scenes of the three tasks (reset seeds 1000-1149, which neither the
@@ -38,6 +41,7 @@ class BoxUncertaintyConfig:
     """
 
     snap_tol: float = 0.03
+    far_side_std: float = 0.12
     bottom_occluded_share: float = 0.3
     base_std: float = 0.0015
     pixel_std: float = 0.3
@@ -55,7 +59,7 @@ class BoxUncertaintyConfig:
             raise ValueError(f"full_pixels must be an integer >= 1, got {self.full_pixels!r}")
         if self.base_std <= 0:
             raise ValueError(f"base_std must be > 0, got {self.base_std!r}")
-        for name in ("pixel_std", "occlusion_std", "truncation_std", "hidden_extent", "snap_tol"):
+        for name in ("pixel_std", "occlusion_std", "truncation_std", "hidden_extent", "snap_tol", "far_side_std"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
         if not 0.0 <= self.bottom_occluded_share <= 1.0:
@@ -91,11 +95,21 @@ def bottom_std(meas: float, bridged: float) -> float:
     return float(np.hypot(meas, 0.5 * bridged))
 
 
-def box_covariance(sigma_xy: float, sigma_top: float, sigma_bottom: float, length: float) -> np.ndarray:
+def box_covariance(
+    sigma_xy: float, sigma_top: float, sigma_bottom: float, length: float,
+    view_xy: np.ndarray | None = None, far_side: float = 0.0,
+) -> np.ndarray:
     """The (4, 4) covariance over (x, y, z, yaw) of a box with these stds whose long
-    side is ``length``: x and y independent with ``sigma_xy``; the centre height, the
-    mean of top and bottom, with half their stds in quadrature; the yaw of a side whose
-    two ends each move by ``sigma_xy`` across it, ``sqrt(2) sigma_xy / length``, at most
-    a uniform turn's modulo pi (the box is the same turned by half a turn)."""
+    side is ``length``: x and y independent with ``sigma_xy``, plus ``far_side**2``
+    along the horizontal view direction ``view_xy`` (from the camera to the box; the
+    unseen far side, see :class:`BoxUncertaintyConfig`); the centre height, the mean of
+    top and bottom, with half their stds in quadrature; the yaw of a side whose two ends
+    each move by ``sigma_xy`` across it, ``sqrt(2) sigma_xy / length``, at most a uniform
+    turn's modulo pi (the box is the same turned by half a turn)."""
     yaw = min(np.sqrt(2.0) * sigma_xy / max(length, 1e-6), np.pi / np.sqrt(12.0))
-    return np.diag([sigma_xy**2, sigma_xy**2, (sigma_top**2 + sigma_bottom**2) / 4, yaw**2])
+    cov = np.diag([sigma_xy**2, sigma_xy**2, (sigma_top**2 + sigma_bottom**2) / 4, yaw**2])
+    if view_xy is not None and far_side > 0:
+        u = np.asarray(view_xy, dtype=float)[:2]
+        u = u / max(float(np.linalg.norm(u)), 1e-9)
+        cov[:2, :2] += far_side**2 * np.outer(u, u)
+    return cov

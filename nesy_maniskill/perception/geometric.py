@@ -128,6 +128,7 @@ class GeometricTranslator(Translator):
         observations = self.observe(frame)
         names = frame.object_names
         n = len(names)
+        camera = frame.cam2world[:3, 3]
         seen = np.array([o in observations for o in names], dtype=bool)
         probs = uninformative_probs(n)
         if seen.any():
@@ -151,7 +152,9 @@ class GeometricTranslator(Translator):
         estimates = {
             o.name: ObjectEstimate(
                 o.name, o.centre, o.size, o.yaw, o.visibility,
-                box_covariance(o.sigma_xy, o.sigma_top, o.sigma_bottom, o.size[0]),
+                box_covariance(o.sigma_xy, o.sigma_top, o.sigma_bottom, o.size[0],
+                               np.asarray(o.centre[:2]) - camera[:2],
+                               self.config.far_side_std * (o.size[0] + o.size[1]) / 2),
             )
             for o in observations.values()
         }

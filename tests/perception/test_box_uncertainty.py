@@ -50,3 +50,14 @@ def test_a_box_covariance_holds_its_stds_and_a_yaw_from_its_long_side():
     np.testing.assert_allclose(np.sqrt(np.diag(cov))[:3], [0.004, 0.004, np.hypot(0.002, 0.006) / 2])
     assert np.sqrt(cov[3, 3]) == pytest.approx(np.sqrt(2) * 0.004 / 0.1)
     assert np.sqrt(box_covariance(0.05, 0.0, 0.0, 0.01)[3, 3]) == pytest.approx(np.pi / np.sqrt(12))  # no better than a guess
+
+
+def test_the_unseen_far_side_widens_a_box_along_the_view_only():
+    from nesy_maniskill.perception.box_uncertainty import box_covariance
+
+    cov = box_covariance(0.004, 0.002, 0.002, 0.1, view_xy=np.array([0.0, 2.0]), far_side=0.01)
+    assert cov[0, 0] == pytest.approx(0.004**2)  # across the view: as seen
+    assert cov[1, 1] == pytest.approx(0.004**2 + 0.01**2)  # along it: the far side unseen
+    assert cov[0, 1] == pytest.approx(0.0)
+    turned = box_covariance(0.004, 0.002, 0.002, 0.1, view_xy=np.array([1.0, 1.0]), far_side=0.01)
+    assert turned[0, 1] == pytest.approx(0.01**2 / 2) and np.trace(turned) == pytest.approx(np.trace(cov))

@@ -68,10 +68,15 @@ def test_positions_within_two_centimetres(stack, primitive_env):
         assert sorted(est.size[:2]) == pytest.approx(sorted(spec.size[:2]), abs=0.015)
         assert est.size[2] == pytest.approx(spec.size[2], abs=0.01)
     obs = translator.observe(frame)
-    for name in (scene.top, scene.base, scene.far):  # the covariance is the box stds'
-        std = belief.estimates[name].position_std
+    camera = frame.cam2world[:3, 3]
+    for name in (scene.top, scene.base, scene.far):
+        # the covariance is the box stds', and the unseen far side along the view
+        cov = belief.estimates[name].covariance_matrix
         o = obs[name]
-        assert std == pytest.approx((o.sigma_xy, o.sigma_xy, np.hypot(o.sigma_top, o.sigma_bottom) / 2))
+        u = (np.asarray(o.centre[:2]) - camera[:2]) / np.linalg.norm(np.asarray(o.centre[:2]) - camera[:2])
+        far = translator.config.far_side_std * (o.size[0] + o.size[1]) / 2
+        assert cov[:2, :2] == pytest.approx(o.sigma_xy**2 * np.eye(2) + far**2 * np.outer(u, u))
+        assert np.sqrt(cov[2, 2]) == pytest.approx(np.hypot(o.sigma_top, o.sigma_bottom) / 2)
     assert obs[scene.top].support == scene.base
     assert obs[scene.base].support == "table"
 

@@ -66,9 +66,17 @@ def test_fitted_estimates_are_where_the_objects_are_with_the_catalogue_size(fram
 
 
 def test_without_the_fit_the_boxes_keep_their_box_stds(frame):
+    """Isotropic across the view, wider along it (the far side unseen), nothing tying
+    the height or the yaw to the footprint."""
+    camera = frame.cam2world[:3, 3]
     for est in _estimates(frame, False).values():
         cov = est.covariance_matrix
-        assert cov[0, 0] == cov[1, 1] > 0 and not np.any(cov - np.diag(np.diag(cov)))
+        u = np.subtract(est.position[:2], camera[:2])
+        u /= np.linalg.norm(u)
+        across = np.array([-u[1], u[0]])
+        assert across @ cov[:2, :2] @ u == pytest.approx(0.0, abs=1e-12)
+        assert u @ cov[:2, :2] @ u > across @ cov[:2, :2] @ across > 0
+        assert not np.any(cov[2:, :2]) and cov[2, 3] == 0.0
 
 
 def test_an_unidentified_segment_keeps_its_measured_box(frame):

@@ -317,7 +317,8 @@ class RGBDTranslator(Translator):
         # a bottom pulled towards the identity's height is as unsure as that height
         sigma_bottom = float(np.hypot(bottom_std(meas, bridged), 0.0 if snap else conf * h_std))
         row = (m.centre_xy, ext, m.yaw, bottom, m.top, sigma_xy, meas, sigma_bottom)
-        cov = box_covariance(sigma_xy, meas, sigma_bottom, float(ext[0]))
+        cov = box_covariance(sigma_xy, meas, sigma_bottom, float(ext[0]), centre[:2] - frame.cam2world[:2, 3],
+                             cfg.far_side_std * float(ext[0] + ext[1]) / 2)
         extra = (tuple(float(v) for v in centre), tuple(float(v) for v in size), float(m.yaw), vis, cov)
         return row, extra
 
