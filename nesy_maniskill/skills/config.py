@@ -39,8 +39,15 @@ class SkillConfig:
     reach_roll: float = 0.25  # the last resort there: a grasp rolled about the TCP x axis (rad)
     place_tilt: float = 0.15  # and placements this much (the object tilts with the hand)
     max_tcp_z: float = 0.62  # carrying heights are capped here (reach)
-    view_height: float = 0.16  # wrist camera height above the object's top for look_closer
-    view_tilt: float = 0.5  # the tilted fallback viewpoint's angle from vertical
+    # look_closer's viewpoints (skills.geometry.viewpoints): the wrist camera stays at least
+    # view_height (along its axis) from the object's nearest point, looks from view_tilts
+    # off vertical (first choice first; straight down is the last resort), and is far enough
+    # that the object's box, grown by view_margin_stds of the estimate's position std, spans
+    # at most view_fill of the image's narrowest half-angle (its tangent)
+    view_height: float = 0.16
+    view_tilts: tuple[float, ...] = (0.75, 0.5)
+    view_fill: float = 0.8
+    view_margin_stds: float = 2.0
     close_steps: int = 10
     open_steps: int = 6
     settle_steps: int = 3  # control steps held at the end of every motion before checking it

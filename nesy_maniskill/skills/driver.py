@@ -56,6 +56,7 @@ class Driver:
         self._gripper = self.robot.gripper_open
         self._last_target: np.ndarray | None = None
         self._tcp_to_camera: dict[str, sapien.Pose] = {}
+        self._intrinsics: dict[str, tuple[np.ndarray, int, int]] = {}
 
     def _drives(self) -> tuple[list, list, tuple[float, float]]:
         """The PhysX joints behind the arm and gripper controllers, checked to be plain PD."""
@@ -101,6 +102,16 @@ class Driver:
         if camera not in self._tcp_to_camera:
             self._tcp_to_camera[camera] = self.tcp_pose().inv() * self.camera_pose(camera)
         return self._tcp_to_camera[camera]
+
+    def camera_intrinsics(self, camera: str) -> tuple[np.ndarray, int, int]:
+        """A camera's pinhole intrinsics (3, 3, OpenCV) and its image width and height in
+        pixels (calibration, read once): what a viewpoint needs to keep an object in view."""
+        if camera not in self._intrinsics:
+            sensor = self.env.scene.sensors[camera]
+            k = sensor.get_params()["intrinsic_cv"]
+            k = (k.cpu().numpy() if hasattr(k, "cpu") else np.asarray(k)).reshape(-1, 3, 3)[0]
+            self._intrinsics[camera] = (k.astype(np.float64), int(sensor.config.width), int(sensor.config.height))
+        return self._intrinsics[camera]
 
     # ------------------------------------------------------------------ stepping
     def step(self, arm_q: np.ndarray, arm_v: np.ndarray | None = None) -> None:

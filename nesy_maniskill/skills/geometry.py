@@ -24,6 +24,8 @@ from nesy_maniskill.tasks.scenes import rect_corners
 
 SQUARE_TOL = 0.01
 """Footprints whose sides differ by less than this (m) are treated as square (either axis)."""
+SAME_SIDE = np.radians(10.0)
+"""A viewpoint's corner this near the robot's direction is looked from alone (no second azimuth)."""
 
 
 @dataclass(frozen=True)
@@ -318,3 +320,96 @@ def look_at_pose(eye: Sequence[float], target: Sequence[float], up_hint: Sequenc
     mat[:3, :3] = np.stack([fwd, left, up], axis=1)
     mat[:3, 3] = eye
     return sapien.Pose(mat)
+
+
+def half_view_angle(intrinsics: np.ndarray, width: int, height: int) -> float:
+    """The narrowest half-angle of a pinhole camera's view (rad): from its optical axis to
+    the nearest image edge, so a cone of it fits the image at every roll."""
+    k = np.asarray(intrinsics, dtype=np.float64)
+    fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+    return float(min(np.arctan(cx / fx), np.arctan((width - cx) / fx), np.arctan(cy / fy), np.arctan((height - cy) / fy)))
+
+
+def box_corners_3d(box: Box, margin: float = 0.0) -> np.ndarray:
+    """The box's eight corners (8, 3), grown by ``margin`` on every side (up and down too)."""
+    foot = box.corners(margin)
+    return np.array([[x, y, z] for z in (box.bottom - margin, box.top + margin) for x, y in foot])
+
+
+def view_distance(
+    points: np.ndarray, target: Sequence[float], axis: Sequence[float], half_angle: float, nearest: float
+) -> float:
+    """How far from ``target`` along ``axis`` (a unit vector towards the camera) a camera
+    looking at ``target`` must be so that every one of ``points`` (N, 3) lies within
+    ``half_angle`` of its optical axis and none nearer than ``nearest`` along it.
+
+    A point ``q`` (relative to ``target``) at depth ``r - q.axis`` and ``l`` off the axis
+    is inside when ``l <= (r - q.axis) tan(half_angle)``: closed form, per point.
+    """
+    if not 0.0 < half_angle < np.pi / 2:
+        raise ValueError(f"half_angle must lie in (0, pi/2), got {half_angle}")
+    u = np.asarray(axis, dtype=np.float64)
+    q = np.asarray(points, dtype=np.float64).reshape(-1, 3) - np.asarray(target, dtype=np.float64)
+    along = q @ u
+    off = np.linalg.norm(q - along[:, None] * u, axis=1)
+    return float(max(np.max(along + off / np.tan(half_angle)), np.max(along) + nearest))
+
+
+@dataclass(frozen=True)
+class Viewpoint:
+    """A camera at ``eye`` looking at ``target`` (world), ``tilt`` (rad) off straight down."""
+
+    eye: tuple[float, float, float]
+    target: tuple[float, float, float]
+    tilt: float
+
+
+def corner_azimuth(box: Box, toward: Sequence[float]) -> np.ndarray:
+    """The horizontal unit vector from the box's centre to its footprint corner nearest the
+    direction ``toward``: looked at from there, the two side faces meeting at that corner
+    are seen equally foreshortened (each face's projected width is the other side's length
+    times the sine of the angle, the same for both along the diagonal)."""
+    d = unit2(toward)
+    corners = box.corners() - box.xy
+    dirs = corners / np.linalg.norm(corners, axis=1, keepdims=True)
+    return dirs[int(np.argmax(dirs @ d))]
+
+
+def viewpoints(
+    box: Box,
+    toward: Sequence[float],
+    half_angle: float,
+    nearest: float,
+    tilts: Sequence[float],
+    margin: float = 0.0,
+    fill: float = 0.8,
+    higher: float = 0.08,
+) -> list[Viewpoint]:
+    """Where a camera sees the whole of ``box`` (grown by ``margin``: its estimate's
+    uncertainty), best first, each looking at the box's centre.
+
+    Why oblique first: straight down, one flat top face pins the height and leaves x, y to
+    the outline, and a large object fills a close view and is cut off by its edges. So
+    for each of ``tilts`` (rad off vertical) the camera looks from the box's corner nearest
+    ``toward`` (the robot's side, which the arm reaches), seeing the top and the two side
+    faces meeting there, then straight from ``toward``; after them straight down, and
+    straight down ``higher`` farther (fallbacks for when no other can be reached). Each is
+    as near as :func:`view_distance` allows: every grown corner within ``fill`` of the
+    half-angle's tangent, and none nearer than ``nearest`` along the view axis.
+    """
+    if not 0.0 < fill <= 1.0:
+        raise ValueError(f"fill must lie in (0, 1], got {fill}")
+    target = np.asarray(box.center, dtype=np.float64)
+    points = box_corners_3d(box, margin)
+    cone = float(np.arctan(fill * np.tan(half_angle)))
+    toward_xy = unit2(toward)
+    corner = corner_azimuth(box, toward_xy)
+    sides = [corner] if float(corner @ toward_xy) > np.cos(SAME_SIDE) else [corner, toward_xy]
+    out = []
+    for tilt, side in [*((t, side) for t in tilts for side in sides), (0.0, toward_xy)]:
+        axis = np.array([side[0] * np.sin(tilt), side[1] * np.sin(tilt), np.cos(tilt)])
+        eye = target + view_distance(points, target, axis, cone, nearest) * axis
+        out.append(Viewpoint(tuple(map(float, eye)), tuple(map(float, target)), float(tilt)))
+    top = out[-1]
+    out.append(Viewpoint((top.eye[0], top.eye[1], top.eye[2] + higher), top.target, 0.0))
+    return out

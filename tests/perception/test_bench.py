@@ -144,13 +144,15 @@ def test_a_thresholded_translator_is_scored_as_it_is():
 
 
 def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path):
-    """``--wrist 1``: one object per scene seen by the wrist camera from ``view_height``
-    above its top (the arm set there and back, nothing else moved) and from the pre-grasp
+    """``--wrist 1``: one object per scene seen by the wrist camera from where look_closer
+    looks (the arm set there and back, nothing else moved) and from the pre-grasp
     pose, its estimates scored under ``translators.NAME.wrist`` and ``wrist_pregrasp``."""
     import gymnasium as gym
 
     from nesy_maniskill.jobs.bench.perception_wrist import WristViewer
     from nesy_maniskill.skills.config import SkillConfig
+    from nesy_maniskill.skills.geometry import Box, half_view_angle, viewpoints
+    from nesy_maniskill.skills.oracle import true_estimates
 
     env = gym.make("NeSySimpleStack-v1", obs_mode="none", object_set="primitive", num_objects=(3, 10),
                    control_mode="pd_joint_pos")
@@ -158,10 +160,17 @@ def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path
         env.reset(seed=0)
         base = env.unwrapped
         before, poses = base.agent.robot.get_qpos().clone(), base.object_poses()
-        view = WristViewer(env).capture(base.object_names[0])
+        viewer = WristViewer(env)
+        view = viewer.capture(base.object_names[0])
         lo, hi = base.object_boxes()
         centre = (lo[0] + hi[0]) / 2
-        np.testing.assert_allclose(view.cam2world[:3, 3], [centre[0], centre[1], hi[0][2] + SkillConfig().view_height], atol=2e-3)
+        arm, cfg = viewer.library.arm, SkillConfig()
+        box = Box.from_estimate(true_estimates(env)[base.object_names[0]])
+        looks = viewpoints(box, arm.planner.base_pose.p[:2] - box.xy, half_view_angle(view.intrinsics, 224, 224),
+                           cfg.view_height, cfg.view_tilts, fill=cfg.view_fill)
+        assert min(np.linalg.norm(view.cam2world[:3, 3] - look.eye) for look in looks) < 2e-3
+        ray = centre - view.cam2world[:3, 3]
+        assert view.cam2world[:3, 2] @ ray / np.linalg.norm(ray) > np.cos(np.radians(1))  # looking at its centre
         assert bool((base.agent.robot.get_qpos() == before).all())
         assert all(np.allclose(poses[n], p) for n, p in base.object_poses().items())
         path = tmp_path / "wrist.json"

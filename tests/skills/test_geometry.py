@@ -6,10 +6,12 @@ import sapien
 
 from nesy_maniskill.skills.geometry import (
     Box,
+    box_corners_3d,
     closing_angle,
     free_table_spots,
     grasp_angles,
     grasp_tcp_height,
+    half_view_angle,
     look_at_pose,
     place_offsets,
     place_yaws,
@@ -17,6 +19,8 @@ from nesy_maniskill.skills.geometry import (
     push_path,
     tilted_quat,
     top_down_quat,
+    view_distance,
+    viewpoints,
 )
 from nesy_maniskill.skills.motion import time_parameterize
 from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
@@ -165,6 +169,88 @@ def test_look_at_pose_looks_at_the_target():
     np.testing.assert_allclose(rot[:, 2], [1, 0, 0], atol=1e-6)  # rolled as hinted
     with pytest.raises(ValueError, match="parallel"):
         look_at_pose([0, 0, 1], [0, 0, 0], [0, 0, 1])
+
+
+WRIST_K = np.array([[112.0, 0.0, 112.0], [0.0, 112.0, 112.0], [0.0, 0.0, 1.0]])  # the wrist camera: 224 px, 90 deg
+BASE_XY = np.array([-0.615, 0.0])  # where the Panda stands
+
+
+def _pixels(eye, target, roll: float, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (N, 2) and depths (N,) of world ``points`` seen by a camera at ``eye`` looking at
+    ``target`` with the given roll (SAPIEN's camera frame to OpenCV's: x right = -y, y down = -z)."""
+    cam = look_at_pose(eye, target, [np.cos(roll), np.sin(roll), 0.0]).to_transformation_matrix()
+    local = (points - cam[:3, 3]) @ cam[:3, :3]
+    cv = np.stack([-local[:, 1], -local[:, 2], local[:, 0]], axis=1)
+    uv = (cv @ WRIST_K.T)[:, :2] / cv[:, 2:3]
+    return uv, cv[:, 2]
+
+
+def test_half_view_angle_is_the_nearest_image_edge():
+    assert half_view_angle(WRIST_K, 224, 224) == pytest.approx(np.pi / 4)
+    off = WRIST_K.copy()
+    off[0, 2] = 100.0  # principal point left of centre: the left edge is nearer
+    assert half_view_angle(off, 224, 224) == pytest.approx(np.arctan(100.0 / 112.0))
+
+
+def test_view_distance_is_the_nearest_that_keeps_every_point_in_the_cone():
+    points = np.array([[0.05, 0.0, 0.0], [-0.02, 0.04, 0.03], [0.0, -0.06, -0.02]])
+    axis = np.array([np.sin(0.6), 0.0, np.cos(0.6)])
+    half = np.radians(35.0)
+    for nearest in (0.0, 0.3):
+        r = view_distance(points, np.zeros(3), axis, half, nearest)
+        for dist, inside in ((r, True), (r - 1e-3, False)):
+            rel = points - dist * axis
+            depth = -(rel @ axis)
+            off = np.linalg.norm(rel + depth[:, None] * axis, axis=1)
+            ok = bool(np.all(off <= depth * np.tan(half) + 1e-9) and np.all(depth >= nearest - 1e-9))
+            assert ok is inside, (nearest, dist)
+    with pytest.raises(ValueError, match="half_angle"):
+        view_distance(points, np.zeros(3), axis, np.pi / 2, 0.1)
+
+
+def test_a_large_box_is_seen_whole_from_farther_and_obliquely_a_small_one_closer():
+    """The first viewpoint looks from the box's corner on the robot's side, tilted, and
+    every corner of the box grown by the margin lands inside the image at every roll."""
+    half = half_view_angle(WRIST_K, 224, 224)
+    large = Box((0.05, 0.10, 0.105), (0.21, 0.16, 0.21), yaw=0.4)  # a cracker box, standing
+    small = Box((0.05, 0.10, 0.025), (0.05, 0.05, 0.05), yaw=0.4)
+    views = {}
+    for name, box in (("large", large), ("small", small)):
+        toward = BASE_XY - box.xy
+        views[name] = viewpoints(box, toward, half, nearest=0.16, tilts=(0.75, 0.5), margin=0.01, fill=0.8)
+        first = views[name][0]
+        assert first.tilt == pytest.approx(0.75) and first.target == box.center
+        axis = np.subtract(first.eye, first.target)
+        axis /= np.linalg.norm(axis)
+        assert np.degrees(np.arccos(axis[2])) == pytest.approx(np.degrees(0.75))
+        assert axis[:2] @ toward > 0  # from the robot's side
+        # two side faces face the camera, equally foreshortened (it looks along a diagonal)
+        normals = [np.array([np.cos(box.yaw + k * np.pi / 2), np.sin(box.yaw + k * np.pi / 2)]) for k in range(4)]
+        facing = sorted((n @ axis[:2] for n in normals), reverse=True)
+        assert facing[1] > 0.1 and facing[2] < 0
+        corners = box_corners_3d(box, 0.01)
+        for view in views[name]:
+            for roll in np.linspace(-np.pi, np.pi, 8, endpoint=False):
+                uv, depth = _pixels(view.eye, view.target, roll, corners)
+                assert np.all(uv >= 0) and np.all(uv <= 224), (name, view, roll)
+                assert depth.min() >= 0.16 - 1e-6  # float32 poses
+        assert [v.tilt for v in views[name][-2:]] == [0.0, 0.0]  # straight down last, then higher
+        assert views[name][-1].eye[2] > views[name][-2].eye[2]
+    dist = {n: float(np.linalg.norm(np.subtract(v[0].eye, v[0].target))) for n, v in views.items()}
+    assert dist["large"] > dist["small"] + 0.1
+    # the small box is as close as the nearest distance allows (its cone has room to spare)
+    small_depth = _pixels(views["small"][0].eye, views["small"][0].target, 0.0, box_corners_3d(small, 0.01))[1]
+    assert small_depth.min() == pytest.approx(0.16, abs=1e-6)
+    assert views == {n: viewpoints(b, BASE_XY - b.xy, half, 0.16, (0.75, 0.5), 0.01, 0.8)
+                     for n, b in (("large", large), ("small", small))}  # deterministic
+
+
+def test_viewpoints_add_the_straight_line_from_the_robot_unless_a_corner_lies_on_it():
+    half = half_view_angle(WRIST_K, 224, 224)
+    square = Box((0.0, 0.0, 0.03), (0.06, 0.06, 0.06))
+    turned = square.moved(square.center, yaw=np.pi / 4)  # a corner points at the robot
+    assert len(viewpoints(square, (-1.0, 0.0), half, 0.16, (0.75,))) == 4  # corner, straight, down, higher
+    assert len(viewpoints(turned, (-1.0, 0.0), half, 0.16, (0.75,))) == 3
 
 
 def test_time_parameterize_respects_the_speed_limit_and_ends_at_the_goal():

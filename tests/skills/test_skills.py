@@ -173,9 +173,16 @@ def test_look_closer_sees_the_object_bigger_than_the_scene_camera(scene):
     wrist = int((cap.segmentation == seg_id).sum())
     far = int((before == seg_id).sum())
     assert wrist > far > 0
-    # the camera really was above the object, looking down at it
-    cam = cap.cam2world[:3, 3]
-    assert np.linalg.norm(cam[:2] - scene.pos(a)[:2]) < 0.1 and cam[2] > scene.pos(a)[2] + 0.1
+    # the camera really was above the object, looking down at it (obliquely, from the
+    # robot's side), and took in all of it: none of its pixels on the image's border
+    cam = cap.cam2world
+    ray = scene.pos(a) - cam[:3, 3]
+    assert cam[:3, 2] @ ray / np.linalg.norm(ray) > np.cos(np.radians(5))  # OpenCV z: the optical axis
+    assert cam[2, 3] > scene.pos(a)[2] + 0.1 and cam[2, 2] < -0.5
+    base = lib.arm.planner.base_pose.p[:2]
+    assert np.linalg.norm(cam[:2, 3] - base) < np.linalg.norm(scene.pos(a)[:2] - base)
+    seen = cap.segmentation == seg_id
+    assert not (seen[0].any() or seen[-1].any() or seen[:, 0].any() or seen[:, -1].any())
 
 
 def test_unreachable_and_misuse_are_results_or_clear_errors(scene):

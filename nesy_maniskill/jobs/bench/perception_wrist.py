@@ -3,12 +3,12 @@ capture and the view from the pre-grasp pose, measured on their own.
 
 For up to K objects of each scene the wrist camera is put where a skill would put it, at
 the first of its poses inverse kinematics reaches: ``look`` where the ``look_closer``
-skill looks (straight down from ``view_height`` above the object's top, then higher, then
-tilted towards the robot; :func:`~nesy_maniskill.skills.look.view_poses`), ``pregrasp``
+skill looks (obliquely from the robot's side, far enough to see the whole object, straight
+down only as a fallback; :func:`~nesy_maniskill.skills.look.view_poses`), ``pregrasp``
 where ``pick`` starts its descent (:func:`~nesy_maniskill.skills.pick.pregrasp_poses`).
 The arm's joints are set there without a simulation step, so nothing else in the scene
 moves; the view is captured through the env's sensor model and the joints are set back. The viewpoint is planned on the object's
-true box: the view the skill takes from a perfect estimate, so what is measured is the
+true box (no margin for uncertainty): the view the skill takes from a perfect estimate, so what is measured is the
 close view's own reading, not the scene view's error carried into where to look.
 """
 
