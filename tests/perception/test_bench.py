@@ -143,6 +143,26 @@ def test_a_thresholded_translator_is_scored_as_it_is():
     assert calibrated["ece"] != pytest.approx(entry["ece"])  # the default path does fit a calibration
 
 
+def test_seen_atoms_are_those_about_the_target_among_objects_with_an_estimate():
+    """A wrist view aimed at o0 that also saw o1 but not o2: Clear(o0) and, per binary
+    relation, (o0, o1) and (o1, o0); nothing when o0 itself got no estimate."""
+    from nesy_maniskill.jobs.bench.perception_scenes import seen_atoms
+    from nesy_maniskill.symbolic.atoms import RELATIONS, ObjectEstimate
+
+    objects = ("o0", "o1", "o2")
+    truth = SymbolicState.from_atoms(objects, [GroundAtom(Relation.ON, ("o0", "o1")), GroundAtom(Relation.CLEAR, ("o0",))])
+    probs = {rel: np.full((3,) if rel.arity == 1 else (3, 3), 0.25) for rel in RELATIONS}
+    probs[Relation.ON][0, 1] = 0.9
+    estimates = {n: ObjectEstimate(n, (0.0, 0.0, 0.0), (0.05, 0.05, 0.05)) for n in ("o0", "o1")}
+    belief = ProbabilisticSymbolicState(objects, probs, estimates)
+    p, y = seen_atoms(belief, truth, "o0")
+    binary = sum(rel.arity == 2 for rel in RELATIONS)
+    assert p.shape == y.shape == (1 + 2 * binary,)
+    assert y.sum() == 2 and sorted(p[y]) == [0.25, 0.9]  # Clear(o0) and On(o0, o1)
+    p, y = seen_atoms(belief, truth, "o2")
+    assert p.size == y.size == 0
+
+
 def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path):
     """``--wrist 1``: one object per scene seen by the wrist camera from where look_closer
     looks (the arm set there and back, nothing else moved) and from the pre-grasp
@@ -184,3 +204,4 @@ def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path
     assert oracle["position_error_m"]["n"] >= 4 and oracle["position_error_m"]["max"] < 1e-4
     assert geometric["position_error_m"]["n"] >= 4 and geometric["position_error_m"]["median"] > 0.0
     assert data["translators"]["oracle"]["wrist_pregrasp"]["position_error_m"]["n"] >= 1  # graspable, reachable ones
+    assert oracle["ms_per_view"] > 0 and oracle["seen_atoms"]["f1"] == 1.0 and oracle["seen_atoms"]["n"] >= 4

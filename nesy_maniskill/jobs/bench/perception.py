@@ -30,7 +30,10 @@ calibrated, MRF-refined beliefs; everything reported is measured on the test par
   block under ``translators.NAME.wrist`` for the looked-at object's estimate from the
   wrist view ``look_closer`` takes of K objects per scene, and under ``wrist_pregrasp``
   from the pre-grasp pose ``pick`` descends from
-  (:mod:`~nesy_maniskill.jobs.bench.perception_wrist`);
+  (:mod:`~nesy_maniskill.jobs.bench.perception_wrist`), each with its ``ms_per_view``
+  and ``seen_atoms``: precision / recall / F1 at 0.5 (a view's own output, before
+  calibration and fusion) of the atoms each view saw about its looked-at object
+  (:func:`~nesy_maniskill.jobs.bench.perception_scenes.seen_atoms`);
 * identity accuracy: the share of the objects a translator reports (gives an estimate
   for) whose estimate lies nearer the named object's true centre than any other object's
   (a sensor-only translator has to name what it found; a privileged one is told).
@@ -167,12 +170,16 @@ def _split(scenes: list[Scene], fraction: float, seed: int) -> tuple[list[Scene]
     return val, test
 
 
+def _prf_arrays(pred: np.ndarray, labels: np.ndarray) -> dict[str, float]:
+    prec, rec, f1 = precision_recall_f1(pred, labels)
+    return {"precision": float(prec), "recall": float(rec), "f1": float(f1)}
+
+
 def _prf(beliefs, truths, thresholds, relations=RELATIONS) -> dict[str, float]:
     data = paired_arrays(beliefs, truths, relations)
     pred = np.concatenate([p > thresholds[rel] for rel, (p, _) in data.items()])
     lab = np.concatenate([y for _, y in data.values()])
-    prec, rec, f1 = precision_recall_f1(pred, lab)
-    return {"precision": float(prec), "recall": float(rec), "f1": float(f1)}
+    return _prf_arrays(pred, lab)
 
 
 def _pooled(beliefs, truths) -> tuple[np.ndarray, np.ndarray]:
@@ -244,8 +251,8 @@ def evaluate(
         "identity_accuracy": _identity_accuracy([s.identities[name] for s in val + test]),
         "privileged": bool(privileged),
         "geometry": geometry_summary([e for s in val + test for e in s.errors[name]]),
-        "wrist": geometry_summary([e for s in val + test for e in s.wrist.get("look", {}).get(name, [])]),
-        "wrist_pregrasp": geometry_summary([e for s in val + test for e in s.wrist.get("pregrasp", {}).get(name, [])]),
+        "wrist": _wrist_block(name, "look", val + test),
+        "wrist_pregrasp": _wrist_block(name, "pregrasp", val + test),
     }
     errors = np.array([(e.position_error, e.visibility) for s in val + test for e in s.errors[name]]).reshape(-1, 2)
     visible = errors[errors[:, 1] >= VISIBLE, 0]
@@ -277,6 +284,20 @@ def evaluate(
         "n_test_scenes": len(test),
     }
     return entry, extras
+
+
+def _wrist_block(name: str, viewpoint: str, scenes: list[Scene]) -> dict:
+    """The wrist views' block: the looked-at objects' geometry, ms per view, and the F1
+    (at 0.5: a view's own output, before calibration and fusion) of the atoms each view
+    saw about its looked-at object (None where it saw none)."""
+    reads = [r for s in scenes for r in s.wrist_reads.get(viewpoint, {}).get(name, [])]
+    probs = np.concatenate([r.probs for r in reads]) if reads else np.zeros(0)
+    labels = np.concatenate([r.labels for r in reads]) if reads else np.zeros(0, dtype=bool)
+    return {
+        **geometry_summary([e for s in scenes for e in s.wrist.get(viewpoint, {}).get(name, [])]),
+        "ms_per_view": float(np.mean([r.ms for r in reads])) if reads else None,
+        "seen_atoms": {**_prf_arrays(probs > 0.5, labels), "n": int(labels.size)} if labels.size else None,
+    }
 
 
 def _error_summary(e: np.ndarray) -> dict[str, float | int]:
@@ -320,6 +341,13 @@ def _table(results: dict, extras: dict) -> str:
         + "   (learned translator; overall over On/LeftOf/CloseTo/Clear)"
     )
     lines.append(_geometry_table(results))
+    for name, r in results.items():
+        for key, label in (("wrist", "wrist"), ("wrist_pregrasp", "pregrasp")):
+            block = r[key]
+            if block["ms_per_view"] is not None:
+                atoms = block["seen_atoms"]
+                f1 = f"{atoms['f1']:.2f} over {atoms['n']} atoms" if atoms else "-"
+                lines.append(f"{name} {label}: {block['ms_per_view']:.0f} ms per view; F1 at 0.5 of the atoms it saw about the looked-at object {f1}")
     for name in results:
         o = extras[name]["overall_paper_relations"]
         lines.append(

@@ -24,7 +24,8 @@ from nesy_maniskill.perception.estimate_scores import EstimateScore, score_estim
 from nesy_maniskill.perception.noise import SensorNoise
 from nesy_maniskill.perception.sensing import SensorFrame
 from nesy_maniskill.seeding import derive_rng, derive_seed
-from nesy_maniskill.symbolic.atoms import ProbabilisticSymbolicState, SymbolicState
+from nesy_maniskill.symbolic.atoms import RELATIONS, ProbabilisticSymbolicState, SymbolicState
+from nesy_maniskill.symbolic.labels import truth_arrays
 from nesy_maniskill.tasks.config import DEFAULT_CAMERA_SIZE
 from nesy_maniskill.tasks.sensors import DEFAULT_SENSOR
 
@@ -43,6 +44,43 @@ class Scene:
     wrist: dict[str, dict[str, list[EstimateScore]]] = dataclasses.field(default_factory=dict)
     """viewpoint (``look``, ``pregrasp``) -> translator -> the scores of the looked-at
     objects' estimates from their wrist views"""
+    wrist_reads: dict[str, dict[str, list[WristRead]]] = dataclasses.field(default_factory=dict)
+    """viewpoint -> translator -> how it read each wrist view (time, the atoms it saw)"""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class WristRead:
+    """One translator's reading of one wrist view: ``ms`` to translate it, and ``probs``
+    with their true ``labels`` for the atoms it saw about the looked-at object (see
+    :func:`seen_atoms`)."""
+
+    ms: float
+    probs: np.ndarray
+    labels: np.ndarray
+
+
+def seen_atoms(belief: ProbabilisticSymbolicState, truth: SymbolicState, target: str) -> tuple[np.ndarray, np.ndarray]:
+    """Probabilities and true labels of the atoms a view saw about ``target``: those with
+    ``target`` as an argument whose every argument got an estimate in the view (what a
+    view is fused on, :func:`~nesy_maniskill.perception.perceiver.fuse_view`); none when
+    ``target`` got none. Unseen objects' 0.5s would only measure what the view missed."""
+    seen = np.array([o in belief.estimates for o in belief.objects])
+    t = belief.objects.index(target)
+    if not seen[t]:
+        return np.zeros(0), np.zeros(0, dtype=bool)
+    labels = truth_arrays(truth)
+    probs, true = [], []
+    for rel in RELATIONS:
+        p = np.asarray(belief.probs[rel], dtype=np.float64)
+        if rel.arity == 1:
+            probs.append(p[t : t + 1])
+            true.append(labels[rel][t : t + 1])
+            continue
+        others = seen.copy()
+        others[t] = False
+        probs += [p[t, others], p[others, t]]
+        true += [labels[rel][t, others], labels[rel][others, t]]
+    return np.concatenate(probs), np.concatenate(true)
 
 
 def _make_envs(
@@ -203,6 +241,7 @@ def collect(
             errors[name] = _scores(raw[name], base, vis)
             identities[name] = _identities(raw[name], base)
         wrist = {v: {name: [] for name in translators} for v in VIEWPOINTS}
+        reads: dict[str, dict[str, list[WristRead]]] = {v: {name: [] for name in translators} for v in VIEWPOINTS}
         if args.wrist > 0:
             viewer = viewers.setdefault(task, WristViewer(env))
             objects = list(base.object_names)
@@ -215,10 +254,13 @@ def collect(
                     close = _frames(view, base, stand_in, wrist_rng)
                     close_vis = true_visibility(base, close[0])
                     for name, tr in translators.items():
+                        t0 = time.perf_counter()
                         seen = tr.translate(_frame_for(tr, close))
+                        view_ms = 1000 * (time.perf_counter() - t0)
                         scores = zip(_scores(seen, base, close_vis), seen.estimates, strict=True)
                         wrist[viewpoint][name] += [sc for sc, est in scores if est == target]
-        scenes.append(Scene(band, truth, raw, ms, errors, identities, wrist))
+                        reads[viewpoint][name].append(WristRead(view_ms, *seen_atoms(seen, truth, target)))
+        scenes.append(Scene(band, truth, raw, ms, errors, identities, wrist, reads))
         done = len(scenes)
         if done % 50 == 0:
             print(f"  {done}/{3 * args.scenes} scenes", file=sys.stderr, flush=True)
