@@ -367,8 +367,8 @@ class Viewpoint:
 def corner_azimuth(box: Box, toward: Sequence[float]) -> np.ndarray:
     """The horizontal unit vector from the box's centre to its footprint corner nearest the
     direction ``toward``: looked at from there, the two side faces meeting at that corner
-    are seen equally foreshortened (each face's projected width is the other side's length
-    times the sine of the angle, the same for both along the diagonal)."""
+    show the same projected area (a face's width times the cosine between its normal and
+    the view's horizontal direction: ``sy cos a = sx sin a`` where ``tan a = sy / sx``)."""
     d = unit2(toward)
     corners = box.corners() - box.xy
     dirs = corners / np.linalg.norm(corners, axis=1, keepdims=True)
