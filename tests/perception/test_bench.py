@@ -143,14 +143,36 @@ def test_a_thresholded_translator_is_scored_as_it_is():
     assert calibrated["ece"] != pytest.approx(entry["ece"])  # the default path does fit a calibration
 
 
+def test_seen_atoms_are_those_about_the_target_among_objects_with_an_estimate():
+    """A wrist view aimed at o0 that also saw o1 but not o2: Clear(o0) and, per binary
+    relation, (o0, o1) and (o1, o0); nothing when o0 itself got no estimate."""
+    from nesy_maniskill.jobs.bench.perception_scenes import seen_atoms
+    from nesy_maniskill.symbolic.atoms import RELATIONS, ObjectEstimate
+
+    objects = ("o0", "o1", "o2")
+    truth = SymbolicState.from_atoms(objects, [GroundAtom(Relation.ON, ("o0", "o1")), GroundAtom(Relation.CLEAR, ("o0",))])
+    probs = {rel: np.full((3,) if rel.arity == 1 else (3, 3), 0.25) for rel in RELATIONS}
+    probs[Relation.ON][0, 1] = 0.9
+    estimates = {n: ObjectEstimate(n, (0.0, 0.0, 0.0), (0.05, 0.05, 0.05)) for n in ("o0", "o1")}
+    belief = ProbabilisticSymbolicState(objects, probs, estimates)
+    p, y = seen_atoms(belief, truth, "o0")
+    binary = sum(rel.arity == 2 for rel in RELATIONS)
+    assert p.shape == y.shape == (1 + 2 * binary,)
+    assert y.sum() == 2 and sorted(p[y]) == [0.25, 0.9]  # Clear(o0) and On(o0, o1)
+    p, y = seen_atoms(belief, truth, "o2")
+    assert p.size == y.size == 0
+
+
 def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path):
-    """``--wrist 1``: one object per scene seen by the wrist camera from ``view_height``
-    above its top (the arm set there and back, nothing else moved) and from the pre-grasp
+    """``--wrist 1``: one object per scene seen by the wrist camera from where look_closer
+    looks (the arm set there and back, nothing else moved) and from the pre-grasp
     pose, its estimates scored under ``translators.NAME.wrist`` and ``wrist_pregrasp``."""
     import gymnasium as gym
 
     from nesy_maniskill.jobs.bench.perception_wrist import WristViewer
     from nesy_maniskill.skills.config import SkillConfig
+    from nesy_maniskill.skills.geometry import Box, half_view_angle, viewpoints
+    from nesy_maniskill.skills.oracle import true_estimates
 
     env = gym.make("NeSySimpleStack-v1", obs_mode="none", object_set="primitive", num_objects=(3, 10),
                    control_mode="pd_joint_pos")
@@ -158,10 +180,17 @@ def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path
         env.reset(seed=0)
         base = env.unwrapped
         before, poses = base.agent.robot.get_qpos().clone(), base.object_poses()
-        view = WristViewer(env).capture(base.object_names[0])
+        viewer = WristViewer(env)
+        view = viewer.capture(base.object_names[0])
         lo, hi = base.object_boxes()
         centre = (lo[0] + hi[0]) / 2
-        np.testing.assert_allclose(view.cam2world[:3, 3], [centre[0], centre[1], hi[0][2] + SkillConfig().view_height], atol=2e-3)
+        arm, cfg = viewer.library.arm, SkillConfig()
+        box = Box.from_estimate(true_estimates(env)[base.object_names[0]])
+        looks = viewpoints(box, arm.planner.base_pose.p[:2] - box.xy, half_view_angle(view.intrinsics, 224, 224),
+                           cfg.view_height, cfg.view_tilts, fill=cfg.view_fill)
+        assert min(np.linalg.norm(view.cam2world[:3, 3] - look.eye) for look in looks) < 2e-3
+        ray = centre - view.cam2world[:3, 3]
+        assert view.cam2world[:3, 2] @ ray / np.linalg.norm(ray) > np.cos(np.radians(1))  # looking at its centre
         assert bool((base.agent.robot.get_qpos() == before).all())
         assert all(np.allclose(poses[n], p) for n, p in base.object_poses().items())
         path = tmp_path / "wrist.json"
@@ -175,3 +204,4 @@ def test_wrist_views_are_taken_where_look_closer_looks_and_scored_apart(tmp_path
     assert oracle["position_error_m"]["n"] >= 4 and oracle["position_error_m"]["max"] < 1e-4
     assert geometric["position_error_m"]["n"] >= 4 and geometric["position_error_m"]["median"] > 0.0
     assert data["translators"]["oracle"]["wrist_pregrasp"]["position_error_m"]["n"] >= 1  # graspable, reachable ones
+    assert oracle["ms_per_view"] > 0 and oracle["seen_atoms"]["f1"] == 1.0 and oracle["seen_atoms"]["n"] >= 4
