@@ -29,7 +29,7 @@ from nesy_maniskill.planning.domain import (
 from nesy_maniskill.planning.heuristics import BlocksLowerBound, HMax
 from nesy_maniskill.planning.problem import Problem, atoms_of, goal_conflict, make_problem
 from nesy_maniskill.planning.search import PlanStatus, astar, greedy
-from nesy_maniskill.planning.task import ground
+from nesy_maniskill.planning.task import ground, without
 from nesy_maniskill.symbolic.actions import SymbolicAction
 from nesy_maniskill.symbolic.atoms import GroundAtom, SymbolicState
 
@@ -73,7 +73,8 @@ def plan(
     heuristic: str = "blocks",
     known: Iterable[str] = (),
     must_know: Iterable[str] = (),
-    timeout_s: float = 1.0,
+    barred: Iterable[SymbolicAction] = (),
+    timeout_s: float | None = 1.0,
     max_expansions: int = 200_000,
     domain: DomainSchema | str | Path | None = None,
 ) -> PlanResult:
@@ -83,8 +84,12 @@ def plan(
     (fast, stacking-specific) or ``"hmax"`` (generic, for edited domains). ``known`` /
     ``must_know`` are objects already known / to be made known (see
     :func:`~nesy_maniskill.planning.problem.make_problem`); without ``must_know`` the
-    information actions are pruned and never planned. A budget (``timeout_s`` over the
-    whole call, ``max_expansions`` over the search) that runs out gives status timeout.
+    information actions are pruned and never planned. ``barred`` actions appear nowhere in
+    the plan (a policy passes what the skills refused on the present estimates, so the
+    planner finds another order or support, or reports the goal unsolvable without them).
+    A budget (``timeout_s`` over the whole call, ``max_expansions`` over the search) that
+    runs out gives status timeout; ``timeout_s=None`` sets no clock, so the same problem
+    plans the same however loaded the machine is.
     """
     t0 = time.perf_counter()
     if algorithm not in ALGORITHMS:
@@ -97,17 +102,22 @@ def plan(
     if conflict is not None:
         return PlanResult((), PlanStatus.UNSOLVABLE, 0, 0, _ms(t0), algorithm, conflict)
     task = ground(dom, problem)
+    barred = frozenset(barred)
+    if barred:
+        task = without(task, lambda op: to_symbolic(op.name, op.args) in barred)
     h = BlocksLowerBound(task, problem.objects) if heuristic == "blocks" else HMax(task)
-    left = timeout_s - (time.perf_counter() - t0)
-    if left <= 0:
+    left = None if timeout_s is None else timeout_s - (time.perf_counter() - t0)
+    if left is not None and left <= 0:
         return PlanResult((), PlanStatus.TIMEOUT, 0, 0, _ms(t0), algorithm,
                           f"grounding alone took longer than {timeout_s} s")
     search = astar if algorithm == "astar" else greedy
     res = search(task, h, timeout_s=left, max_expansions=max_expansions)
+    budget = f"{max_expansions} expansions" if timeout_s is None else f"{timeout_s} s or {max_expansions} expansions"
     reason = {
         PlanStatus.SOLVED: "",
-        PlanStatus.UNSOLVABLE: "search exhausted every reachable state",
-        PlanStatus.TIMEOUT: f"budget ran out ({timeout_s} s or {max_expansions} expansions)",
+        PlanStatus.UNSOLVABLE: "search exhausted every reachable state"
+        + (f" without the barred {sorted(map(str, barred))}" if barred else ""),
+        PlanStatus.TIMEOUT: f"budget ran out ({budget})",
     }[res.status]
     actions = tuple(to_symbolic(op.name, op.args) for op in res.operators)
     return PlanResult(actions, res.status, res.expanded, res.generated, _ms(t0), algorithm,

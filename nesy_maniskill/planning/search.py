@@ -40,27 +40,27 @@ class SearchResult:
 
 
 def astar(
-    task: Task, h: Heuristic, *, timeout_s: float = 1.0, max_expansions: int = 1_000_000
+    task: Task, h: Heuristic, *, timeout_s: float | None = 1.0, max_expansions: int = 1_000_000
 ) -> SearchResult:
-    """Optimal search (given an admissible ``h``)."""
+    """Optimal search (given an admissible ``h``); ``timeout_s=None``: expansions bound it alone."""
     return _search(task, h, timeout_s, max_expansions, greedy=False)
 
 
 def greedy(
-    task: Task, h: Heuristic, *, timeout_s: float = 1.0, max_expansions: int = 1_000_000
+    task: Task, h: Heuristic, *, timeout_s: float | None = 1.0, max_expansions: int = 1_000_000
 ) -> SearchResult:
     """Greedy best-first search: orders by ``h`` alone; fast, plans not necessarily optimal."""
     return _search(task, h, timeout_s, max_expansions, greedy=True)
 
 
 def _search(
-    task: Task, h: Heuristic, timeout_s: float, max_expansions: int, greedy: bool
+    task: Task, h: Heuristic, timeout_s: float | None, max_expansions: int, greedy: bool
 ) -> SearchResult:
-    if timeout_s <= 0 or max_expansions <= 0:
+    if (timeout_s is not None and timeout_s <= 0) or max_expansions <= 0:
         raise ValueError(f"timeout_s and max_expansions must be positive, got {timeout_s}, "
                          f"{max_expansions}")
     t0 = time.perf_counter()
-    deadline = t0 + timeout_s
+    deadline = math.inf if timeout_s is None else t0 + timeout_s
     goal = task.goal
     table, key_mask, unkeyed = task.table, task.key_mask, task.unkeyed
     init = task.init
@@ -80,7 +80,7 @@ def _search(
         if s & goal == goal:
             return SearchResult(PlanStatus.SOLVED, _extract(parent, s), expanded, generated,
                                 _ms(t0))
-        if expanded >= max_expansions or perf() > deadline:
+        if expanded >= max_expansions or (deadline < math.inf and perf() > deadline):
             return SearchResult(PlanStatus.TIMEOUT, (), expanded, generated, _ms(t0))
         expanded += 1
         ng = g + 1

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import functools
 import itertools
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 from nesy_maniskill.planning.domain import BLOCK_TYPE, DomainSchema, Fact
@@ -153,6 +153,18 @@ class _Grounding:
     keys: tuple[int, ...]  # per operator: the precondition bit it is filed under
     adders: tuple[tuple[int, ...], ...]  # per fact: the operators adding it
     static_mask: int  # every static fact
+
+
+def without(task: Task, dropped: Callable[[Operator], bool]) -> Task:
+    """``task`` without the operators ``dropped`` selects (e.g. those standing for actions
+    the skills refused on the present estimates). Removing operators only lengthens or
+    removes plans, so every admissible heuristic of ``task`` stays admissible."""
+    def keep(entries: tuple[_Entry, ...]) -> tuple[_Entry, ...]:
+        return tuple(e for e in entries if not dropped(e[3]))
+
+    generator = _Generator(tuple(keep(t) for t in task.table), task.key_mask, keep(task.unkeyed))
+    operators = tuple(op for op in task.operators if not dropped(op))
+    return Task(task.facts, task.index, task.init, task.goal, operators, generator)
 
 
 def ground(domain: DomainSchema, problem: Problem, *, relevance: bool = True) -> Task:
