@@ -32,22 +32,80 @@ def held_after(holding: str | None, last: ActionOutcome) -> str | None:
     return holding
 
 
-REFUSALS = frozenset({"too_wide", "unreachable"})
-"""Skill failures (:class:`~nesy_maniskill.skills.config.Failure`) decided on the object's
-estimate before the arm moves: too wide for the open fingers, no arm configuration
-reaches it. Unlike a miss or a slip they recur when the same action runs on the same
-estimate (the search policies' retries of a ``too_wide`` pick failed 64 times in 64 at
-``noisy-112``), so a policy that can look closer should do that before trying again."""
+REFUSALS = frozenset({"too_wide", "unreachable", "planning_timeout", "no_free_spot"})
+"""Skill failures (:class:`~nesy_maniskill.skills.config.Failure`) decided on the estimates
+before the arm moves: too wide for the open fingers, no arm configuration reaches it, no
+collision-free path found, no free table spot. Unlike a miss or a slip they recur when the
+same action runs on the same estimates (the search policies' retries of a ``too_wide`` pick
+failed 64 times in 64 at ``noisy-112``; the NeSy family asked up to 20 times in a row for a
+pick the motion planner found no path for), so one of them bars the action at once."""
+
+AROUND = frozenset({"unreachable", "planning_timeout", "no_free_spot", "collision"})
+"""Failures caused by the objects around the action's own as much as by its own: the arm's
+path, the free table space and the arm's collisions depend on every estimated obstacle.
+A change of the world (any object picked, placed or pushed) may remove their cause, so it
+frees the actions they barred; ``too_wide`` is the object's own estimate and waits for a
+renewed one."""
+
+REPEATS = 2
+"""How many failures in a row, with no new information between them, bar an action whose
+failure is not a :data:`REFUSALS` one (a missed grasp, a slip, a collision): a second try
+may meet other physics, a third on the same estimates is a blind retry (the oracle missed
+one grasp 14 times running in the realistic run)."""
 
 
-def refused_after(refused: frozenset[SymbolicAction], last: ActionOutcome) -> frozenset[SymbolicAction]:
-    """``refused`` after ``last``: a :data:`REFUSALS` failure adds its action; a success
-    renews the estimates of its objects (a closer look, or the object moved), which frees
-    the refused actions on them."""
-    if last.success:
+@dataclass(frozen=True)
+class Refusal:
+    """An action that failed on the present information, and how."""
+
+    action: SymbolicAction
+    failure: str
+
+    def freed_by(self, last: ActionOutcome) -> bool:
+        """Whether the successful ``last`` brought what this refusal waits for: new
+        information about one of its objects (a closer look at it, or it moved), or, for
+        an :data:`AROUND` failure, a changed world (an object picked, placed or pushed)."""
         renewed = set(last.action.args) - {TABLE}
-        return frozenset(a for a in refused if not renewed & set(a.args))
-    return refused | {last.action} if last.failure in REFUSALS else refused
+        changed = last.action.kind is not ActionKind.LOOK_CLOSER
+        return bool(renewed & set(self.action.args)) or (changed and self.failure in AROUND)
+
+
+@dataclass(frozen=True)
+class Refusals:
+    """The refusal rule every planning policy follows: an action refused or unplannable on
+    the present estimates (:data:`REFUSALS`), or failed :data:`REPEATS` times in a row, is
+    not proposed again until new information about its objects has arrived or, for
+    :data:`AROUND` failures, the world around it has changed (:meth:`Refusal.freed_by`).
+
+    ``barred`` are the refusals in force; ``failed`` the other failures seen once since
+    their information was renewed (the next one bars). A policy reads :attr:`actions`."""
+
+    barred: frozenset[Refusal] = frozenset()
+    failed: frozenset[Refusal] = frozenset()
+
+    @property
+    def actions(self) -> frozenset[SymbolicAction]:
+        """The actions a policy must not propose now."""
+        return frozenset(r.action for r in self.barred)
+
+    def why(self) -> list[str]:
+        """The barred actions with their failures, sorted (for reasons and decision info)."""
+        return sorted(f"{r.action} ({r.failure})" for r in self.barred)
+
+    def after(self, last: ActionOutcome | None) -> Refusals:
+        """The rule applied to ``last``: a success frees what it brought new information
+        for; a :data:`REFUSALS` failure bars its action, another failure bars it the
+        :data:`REPEATS`-th time in a row."""
+        if last is None:
+            return self
+        if last.success:
+            return Refusals(frozenset(r for r in self.barred if not r.freed_by(last)),
+                            frozenset(r for r in self.failed if not r.freed_by(last)))
+        refusal = Refusal(last.action, str(last.failure))
+        before = sum(r.action == last.action for r in self.failed) + 1
+        if refusal.failure in REFUSALS or before >= REPEATS:
+            return Refusals(self.barred | {refusal}, frozenset(r for r in self.failed if r.action != last.action))
+        return Refusals(self.barred, self.failed | {refusal})
 
 
 def unlocated(belief: ProbabilisticSymbolicState, action: SymbolicAction) -> tuple[str, ...]:

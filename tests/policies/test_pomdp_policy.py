@@ -188,12 +188,12 @@ def test_a_refused_action_waits_for_a_renewed_estimate(cls):
     policy = make(cls)
     assert policy.act(b).action == pick_d
     d = policy.act(b, ActionOutcome(pick_d, success=False, failure="too_wide"))
-    assert d.action != pick_d and d.info["refused"] == ["pick(d)"] and "too_wide" in d.reason
-    model = StackingPOMDP.of(policy.world, b, None, policy.refused)
+    assert d.action != pick_d and d.info["refused"] == ["pick(d) (too_wide)"] and "too_wide" in d.reason
+    model = StackingPOMDP.of(policy.world, b, None, policy.refused.actions)
     start = policy.world.config_of(SymbolicState.from_atoms(OBJS, [On("d", "c")]))
     assert policy.world.action_id[pick_d] not in model.policy.actions(start)
     looked = ActionOutcome(SymbolicAction(ActionKind.LOOK_CLOSER, ("d",)), success=True)
-    assert policy.act(b, looked).action == pick_d and not policy.refused
+    assert policy.act(b, looked).action == pick_d and not policy.refused.barred
     missed = make(cls)
     missed.act(b)
     assert missed.act(b, ActionOutcome(pick_d, success=False, failure="grasp_missed")).action == pick_d

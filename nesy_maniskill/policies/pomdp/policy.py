@@ -36,7 +36,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 from nesy_maniskill.planning import load_domain
-from nesy_maniskill.policies.base import Decision, Policy, held_after, refused_after
+from nesy_maniskill.policies.base import Decision, Policy, Refusals, held_after
 from nesy_maniskill.policies.pomdp.despot import DESPOT
 from nesy_maniskill.policies.pomdp.despot_search import warm_up
 from nesy_maniskill.policies.pomdp.framework import Agent, ParticleBelief
@@ -115,7 +115,7 @@ class _SearchPolicy(Policy):
         load_domain()  # the goal check parses the PDDL domain once, outside the first decision
         self.world = StackingWorld(objects, goal, self.config.model)
         self.holding: str | None = None
-        self.refused: frozenset[SymbolicAction] = frozenset()
+        self.refused = Refusals()
         self.rng = derive_rng(seed, self.config.seed, "particles")
         self.planner = self._planner(derive_seed(seed, self.config.seed, "search"))
 
@@ -125,13 +125,13 @@ class _SearchPolicy(Policy):
 
     def _track(self, last: ActionOutcome | None) -> str | None:
         """The hand and the refused actions after ``last``. The model's pick and place
-        failures do not depend on the estimate; the skills' refusals do, so a
-        refused action is left out until a closer look at one of its objects, or a
-        successful action on one, has renewed the estimate."""
+        failures do not depend on the estimate; the skills' refusals do, so a refused
+        action is left out until the refusal rule frees it (:class:`Refusals`: new
+        information about its objects, or a changed world around it)."""
         if last is None:
             return None
         self.holding = held_after(self.holding, last)
-        self.refused = refused_after(self.refused, last)
+        self.refused = self.refused.after(last)
         return None if last.success else f"{last.action} failed ({last.failure})"
 
     def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
@@ -149,9 +149,9 @@ class _SearchPolicy(Policy):
             return self._decide(None, notes + [why], t0, u_on, info)
         live = [(s, w) for s, w in zip(particles.particles, particles.weights, strict=True)
                 if not world.goal_holds(s)]
-        if self.refused:
-            info["refused"] = sorted(map(str, self.refused))
-        agent = Agent(StackingPOMDP.of(world, belief, self.holding, self.refused),
+        if self.refused.barred:
+            info["refused"] = self.refused.why()
+        agent = Agent(StackingPOMDP.of(world, belief, self.holding, self.refused.actions),
                       ParticleBelief([s for s, _ in live], [w for _, w in live]))
         action = world.actions[self.planner.plan(agent)]
         info.update(sims=self.planner.last_num_sims, search_ms=self.planner.last_planning_time * 1e3)

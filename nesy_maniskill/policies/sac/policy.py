@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nesy_maniskill.policies.base import Decision, Policy, held_after, refused_after, unlocated
+from nesy_maniskill.policies.base import Decision, Policy, Refusals, held_after, unlocated
 from nesy_maniskill.policies.registry import register_policy
 from nesy_maniskill.policies.sac import features as F
 from nesy_maniskill.seeding import derive_seed
@@ -79,7 +79,7 @@ class SACPolicy(Policy):
         self.goal_below, self.goal_clear = g.below[None], g.clear[None]
         self.goal_objects = F.goal_objects(self.goal_below, self.goal_clear)
         self.holding: str | None = None
-        self.refused: frozenset[SymbolicAction] = frozenset()
+        self.refused = Refusals()
         self.generator = self.torch.Generator().manual_seed(derive_seed(seed, self.config.seed, "sample"))
 
     def act(self, belief: ProbabilisticSymbolicState, last: ActionOutcome | None = None) -> Decision:
@@ -90,7 +90,7 @@ class SACPolicy(Policy):
         notes = []
         if last is not None:
             self.holding = held_after(self.holding, last)
-            self.refused = refused_after(self.refused, last)
+            self.refused = self.refused.after(last)
             if not last.success:
                 notes.append(f"{last.action} failed ({last.failure})")
         b = F.BeliefArrays.of(belief, self.slots)
@@ -106,7 +106,7 @@ class SACPolicy(Policy):
         runnable = mask.copy()
         for k in np.flatnonzero(mask[0]):
             a = F.to_symbolic(int(k), self.slots, self.holding)
-            if a is not None and (a in self.refused or unlocated(belief, a)):
+            if a is not None and (a in self.refused.actions or unlocated(belief, a)):
                 runnable[0, k] = False
         mask = runnable if runnable.any() else mask  # nothing runnable known: all stay (tried anyway)
         with torch.no_grad():
