@@ -18,6 +18,12 @@ flip_checks: 8         # uncertain On atoms tested for "would flipping it change
 look_cost: 1.0
 push_cost: 2.0
 occluded_below: 0.5    # an object less visible than this may be uncovered by a push
-planner_timeout_s: 1.0
+planner_expansions: 200000  # A* nodes per planning call; no clock, so a seed is one episode however loaded
+tau_stop: 0.9          # a stop needs every goal atom at p >= tau_stop, else the policy looks first
+                       # (nesy-noinfo, symbolic-threshold: cannot look, stop as before and record
+                       # the goal's probabilities); a prior, to be tuned on seeds 5000-5049 in the
+                       # final tuning issue
+search_actions: 6      # information actions one search for a lost object may take before
+                       # "search exhausted" (looks at what could hide it, pushes where a look cannot see)
 # Not set here (NesyConfig's default applies):
 # effect_confidence: 0.9 # with belief_memory: p given to a succeeded action's expected effects

@@ -153,11 +153,11 @@ def test_goal_reached_with_object_in_hand_puts_it_down():
     covered = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, [On("d", "a")]))
     d1 = p.act(covered)
     assert d1.action == SymbolicAction(ActionKind.PICK, ("d",))
-    lifted = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, []))
+    lifted = ProbabilisticSymbolicState.from_state(SymbolicState.from_atoms(OBJS, [Clear("a")]))
     d2 = p.act(lifted, ActionOutcome(d1.action, True))
     assert d2.action == SymbolicAction(ActionKind.PLACE, ("d", "table")) and "emptying the hand" in d2.reason
     d3 = p.act(lifted, ActionOutcome(d2.action, True))
-    assert d3.action is None
+    assert d3.action is None and d3.info["goal_p"] == {"Clear(a)": 1.0}
 
 
 def _stack_b_on_c(policy):
@@ -207,24 +207,29 @@ def unseen(b: ProbabilisticSymbolicState, *names: str) -> ProbabilisticSymbolicS
 
 
 def test_unlocated_objects_are_never_acted_on():
-    """The plan starts with pick(b), but the perception did not find b: nesy looks closer
-    at a located object (whose wrist view may show b), never at b itself; the ablations,
-    which have no information action, stop and say why instead of repeating an action
-    the skills reject."""
+    """The plan starts with pick(b), but the perception never found b: nesy searches for
+    it, looking closer at located objects (whose wrist views may show b), never at b
+    itself, each once, then pushing the one it may push (d: not a goal object) off the
+    line of sight, and gives up only when that search is exhausted; the ablations, which
+    have no information action, stop and say why instead of repeating an action the
+    skills reject."""
     b = unseen(belief({}), "b")
     nesy = make_policy("nesy")
     nesy.reset(OBJS, GOAL, 0)
-    looks = []
+    taken = []
     last = None
-    for _ in range(4):
+    for _ in range(8):
         d = nesy.act(b, last)
         if d.action is None:
             break
-        assert d.action.kind is ActionKind.LOOK_CLOSER and d.action.args[0] != "b"
-        looks.append(d.action.args[0])
+        assert d.action.kind.informative and "b" not in d.action.args
+        taken.append(d.action)
         last = ActionOutcome(d.action, success=True)
-    assert len(set(looks)) == len(looks) == 3  # bounded by max_retries, a different object each time
-    assert d.action is None and "not located" in d.reason and "'b'" in d.reason
+    assert len(set(taken)) == len(taken) == 4  # every located object looked at once, then one push
+    assert {a.args[0] for a in taken[:3]} == {"a", "c", "d"} and all(a.kind is ActionKind.LOOK_CLOSER for a in taken[:3])
+    assert taken[3] == SymbolicAction(ActionKind.PUSH_OBSTACLE, ("d", "c"))
+    assert d.action is None and "not located" in d.reason and "'b'" in d.reason and "search exhausted" in d.reason
+    assert d.info["search"]["lost"] == "b" and len(d.info["search"]["done"]) == 4
     for name in ("nesy-noinfo", "symbolic-threshold"):
         p = make_policy(name)
         p.reset(OBJS, GOAL, 0)
@@ -262,28 +267,108 @@ def test_an_object_lost_with_certain_atoms_is_looked_for():
     p.reset(OBJS, GOAL, 0)
     d = p.act(b)
     assert d.action.kind is ActionKind.LOOK_CLOSER and d.action.args[0] != "b"
-    assert "not located" in d.reason and "wrist view" in d.reason
+    assert "not located" in d.reason and "searching for b" in d.reason
     noinfo = make_policy("nesy-noinfo")
     noinfo.reset(OBJS, GOAL, 0)
     assert noinfo.act(b).action is None
 
 
-def test_refused_after_keeps_what_the_skills_refused_until_renewed():
-    from nesy_maniskill.policies.base import refused_after
+def test_a_stop_needs_every_goal_atom_above_tau_stop():
+    """The certain state (tau_plan 0.7) has the goal, but On(a, b) holds with p 0.8 only:
+    nesy looks at its objects before it stops (and stops once the information budget is
+    spent, saying so); a stop records the goal's probabilities it stopped on. nesy-noinfo
+    cannot look: it stops at once, recording them and saying the goal is below tau_stop."""
+    b = belief({("a", "b"): 0.8, ("b", "c"): 0.97})
+    p = make_policy("nesy", max_retries=2)
+    p.reset(OBJS, GOAL, 0)
+    looks, last = [], None
+    for _ in range(4):
+        d = p.act(b, last)
+        if d.action is None:
+            break
+        assert d.action.kind is ActionKind.LOOK_CLOSER and d.action.args[0] in ("a", "b")
+        assert "below tau_stop 0.9: On(a, b) 0.80" in d.reason
+        looks.append(d.action)
+        last = ActionOutcome(d.action, True)
+    assert len(looks) == 2 and d.action is None and "no information action left" in d.reason
+    assert d.info["goal_p"] == {"On(a, b)": 0.8, "On(b, c)": 0.97}
+    sure = make_policy("nesy", tau_stop=0.75)
+    sure.reset(OBJS, GOAL, 0)
+    d = sure.act(b)
+    assert d.action is None and d.reason == "goal holds in the certain state" and d.info["goal_p"]["On(a, b)"] == 0.8
+    noinfo = make_policy("nesy-noinfo")
+    noinfo.reset(OBJS, GOAL, 0)
+    d = noinfo.act(b)
+    assert d.action is None and "below tau_stop" in d.reason and "information gathering is off" in d.reason
+    assert d.info["goal_p"] == {"On(a, b)": 0.8, "On(b, c)": 0.97}
+    with pytest.raises(ValueError, match="tau_stop"):
+        make_policy("nesy", tau_stop=0.4)
 
-    pick = SymbolicAction(ActionKind.PICK, ("c",))
-    refused = refused_after(frozenset(), ActionOutcome(pick, False, failure="too_wide"))
-    assert refused == {pick}
-    assert refused_after(refused, ActionOutcome(pick, False, failure="grasp_missed")) == {pick}
-    assert refused_after(frozenset(), ActionOutcome(pick, False, failure="grasp_missed")) == frozenset()
-    other = ActionOutcome(SymbolicAction(ActionKind.PLACE, ("a", "table")), True)
-    assert refused_after(refused, other) == {pick}  # nothing about c renewed
-    look = ActionOutcome(SymbolicAction(ActionKind.LOOK_CLOSER, ("c",)), True)
-    assert refused_after(refused, look) == frozenset()
+
+def _scene(lost=()):
+    """b stands on e; a and a tall d are b's neighbours, c stands farther off. Certain
+    atoms (as belief memory keeps them), no estimate of the ``lost`` objects."""
+    objs = ("a", "b", "c", "d", "e")
+    base = belief({("b", "e"): 0.97}, objs=objs)
+    cube = (0.05, 0.05, 0.05)
+    est = {"a": ObjectEstimate("a", (0.0, 0.0, 0.03), cube), "b": ObjectEstimate("b", (0.0, 0.1, 0.08), cube),
+           "e": ObjectEstimate("e", (0.0, 0.1, 0.03), cube), "c": ObjectEstimate("c", (0.0, 0.35, 0.03), cube),
+           "d": ObjectEstimate("d", (0.0, 0.22, 0.06), (0.05, 0.05, 0.12))}
+    return ProbabilisticSymbolicState(objs, base.probs, {o: e for o, e in est.items() if o not in lost})
 
 
-def test_refusals_are_skill_failures():
-    from nesy_maniskill.policies.base import REFUSALS
-    from nesy_maniskill.skills.config import Failure
+def test_a_lost_object_is_searched_for_where_it_could_be_hidden():
+    """b was seen on e beside a and a taller d; then the perception lost it. nesy looks at
+    e (under it), a and d (its neighbours, nearest first), pushes d (taller than b, free,
+    no goal object) off the line of sight to where b stood, looks at c (farther off), and
+    only then gives up, saying the search is exhausted."""
+    p = make_policy("nesy")
+    p.reset(_scene().objects, GOAL, 0)
+    first = p.act(_scene())
+    assert first.action == SymbolicAction(ActionKind.PICK, ("b",))
+    last = ActionOutcome(first.action, False, failure="grasp_missed")
+    taken = []
+    for _ in range(8):
+        d = p.act(_scene(lost=("b",)), last)
+        if d.action is None:
+            break
+        assert "searching for b" in d.reason
+        taken.append(str(d.action))
+        last = ActionOutcome(d.action, True)
+    assert taken == ["look_closer(e)", "look_closer(a)", "look_closer(d)", "push_obstacle(d, e)", "look_closer(c)"]
+    assert "search exhausted: b not found after" in d.reason and d.info["search"]["done"] == taken
+    # found again, the search ends: b's pick is back
+    assert p.act(_scene(), last).action == SymbolicAction(ActionKind.PICK, ("b",)) and "b" not in p.searched
 
-    assert REFUSALS <= {f.value for f in Failure}  # a renamed failure must not silently stop blocking
+
+def test_the_search_is_bounded_and_off_without_information_gathering():
+    p = make_policy("nesy", search_actions=2)
+    p.reset(_scene().objects, GOAL, 0)
+    p.act(_scene())
+    last = ActionOutcome(SymbolicAction(ActionKind.PICK, ("b",)), False, failure="grasp_missed")
+    for _ in range(2):
+        d = p.act(_scene(lost=("b",)), last)
+        last = ActionOutcome(d.action, True)
+    d = p.act(_scene(lost=("b",)), last)
+    assert d.action is None and "search exhausted" in d.reason and len(d.info["search"]["done"]) == 2
+    noinfo = make_policy("nesy-noinfo")
+    noinfo.reset(_scene().objects, GOAL, 0)
+    d = noinfo.act(_scene(lost=("b",)))
+    assert d.action is None and "no search" in d.reason
+
+
+def test_search_plan_orders_by_what_could_hide_the_object():
+    from nesy_maniskill.policies.lost_objects import LastSeen, search_plan
+
+    seen = LastSeen.of(_scene(), "b")
+    assert seen.stacked_with == {"e"} and seen.estimate.position == (0.0, 0.1, 0.08)
+    lost = _scene(lost=("b",))
+    order = [str(a) for a in search_plan(lost, "b", seen, unpushable=frozenset("abc"))]
+    assert order == ["look_closer(e)", "look_closer(a)", "look_closer(d)", "push_obstacle(d, e)", "look_closer(c)"]
+    assert "push_obstacle(d, e)" not in map(str, search_plan(lost, "b", seen, unpushable=frozenset("abcd")))
+    assert "look_closer(e)" not in map(str, search_plan(lost, "b", seen, holding="e"))
+    # never seen: e (believed under it) first, then every located object, tallest first,
+    # then pushes of the free ones
+    never = [str(a) for a in search_plan(lost, "b", None, unpushable=frozenset("abc"))]
+    assert never[:4] == ["look_closer(e)", "look_closer(d)", "look_closer(a)", "look_closer(c)"]
+    assert never[4:] == ["push_obstacle(d, e)"]  # off the line of sight to its nearest neighbour
