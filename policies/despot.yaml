@@ -1,8 +1,14 @@
 # Settings of the `despot` policy (nesy_maniskill.policies.pomdp.DESPOTConfig).
 # AR-DESPOT: Ye, Somani, Hsu & Lee, "DESPOT: Online POMDP Planning with
-# Regularization", JAIR 58, 2017; K, xi and the 1 s budget are the paper's defaults.
-time_budget_s: 1.0       # anytime search per decision (s)
-sims: null               # or a cap on trials per decision; with both, the first to run out
+# Regularization", JAIR 58, 2017; K and xi are the paper's defaults, the trial count stands
+# for its 1 s budget.
+sims: 1000               # trials per decision (fewer where the gap closes first): a count, so a
+                         # seed is one episode however loaded the machine; about what the former
+                         # 1 s budget gave on this machine where it bound (4,006 of 5,266 decisions of
+                         # docs/results/realistic, 2 workers): median 1,166 (quartiles 443 and 3,345);
+                         # 1,150-2,390 per s on `bench pomdp --time-budget 1` (4-8 objects, loaded)
+time_budget_s: null      # seconds per decision (alone, or with sims: the first to run out) remain
+                         # an option for timing studies, never a protocol's setting
 scenarios: 500           # K sampled scenarios
 xi: 0.95                 # target gap: stop descending where the gap is below xi * root gap
 pruning_constant: 0.01   # lambda, the regularisation per policy node (0 = plain DESPOT)

@@ -1,7 +1,12 @@
 # Settings of the `pomcp` policy (nesy_maniskill.policies.pomdp.POMCPConfig).
 # POMCP: Silver & Veness, "Monte-Carlo Planning in Large POMDPs", NeurIPS 2010.
-time_budget_s: 1.0       # search time per decision (s)
-sims: null               # or a cap on simulations per decision; with both, the first to run out
+sims: 20000              # simulations per decision: a count, so a seed is one episode however
+                         # loaded the machine; about what the former 1 s budget gave on this
+                         # machine on the benchmark's beliefs: median 18,730 (quartiles 16,840 and
+                         # 48,530) over the 5,282 decisions of docs/results/realistic (2 workers),
+                         # 32,000-51,000 per s on `bench pomdp --time-budget 1` (4-8 objects, loaded)
+time_budget_s: null      # seconds per decision (alone, or with sims: the first to run out) remain
+                         # an option for timing studies, never a protocol's setting
 exploration_const: 50.0  # UCB1 c; S&V: R_hi - R_lo of rollout returns (60-100 here), halved;
                          # tuning seeds (eval/tuning_pomcp.yaml, policies that never act on
                          # unlocated objects nor retry refused ones): 50: 30 %, 25 and 100: 26 %

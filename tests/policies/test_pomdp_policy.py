@@ -56,7 +56,9 @@ def test_shipped_configs_load_with_literature_defaults():
     despot = DESPOTPolicy(**load_policy_config("policies/despot.yaml"))
     assert pomcp.name == "pomcp" and despot.name == "despot"
     assert pomcp.config.discount == despot.config.discount == 0.95
-    assert pomcp.config.time_budget_s == despot.config.time_budget_s == 1.0
+    # deterministic budgets: counts, no clock (about what 1 s gave on this machine)
+    assert pomcp.config.time_budget_s is None and despot.config.time_budget_s is None
+    assert (pomcp.config.sims, despot.config.sims) == (20_000, 1_000)
     assert despot.config.scenarios == 500 and despot.config.xi == 0.95
     assert isinstance(pomcp.config.model, StackingModelConfig)
     # the solvers' settings are the literature defaults; the model carries measured rates
@@ -140,7 +142,7 @@ def test_the_episode_seed_fixes_the_decisions(cls):
 def test_time_budget_bounds_the_decision(cls):
     """Searches run until the budget is spent and stop soon after (generous slack: the
     machine may be shared; speed itself is the benchmark's business)."""
-    policy = cls(time_budget_s=0.2, **({"scenarios": 50} if cls is DESPOTPolicy else {}))
+    policy = cls(time_budget_s=0.2, sims=None, **({"scenarios": 50} if cls is DESPOTPolicy else {}))
     policy.reset(OBJS, GOAL, 0)
     policy.act(certain([On("d", "c")]))  # one-off costs (first model build) out of the timed call
     policy.reset(OBJS, GOAL, 0)
@@ -197,3 +199,21 @@ def test_a_refused_action_waits_for_a_renewed_estimate(cls):
     missed = make(cls)
     missed.act(b)
     assert missed.act(b, ActionOutcome(pick_d, success=False, failure="grasp_missed")).action == pick_d
+
+
+@pytest.mark.parametrize("cls", [POMCPPolicy, DESPOTPolicy])
+def test_shipped_budgets_decide_the_same_for_a_seed(cls):
+    """The shipped settings count simulations / trials: two fresh policies decide the same
+    on the same belief and seed, search figures included (a clock budget would not)."""
+    config = "policies/pomcp.yaml" if cls is POMCPPolicy else "policies/despot.yaml"
+    settings = {**load_policy_config(config), **({"scenarios": 100} if cls is DESPOTPolicy else {})}
+    key = "q" if cls is POMCPPolicy else "bounds"
+
+    def decide():
+        policy = cls(**settings)
+        policy.reset(OBJS, GOAL, 3)
+        d = policy.act(_uncertain_belief())
+        return d.action, d.info["sims"], d.info[key]
+
+    first = decide()
+    assert first[1] > 0 and decide() == first

@@ -14,8 +14,11 @@ and act through the same skills. Each decision:
    searches from the particles where the goal does not hold yet (in the others every
    action is worth the same, nothing) and returns the best root action.
 
-Budgets: ``time_budget_s`` seconds and/or ``sims`` simulations (POMCP) or trials
-(DESPOT) per decision, whichever runs out first.
+Budgets: ``sims`` simulations (POMCP) or trials (DESPOT) per decision, so the same seed
+is the same episode however loaded the machine is (the shipped settings, about what 1 s
+of search gave on this machine: ``policies/pomcp.yaml``, ``policies/despot.yaml``);
+``time_budget_s`` seconds, alone or with ``sims`` (whichever runs out first), remains an
+option for timing studies, never a protocol's setting.
 
 What a decision records in :attr:`Decision.info` (the runner stores it with every
 decision): ``sims``, the search's simulations (POMCP) or trials (DESPOT), and
@@ -59,7 +62,7 @@ class SearchConfig:
     """Settings both solvers share (``model`` may be given as a mapping, as in the YAMLs);
     ``seed`` is mixed with each episode's seed into the particle and search streams."""
 
-    time_budget_s: float | None = 1.0
+    time_budget_s: float | None = None
     sims: int | None = None
     discount: float = 0.95
     max_depth: int = 30
@@ -92,6 +95,7 @@ class POMCPConfig(SearchConfig):
     down until a useless look outranks the right pick (measured on certain beliefs).
     """
 
+    sims: int | None = 20_000
     exploration_const: float = 50.0
 
 
@@ -99,6 +103,7 @@ class POMCPConfig(SearchConfig):
 class DESPOTConfig(SearchConfig):
     """``policies/despot.yaml``; ``sims`` counts trials, ``pruning_constant`` is lambda."""
 
+    sims: int | None = 1_000
     scenarios: int = 500
     xi: float = 0.95
     pruning_constant: float = 0.01
