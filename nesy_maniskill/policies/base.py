@@ -92,6 +92,15 @@ class Refusals:
         """The barred actions with their failures, sorted (for reasons and decision info)."""
         return sorted(f"{r.action} ({r.failure})" for r in self.barred)
 
+    def renewed(self, names: frozenset[str]) -> Refusals:
+        """The rule applied to new estimates of ``names`` that came without an action on
+        them (e.g. an object the perception had lost, found again): they free what waits
+        for new information about them."""
+        def kept(refusals: frozenset[Refusal]) -> frozenset[Refusal]:
+            return frozenset(r for r in refusals if not names & set(r.action.args))
+
+        return Refusals(kept(self.barred), kept(self.failed))
+
     def after(self, last: ActionOutcome | None) -> Refusals:
         """The rule applied to ``last``: a success frees what it brought new information
         for; a :data:`REFUSALS` failure bars its action, another failure bars it the

@@ -128,8 +128,10 @@ class NesyPolicy(Policy):
         self.u_before_info: float | None = None
         self.carried: ProbabilisticSymbolicState | None = None
         self.refusals = Refusals()
+        self.put_down_for: set[SymbolicAction] = set()  # refused actions a put-down was tried for
         self.last_seen: dict[str, LastSeen] = {}
         self.searched: dict[str, list[SymbolicAction]] = {}  # lost object -> information actions since
+        self.was_lost: frozenset[str] = frozenset()  # the objects lost at the previous decision
 
     def _carry_over(self, observation: ProbabilisticSymbolicState, last: ActionOutcome | None) -> ProbabilisticSymbolicState:
         """The carried belief predicted through ``last`` and fused with ``observation``.
@@ -168,11 +170,15 @@ class NesyPolicy(Policy):
 
     def _remember(self, belief: ProbabilisticSymbolicState) -> None:
         """Keep what each located object looked like, for a search should it be lost; a
-        lost object found again ends its search."""
+        lost object found again ends its search, and its new estimate is new information
+        (it frees what was refused on the old one)."""
         for name in belief.estimates:
             if name in belief.objects:
                 self.last_seen[name] = LastSeen.of(belief, name)
                 self.searched.pop(name, None)
+        lost = frozenset(self._lost(belief))
+        self.refusals = self.refusals.renewed(self.was_lost - lost - {self.holding})
+        self.was_lost = lost
 
     def _lost(self, belief: ProbabilisticSymbolicState) -> list[str]:
         """The objects the perception has not located (the held one excepted)."""
@@ -229,14 +235,14 @@ class NesyPolicy(Policy):
 
         if result.status is not PlanStatus.SOLVED:
             if result.status is PlanStatus.UNSOLVABLE and self.refusals.barred:
-                return self._recover(belief, state, decide, f"no plan avoids the refused {self.refusals.why()}")
+                return self._recover(belief, state, decide, info, f"no plan avoids the refused {self.refusals.why()}")
             return decide(None, f"no plan: {result.reason}")
         if not result.plan and self.holding is not None:
             # The goal holds, but success also needs an empty hand (e.g. Clear(A) reached by
             # lifting what covered A): put the held object down on the table.
             action = SymbolicAction(ActionKind.PLACE, (self.holding, TABLE))
             if action in self.refusals.actions:
-                return self._recover(belief, state, decide, f"goal holds, but {action} is refused")
+                return self._recover(belief, state, decide, info, f"goal holds, but {action} is refused")
             self.expected = expected_effects(action, state, self.holding)
             return decide(action, "goal holds; emptying the hand")
         if not result.plan:
@@ -279,18 +285,22 @@ class NesyPolicy(Policy):
         why = "information gathering is off" if not cfg.info_gathering else "no information action left"
         return decide(None, f"goal holds in the certain state; {below} ({why})")
 
-    def _recover(self, belief: ProbabilisticSymbolicState, state: SymbolicState, decide, why: str) -> Decision:
+    def _recover(self, belief: ProbabilisticSymbolicState, state: SymbolicState, decide, info: dict,
+                 why: str) -> Decision:
         """No plan avoids the refused actions: bring what frees them, cheapest first.
 
         Putting the held object down changes the world (and the next pick grasps anew),
-        which frees what a failure around the arm barred; a closer look at a refused
-        action's object renews its estimate, which frees the rest. With neither left,
-        stop and say which actions were refused."""
+        which frees what a failure around the arm barred (once per refused action: a
+        second time would be a loop); a closer look at a refused action's object renews
+        its estimate, which frees the rest (within the looks per object), and so does
+        finding one the perception has lost (its search). With none left, stop and say
+        which actions were refused."""
         cfg = self.config
         if self.holding is not None:
             down = SymbolicAction(ActionKind.PLACE, (self.holding, TABLE))
-            if down not in self.refusals.actions and any(
-                    r.freed_by(ActionOutcome(down, True)) for r in self.refusals.barred):
+            freed = {r.action for r in self.refusals.barred if r.freed_by(ActionOutcome(down, True))}
+            if down not in self.refusals.actions and freed - self.put_down_for:
+                self.put_down_for |= freed
                 self.expected = expected_effects(down, state, self.holding)
                 return decide(down, f"{why}; putting {self.holding} down changes the world around them")
         if cfg.info_gathering:
@@ -302,6 +312,9 @@ class NesyPolicy(Policy):
                 look = min(looks, key=lambda a: (self.looks.get(a.args[0], 0), a.args[0]))
                 self.looks[look.args[0]] = self.looks.get(look.args[0], 0) + 1
                 return decide(look, f"{why}; {look} renews the estimate they were refused on")
+            lost = [x for x in targets if x in self._lost(belief) and self._search_step(belief, x) is not None]
+            if lost:  # found again, it comes with a new estimate
+                return self._search(belief, decide, info, lost[0], f"{why}; {lost[0]} is lost")
         return decide(None, f"{why}; nothing left that could free them")
 
     def _search(self, belief: ProbabilisticSymbolicState, decide, info: dict, lost: str, why: str) -> Decision:

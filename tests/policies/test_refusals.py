@@ -128,6 +128,11 @@ def test_a_refused_place_of_the_held_object_puts_it_down_for_a_new_grasp():
     assert d.action == place("b", "table") and "changes the world" in d.reason
     d = p.act(located([]), ActionOutcome(place("b", "table"), True))
     assert d.action == pick("b") and not p.refusals.barred
+    # the new grasp does not help: no second put-down for the same place, a look at c instead
+    d = p.act(located([]), ActionOutcome(pick("b"), True))
+    assert d.action == place("b", "c")
+    d = p.act(located([]), ActionOutcome(place("b", "c"), False, failure="planning_timeout"))
+    assert d.action == look("c") and "renews the estimate" in d.reason
 
 
 @pytest.mark.parametrize("name", FAMILY)
@@ -162,3 +167,21 @@ def test_information_actions_the_skills_refused_are_not_taken_again():
     assert first.kind is ActionKind.LOOK_CLOSER
     second = p.act(b, ActionOutcome(first, False, failure="unreachable")).action
     assert second != first
+
+
+def test_a_refused_object_lost_is_searched_for_and_found_again_is_new_information():
+    """pick(d) unplannable, and the perception loses d after the attempt: no look can be
+    aimed at d, so nesy searches for it; found again, d comes with a new estimate, which
+    frees its pick."""
+    b = located([On("d", "c")])
+    lost = ProbabilisticSymbolicState(OBJS, b.probs, {o: e for o, e in b.estimates.items() if o != "d"})
+    p = make_policy("nesy")
+    p.reset(OBJS, GOAL, 0)
+    assert p.act(b).action == pick("d")
+    d = p.act(lost, ActionOutcome(pick("d"), False, failure="planning_timeout"))
+    assert d.action.kind is ActionKind.LOOK_CLOSER and d.action != look("d")
+    assert "no plan avoids the refused" in d.reason and "searching for d" in d.reason
+    assert p.refusals.actions == {pick("d")}
+    found = p.act(b, ActionOutcome(d.action, True))
+    assert found.action == pick("d") and not p.refusals.barred
+    assert Refusals().after(ActionOutcome(pick("d"), False, failure="too_wide")).renewed(frozenset("d")) == Refusals()
