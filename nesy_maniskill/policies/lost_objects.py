@@ -65,7 +65,8 @@ def search_plan(
     2. pushes of those neighbours a look cannot see past (taller than ``lost`` was; any,
        when it was never seen) that stand free on the table and are not ``unpushable``
        (e.g. the goal's objects), each off the line of sight to the located object
-       nearest where ``lost`` was (nearest the pushed one, when it was never seen);
+       nearest where ``lost`` was (nearest the pushed one, when it was never seen); none
+       while the hand holds an object (the skills refuse a push then);
     3. closer looks at the other located objects, nearest its last position first.
 
     The held object is never a target. Ties go by name, so the order is a function of
@@ -89,7 +90,7 @@ def search_plan(
     others_on = np.delete(np.delete(on, i, axis=0), i, axis=1)  # what is known of the lost one is 0.5
     index = [o for o in belief.objects if o != lost]
     pushes = []
-    for o in blocking:
+    for o in blocking if holding is None else ():  # the fingers push closed: a full hand cannot
         j = index.index(o)
         if o in unpushable or others_on[:, j].max(initial=0) >= 0.5 or others_on[j].max(initial=0) >= 0.5:
             continue  # a goal object, or one in a stack: a push would undo or topple it

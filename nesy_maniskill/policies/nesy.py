@@ -415,7 +415,7 @@ class NesyPolicy(Policy):
             return []
         vis = belief.estimates[x].visibility if x in belief.estimates else 1.0
         candidates = [(look, v * (0.5 + 0.5 * vis) / cfg.look_cost)]
-        if vis >= cfg.occluded_below:
+        if vis >= cfg.occluded_below or self.holding is not None:  # a full hand cannot push
             return candidates
         close = np.asarray(belief.probs[Relation.CLOSE_TO])
         on = np.asarray(belief.probs[Relation.ON])

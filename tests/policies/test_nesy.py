@@ -106,6 +106,9 @@ def test_hidden_object_gets_a_push_when_a_neighbour_is_close():
     look = make_policy("nesy", occluded_below=0.0)  # pushes disabled: a closer look instead
     look.reset(objs, GOAL, 0)
     assert look.act(b).action.kind is ActionKind.LOOK_CLOSER
+    full = make_policy("nesy")  # holding a: the skills refuse a push with a full hand
+    full.reset(objs, GOAL, 0)
+    assert full.act(b, ActionOutcome(SymbolicAction(ActionKind.PICK, ("a",)), True)).action.kind is ActionKind.LOOK_CLOSER
 
 
 def test_oracle_perception_never_gathers_information():
@@ -366,7 +369,8 @@ def test_search_plan_orders_by_what_could_hide_the_object():
     order = [str(a) for a in search_plan(lost, "b", seen, unpushable=frozenset("abc"))]
     assert order == ["look_closer(e)", "look_closer(a)", "look_closer(d)", "push_obstacle(d, e)", "look_closer(c)"]
     assert "push_obstacle(d, e)" not in map(str, search_plan(lost, "b", seen, unpushable=frozenset("abcd")))
-    assert "look_closer(e)" not in map(str, search_plan(lost, "b", seen, holding="e"))
+    held = [str(a) for a in search_plan(lost, "b", seen, holding="e")]
+    assert held == ["look_closer(a)", "look_closer(d)", "look_closer(c)"]  # no push with a full hand
     # never seen: e (believed under it) first, then every located object, tallest first,
     # then pushes of the free ones
     never = [str(a) for a in search_plan(lost, "b", None, unpushable=frozenset("abc"))]
