@@ -81,7 +81,7 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     translator = perception_of(policy, spec.translator)
     env, perceiver = _world(spec, translator, cache, policy.refine_with_mrf)
     base = env.unwrapped
-    skills, recorder = _skills(env, spec.robot, request.video_dir)
+    skills, recorder = _skills(env, spec.robot, request.video_dir, spec.seed)
 
     env.reset(seed=spec.seed)
     perceiver.reseed(spec.seed)
@@ -154,20 +154,21 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     )
 
 
-def _skills(env: Any, robot: str, video_dir: Path | None) -> tuple[Any, Any]:
+def _skills(env: Any, robot: str, video_dir: Path | None, seed: int) -> tuple[Any, Any]:
     """A fresh skill library for one episode (skills hold per-episode state: what is in
-    the hand), and the video recorder it steps through when the episode is recorded."""
+    the hand; the planner's streams start from the episode's ``seed``), and the video
+    recorder it steps through when the episode is recorded."""
     from nesy_maniskill.skills import SkillConfig, SkillLibrary
 
     if video_dir is None:
-        return SkillLibrary(env, robot=robot), None
+        return SkillLibrary(env, robot=robot, seed=seed), None
     # The recorder renders the human camera at every control step, so the skills step
     # through it (they otherwise step the scene directly, unseen by wrappers).
     from mani_skill.utils.wrappers.record import RecordEpisode
 
     recorder = RecordEpisode(env, output_dir=str(video_dir), save_trajectory=False, save_video=True,
                              save_on_reset=False, video_fps=20)
-    return SkillLibrary(recorder, robot=robot, config=SkillConfig(step_through_env=True)), recorder
+    return SkillLibrary(recorder, robot=robot, config=SkillConfig(step_through_env=True), seed=seed), recorder
 
 
 def _mrf_energies(percept: Percept) -> dict[str, float]:

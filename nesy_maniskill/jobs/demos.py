@@ -33,7 +33,6 @@ training); this module records it.
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
 import time
@@ -68,8 +67,6 @@ from nesy_maniskill.symbolic.actions import TABLE, ActionKind, ActionOutcome, Sy
 from nesy_maniskill.tasks.capture import SCENE_CAMERA
 from nesy_maniskill.tasks.scenes import MAX_OBJECTS
 
-_LIBC = ctypes.CDLL(None)
-
 
 @dataclass
 class DemoEpisode:
@@ -93,13 +90,12 @@ def record_episode(env: Any, config: DemoConfig, index: int) -> DemoEpisode:
 
     seed = config.reset_seed(index)
     t0 = time.perf_counter()
-    _LIBC.srand(seed)  # mplib's IK restarts draw from rand(): repeatable, as the skills benchmark
     env.reset(seed=seed)
     u = env.unwrapped
     ids = {n: MODEL_IDS.index(s.model_id) for n, s in zip(u.object_names, u.catalogue(), strict=True)}
     ep = DemoEpisode(index, config.task_of(index), seed, np.array([ids[n] for n in u.object_names], np.int16),
                      goal_codes(u.goal, ids))
-    lib = SkillLibrary(env, robot=config.robot)
+    lib = SkillLibrary(env, robot=config.robot, seed=seed)  # the planner's streams: repeatable
     last: ActionOutcome | None = None
     dest: str | None = None
     failures = 0

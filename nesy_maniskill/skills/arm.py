@@ -22,7 +22,7 @@ import sapien
 from nesy_maniskill.skills.config import Failure
 from nesy_maniskill.skills.driver import Driver
 from nesy_maniskill.skills.geometry import Box, by_wrist_turn, closing_angle, top_down_quat
-from nesy_maniskill.skills.motion import ArmPlanner, PlanResult, Trajectory
+from nesy_maniskill.skills.motion import ArmPlanner, PlanResult, RRTBudget, Trajectory
 from nesy_maniskill.symbolic.actions import ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate
 
@@ -50,9 +50,10 @@ class Run:
 
 
 class Arm:
-    """The driver, the planner and the held-object belief that the skills share."""
+    """The driver, the planner and the held-object belief that the skills share; ``seed``
+    (the episode's) seeds every random choice of the planner."""
 
-    def __init__(self, driver: Driver) -> None:
+    def __init__(self, driver: Driver, seed: int = 0) -> None:
         self.driver = driver
         self.robot, self.config = driver.robot, driver.config
         art = driver.agent.robot
@@ -63,7 +64,8 @@ class Arm:
             art.pose.sp,
             driver.env.control_timestep,
             margin=self.config.planning_margin,
-            rrt_time=self.config.rrt_time,
+            seed=seed,
+            budget=RRTBudget(self.config.rrt_samples, self.config.rrt_tries, self.config.rrt_growth),
         )
         self.held: Held | None = None
 
@@ -108,9 +110,13 @@ class Arm:
 
     def plan_failed(self, run: Run, attempts: Sequence[PlanResult]) -> ActionOutcome:
         """The outcome when no attempt could be planned: unreachable only if no attempt found
-        any collision-free arm configuration, else a planning timeout."""
+        any collision-free arm configuration, else a planning timeout. ``info["blocked_by"]``
+        gathers the obstacles the attempts found in the way (a caller may move them)."""
         failures = {r.failure for r in attempts if not r.ok}
         failure = Failure.UNREACHABLE if failures and failures <= {Failure.UNREACHABLE.value} else Failure.PLANNING_TIMEOUT
+        blockers = set().union(*(r.blockers for r in attempts))
+        if blockers:
+            run.info.setdefault("blocked_by", set()).update(blockers)
         return self.done(run, failure, details=[r.detail for r in attempts if not r.ok])
 
     # ------------------------------------------------------------------ planning

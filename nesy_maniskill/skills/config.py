@@ -53,7 +53,11 @@ class SkillConfig:
     settle_steps: int = 3  # control steps held at the end of every motion before checking it
     tracking_tol: float = 0.06  # max joint error (rad) after settling; more means blocked
     planning_margin: float = 0.01  # obstacle boxes are grown by this for planning
-    rrt_time: float = 1.0  # seconds per RRTConnect query
+    # RRTConnect's budget counts samples, never seconds (a seed must plan the same path on
+    # a busy machine): rrt_samples on the first try, rrt_growth times more on each retry
+    rrt_samples: int = 300
+    rrt_tries: int = 2
+    rrt_growth: int = 4
     park: bool = True  # end each skill out of the scene camera's view
     park_position: tuple[float, float, float] = (-0.30, 0.0, 0.45)
     table_region: tuple[tuple[float, float], tuple[float, float]] = TABLE_REGION

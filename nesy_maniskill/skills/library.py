@@ -30,13 +30,17 @@ from nesy_maniskill.symbolic.atoms import ObjectEstimate
 
 class SkillLibrary:
     """The skills for one env and one robot (see :class:`~nesy_maniskill.skills.driver.Driver`
-    for what ``env``, ``robot`` and ``config`` may be); ``driver`` steps the simulator."""
+    for what ``env``, ``robot`` and ``config`` may be); ``driver`` steps the simulator.
+    ``seed`` is the episode's: the motion planner's random choices derive from it, so an
+    episode plans the same motions however often, and wherever, it is run."""
 
     CONTROL_MODE = CONTROL_MODE
 
-    def __init__(self, env, robot: str | RobotConfig | None = None, config: SkillConfig | None = None) -> None:
+    def __init__(
+        self, env, robot: str | RobotConfig | None = None, config: SkillConfig | None = None, seed: int = 0,
+    ) -> None:
         self.driver = Driver(env, robot, config)
-        self.arm = Arm(self.driver)
+        self.arm = Arm(self.driver, seed)
 
     @property
     def held(self) -> Held | None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import ctypes
-
 import h5py
 import numpy as np
 import pytest
@@ -72,12 +70,11 @@ def test_stored_actions_replay_to_task_success(demos):
     assert success
     env = make_env(CONFIG, "simple_stack")
     try:
-        ctypes.CDLL(None).srand(seed)
         env.reset(seed=seed)
         u = env.unwrapped
         names = u.object_names
         assert [MODEL_IDS.index(s.model_id) for s in u.catalogue()] == models[: len(names)].tolist()
-        lib = SkillLibrary(env, robot=CONFIG.robot)
+        lib = SkillLibrary(env, robot=CONFIG.robot, seed=seed)  # as the recorder plans
         assert not bool(u.evaluate()["success"][0])
         for codes in actions:
             action = action_of(codes, names, models[: len(names)])

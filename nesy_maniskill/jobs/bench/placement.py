@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from nesy_maniskill.jobs.bench.skills import _LIBC, ROBOT_NAMES, TABLE_MIDDLE, TASK_NAMES, _csv
+from nesy_maniskill.jobs.bench.skills import ROBOT_NAMES, TABLE_MIDDLE, TASK_NAMES, _csv
 from nesy_maniskill.jobs.cli import plain
 from nesy_maniskill.skills.oracle import next_move, true_estimates
 from nesy_maniskill.symbolic.actions import ActionKind, SymbolicAction
@@ -67,10 +67,9 @@ def run_episode(env, seed: int, max_moves: int) -> tuple[list, list]:
     """One oracle episode: the errors of its successful places, then of one push."""
     from nesy_maniskill.skills.library import SkillLibrary  # ManiSkill: not for --help
 
-    _LIBC.srand(seed)  # mplib's IK restarts draw from the C library's rand(): repeatable runs
     env.reset(seed=seed)
     u = env.unwrapped
-    lib = SkillLibrary(env)
+    lib = SkillLibrary(env, seed=seed)  # the planner's streams: repeatable runs
     places, pushes = [], []
     for _ in range(max_moves):
         move = next_move(u.symbolic_state(), u.goal)

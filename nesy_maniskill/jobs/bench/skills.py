@@ -16,7 +16,6 @@ Run: ``python -m nesy_maniskill.jobs.bench.skills --seeds 10 --robots panda,ur5 
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import sys
 import time
@@ -63,9 +62,6 @@ class EpisodeRecord:
     calls: list[CallRecord] = field(default_factory=list)
     failure: str | None = None
     seconds: float = 0.0
-
-
-_LIBC = ctypes.CDLL(None)
 
 
 def _stands_on_something(env, name: str) -> bool:
@@ -132,10 +128,9 @@ def run_episode(env, seed: int, max_moves: int, config: SkillConfig | None = Non
     from nesy_maniskill.skills.library import SkillLibrary  # ManiSkill: not for --help
 
     t0 = time.perf_counter()
-    _LIBC.srand(seed)  # mplib's IK restarts draw from the C library's rand(): repeatable runs
     env.reset(seed=seed)
     u = env.unwrapped
-    lib = SkillLibrary(env, config=config)
+    lib = SkillLibrary(env, config=config, seed=seed)  # the planner's streams: repeatable runs
     rec = EpisodeRecord(seed, success=False)
     nudged: set[str] = set()
     for _ in range(max_moves):
