@@ -28,7 +28,8 @@ def pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, O
     ``obstacles`` are the other objects' estimates (collision boxes). The grasp closes
     ``grasp_depth`` below the top of tall objects and at mid-height of flat ones. When no
     grasp can be planned because the hand would hit neighbours, ``info["blocked_by"]``
-    names them (a caller may push the object away from them and try again). Once the arm
+    names them (:meth:`Arm.plan_failed`; a caller may push the object away from them and
+    try again). Once the arm
     has moved, the object is reported moved to no stated place: lifted into the hand, or
     perhaps nudged by a grasp that missed.
     """
@@ -48,7 +49,6 @@ def _pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, 
     plan = _plan_grasp(arm, run, obj, box, others, angles, attempts)
     if plan is None:
         return arm.plan_failed(run, attempts)
-    run.info.pop("blocked_by", None)
     segs, down, lift, unrolled, angle, hang = plan
     run.info["methods"] = [s.method for s in segs]
     if not arm.execute([*segs, down], run):
@@ -109,9 +109,8 @@ def _plan_grasp(
                 down = planner.cartesian(segs[-1].final, grasp)
                 lift = None if down is None else _lift(arm, down.final, grasp)
             if down is None or lift is None:
-                blockers = sorted(planner.last_blockers)
-                run.info.setdefault("blocked_by", set()).update(blockers)
-                attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, f"descent or lift collides with {blockers}"))
+                attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, f"descent or lift: {planner.last_line_failure}",
+                                           frozenset(planner.last_blockers)))
                 continue
             run.info["grasp"] = {"depth": depth, "tilt": tilt, "roll": roll, "closing_angle": angle, "tcp_z": tcp_z}
             return segs, down, lift, unrolled, angle, tcp_z - box.bottom

@@ -152,7 +152,8 @@ def _plan_release(
         with planner.ignoring([target_name]), planner.tight(cfg.contact_margin):
             down = planner.cartesian(segs[-1].final, release)
         if down is None:
-            attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, f"descent: {planner.last_line_failure}"))
+            attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, f"descent: {planner.last_line_failure}",
+                                       frozenset(planner.last_blockers)))
             continue
         run.info["release"] = {"yaw": yaw, "tilt": tilt, "xy": [float(xy[0]), float(xy[1])]}
         return segs, down, release, Box(tuple(map(float, obj_pose.p)), held.size, yaw)

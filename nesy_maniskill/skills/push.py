@@ -117,7 +117,8 @@ def _plan_stroke(
             with planner.ignoring([obj]):
                 stroke = None if down is None else planner.cartesian(down.final, end)
         if stroke is None:
-            attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, "descent or push stroke collides"))
+            attempts.append(PlanResult(None, Failure.PLANNING_TIMEOUT.value, f"descent or push stroke: {planner.last_line_failure}",
+                                       frozenset(planner.last_blockers)))
             continue
         return [*segs, down], stroke, end
     return None
