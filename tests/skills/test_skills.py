@@ -230,7 +230,7 @@ def test_benchmark_writes_its_table_as_json(tmp_path, capsys):
     assert bench_main(["--seeds", "1", "--robots", "panda", "--tasks", "simple_stack",
                        "--object-set", "primitive", "--json", str(path)]) == 0
     assert "simple_stack" in capsys.readouterr().out
-    rows = json.loads(path.read_text())["rows"]
+    rows = json.loads(path.read_text())["tasks"]  # per task; "rows" are per action kind
     assert len(rows) == 1
     row = rows[0]
     assert row["robot"] == "panda" and row["task"] == "simple_stack" and row["episodes"] == 1
