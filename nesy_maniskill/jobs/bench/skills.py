@@ -7,13 +7,15 @@ act on the estimates of a perception run through that translator (a fresh look b
 every call, the poses the skills commanded carried in as the eval runner does), and with
 ``--sensor LEVEL`` the env is built at one of the sensor levels of the degradation
 protocol (``eval/degradation.yaml``), so the bench measures the skills on perceived
-geometry while the plan stays right. Measured: per-call pick and place success, checked against the ground
-truth (a pick must leave the object in the hand, a place must make ``On(x, y)`` true, or
-leave x on the table), whole-task success by the env's own ``evaluate``, seconds and
-control steps per skill call, and failures by reason. A failed call or episode is
-recorded and the run goes on. When no grasp of an object can be planned, the oracle
-pushes it once away from its nearest neighbour and tries again (``push_calls``); the
-failed pick still counts.
+geometry while the plan stays right. Measured: per-call pick and place success, checked
+against the ground truth (a pick must leave the object in the hand, a place must make
+``On(x, y)`` true, or leave x on the table), whole-task success by the env's own
+``evaluate``, seconds and control steps per skill call, and failures by reason. A failed
+call or episode is recorded and the run goes on. When no grasp of an object can be
+planned, the oracle pushes it once away from its nearest neighbour and tries again
+(``push_calls``); the failed pick still counts. A call on an object perception gave no
+estimate of fails as ``no_estimate`` (a pick so ends the episode; a place falls back to
+the table, as after any failed place).
 
 Reported per robot and action kind (pick, place, push): attempts, successes, their share
 and the failures by reason (the JSON's ``rows``); per task and robot as before (``tasks``).
