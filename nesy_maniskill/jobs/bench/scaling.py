@@ -31,7 +31,7 @@ from nesy_maniskill.eval.store import DB_NAME, ResultStore
 from nesy_maniskill.jobs.ray.cluster import RayOptions
 from nesy_maniskill.jobs.ray.eval_ray import RayBackend
 
-DEFAULT_PROTOCOL = Path(__file__).resolve().parents[2] / "eval" / "smoke.yaml"
+DEFAULT_PROTOCOL = Path(__file__).resolve().parents[3] / "eval" / "smoke.yaml"
 SETTINGS: dict[str, tuple[int, RayOptions | None]] = {
     "pool, 2 workers": (2, None),
     "ray, 1 actor": (1, RayOptions(actors=1)),
