@@ -81,7 +81,13 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     translator = perception_of(policy, spec.translator)
     env, perceiver = _world(spec, translator, cache, policy.refine_with_mrf)
     base = env.unwrapped
-    skills, recorder = _skills(env, spec.robot, request.video_dir, spec.seed)
+
+    def refine(capture):
+        """A pick's wrist view before it grasps, fused into perception's current belief
+        (``percept`` read at the call: the one the deciding step acts on)."""
+        return perceiver.look_closer(percept.belief, capture).belief.estimates
+
+    skills, recorder = _skills(env, spec.robot, request.video_dir, spec.seed, refine)
 
     env.reset(seed=spec.seed)
     perceiver.reseed(spec.seed)
@@ -128,6 +134,8 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
             percept = perceiver.perceive()
         tracker, belief = tracker.perceived(percept.belief)
         perception_ms.append(percept.ms_total)
+        if "refine" in result.outcome.info:  # a pick's look before its grasp: the view, the estimates and odds
+            info["refine"] = to_jsonable(result.outcome.info["refine"])
         decisions.append(DecisionRecord(
             str(action), decision.reason, decision.plan_ms, decision.uncertainty,
             "ok" if result.outcome.success else str(result.outcome.failure), info,
@@ -154,21 +162,23 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
     )
 
 
-def _skills(env: Any, robot: str, video_dir: Path | None, seed: int) -> tuple[Any, Any]:
+def _skills(env: Any, robot: str, video_dir: Path | None, seed: int, refiner: Any) -> tuple[Any, Any]:
     """A fresh skill library for one episode (skills hold per-episode state: what is in
-    the hand; the planner's streams start from the episode's ``seed``), and the video
-    recorder it steps through when the episode is recorded."""
+    the hand; the planner's streams start from the episode's ``seed``), its picks refining
+    their estimates with ``refiner``, and the video recorder it steps through when the
+    episode is recorded."""
     from nesy_maniskill.skills import SkillConfig, SkillLibrary
 
     if video_dir is None:
-        return SkillLibrary(env, robot=robot, seed=seed), None
+        return SkillLibrary(env, robot=robot, seed=seed, refiner=refiner), None
     # The recorder renders the human camera at every control step, so the skills step
     # through it (they otherwise step the scene directly, unseen by wrappers).
     from mani_skill.utils.wrappers.record import RecordEpisode
 
     recorder = RecordEpisode(env, output_dir=str(video_dir), save_trajectory=False, save_video=True,
                              save_on_reset=False, video_fps=20)
-    return SkillLibrary(recorder, robot=robot, config=SkillConfig(step_through_env=True), seed=seed), recorder
+    return SkillLibrary(recorder, robot=robot, config=SkillConfig(step_through_env=True), seed=seed,
+                        refiner=refiner), recorder
 
 
 def _mrf_energies(percept: Percept) -> dict[str, float]:

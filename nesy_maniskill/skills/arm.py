@@ -37,6 +37,9 @@ class Held:
     yaw_offset: float  # object yaw minus the TCP closing angle
     hang: float  # how far the object's bottom hangs below the TCP
     picked_at: tuple[float, float]  # where it was picked (x, y): free table nearby is likely
+    # variance (m^2) of its position along the finger faces, from the estimate it was picked
+    # on (the fingers centre it across them); None where that estimate stated no covariance
+    in_hand_var: float | None = None
 
 
 @dataclass

@@ -7,6 +7,9 @@ from enum import StrEnum
 
 from nesy_maniskill.tasks.scenes import TABLE_REGION
 
+REFINE_MODES: tuple[str, ...] = ("auto", "always", "never")
+"""When a pick looks with the wrist camera before it grasps (:attr:`SkillConfig.refine`)."""
+
 
 class Failure(StrEnum):
     """Why a skill failed: the fixed vocabulary of :attr:`ActionOutcome.failure`."""
@@ -69,3 +72,16 @@ class SkillConfig:
     # 4.7 deg, pushes 7.1 / 10.8 / 0.1 mm and 11.8 deg.
     place_std: tuple[float, float, float, float] = (0.003, 0.003, 0.001, 0.087)
     push_std: tuple[float, float, float, float] = (0.011, 0.011, 0.001, 0.21)
+    # Look, then grasp: a pick whose grasp odds (planning.tolerance.grasp_odds) are below
+    # refine_below first takes a wrist view and grasps on the refined estimate ("auto");
+    # "always" looks before every pick, "never" never does. A pick can look only where the
+    # skills were given a refiner (SkillLibrary(refiner=...)). refine_below is a prior, to
+    # be tuned on seeds 5000-5049.
+    refine: str = "auto"
+    refine_below: float = 0.95
+
+    def __post_init__(self) -> None:
+        if self.refine not in REFINE_MODES:
+            raise ValueError(f"refine must be one of {REFINE_MODES}, got {self.refine!r}")
+        if not 0.0 <= self.refine_below <= 1.0:
+            raise ValueError(f"refine_below is a probability, got {self.refine_below}")

@@ -11,7 +11,7 @@ from collections.abc import Mapping
 import numpy as np
 import sapien
 
-from nesy_maniskill.skills.arm import Arm
+from nesy_maniskill.skills.arm import Arm, Run
 from nesy_maniskill.skills.config import Failure
 from nesy_maniskill.skills.geometry import (
     Box,
@@ -24,7 +24,7 @@ from nesy_maniskill.skills.motion import PlanResult
 from nesy_maniskill.skills.result import SkillResult
 from nesy_maniskill.symbolic.actions import ActionKind, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
-from nesy_maniskill.tasks.capture import WRIST_CAMERA
+from nesy_maniskill.tasks.capture import WRIST_CAMERA, CameraCapture
 
 
 def look_closer(
@@ -43,6 +43,24 @@ def look_closer(
         return SkillResult(arm.done(run, Failure.UNREACHABLE, details=["beyond the robot's reach"]))
     others = arm.boxes({n: e for n, e in (obstacles or {}).items() if n != obj})
     arm.planner.set_obstacles({**others, obj: box})
+    capture, attempts = capture_view(arm, run, obj, box, others, margin)
+    if capture is None:
+        blocked = bool(attempts) and attempts[-1].ok
+        return SkillResult(arm.done(run, Failure.COLLISION) if blocked else arm.plan_failed(run, attempts))
+    arm.park(run)
+    return SkillResult(arm.done(run), capture=capture)
+
+
+def capture_view(
+    arm: Arm, run: Run, obj: str, box: Box, others: Mapping[str, Box], margin: float
+) -> tuple[CameraCapture | None, list[PlanResult]]:
+    """Move the wrist camera to the first viewpoint of :func:`view_poses` that plans (among
+    ``others``, the planner's obstacles already set) and render it there.
+
+    Returns the view and the planning attempts; no view where none planned, or where the
+    arm was stopped on the way (then the last attempt planned, and ``run.info['blocked']``
+    says where). ``run.info['view_methods']`` are the motions taken.
+    """
     hang = arm.held.hang if arm.check_held() else arm.robot.hand.tip_below_tcp
     carry_z = arm.carry_z({**others, obj: box}, hang)
     q0 = arm.driver.arm_qpos()
@@ -53,13 +71,11 @@ def look_closer(
         if res.ok:
             break
     else:
-        return SkillResult(arm.plan_failed(run, attempts))
-    run.info["methods"] = [s.method for s in segs]
+        return None, attempts
+    run.info["view_methods"] = [s.method for s in segs]
     if not arm.execute(segs, run):
-        return SkillResult(arm.done(run, Failure.COLLISION))
-    capture = arm.driver.env.capture((WRIST_CAMERA,))[WRIST_CAMERA]
-    arm.park(run)
-    return SkillResult(arm.done(run), capture=capture)
+        return None, attempts
+    return arm.driver.env.capture((WRIST_CAMERA,))[WRIST_CAMERA], attempts
 
 
 def view_poses(arm: Arm, box: Box, margin: float = 0.0) -> list[sapien.Pose]:

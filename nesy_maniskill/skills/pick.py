@@ -1,12 +1,23 @@
-"""The pick skill: a top-down grasp across the estimate's shortest side, then a lift."""
+"""The pick skill: a top-down grasp across the estimate's shortest side, then a lift.
+
+Look, then grasp: where the grasp's odds (:func:`~nesy_maniskill.planning.tolerance.grasp_odds`,
+from the opening, the object's width across the fingers and the estimate's covariance)
+are below ``SkillConfig.refine_below`` (``refine="auto"``; ``"always"`` looks before
+every pick), a pick given a :data:`Refiner` first brings the wrist camera to a viewpoint
+of the object (:func:`~nesy_maniskill.skills.look.capture_view`), refines the estimate
+from that view and plans its grasp on the refined one from there: still one pick, its
+``info["refine"]`` keeping the view's pose and the estimates and odds before and after.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import sapien
 
+from nesy_maniskill.planning.tolerance import grasp_odds, in_hand_variance
 from nesy_maniskill.skills.arm import Arm, Held, Run
 from nesy_maniskill.skills.config import Failure
 from nesy_maniskill.skills.geometry import (
@@ -16,13 +27,23 @@ from nesy_maniskill.skills.geometry import (
     grasp_tcp_height,
     tilted_quat,
 )
+from nesy_maniskill.skills.look import capture_view, view_margin
 from nesy_maniskill.skills.motion import PlanResult, Trajectory
 from nesy_maniskill.skills.result import SkillResult
 from nesy_maniskill.symbolic.actions import ActionKind, ActionOutcome, SymbolicAction
 from nesy_maniskill.symbolic.atoms import ObjectEstimate, wrap_angle
+from nesy_maniskill.tasks.capture import CameraCapture
+
+Refiner = Callable[[CameraCapture], Mapping[str, ObjectEstimate]]
+"""How a pick refines its estimate from a wrist view: the view -> every object's estimate
+once the view is fused into the belief (the runner's is its perceiver's ``look_closer``).
+Perception stays outside the skills, which are tested without it."""
 
 
-def pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None = None) -> SkillResult:
+def pick(
+    arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None = None,
+    refiner: Refiner | None = None,
+) -> SkillResult:
     """Top-down grasp across the estimate's shortest side, then lift clear of everything.
 
     ``obstacles`` are the other objects' estimates (collision boxes). The grasp closes
@@ -31,20 +52,64 @@ def pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, O
     names them (:meth:`Arm.plan_failed`; a caller may push the object away from them and
     try again). Once the arm
     has moved, the object is reported moved to no stated place: lifted into the hand, or
-    perhaps nudged by a grasp that missed.
+    perhaps nudged by a grasp that missed. ``info["grasp_p"]`` is the grasp's odds on the
+    given estimate (``None`` where it states no covariance); with a ``refiner``, a pick
+    whose odds are low looks first (see the module doc).
     """
-    return SkillResult.moving(_pick(arm, obj, estimate, obstacles), obj)
+    return SkillResult.moving(_pick(arm, obj, estimate, obstacles, refiner), obj)
 
 
-def _pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None) -> ActionOutcome:
+def grasp_angle(arm: Arm, estimate: ObjectEstimate) -> float | None:
+    """The closing angle of the first grasp :func:`pick` would try on ``estimate`` (``None``
+    where no side fits the hand)."""
+    angles = _angles(arm, Box.from_estimate(estimate))
+    return angles[0] if angles else None
+
+
+def grasp_probability(arm: Arm, estimate: ObjectEstimate) -> float | None:
+    """The odds of the first grasp :func:`pick` would try on ``estimate`` (0 where no side
+    fits the hand; ``None`` where the estimate states no covariance)."""
+    angle = grasp_angle(arm, estimate)
+    return 0.0 if angle is None else _odds(arm, estimate, angle)
+
+
+def _angles(arm: Arm, box: Box) -> list[float]:
+    return grasp_angles(box, closing_angle(arm.driver.tcp_pose()), arm.robot.hand.max_opening - arm.config.width_margin)
+
+
+def _odds(arm: Arm, estimate: ObjectEstimate, angle: float) -> float | None:
+    """The odds of the straight-down grasp at full depth closing along ``angle``."""
+    hand = arm.robot.hand
+    tcp_z = grasp_tcp_height(Box.from_estimate(estimate), hand.tip_below_tcp, arm.config.grasp_depth)
+    odds = grasp_odds(estimate, angle, tcp_z, hand.gripper)
+    return None if odds is None else odds.probability
+
+
+def _pick(
+    arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None,
+    refiner: Refiner | None,
+) -> ActionOutcome:
     run = arm.start(SymbolicAction(ActionKind.PICK, (obj,)))
     cfg, robot, driver = arm.config, arm.robot, arm.driver
     box, others, refused = arm.approach_checks(run, obj, estimate, obstacles)
     if refused is not None:
         return refused
-    angles = grasp_angles(box, closing_angle(driver.tcp_pose()), robot.hand.max_opening - cfg.width_margin)
+    angles = _angles(arm, box)
     if not angles:
         return arm.done(run, Failure.TOO_WIDE, size=box.size)
+    odds = run.info["grasp_p"] = _odds(arm, estimate, angles[0])
+    low = odds is not None and odds < cfg.refine_below
+    if refiner is not None and (cfg.refine == "always" or (cfg.refine == "auto" and low)):
+        looked = _look_first(arm, run, obj, estimate, box, others, refiner)
+        if isinstance(looked, ActionOutcome):
+            return looked
+        if looked is not estimate:
+            estimate, box = looked, Box.from_estimate(looked)
+            arm.planner.set_obstacles({**others, obj: box})
+            angles = _angles(arm, box)
+            if not angles:
+                return arm.done(run, Failure.TOO_WIDE, size=box.size)
+            run.info["refine"]["p_after"] = _odds(arm, estimate, angles[0])
     attempts: list[PlanResult] = []
     plan = _plan_grasp(arm, run, obj, box, others, angles, attempts)
     if plan is None:
@@ -61,7 +126,8 @@ def _pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, 
     # Squeezed between the pads the object lies flat against them: it keeps the pose it
     # has relative to the hand without its roll.
     in_tcp = unrolled.inv() * sapien.Pose(list(box.center), [np.cos(box.yaw / 2), 0, 0, np.sin(box.yaw / 2)])
-    held = Held(obj, box.size, in_tcp, wrap_angle(box.yaw - angle), hang, (box.center[0], box.center[1]))
+    held = Held(obj, box.size, in_tcp, wrap_angle(box.yaw - angle), hang, (box.center[0], box.center[1]),
+                in_hand_variance(estimate, angle))
     arm.grasp(held, np.asarray(box.size) - 0.004)
     arm.execute([lift], run)  # lifting may lag under load; what matters is the grasp
     if not driver.grasping(obj):
@@ -72,6 +138,40 @@ def _pick(arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, 
     if not arm.check_held():
         return arm.done(run, Failure.GRASP_SLIPPED)
     return arm.done(run)
+
+
+def _look_first(
+    arm: Arm, run: Run, obj: str, estimate: ObjectEstimate, box: Box, others: Mapping[str, Box], refiner: Refiner,
+) -> ObjectEstimate | ActionOutcome:
+    """Look at ``obj`` with the wrist camera and refine its estimate: the refined estimate,
+    ``estimate`` itself where no viewpoint planned or the view did not see the object
+    (``info["refine"]["skipped"]`` says which), or the pick's outcome where the arm was
+    stopped on the way."""
+    record: dict[str, Any] = {"p_before": run.info["grasp_p"], "before": estimate_record(estimate)}
+    run.info["refine"] = record
+    capture, attempts = capture_view(arm, run, obj, box, others, view_margin(estimate, arm.config.view_margin_stds))
+    if capture is None:
+        if attempts and attempts[-1].ok:
+            return arm.done(run, Failure.COLLISION)
+        record["skipped"] = "no viewpoint planned"
+        return estimate
+    record["view"] = np.asarray(capture.cam2world, dtype=np.float64).tolist()
+    refined = refiner(capture).get(obj)
+    if refined is None:
+        record["skipped"] = "the view did not see the object"
+        return estimate
+    record["after"] = estimate_record(refined)
+    return refined
+
+
+def estimate_record(estimate: ObjectEstimate) -> dict[str, Any]:
+    """An estimate as plain lists, for the outcome's info (and the stored decision)."""
+    cov = estimate.covariance_matrix
+    return {
+        "pose": [*map(float, estimate.position), float(estimate.yaw)],
+        "size": [float(v) for v in estimate.size],
+        "covariance": None if cov is None else cov.tolist(),
+    }
 
 
 def _plan_grasp(
@@ -125,10 +225,8 @@ def _pregrasp(arm: Arm, box: Box, q: Sequence[float], tcp_z: float) -> sapien.Po
 def pregrasp_poses(arm: Arm, box: Box) -> list[sapien.Pose]:
     """The pre-grasp poses :func:`pick` tries first: straight down at the full grasp depth,
     one per closing angle that fits the hand (nearest the wrist's turn first)."""
-    cfg, hand = arm.config, arm.robot.hand
-    angles = grasp_angles(box, closing_angle(arm.driver.tcp_pose()), hand.max_opening - cfg.width_margin)
-    tcp_z = grasp_tcp_height(box, hand.tip_below_tcp, cfg.grasp_depth)
-    return [_pregrasp(arm, box, tilted_quat(angle, 0.0), tcp_z) for angle in angles]
+    tcp_z = grasp_tcp_height(box, arm.robot.hand.tip_below_tcp, arm.config.grasp_depth)
+    return [_pregrasp(arm, box, tilted_quat(angle, 0.0), tcp_z) for angle in _angles(arm, box)]
 
 
 def _lift(arm: Arm, start_q: np.ndarray, pose: sapien.Pose) -> Trajectory | None:

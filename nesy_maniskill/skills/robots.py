@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 from mani_skill.agents.base_agent import BaseAgent
 
+from nesy_maniskill.planning.tolerance import Gripper
 from nesy_maniskill.tasks.robots import UR5, Panda, PandaWristCam
 
 
@@ -29,6 +30,11 @@ class HandGeometry:
     tip_below_tcp: float = 0.010  # how far the finger tips reach past the TCP along the approach
     palm_above_tcp: float = 0.037  # distance from the TCP back to the hand body (palm)
     finger_half_thickness: float = 0.011  # finger half-extent along TCP x (the pushing face)
+
+    @property
+    def gripper(self) -> Gripper:
+        """The numbers that weigh a grasp (:mod:`nesy_maniskill.planning.tolerance`), as plain data."""
+        return Gripper(self.max_opening, self.finger_half_thickness, self.tip_below_tcp)
 
 
 @dataclass(frozen=True)

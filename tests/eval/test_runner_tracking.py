@@ -78,7 +78,7 @@ def _run(monkeypatch, views) -> World:
     world = World(views)
     monkeypatch.setattr(policies, "make_policy", lambda name, **settings: world)
     monkeypatch.setattr(runner, "_world", lambda spec, translator, cache, mrf: (world.env, world))
-    monkeypatch.setattr(runner, "_skills", lambda env, robot, video_dir, seed: (world, None))
+    monkeypatch.setattr(runner, "_skills", lambda env, robot, video_dir, seed, refiner: (world, None))
     spec = EpisodeSpec(task="simple_stack", env=EnvConfig("simple_stack"), policy="scripted", seed=0)
     assert runner.run_episode(EpisodeRequest(spec)).success
     return world

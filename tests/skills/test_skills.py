@@ -21,9 +21,10 @@ import nesy_maniskill  # noqa: E402,F401
 from nesy_maniskill.jobs.bench.skills import main as bench_main  # noqa: E402
 from nesy_maniskill.skills import Failure, SkillConfig, SkillLibrary  # noqa: E402
 from nesy_maniskill.skills.oracle import true_estimates  # noqa: E402
+from nesy_maniskill.skills.pick import grasp_angle  # noqa: E402
 from nesy_maniskill.skills.push import scene_camera_xy  # noqa: E402
 from nesy_maniskill.symbolic.actions import TABLE, ActionKind, Moved, SymbolicAction  # noqa: E402
-from nesy_maniskill.symbolic.atoms import On, Relation  # noqa: E402
+from nesy_maniskill.symbolic.atoms import On, Relation, diagonal_covariance  # noqa: E402
 from nesy_maniskill.tasks.capture import SCENE_CAMERA, WRIST_CAMERA, CameraCapture  # noqa: E402
 
 ROBOTS = ["panda", "ur5"]
@@ -185,6 +186,61 @@ def test_look_closer_sees_the_object_bigger_than_the_scene_camera(scene):
     assert not (seen[0].any() or seen[-1].any() or seen[:, 0].any() or seen[:, -1].any())
 
 
+def with_std(estimates, std_xy, std_yaw=0.01):
+    """The estimates with a stated covariance (the oracle's true poses state none)."""
+    cov = diagonal_covariance(std_xy, std_xy, 0.001, std_yaw)
+    return {n: dataclasses.replace(e, covariance=cov) for n, e in estimates.items()}
+
+
+def test_success_probability_weighs_picks_and_places_by_the_covariance(scene):
+    lib, a, b = scene.reset()
+    pick_a, place_ab = SymbolicAction(ActionKind.PICK, (a,)), SymbolicAction(ActionKind.PLACE, (a, b))
+    sure, vague = with_std(true_estimates(scene.env), 0.0005), with_std(true_estimates(scene.env), 0.02)
+    assert lib.success_probability(pick_a, sure) > 0.99
+    assert lib.success_probability(pick_a, vague) < 0.9
+    assert lib.success_probability(pick_a, true_estimates(scene.env)) is None  # no covariance stated
+    assert lib.success_probability(place_ab, sure) > 0.99 > lib.success_probability(place_ab, vague)
+    assert lib.success_probability(SymbolicAction(ActionKind.LOOK_CLOSER, (a,)), sure) is None
+    assert lib.success_probability(SymbolicAction(ActionKind.PLACE, (a, TABLE)), sure) is None
+    out = lib.pick(a, sure[a], sure).outcome  # no refiner: no pick looks, whatever its odds
+    assert out.success and out.info["grasp_p"] > 0.99 and "refine" not in out.info
+    # held: the grasp's own in-hand error (along the finger faces only) weighs the place
+    held = lib.success_probability(place_ab, sure)
+    assert held > 0.99 and lib.held.in_hand_var == pytest.approx(0.0005**2)
+
+
+@pytest.mark.slow  # renders the wrist camera (its first render compiles shaders)
+def test_a_pick_off_by_2cm_looks_first_and_grasps_where_a_blind_one_misses(scene):
+    lib, a, _ = scene.reset()
+    truth = with_std(true_estimates(scene.env), 0.015)
+    angle = grasp_angle(lib.arm, truth[a])
+    shifted = np.asarray(truth[a].position) + 0.02 * np.array([np.cos(angle), np.sin(angle), 0.0])
+    off = {**truth, a: dataclasses.replace(truth[a], position=tuple(shifted))}
+    views = []
+
+    def refiner(capture):  # stands in for perception: the wrist view in, the true estimates out
+        views.append(capture)
+        return with_std(true_estimates(scene.env), 0.001)
+
+    blind = SkillLibrary(scene.env, config=SkillConfig(refine="never"), refiner=refiner).pick(a, off[a], off).outcome
+    assert not blind.success and "refine" not in blind.info and not views
+    scene.env.reset(seed=scene.seed)
+    result = SkillLibrary(scene.env, refiner=refiner).pick(a, off[a], off)
+    out = result.outcome
+    assert out.success, out
+    assert scene.env.unwrapped.holding() == a
+    (view,) = views
+    assert view.camera == WRIST_CAMERA
+    assert (view.segmentation == scene.env.unwrapped.object_segmentation_ids()[a]).sum() > 0  # it saw the object
+    record = out.info["refine"]
+    assert record["p_before"] == out.info["grasp_p"] < SkillConfig().refine_below < record["p_after"]
+    np.testing.assert_allclose(record["before"]["pose"][:3], shifted)
+    np.testing.assert_allclose(record["after"]["pose"][:3], truth[a].position, atol=0.005)
+    np.testing.assert_allclose(record["view"], view.cam2world)
+    json.dumps(record)  # plain lists, for the stored decision
+    assert result.capture is None  # the view went to the refiner, not to the runner
+
+
 def test_unreachable_and_misuse_are_results_or_clear_errors(scene):
     lib, a, b = scene.reset()
     est = true_estimates(scene.env)
@@ -222,6 +278,14 @@ def test_skills_need_joint_position_control():
     with pytest.raises(ValueError, match="pd_joint_pos"):
         SkillLibrary(env)
     env.close()
+
+
+def test_the_look_before_a_grasp_is_one_of_three_settings():
+    assert SkillConfig().refine == "auto"
+    with pytest.raises(ValueError, match="refine must be one of"):
+        SkillConfig(refine="sometimes")
+    with pytest.raises(ValueError, match="probability"):
+        SkillConfig(refine_below=1.5)
 
 
 @pytest.mark.slow
