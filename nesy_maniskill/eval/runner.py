@@ -128,14 +128,15 @@ def run_episode(request: EpisodeRequest, cache: dict | None = None) -> EpisodeRe
         actions += 1
         info_actions += action.kind.informative
         tracker = tracker.moved(result.moved)
-        if result.capture is not None:  # look_closer's wrist view, for perception only
+        if result.capture is not None:  # a wrist view (look_closer's, a missed pick's), for perception only
             percept = perceiver.look_closer(percept.belief, result.capture)
         else:
             percept = perceiver.perceive()
         tracker, belief = tracker.perceived(percept.belief)
         perception_ms.append(percept.ms_total)
-        if "refine" in result.outcome.info:  # a pick's look before its grasp: the view, the estimates and odds
-            info["refine"] = to_jsonable(result.outcome.info["refine"])
+        for key in ("grasp_p", "refine"):  # a pick's odds, and its look before the grasp (view, estimates, odds)
+            if key in result.outcome.info:
+                info[key] = to_jsonable(result.outcome.info[key])
         decisions.append(DecisionRecord(
             str(action), decision.reason, decision.plan_ms, decision.uncertainty,
             "ok" if result.outcome.success else str(result.outcome.failure), info,

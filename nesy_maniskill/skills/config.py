@@ -79,6 +79,9 @@ class SkillConfig:
     # be tuned on seeds 5000-5049.
     refine: str = "auto"
     refine_below: float = 0.95
+    # a grasp is felt: the fingers' width must read within this of the object's estimated
+    # width between the pads (m), after closing and after lifting
+    feel_tol: float = 0.015
 
     def __post_init__(self) -> None:
         if self.refine not in REFINE_MODES:

@@ -12,12 +12,13 @@ from that view and plans its grasp on the refined one from there: still one pick
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import sapien
 
-from nesy_maniskill.planning.tolerance import grasp_odds, in_hand_variance
+from nesy_maniskill.planning.tolerance import grasp_odds, half_width_across, in_hand_variance
 from nesy_maniskill.skills.arm import Arm, Held, Run
 from nesy_maniskill.skills.config import Failure
 from nesy_maniskill.skills.geometry import (
@@ -55,8 +56,17 @@ def pick(
     perhaps nudged by a grasp that missed. ``info["grasp_p"]`` is the grasp's odds on the
     given estimate (``None`` where it states no covariance); with a ``refiner``, a pick
     whose odds are low looks first (see the module doc).
+
+    The grasp is felt after closing and after lifting: both fingers press on the object
+    and their width reads about its estimated width across them
+    (``info["finger_width"]``, within ``SkillConfig.feel_tol``). A grasp that missed
+    opens, rises back and, given a ``refiner`` (perception is there to use it), looks at
+    the object where it now lies: the result's ``capture`` is that wrist view, so the
+    next belief has a fresh estimate of the object the fingers may have nudged.
     """
-    return SkillResult.moving(_pick(arm, obj, estimate, obstacles, refiner), obj)
+    views: list[CameraCapture] = []
+    outcome = _pick(arm, obj, estimate, obstacles, refiner, views)
+    return replace(SkillResult.moving(outcome, obj), capture=views[0] if views else None)
 
 
 def grasp_angle(arm: Arm, estimate: ObjectEstimate) -> float | None:
@@ -87,8 +97,9 @@ def _odds(arm: Arm, estimate: ObjectEstimate, angle: float) -> float | None:
 
 def _pick(
     arm: Arm, obj: str, estimate: ObjectEstimate, obstacles: Mapping[str, ObjectEstimate] | None,
-    refiner: Refiner | None,
+    refiner: Refiner | None, views: list[CameraCapture],
 ) -> ActionOutcome:
+    """:func:`pick`'s outcome; the wrist view taken after a missed grasp is appended to ``views``."""
     run = arm.start(SymbolicAction(ActionKind.PICK, (obj,)))
     cfg, robot, driver = arm.config, arm.robot, arm.driver
     box, others, refused = arm.approach_checks(run, obj, estimate, obstacles)
@@ -119,9 +130,14 @@ def _pick(
     if not arm.execute([*segs, down], run):
         return arm.done(run, Failure.COLLISION)
     driver.set_gripper(robot.gripper_closed, cfg.close_steps)
-    if not driver.grasping(obj):
+    across = 2.0 * float(half_width_across(np.asarray(box.size[:2]) / 2, box.yaw - angle, robot.hand.finger_half_thickness))
+    if not _feels(arm, run, obj, across, "closed"):
         driver.set_gripper(robot.gripper_open, cfg.open_steps)
         arm.execute([Trajectory(down.positions[::-1], "cartesian")], run)
+        if refiner is not None:
+            view, _ = capture_view(arm, run, obj, box, others, view_margin(estimate, cfg.view_margin_stds))
+            run.info["missed_view"] = None if view is None else np.asarray(view.cam2world, dtype=np.float64).tolist()
+            views += [] if view is None else [view]
         return arm.done(run, Failure.GRASP_MISSED)
     # Squeezed between the pads the object lies flat against them: it keeps the pose it
     # has relative to the hand without its roll.
@@ -130,7 +146,7 @@ def _pick(
                 in_hand_variance(estimate, angle))
     arm.grasp(held, np.asarray(box.size) - 0.004)
     arm.execute([lift], run)  # lifting may lag under load; what matters is the grasp
-    if not driver.grasping(obj):
+    if not _feels(arm, run, obj, across, "lifted"):
         arm.let_go()
         driver.set_gripper(robot.gripper_open, cfg.open_steps)
         return arm.done(run, Failure.GRASP_SLIPPED)
@@ -138,6 +154,16 @@ def _pick(
     if not arm.check_held():
         return arm.done(run, Failure.GRASP_SLIPPED)
     return arm.done(run)
+
+
+def _feels(arm: Arm, run: Run, obj: str, across: float, stage: str) -> bool:
+    """Whether the hand holds ``obj``: both fingers press on it (the tactile signal) and
+    their width, the gripper's own reading, is within ``feel_tol`` of ``across`` (its
+    estimated width between the pads), so fingers closed on a corner, or on nothing, do
+    not count as a grasp. The reading is kept in ``info["finger_width"][stage]``."""
+    width = float(np.sum(arm.driver.finger_qpos()))
+    run.info.setdefault("finger_width", {"expected": across})[stage] = width
+    return arm.driver.grasping(obj) and abs(width - across) <= arm.config.feel_tol
 
 
 def _look_first(

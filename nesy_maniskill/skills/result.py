@@ -21,8 +21,8 @@ from nesy_maniskill.tasks.capture import CameraCapture
 @dataclass(frozen=True)
 class SkillResult:
     """``outcome`` for the policy; for perception, ``capture``: the view the skill rendered
-    (the wrist camera at ``look_closer``'s viewpoint), ``None`` for skills that render
-    nothing, and ``moved``: the object the skill moved and where it aimed to leave it,
+    (the wrist camera at ``look_closer``'s viewpoint, or at the object a pick missed),
+    ``None`` for skills that render nothing, and ``moved``: the object the skill moved and where it aimed to leave it,
     ``None`` where the arm never started (nothing moved)."""
 
     outcome: ActionOutcome

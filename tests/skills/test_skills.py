@@ -78,6 +78,9 @@ def test_pick_lifts_the_object_into_the_grasp(scene):
     assert int(scene.env.unwrapped.elapsed_steps[0]) - t0 == out.steps
     assert scene.pos(a)[2] - z0 > 0.05
     assert lib.driver.grasping(a) and scene.env.unwrapped.holding() == a
+    felt = out.info["finger_width"]  # the fingers read about the object's width, closed and lifted
+    assert felt["expected"] == pytest.approx(min(est[a].size[:2]), abs=0.002), felt
+    assert abs(felt["closed"] - felt["expected"]) < 0.005 and abs(felt["lifted"] - felt["expected"]) < 0.005, felt
     again = lib.pick(a, est[a], est)
     assert not again.outcome.success and again.outcome.failure == Failure.ALREADY_HOLDING and again.outcome.steps == 0
     assert again.moved is None  # refused before the arm moved: nothing moved
