@@ -134,8 +134,9 @@ def _pick(
     if not _feels(arm, run, obj, across, "closed"):
         driver.set_gripper(robot.gripper_open, cfg.open_steps)
         arm.execute([Trajectory(down.positions[::-1], "cartesian")], run)
-        if refiner is not None:
-            view, _ = capture_view(arm, run, obj, box, others, view_margin(estimate, cfg.view_margin_stds))
+        if refiner is not None:  # the miss says the estimate is off by more than it states: look wider
+            margin = view_margin(estimate, cfg.view_margin_stds) + robot.hand.max_opening / 2
+            view, _ = capture_view(arm, run, obj, box, others, margin)
             run.info["missed_view"] = None if view is None else np.asarray(view.cam2world, dtype=np.float64).tolist()
             views += [] if view is None else [view]
         return arm.done(run, Failure.GRASP_MISSED)

@@ -244,6 +244,27 @@ def test_a_pick_off_by_2cm_looks_first_and_grasps_where_a_blind_one_misses(scene
     assert result.capture is None  # the view went to the refiner, not to the runner
 
 
+@pytest.mark.slow  # renders the wrist camera
+def test_a_missed_grasp_feels_nothing_and_looks_where_the_object_lies(scene):
+    lib, a, _ = scene.reset()
+    truth = with_std(true_estimates(scene.env), 0.001)
+    angle = grasp_angle(lib.arm, truth[a])
+    beside = np.asarray(truth[a].position) + 0.065 * np.array([-np.sin(angle), np.cos(angle), 0.0])  # along the fingers
+    off = {**truth, a: dataclasses.replace(truth[a], position=tuple(beside))}
+    calls = []
+    lib = SkillLibrary(scene.env, refiner=lambda capture: calls.append(capture) or {})
+    result = lib.pick(a, off[a], off)
+    out = result.outcome
+    assert out.failure == Failure.GRASP_MISSED, out
+    assert not calls and "refine" not in out.info  # sure of its (wrong) estimate: no look first
+    felt = out.info["finger_width"]
+    assert felt["closed"] < felt["expected"] - SkillConfig().feel_tol and "lifted" not in felt
+    view = result.capture  # the wrist view after the miss, for perception's next belief
+    assert view.camera == WRIST_CAMERA
+    assert (view.segmentation == scene.env.unwrapped.object_segmentation_ids()[a]).sum() > 0
+    np.testing.assert_allclose(out.info["missed_view"], view.cam2world)
+
+
 def test_unreachable_and_misuse_are_results_or_clear_errors(scene):
     lib, a, b = scene.reset()
     est = true_estimates(scene.env)
