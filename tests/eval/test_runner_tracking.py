@@ -74,13 +74,40 @@ class World:
         return Decision(SCRIPT[len(self.acted_on) - 1], "scripted")
 
 
-def _run(monkeypatch, views) -> World:
-    world = World(views)
+class RefiningWorld(World):
+    """Its pick looks first: it hands a wrist view to the runner's refiner and reports the look."""
+
+    def __init__(self, views):
+        super().__init__(views)
+        self.refiner, self.fused_into = None, []
+
+    def look_closer(self, belief, capture):  # the perceiver
+        self.fused_into.append((belief, capture))
+        return SimpleNamespace(belief=_view(0.05))
+
+    def execute(self, action, estimates) -> SkillResult:
+        result = super().execute(action, estimates)
+        if action.kind is not ActionKind.PICK:
+            return result
+        refined = self.refiner("wrist view")["a"]
+        info = {"grasp_p": 0.4, "refine": {"p_before": 0.4, "after": list(refined.position), "p_after": 0.99}}
+        return SkillResult(ActionOutcome(action, True, steps=10, info=info), moved=result.moved)
+
+
+def _run(monkeypatch, views, kind=World):
+    world = kind(views)
+
+    def skills(env, robot, video_dir, seed, refiner):
+        world.refiner = refiner
+        return world, None
+
     monkeypatch.setattr(policies, "make_policy", lambda name, **settings: world)
     monkeypatch.setattr(runner, "_world", lambda spec, translator, cache, mrf: (world.env, world))
-    monkeypatch.setattr(runner, "_skills", lambda env, robot, video_dir, seed, refiner: (world, None))
+    monkeypatch.setattr(runner, "_skills", skills)
     spec = EpisodeSpec(task="simple_stack", env=EnvConfig("simple_stack"), policy="scripted", seed=0)
-    assert runner.run_episode(EpisodeRequest(spec)).success
+    result = runner.run_episode(EpisodeRequest(spec))
+    assert result.success
+    world.result = result
     return world
 
 
@@ -100,3 +127,13 @@ def test_a_consistent_view_is_fused_with_the_report(monkeypatch):
     est = world.acted_on[2].estimates["a"]
     assert 0.0 < est.position[0] < 0.002 and est.position_std[0] < PLACED.position_std[0]
     assert est.position[0] == pytest.approx(0.002 * 0.003**2 / (0.003**2 + 0.004**2), abs=1e-6)
+
+
+def test_a_picks_look_is_fused_into_the_current_belief_and_kept_in_the_decision(monkeypatch):
+    world = _run(monkeypatch, [_view(0.1), _view(-0.3), _view(None)], RefiningWorld)
+    ((belief, capture),) = world.fused_into  # the refiner fused the pick's view into the belief it was decided on
+    assert belief is world.acted_on[0] and capture == "wrist view"
+    pick = world.result.decisions[0]
+    assert pick.info["grasp_p"] == 0.4
+    assert pick.info["refine"] == {"p_before": 0.4, "after": [0.05, 0.0, 0.075], "p_after": 0.99}
+    assert "refine" not in world.result.decisions[1].info  # the place looked at nothing
