@@ -26,9 +26,12 @@ from scipy.special import ndtr
 
 from nesy_maniskill.symbolic.atoms import EXACT_STD, ObjectEstimate, wrap_angle
 
-ROUND_YAW_VAR = np.pi**2 / 12
-"""A yaw variance this large says nothing about the yaw (a uniform half turn): what
-perception states for shapes without one (cylinders)."""
+ROUND_YAW_STD = 0.3
+"""A yaw std (rad) above which a square footprint is taken as round. Perception states a
+uniform half turn (std pi / sqrt(12), 0.91) for shapes without a yaw (cylinders), and each
+fusion of two such looks divides the variance by two; a box seen at all is known to well
+within this, so a square footprint this unsure of its yaw is a cylinder's (a square box
+taken for round is judged as if it were a quarter turn narrower at most)."""
 ROUND_TOL = 0.01
 """A footprint whose sides differ by less than this (m), with no known yaw, is taken as
 round (as the skills' grasp choice takes square footprints, ``skills.geometry.SQUARE_TOL``)."""
@@ -92,11 +95,11 @@ def half_width_across(
 
 
 def is_round(estimate: ObjectEstimate) -> bool:
-    """Whether to take the estimate's footprint as round: square, and its yaw unknown (the
-    yaw variance of a uniform half turn or more, or no covariance and nothing said)."""
+    """Whether to take the estimate's footprint as round: square, and its yaw all but
+    unknown (std above :data:`ROUND_YAW_STD`; an estimate with no covariance says nothing)."""
     sx, sy = estimate.size[0], estimate.size[1]
     cov = estimate.covariance
-    return abs(sx - sy) < ROUND_TOL and cov is not None and cov[3][3] >= ROUND_YAW_VAR * (1 - 1e-6)
+    return abs(sx - sy) < ROUND_TOL and cov is not None and cov[3][3] > ROUND_YAW_STD**2
 
 
 def lateral_probability(

@@ -5,7 +5,6 @@ import pytest
 from scipy.stats import norm
 
 from nesy_maniskill.planning.tolerance import (
-    ROUND_YAW_VAR,
     Gripper,
     grasp_odds,
     half_width_across,
@@ -73,9 +72,21 @@ def test_a_yaw_error_widens_the_footprint_across_the_fingers():
 
 
 def test_a_round_footprint_does_not_widen_with_its_unknown_yaw():
-    can = estimate(size=(0.068, 0.068, 0.10), stds=(0.002, 0.002, 0.0, np.sqrt(ROUND_YAW_VAR)), z=0.05)
-    odds = grasp_odds(can, 0.3, tcp_z(can), HAND)
-    assert odds.lateral == pytest.approx(2 * norm.cdf(0.006 / 0.002) - 1, abs=1e-9)
+    # perception's uniform half turn for a cylinder, and that fused with a second such look
+    for yaw_var in (np.pi**2 / 12, np.pi**2 / 24):
+        can = estimate(size=(0.068, 0.068, 0.10), stds=(0.002, 0.002, 0.0, np.sqrt(yaw_var)), z=0.05)
+        odds = grasp_odds(can, 0.3, tcp_z(can), HAND)
+        assert odds.lateral == pytest.approx(2 * norm.cdf(0.006 / 0.002) - 1, abs=1e-9)
+    # a square box whose yaw is known within a few degrees is not round: its turn counts
+    def cube(yaw):
+        return estimate(size=(0.058, 0.058, 0.058), stds=(0.004, 0.004, 0.0, 0.05), yaw=yaw, z=0.029)
+
+    square = grasp_odds(cube(0.0), 0.0, 0.033, HAND).lateral
+    turned = grasp_odds(cube(0.2), 0.0, 0.033, HAND).lateral
+    assert square == pytest.approx(2 * norm.cdf(0.011 / 0.004) - 1, abs=0.005)  # less a little for the yaw spread
+    assert square < 2 * norm.cdf(0.011 / 0.004) - 1
+    slack = 0.04 - (0.029 + 0.011 * np.sin(0.2)) / np.cos(0.2)  # the edge leaves the pads' strip
+    assert turned == pytest.approx(2 * norm.cdf(slack / 0.004) - 1, abs=0.01) and turned < square - 0.02
 
 
 def test_the_tips_must_end_between_the_support_and_the_top():
